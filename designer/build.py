@@ -34,7 +34,9 @@ STRICT_CFLAGS: tuple[str, ...] = (
 )
 
 # Status codes of docs/c_api.md (the header defines them as macros).
-OK, ENONFINITE, ENOPARAMS = 0, 1, 2
+OK, ENONFINITE, ENOPARAMS, EQUAT, EGYRO, EDT, ESTATE = 0, 1, 2, 3, 4, 5, 6
+# statuses after which the outputs are zero and the context reset (EDT: outputs valid)
+REJECTING = (ENONFINITE, ENOPARAMS, EQUAT, EGYRO, ESTATE)
 
 
 class BuildError(RuntimeError):
@@ -121,7 +123,9 @@ def structures(precision: Precision) -> Structs:
         make("Ctx", [("x", real * STATE.size), ("derived", real * DERIVED.size),
                      ("initialized", ctypes.c_int), ("configured", ctypes.c_int)]),
         make("Input", [("q", real * 4), ("omega", real * 3), ("q_sp", real * 4), ("dt", real),
-                       ("landed", ctypes.c_int)]),
+                       ("rate_ff", real * 3), ("acc_ff", real * 3), ("torque_applied", real * 3),
+                       ("landed", ctypes.c_int), ("ff_mask", ctypes.c_int),
+                       ("use_applied", ctypes.c_int)]),
         make("Output", _layout_fields(OUTPUTS, real)),
     )
 
@@ -243,17 +247,27 @@ class CController:
 
     def step(
         self, q: Sequence[float], omega: Sequence[float], q_sp: Sequence[float], dt: float,
-        landed: bool = False,
+        landed: bool = False, rate_ff: Sequence[float] | None = None,
+        acc_ff: Sequence[float] | None = None, ff_mask: int = 0,
+        torque_applied: Sequence[float] | None = None,
     ) -> dict[str, np.ndarray]:
-        """``P_step``; returns the outputs by OUTPUTS block, status in :attr:`last_status`."""
+        """``P_step``; returns the outputs by OUTPUTS block, status in :attr:`last_status`.
+
+        ``rate_ff``/``acc_ff`` with ``ff_mask`` (bit i: axis i) feed the reference forward;
+        ``torque_applied`` (N m) feeds the observer (``use_applied`` set when given)."""
         i = self._in
         for k in range(4):
             i.q[k] = float(q[k])
             i.q_sp[k] = float(q_sp[k])
         for k in range(3):
             i.omega[k] = float(omega[k])
+            i.rate_ff[k] = float(rate_ff[k]) if rate_ff is not None else 0.0
+            i.acc_ff[k] = float(acc_ff[k]) if acc_ff is not None else 0.0
+            i.torque_applied[k] = float(torque_applied[k]) if torque_applied is not None else 0.0
         i.dt = float(dt)
         i.landed = int(bool(landed))
+        i.ff_mask = int(ff_mask)
+        i.use_applied = int(torque_applied is not None)
         self.last_status = int(self._step(ctypes.byref(self.ctx), ctypes.byref(i),
                                           ctypes.byref(self._out)))
         return {n: np.array(getattr(self._out, n)[:] if s > 1 else [getattr(self._out, n)],

@@ -16,6 +16,7 @@ import hashlib
 import json
 import math
 import re
+import sys
 import tomllib
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
@@ -73,6 +74,7 @@ class Loop:
     dt_min: float = 0.0005  # s, dt clamp
     dt_max: float = 0.02  # s, dt clamp
     stale_timeout: float = 0.1  # s, inputs older than this -> zero torque and reset
+    gyro_max: float = 34.9  # rad/s (2000 deg/s, the usual gyro range): larger is implausible
 
 
 @dataclass(frozen=True)
@@ -135,7 +137,15 @@ _NAME_RULES = {
     ("module", "c_prefix"): (r"[a-z][a-z0-9_]{0,15}", "lower-case C identifier, at most 16 chars"),
     ("module", "param_prefix"): (r"[A-Z][A-Z0-9]{0,4}", "1-5 upper-case letters/digits"),
 }
+# Keys that may be left out (files written before they existed); the default is then used.
+OPTIONAL_KEYS = {("loop", "gyro_max")}
+# Resource bounds on the loop rate: every check simulates at most CHECK_HORIZON_S seconds at
+# the loop rate (designer.analysis.observer.HORIZON) and measures over the last second.
+MIN_RATE_HZ = 10.0
+MAX_RATE_HZ = 100_000.0
+CHECK_HORIZON_S = 10.0
 _POSITIVE_AT_LOAD = {
+    ("loop", "gyro_max"),
     ("loop", "rate_hz"),
     ("loop", "dt_min"),
     ("loop", "dt_max"),
@@ -154,6 +164,8 @@ def default_design() -> Design:
 
 
 def _fmt(value: Any) -> str:
+    if isinstance(value, int) and not isinstance(value, bool) and abs(value) > 10**20:
+        return f"{str(value)[:12]}... ({len(str(abs(value)))} digits)"
     return json.dumps(value) if isinstance(value, str) else repr(value)
 
 
@@ -171,9 +183,14 @@ def _coerce(where: str, key: str, value: Any, default: Any) -> Any:
     if isinstance(default, float):
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise DesignError(f"{where}: {key} = {_fmt(value)}: must be a number")
-        if not math.isfinite(value):
+        try:
+            number = float(value)
+        except OverflowError:  # an integer beyond the double range
+            raise DesignError(f"{where}: {key} = {_fmt(value)}: must be finite (a double: "
+                              f"|x| <= {sys.float_info.max:.4g})") from None
+        if not math.isfinite(number):
             raise DesignError(f"{where}: {key} = {_fmt(value)}: must be finite")
-        return float(value)
+        return number
     raise AssertionError(f"unsupported schema type for {key}")  # pragma: no cover
 
 
@@ -203,6 +220,9 @@ def design_from_dict(data: dict[str, Any], source: str = "<dict>") -> Design:
         values = {}
         for name in names:
             full = f"{sname}.{name}"
+            if name not in table and (sname, name) in OPTIONAL_KEYS:
+                values[name] = getattr(defaults, name)
+                continue
             if name not in table:
                 raise DesignError(f"{source}: missing key {full}: it is required")
             v = _coerce(source, full, table[name], getattr(defaults, name))
@@ -218,6 +238,14 @@ def design_from_dict(data: dict[str, Any], source: str = "<dict>") -> Design:
             values[name] = v
         parts[sname] = cls(**values)
     loop = parts["loop"]
+    if not MIN_RATE_HZ <= loop.rate_hz <= MAX_RATE_HZ:
+        raise DesignError(
+            f"{source}: loop.rate_hz = {_fmt(loop.rate_hz)}: must lie within "
+            f"[{MIN_RATE_HZ:g}, {MAX_RATE_HZ:g}] Hz: the checks simulate "
+            f"{CHECK_HORIZON_S:g} s at the loop rate (at most {CHECK_HORIZON_S * MAX_RATE_HZ:.0e} "
+            "samples) and measure over its last second (PX4's IMU_GYRO_RATEMAX allows "
+            "100-2000 Hz)"
+        )
     if not loop.dt_min <= 1.0 / loop.rate_hz <= loop.dt_max:
         raise DesignError(
             f"{source}: loop.rate_hz = {loop.rate_hz!r}: its period 1/rate_hz must lie within "
@@ -235,11 +263,16 @@ def load_design(path: str | Path | None) -> Design:
         raw = p.read_bytes()
     except OSError as exc:
         raise DesignError(f"{p}: cannot read design file: {exc.strerror}") from exc
+    if raw.startswith(b"\xef\xbb\xbf"):
+        raise DesignError(f"{p}: starts with a UTF-8 byte-order mark, which TOML does not "
+                          "allow: save the file as UTF-8 without BOM")
     try:
         data = tomllib.loads(raw.decode("utf-8"))
     except UnicodeDecodeError as exc:
         raise DesignError(f"{p}: not UTF-8 text: {exc}") from exc
     except tomllib.TOMLDecodeError as exc:
+        raise DesignError(f"{p}: not valid TOML: {exc}") from exc
+    except ValueError as exc:  # e.g. an integer of more than 4300 digits
         raise DesignError(f"{p}: not valid TOML: {exc}") from exc
     return design_from_dict(data, source=str(p))
 
@@ -279,6 +312,7 @@ _COMMENTS: dict[str, dict[str, str]] = {
         "dt_min": "s, lower clamp on the measured sample interval",
         "dt_max": "s, upper clamp on the measured sample interval",
         "stale_timeout": "s, inputs older than this give zero torque and a reset",
+        "gyro_max": "rad/s, largest plausible body rate (gyro range); beyond: rejected (EGYRO)",
     },
     "setpoint": {
         "_": "Second-order reference filter giving eta_d, eta_d', eta_d'' from the setpoint.",

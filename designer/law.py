@@ -38,6 +38,7 @@ import casadi as ca
 
 from designer.backend import CasadiOps, clamp, wrap
 from designer.design import Design
+from designer.geometry import torque_authority
 
 # Observer exponents fixed by eq. 5 (a second-order Levant differentiator).
 OBS_EXP = (Fraction(2, 3), Fraction(1, 2))
@@ -98,6 +99,8 @@ PARAMS = Layout(
         ("L", 1, "observer bound on |d''| (eq. 5)"),
         ("J", 3, "inertia Jxx, Jyy, Jzz (kg m^2)"),
         ("torque_max", 3, "torque saturation per axis (N m)"),
+        ("torque_authority", 3, "N m per unit normalised torque (PX4 allocator, geometry)"),
+        ("gyro_max", 1, "largest plausible |body rate| per axis (rad/s)"),
         ("un_max", 1, "clamp on u_n (rad/s^2)"),
         ("sp_omega", 1, "reference filter natural frequency (rad/s)"),
         ("sp_zeta", 1, "reference filter damping ratio"),
@@ -117,6 +120,9 @@ DERIVED = Layout(
         ("J", 3, ""),
         ("Jinv", 3, "g (eq. 4)"),
         ("torque_max", 3, ""),
+        ("torque_authority", 3, ""),
+        ("gyro_max", 1, ""),
+        ("x_bound", 9, "bounds on |gamma0|, |gamma1|, |gamma2| per axis (ESTATE)"),
         ("un_max", 1, ""),
         ("sp_w2", 1, "omega^2"),
         ("sp_2zw", 1, "2 zeta omega"),
@@ -144,6 +150,8 @@ def params_vector(design: Design) -> list[float]:
         "L": (o.L,),
         "J": v.inertia,
         "torque_max": v.torque_max,
+        "torque_authority": tuple(torque_authority(v)),
+        "gyro_max": (lp.gyro_max,),
         "un_max": (c.un_max,),
         "sp_omega": (s.omega,),
         "sp_zeta": (s.zeta,),
@@ -173,12 +181,33 @@ def derive(B: Any, p: dict[str, list[Any]]) -> dict[str, list[Any]]:
         "J": J,
         "Jinv": [1 / J[0], 1 / J[1], 1 / J[2]],
         "torque_max": p["torque_max"],
+        "torque_authority": p["torque_authority"],
+        "gyro_max": p["gyro_max"],
+        "x_bound": state_bounds(B, p),
         "un_max": p["un_max"],
         "sp_w2": [w * w],
         "sp_2zw": [2 * z * w],
         "dt_min": p["dt_min"],
         "dt_max": p["dt_max"],
     }
+
+
+# Bounds on the observer state beyond which it is reset (status ESTATE): a rate estimate
+# GAMMA0_BOUND times the largest Euler rate a plausible gyro reading can give; a disturbance
+# estimate GAMMA1_BOUND times the acceleration the torque saturation can oppose (no such
+# disturbance can be rejected: the estimate is wrong, e.g. learnt from a bad reading); its
+# rate, that times the reference filter's bandwidth.
+GAMMA0_BOUND = 2.0
+GAMMA1_BOUND = 4.0
+
+
+def state_bounds(B: Any, p: dict[str, list[Any]]) -> list[Any]:
+    """|gamma0|, |gamma1|, |gamma2| bounds per axis (DERIVED x_bound), from PARAMS."""
+    (gmax,) = p["gyro_max"]
+    (w,) = p["sp_omega"]
+    g0 = [GAMMA0_BOUND * gmax / COS_PITCH_MIN] * 3
+    g1 = [GAMMA1_BOUND * p["torque_max"][i] / p["J"][i] for i in range(3)]
+    return g0 + g1 + [g * w for g in g1]
 
 
 def gyroscopic(a: list[Any], rates: list[Any]) -> list[Any]:
@@ -301,8 +330,13 @@ def core_step(
     p: dict[str, list[Any]],
     alpha: tuple[Any, Any],
     implicit: bool,
+    applied: tuple[list[Any], Any] | None = None,
 ) -> tuple[dict[str, list[Any]], dict[str, list[Any]]]:
-    """One sample of observer + HCNTSMC + reaching law.  Returns (next core state, outputs)."""
+    """One sample of observer + HCNTSMC + reaching law.  Returns (next core state, outputs).
+
+    ``applied`` = (torque, use): when ``use`` is 1 the observer is fed ``torque`` (what the
+    actuators achieved, clamped to the saturation) instead of the saturated command.
+    """
     a1, a2 = alpha
     (nu,) = p["nu"]
     (mu,) = p["mu"]
@@ -324,7 +358,11 @@ def core_step(
         step = reaching_update(B, un, c, h, nu, mu, implicit) - un
         deepens = B.gt((u - u_sat) * step, 0.0)
         un_next = clamp(B, un + (1 - deepens) * step, -un_max, un_max)
-        nxt["gamma0"].append(g0 + h * (lam0 + f[i] + p["Jinv"][i] * u_sat))
+        u_obs = u_sat
+        if applied is not None:
+            tau, use = applied
+            u_obs = use * clamp(B, tau[i], -tmax, tmax) + (1 - use) * u_sat
+        nxt["gamma0"].append(g0 + h * (lam0 + f[i] + p["Jinv"][i] * u_obs))
         nxt["gamma1"].append(g1 + h * lam1)
         nxt["gamma2"].append(g2 + h * lam2)
         nxt["un"].append(un_next)
@@ -360,6 +398,36 @@ def filter_step(
     return nxt, (ref, rate, acc)
 
 
+def feed_forward(
+    nxt: dict[str, list[Any]],
+    sample: tuple[list[Any], list[Any], list[Any]],
+    target: list[Any],
+    mask: list[Any],
+    rate_ff: list[Any],
+    acc_ff: list[Any],
+) -> tuple[dict[str, list[Any]], tuple[list[Any], list[Any], list[Any]]]:
+    """Axes with ``mask`` 1 take the set-point itself as eta_d and the given rate and
+    acceleration (a trajectory's feed-forward, PX4's yaw_sp_move_rate) instead of the filter's;
+    the filter state follows them (bumpless return to the filter).  ``mask`` is 0 or 1, every
+    value finite: the blend m a + (1 - m) b is then exactly a or b."""
+    ref, rate, acc = sample
+
+    def pick(m: Any, a: Any, b: Any) -> Any:
+        return m * a + (1 - m) * b
+
+    out = (
+        [pick(m, t, r) for m, t, r in zip(mask, target, ref, strict=True)],
+        [pick(m, v, r) for m, v, r in zip(mask, rate_ff, rate, strict=True)],
+        [pick(m, a, r) for m, a, r in zip(mask, acc_ff, acc, strict=True)],
+    )
+    nxt = {
+        "ref": [pick(m, t, r) for m, t, r in zip(mask, target, nxt["ref"], strict=True)],
+        "ref_rate": [pick(m, v, r) for m, v, r in zip(mask, rate_ff, nxt["ref_rate"],
+                                                      strict=True)],
+    }
+    return nxt, out
+
+
 def init_state(B: Any, eta: list[Any], eta_dot: list[Any]) -> dict[str, list[Any]]:
     """State at start, reset and while landed."""
     zero = [0.0 * e for e in eta]
@@ -378,7 +446,7 @@ def init_state(B: Any, eta: list[Any], eta_dot: list[Any]) -> dict[str, list[Any
 OUTPUTS = Layout(
     (
         ("torque", 3, "applied (saturated) body torque, N m"),
-        ("torque_norm", 3, "applied torque / torque_max, in [-1, 1]"),
+        ("torque_norm", 3, "applied torque / torque_authority (PX4 normalised torque)"),
         ("torque_cmd", 3, "unsaturated torque demand, N m"),
         ("s_hat", 3, "sliding variable estimate (rad/s^2)"),
         ("d_hat", 3, "disturbance estimate gamma1 (rad/s^2)"),
@@ -389,6 +457,10 @@ OUTPUTS = Layout(
 )
 
 
+STEP_INPUTS = ["x", "q", "omega", "q_sp", "dt", "ff_mask", "rate_ff", "acc_ff",
+               "torque_applied", "use_applied", "derived"]
+
+
 @dataclass(frozen=True)
 class Graphs:
     """casadi Functions of a design: the single numerical definition used by codegen."""
@@ -396,7 +468,9 @@ class Graphs:
     derive: ca.Function  # (params) -> (derived)
     core: ca.Function  # (x_core, eta, eta_dot, eta_d, eta_d_dot, eta_d_ddot, h, derived)
     init: ca.Function  # (q, omega) -> (x)
-    step: ca.Function  # (x, q, omega, q_sp, dt, derived) -> (x_next, outputs)
+    # (x, q, omega, q_sp, dt, ff_mask, rate_ff, acc_ff, torque_applied, use_applied, derived)
+    # -> (x_next, outputs)
+    step: ca.Function
 
 
 def _vec(v: list[Any]) -> Any:
@@ -465,22 +539,27 @@ def build_graphs(design: Design) -> Graphs:
     x = ca.SX.sym("x", STATE.size)
     qsp = ca.SX.sym("q_sp", 4)
     dt = ca.SX.sym("dt")
+    ffm, rff, aff, tap = (ca.SX.sym(n, 3) for n in ("ff_mask", "rate_ff", "acc_ff",
+                                                    "torque_applied"))
+    use_app = ca.SX.sym("use_applied")
     xs = STATE.split(x)
     hh = clamp(B, dt, p["dt_min"][0], p["dt_max"][0])
     e_m, trig = quat_to_euler_trig(B, [q[i] for i in range(4)])
     r_m = euler_rates_trig(B, trig, sl(om))
     target = quat_to_euler(B, [qsp[i] for i in range(4)])
-    fnxt, (ref, rate, acc) = filter_step(B, xs, target, hh, p)
-    cnxt, cout = core_step(B, xs, e_m, r_m, ref, rate, acc, hh, p, alpha, implicit)
+    fnxt, sample = filter_step(B, xs, target, hh, p)
+    fnxt, (ref, rate, acc) = feed_forward(fnxt, sample, target, sl(ffm), sl(rff), sl(aff))
+    cnxt, cout = core_step(B, xs, e_m, r_m, ref, rate, acc, hh, p, alpha, implicit,
+                           applied=(sl(tap), use_app))
     outs = dict(cout)
-    outs["torque_norm"] = [cout["torque"][i] / p["torque_max"][i] for i in range(3)]
+    outs["torque_norm"] = [cout["torque"][i] / p["torque_authority"][i] for i in range(3)]
     outs["eta"] = e_m
     outs["eta_d"] = ref
     f_step = ca.Function(
         "step",
-        [x, q, om, qsp, dt, dv],
+        [x, q, om, qsp, dt, ffm, rff, aff, tap, use_app, dv],
         [_flat(STATE, {**cnxt, **fnxt}), _flat(OUTPUTS, outs)],
-        ["x", "q", "omega", "q_sp", "dt", "derived"],
+        STEP_INPUTS,
         ["x_next", "outputs"],
     )
     return Graphs(f_derive, f_core, f_init, f_step)

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from designer.design import Design
+from designer.geometry import torque_authority
 
 TWO_PI = 2.0 * np.pi
 
@@ -105,10 +106,12 @@ class Reference:
         rho = np.array(o.rho)
         # eq. 5 gains: rho1 L^(1/3), rho2 L^(1/2), rho3 L
         self.l0, self.l1, self.l2 = rho[0] * np.cbrt(o.L), rho[1] * np.sqrt(o.L), rho[2] * o.L
-        jx, jy, jz = v.inertia
+        jx, jy, jz = (np.float64(j) for j in v.inertia)  # a zero gives inf, not an exception
         self.J = np.array(v.inertia)
-        self.gyro = np.array([(jy - jz) / jx, (jz - jx) / jy, (jx - jy) / jz])  # eq. 4
+        with np.errstate(divide="ignore", invalid="ignore"):
+            self.gyro = np.array([(jy - jz) / jx, (jz - jx) / jy, (jx - jy) / jz])  # eq. 4
         self.torque_max = np.array(v.torque_max)
+        self.torque_authority = torque_authority(v)
         self.un_max = c.un_max
         self.implicit = c.reaching_update == "implicit"
         self.dt_min, self.dt_max = design.loop.dt_min, design.loop.dt_max
@@ -142,10 +145,13 @@ class Reference:
         eta_d_dot: np.ndarray,
         eta_d_ddot: np.ndarray,
         h: float | np.ndarray,
+        torque_applied: np.ndarray | None = None,
     ) -> tuple[State, dict[str, np.ndarray]]:
         """Observer + HCNTSMC + reaching law for one sample; returns new state and outputs.
 
-        The reference-filter part of the state is passed through unchanged.
+        The reference-filter part of the state is passed through unchanged.  The observer is
+        fed ``torque_applied`` (clamped to the saturation) when given, else the saturated
+        command.
         """
         h = np.asarray(h, dtype=float)[..., None] if np.ndim(h) else float(h)
         e = wrap_angle(eta - eta_d)
@@ -179,8 +185,10 @@ class Reference:
         step = un_new - st.un
         step = np.where((u - u_sat) * step > 0.0, 0.0, step)  # do not wind up into saturation
         un_next = np.clip(st.un + step, -self.un_max, self.un_max)
+        u_obs = u_sat if torque_applied is None else np.clip(
+            torque_applied, -self.torque_max, self.torque_max)
         new = State(
-            st.gamma0 + h * (lam0 + f + u_sat / self.J),
+            st.gamma0 + h * (lam0 + f + u_obs / self.J),
             st.gamma1 + h * lam1,
             st.gamma2 + h * lam2,
             un_next,
@@ -217,19 +225,39 @@ class Reference:
         q_sp: np.ndarray,
         dt: float,
         landed: bool = False,
+        ff_mask: int = 0,
+        rate_ff: np.ndarray | None = None,
+        acc_ff: np.ndarray | None = None,
+        torque_applied: np.ndarray | None = None,
     ) -> tuple[State, dict[str, np.ndarray]]:
-        """One controller sample from PX4-native inputs (st None: first call)."""
+        """One controller sample from PX4-native inputs (st None: first call), with the
+        semantics of ``P_step`` for valid inputs: dt outside [dt_min, dt_max] re-initialises
+        the state (EDT) and is clamped; axes of ``ff_mask`` take the set-point unfiltered with
+        the given rate and acceleration; while landed the torques are zero and the state held.
+        """
         eta, eta_dot = self.measure(q, omega)
-        if st is None or landed:
+        if st is None or landed or not self.dt_min <= dt <= self.dt_max:
             st = self.initial_state(eta, eta_dot)
         h = min(max(dt, self.dt_min), self.dt_max)
         target = euler_from_quaternion(q_sp)
         eta_d, eta_d_dot, eta_d_ddot, ref_next, rate_next = self.filter(st, target, h)
-        new, out = self.core(st, eta, eta_dot, eta_d, eta_d_dot, eta_d_ddot, h)
+        ff = np.array([(ff_mask >> i) & 1 for i in range(3)], dtype=bool)
+        if ff.any():
+            zero = np.zeros(3)
+            rff = zero if rate_ff is None else np.asarray(rate_ff, dtype=float)
+            aff = zero if acc_ff is None else np.asarray(acc_ff, dtype=float)
+            eta_d = np.where(ff, target, eta_d)
+            eta_d_dot = np.where(ff, rff, eta_d_dot)
+            eta_d_ddot = np.where(ff, aff, eta_d_ddot)
+            ref_next = np.where(ff, target, ref_next)
+            rate_next = np.where(ff, rff, rate_next)
+        new, out = self.core(st, eta, eta_dot, eta_d, eta_d_dot, eta_d_ddot, h, torque_applied)
         new.ref, new.ref_rate = ref_next, rate_next
         if landed:
             new = self.initial_state(eta, eta_dot)
-        out["torque_norm"] = out["torque"] / self.torque_max
+            for k in ("torque", "torque_cmd"):
+                out[k] = np.zeros_like(out[k])
+        out["torque_norm"] = out["torque"] / self.torque_authority
         out["eta"] = eta
         out["eta_d"] = eta_d
         return new, out

@@ -447,7 +447,8 @@ class GraphReference:
 
     def one(self, x: np.ndarray, q: np.ndarray, omega: np.ndarray, q_sp: np.ndarray,
             dt: float) -> tuple[np.ndarray, np.ndarray]:
-        xn, out = self.graphs.step(x, q, omega, q_sp, dt, self.derived)
+        z = np.zeros(3)
+        xn, out = self.graphs.step(x, q, omega, q_sp, dt, z, z, z, z, 0.0, self.derived)
         return np.array(xn).ravel(), np.array(out).ravel()
 
     def init(self, q: np.ndarray, omega: np.ndarray) -> np.ndarray:
@@ -459,11 +460,17 @@ class GraphReference:
         x: np.ndarray | None = None
         for k in range(len(sc["dt"])):
             q, om, landed = sc["q"][k], sc["omega"][k], bool(sc["landed"][k])
-            if x is None or landed:
+            dt = float(sc["dt"][k])
+            lo, hi = self.derived[law.DERIVED.offset("dt_min")], \
+                self.derived[law.DERIVED.offset("dt_max")]
+            if x is None or landed or not lo <= dt <= hi:
                 x = self.init(q, om)
-            x, out = self.one(x, q, om, sc["q_sp"][k], float(sc["dt"][k]))
+            x, out = self.one(x, q, om, sc["q_sp"][k], dt)
             if landed:
                 x = self.init(q, om)
+                for name in ("torque", "torque_norm", "torque_cmd"):
+                    off = law.OUTPUTS.offset(name)
+                    out[off:off + 3] = 0.0
             xs.append(x)
             outs.append(out)
         return np.array(xs), np.array(outs)

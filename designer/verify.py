@@ -1,4 +1,9 @@
-"""Verify generated C against the law: one ``P_step`` on many random states.
+"""Verify a generated tree: its manifest, then the C against the law on many random states.
+
+Every file listed in ``.designer-manifest`` must still have its sha256 (a one-byte edit of any
+generated file fails, naming it), and every copy of the C core of the design's ``c_prefix``
+(``c/<prefix>_{f32,f64}.c`` and the PX4 module's ``px4/<module>/<prefix>_f32.c``: the copy
+that flies) is compiled and compared.
 
 Both precisions are compiled with the strict flags (:mod:`designer.build`) and driven through
 ctypes on :func:`random_cases` (generic states, first call, landed, zero and tiny errors, yaw
@@ -21,6 +26,8 @@ observer sign steps lost to cancellation are counted and excused (:func:`sign_fl
 
 from __future__ import annotations
 
+import hashlib
+import re
 import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -29,11 +36,21 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from designer.build import OK, CController, compile_shared
+from designer.build import EDT, OK, BuildError, CController, compile_shared
 from designer.codegen.c_core import PRECISIONS
 from designer.codegen.config import CConfig, Precision
+from designer.codegen.output import MANIFEST, read_manifest
 from designer.design import Design
-from designer.law import DERIVED, OUTPUTS, STATE, Graphs, Layout, build_graphs, params_vector
+from designer.law import (
+    DERIVED,
+    OUTPUTS,
+    PARAMS,
+    STATE,
+    Graphs,
+    Layout,
+    build_graphs,
+    params_vector,
+)
 from designer.reference import (
     Reference,
     State,
@@ -101,7 +118,8 @@ def random_cases(design: Design, n: int, seed: int = 0, graphs: Graphs | None = 
 
     omega = rng.normal(scale=1.0, size=(n, 3))
     m = is_["large_rates"]
-    omega[m] = rng.choice([-1.0, 1.0], (m.sum(), 3)) * rng.uniform(5.0, 35.0, (m.sum(), 3))
+    omega[m] = rng.choice([-1.0, 1.0], (m.sum(), 3)) * rng.uniform(
+        5.0, design.loop.gyro_max, (m.sum(), 3))
 
     # setpoint: near the attitude, sometimes anywhere, exactly it for zero errors
     eta_sp = wrap_angle(eta + rng.normal(scale=0.3, size=(n, 3)))
@@ -126,6 +144,10 @@ def random_cases(design: Design, n: int, seed: int = 0, graphs: Graphs | None = 
     x[:, 15:18] = rng.normal(scale=1.0, size=(n, 3))
     m = is_["large_rates"]
     x[m, 6:9] *= 10.0
+    # within half the observer-state bounds (beyond them P_step says ESTATE: tested apart)
+    derived = np.array(g.derive(ca.DM(params_vector(design)))).ravel()
+    bound = 0.5 * derived[DERIVED.offset("x_bound"):DERIVED.offset("x_bound") + 9]
+    x[:, 0:9] = np.clip(x[:, 0:9], -bound, bound)
     m = is_["tiny_error"]  # attitude, rate and observer errors of 1e-9 .. 1e-3
     tiny = lambda k: rng.choice([-1.0, 1.0], (m.sum(), k)) * 10.0 ** rng.uniform(-9, -3, (m.sum(), k))  # noqa: E731,E501
     x[m, 12:15] = wrap_angle(x0[m, 12:15] + tiny(3))
@@ -146,6 +168,26 @@ def random_cases(design: Design, n: int, seed: int = 0, graphs: Graphs | None = 
 # ----------------------------------------------------------------------------- references
 
 
+def dt_outside(cases: Cases, params: list[float]) -> np.ndarray:
+    """(n,) cases whose dt is outside [dt_min, dt_max]: P_step resets, clamps and says EDT."""
+    lo, hi = params[PARAMS.offset("dt_min")], params[PARAMS.offset("dt_max")]
+    return (cases.dt < lo) | (cases.dt > hi)
+
+
+def expected_status(cases: Cases, params: list[float]) -> np.ndarray:
+    """(n,) the status P_step must return on the cases (inputs are finite and plausible)."""
+    return np.where(dt_outside(cases, params), EDT, OK)
+
+
+def _zero_torques(y: np.ndarray, landed: np.ndarray) -> np.ndarray:
+    """Outputs with the torques of landed cases zeroed (what P_step does while landed)."""
+    y = y.copy()
+    for name in ("torque", "torque_norm", "torque_cmd"):
+        off = OUTPUTS.offset(name)
+        y[landed, off:off + 3] = 0.0
+    return y
+
+
 def graph_reference(
     graphs: Graphs, params: list[float], cases: Cases
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -153,13 +195,15 @@ def graph_reference(
     n = cases.n
     derived = np.array(graphs.derive(ca.DM(params))).ravel()
     x_init = np.array(graphs.init.map(n)(cases.q.T, cases.omega.T)).T
-    use_init = (~cases.initialized) | cases.landed
+    use_init = (~cases.initialized) | cases.landed | dt_outside(cases, params)
     x = np.where(use_init[:, None], x_init, cases.x)
+    z3 = np.zeros((3, n))
     xn, y = graphs.step.map(n)(x.T, cases.q.T, cases.omega.T, cases.q_sp.T, cases.dt[None, :],
+                               z3, z3, z3, z3, np.zeros((1, n)),
                                np.repeat(derived[:, None], n, axis=1))
     xn, y = np.array(xn).T, np.array(y).T
     xn = np.where(cases.landed[:, None], x_init, xn)
-    return xn, y
+    return xn, _zero_torques(y, cases.landed)
 
 
 def numpy_reference(design: Design, cases: Cases) -> tuple[np.ndarray, np.ndarray]:
@@ -167,18 +211,19 @@ def numpy_reference(design: Design, cases: Cases) -> tuple[np.ndarray, np.ndarra
     ref = Reference(design)
     eta, eta_dot = ref.measure(cases.q, cases.omega)
     init = ref.initial_state(eta, eta_dot).as_vector()
-    use_init = (~cases.initialized) | cases.landed
+    params = params_vector(design)
+    use_init = (~cases.initialized) | cases.landed | dt_outside(cases, params)
     st = State.from_vector(np.where(use_init[:, None], init, cases.x))
     h = np.clip(cases.dt, design.loop.dt_min, design.loop.dt_max)
     eta_d, eta_d_dot, eta_d_ddot, ref_next, rate_next = ref.filter(
         st, euler_from_quaternion(cases.q_sp), h)
     new, out = ref.core(st, eta, eta_dot, eta_d, eta_d_dot, eta_d_ddot, h)
     new.ref, new.ref_rate = ref_next, rate_next
-    out["torque_norm"] = out["torque"] / ref.torque_max
+    out["torque_norm"] = out["torque"] / ref.torque_authority
     out["eta"], out["eta_d"] = eta, eta_d
     xn = np.where(cases.landed[:, None], init, new.as_vector())
     y = np.concatenate([out[name] for name, _, _ in OUTPUTS.blocks], axis=1)
-    return xn, y
+    return xn, _zero_torques(y, cases.landed)
 
 
 def run_c(
@@ -304,7 +349,8 @@ class Comparison:
     reference: str
     tolerance: float
     blocks: list[BlockError]
-    bad_status: int  # cases where P_step did not return P_OK
+    bad_status: int  # cases where P_step's status is not the expected one (OK, or EDT)
+    source: str = ""  # the compiled file, relative to the output directory
 
     @property
     def max_err(self) -> float:
@@ -326,6 +372,7 @@ class VerifyReport:
     n: int
     comparisons: list[Comparison] = field(default_factory=list)
     problems: list[str] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
 
     @property
     def ok(self) -> bool:
@@ -348,10 +395,12 @@ class VerifyReport:
                              f"{b.max_abs:9.2e} {b.max_err:9.2e} {b.max_ratio:7.3f} "
                              f"{b.sign_flips:5d}  #{b.worst_case} ({b.worst_category})")
             verdict = "ok" if cmp_.ok else "FAIL"
-            lines.append(f"{cmp_.precision} vs {cmp_.reference}: max err {cmp_.max_err:.3g}, "
+            what = f"{cmp_.source} ({cmp_.precision})" if cmp_.source else cmp_.precision
+            lines.append(f"{what} vs {cmp_.reference}: max err {cmp_.max_err:.3g}, "
                          f"tol {cmp_.tolerance:.0e}, max ratio {cmp_.max_ratio:.3g}, "
                          f"non-OK status {cmp_.bad_status}: {verdict}")
             lines.append("")
+        lines += [f"note: {p}" for p in self.notes]
         lines += [f"problem: {p}" for p in self.problems]
         lines.append("verify: " + ("PASSED" if self.ok else "FAILED"))
         return "\n".join(lines)
@@ -399,34 +448,130 @@ def compare_precision(
             spread_x, spread_y = np.maximum(sx, nx), np.maximum(sy, ny)
         blocks = block_errors(y, yr, spread_y, tol, OUTPUTS, rc, "") + \
             block_errors(xn, xr, spread_x, tol, STATE, rc, "x.", excused)
-        out.append(Comparison(precision, name, tol, blocks, int((status != OK).sum())))
+        out.append(Comparison(precision, name, tol, blocks,
+                              int((status != expected_status(rc, params)).sum())))
     return out
+
+
+@dataclass(frozen=True)
+class OutputInfo:
+    """What a generated directory holds, read from its manifest (or its files without one)."""
+
+    manifest: dict[str, str] | None
+    cores: tuple[str, ...]  # relative paths of every copy of the C core (.c), sorted
+    prefixes: tuple[str, ...]  # c_prefix of those copies
+    design_hash: str | None  # from the first core's preamble
+
+    def cores_of(self, prefix: str) -> list[tuple[str, Precision]]:
+        """(relative path, precision) of the copies with this c_prefix."""
+        out = []
+        for rel in self.cores:
+            m = _CORE.search(rel)
+            if m and m.group(1) == prefix:
+                out.append((rel, m.group(2)))  # type: ignore[arg-type]
+        return out
+
+
+_CORE = re.compile(r"(?:^|/)([a-z][a-z0-9_]*)_(f32|f64)\.c$")
+
+
+def inspect_output(gen_dir: str | Path) -> OutputInfo:
+    """Core copies, c_prefixes and design hash of a ``designer generate`` output."""
+    gen = Path(gen_dir)
+    manifest = read_manifest(gen)
+    if manifest is not None:
+        rels = sorted(r for r in manifest if _CORE.search(r))
+    else:
+        rels = sorted(p.relative_to(gen).as_posix() for pat in ("c/*.c", "px4/*/*.c")
+                      for p in gen.glob(pat) if _CORE.search(p.name))
+    prefixes = tuple(sorted({_CORE.search(r).group(1) for r in rels}))  # type: ignore[union-attr]
+    digest = None
+    for rel in rels:
+        if (gen / rel).is_file():
+            digest = _design_hash_of(gen / rel)
+            break
+    return OutputInfo(manifest, tuple(rels), prefixes, digest)
+
+
+def design_mismatch(design: Design, gen_dir: str | Path, info: OutputInfo) -> str | None:
+    """Why ``gen_dir`` was not generated from ``design`` (and what to pass), or None."""
+    if not info.cores:
+        return None
+    here = f"{gen_dir} was generated from design hash {info.design_hash} with c_prefix " + \
+        ", ".join(f'"{p}"' for p in info.prefixes)
+    ours = f'{design.source} (hash {design.digest()}, c_prefix "{design.module.c_prefix}")'
+    if design.module.c_prefix not in info.prefixes or info.design_hash != design.digest():
+        return (f"{here}, not from {ours}: pass the design it was generated from "
+                f"(designer verify {gen_dir} --design FILE), or regenerate it from this design "
+                f"(designer generate -o {gen_dir} --force)")
+    return None
+
+
+def check_manifest(gen_dir: str | Path, manifest: dict[str, str] | None) -> tuple[list[str],
+                                                                                    list[str]]:
+    """(problems, notes): every listed file's sha256 against ``.designer-manifest``."""
+    gen = Path(gen_dir)
+    if manifest is None:
+        return [f"{gen / MANIFEST}: missing or not a designer manifest, so the files cannot be "
+                f"checked; regenerate (designer generate -o {gen_dir})"], []
+    problems = []
+    for rel, digest in sorted(manifest.items()):
+        path = gen / rel
+        if not path.is_file() or path.is_symlink():
+            problems.append(f"{rel}: listed in {MANIFEST} but missing (or not a file)")
+            continue
+        with open(path, "rb") as fh:
+            actual = hashlib.file_digest(fh, "sha256").hexdigest()
+        if actual != digest:
+            problems.append(f"{rel}: sha256 {actual[:12]}... differs from {digest[:12]}... in "
+                            f"{MANIFEST}: edited since `designer generate` wrote it "
+                            f"(regenerate: designer generate -o {gen_dir} --force)")
+    extra = sorted(p.relative_to(gen).as_posix() for p in gen.rglob("*")
+                   if p.is_file() and p.relative_to(gen).as_posix() not in manifest
+                   and p.name != MANIFEST)
+    notes = [f"{rel}: not generated (not in {MANIFEST}), ignored" for rel in extra[:20]]
+    return problems, notes
 
 
 def verify(
     design: Design, gen_dir: str | Path, n: int = 10000, seed: int = 0,
     build_dir: str | Path | None = None,
 ) -> VerifyReport:
-    """Compile ``gen_dir/c/<prefix>_{f32,f64}.c`` and compare one step on ``n`` cases."""
+    """Check ``gen_dir`` against its manifest, then compile every copy of the core of the
+    design's c_prefix (``c/<prefix>_{f32,f64}.c`` and the PX4 module's ``<prefix>_f32.c``)
+    and compare one step on ``n`` cases."""
     gen = Path(gen_dir)
     report = VerifyReport(n)
+    info = inspect_output(gen)
+    report.problems, report.notes = check_manifest(gen, info.manifest)
+    prefix = design.module.c_prefix
+    cores = info.cores_of(prefix)
+    for precision in PRECISIONS:
+        rel = f"c/{CConfig(precision, prefix).basename}.c"
+        if rel not in dict(cores):
+            report.problems.append(f"{gen / rel}: missing; run `designer generate` first")
     graphs = build_graphs(design)
     cases = random_cases(design, n, seed, graphs)
     with tempfile.TemporaryDirectory(prefix="designer-verify-") as tmp:
         bdir = Path(build_dir) if build_dir is not None else Path(tmp)
-        for precision in PRECISIONS:
-            cfg = CConfig(precision, design.module.c_prefix)
-            src = gen / "c" / f"{cfg.basename}.c"
+        for k, (rel, precision) in enumerate(cores):
+            src = gen / rel
             if not src.is_file():
-                report.problems.append(f"{src}: missing; run `designer generate` first")
-                continue
+                continue  # named by the manifest check
             h = _design_hash_of(src)
             if h != design.digest():
                 report.problems.append(
-                    f"{src}: generated from design hash {h}, not this design's "
+                    f"{rel}: generated from design hash {h}, not this design's "
                     f"{design.digest()}; regenerate")
-            lib = compile_shared(src, bdir / f"lib{cfg.basename}.so")
-            report.comparisons += compare_precision(design, graphs, lib, precision, cases)
+            try:
+                lib = compile_shared(src, bdir / f"{k}" / f"lib{src.stem}.so")
+                comparisons = compare_precision(design, graphs, lib, precision, cases)
+            except (BuildError, RuntimeError, OSError) as exc:
+                report.problems.append(f"{rel}: {exc}")
+                continue
+            for c in comparisons:
+                c.source = rel
+            report.comparisons += comparisons
     return report
 
 

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from designer.build import ENONFINITE, ENOPARAMS, OK, CController, compile_shared
+from designer.build import EGYRO, ENONFINITE, ENOPARAMS, OK, CController, compile_shared
 from designer.codegen.c_core import render_c
 from designer.codegen.output import MANIFEST, OutputError, write_tree
 from designer.design import default_design
@@ -142,7 +142,8 @@ def test_step_matches_graph_over_a_trajectory(libs: dict[str, Path]) -> None:
         assert c.last_status == OK
         if x is None:
             x = g.init(q, omega)
-        x, y = g.step(x, q, omega, qsp, d.dt, derived)
+        z = np.zeros(3)
+        x, y = g.step(x, q, omega, qsp, d.dt, z, z, z, z, 0.0, derived)
         np.testing.assert_allclose(c.x, np.array(x).ravel(), rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(c.output_vector(), np.array(y).ravel(), rtol=1e-12,
                                    atol=1e-12)
@@ -181,8 +182,18 @@ def test_nonfinite_input_failsafe(libs: dict[str, Path], p: str, where: str, bad
 def test_nonfinite_result_failsafe(libs: dict[str, Path], p: str) -> None:
     c = _ctrl(libs, p)
     c.step(_q(0, 0, 0), [0, 0, 0], _q(0, 0, 0), 0.0025)
-    big = 1e30 if p == "f32" else 1e300  # finite inputs, overflowing products
+    big = 1e30 if p == "f32" else 1e300
+    # a finite but implausible rate is refused before it reaches the law
     out = c.step(_q(0.1, 0.2, 0.3), [big, big, big], _q(0, 0, 0), 0.0025)
+    assert c.last_status == EGYRO
+    assert all((v == 0).all() for v in out.values()) and not c.initialized
+    # a finite state whose products overflow (written by hand: P_step never keeps one)
+    c.step(_q(0, 0, 0), [0, 0, 0], _q(0, 0, 0), 0.0025)
+    top = float(np.finfo(np.float32 if p == "f32" else np.float64).max)
+    x = c.x
+    x[3:9] = top  # gamma1 + h (gamma2 - ...) overflows
+    c.x = x
+    out = c.step(_q(0.1, 0.2, 0.3), [0.1, 0.1, 0.1], _q(0, 0, 0), 0.0025)
     assert c.last_status == ENONFINITE
     assert all((v == 0).all() for v in out.values()) and not c.initialized
 
@@ -304,11 +315,13 @@ def test_writer_refuses_foreign_and_edited_files(tmp_path: Path) -> None:
     (out / "notes.txt").write_text("mine")
     with pytest.raises(OutputError, match="notes.txt"):
         write_tree(files, out)
-    r = write_tree({**files, "c/extra.h": "/* generated */\n"}, out, force=True)
-    assert (out / "notes.txt").read_text() == "mine" and r.kept_foreign == ["notes.txt"]
+    with pytest.raises(OutputError, match="--force does not change this"):  # never touched
+        write_tree({**files, "c/extra.h": "/* generated */\n"}, out, force=True)
+    assert (out / "notes.txt").read_text() == "mine" and not (out / "c/extra.h").exists()
+    (out / "notes.txt").unlink()
+    write_tree({**files, "c/extra.h": "/* generated */\n"}, out)
     assert (out / "c/extra.h").is_file()
     # stale generated files are removed on regeneration
-    (out / "notes.txt").unlink()
     r = write_tree(files, out)
     assert r.removed == ["c/extra.h"] and not (out / "c/extra.h").exists()
     # a hand-edited generated file is refused
@@ -317,6 +330,8 @@ def test_writer_refuses_foreign_and_edited_files(tmp_path: Path) -> None:
     with pytest.raises(OutputError, match="edited"):
         write_tree(files, out)
     assert p.read_text().endswith("/* edit */\n")  # untouched
+    assert write_tree(files, out, force=True).changed  # --force replaces an edited file
+    assert p.read_text() == files["c/ctsm_f32.c"]
 
 
 def test_writer_refuses_unmanaged_directory_and_files(tmp_path: Path) -> None:
@@ -354,7 +369,7 @@ def test_writer_failure_keeps_old_tree(tmp_path: Path, monkeypatch: pytest.Monke
         real(fd)
 
     monkeypatch.setattr(os, "fsync", failing)
-    with pytest.raises(OSError, match="disk full"):
+    with pytest.raises(OutputError, match="disk full"):
         write_tree({**files, "c/ctsm_f32.c": "changed\n"}, out)
     assert {p: (out / p).read_bytes() for p in files} == before
     assert sorted(os.listdir(tmp_path)) == ["gen"]

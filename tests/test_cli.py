@@ -8,6 +8,7 @@ import sys
 
 import pytest
 
+from designer.analysis import CHECKS
 from designer.cli import main
 from designer.design import default_design, load_design
 
@@ -33,7 +34,7 @@ def test_check_builtin_passes():
 def test_check_json(capsys):
     assert main(["check", "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)
-    assert doc["ok"] is True and len(doc["checks"]) == 7
+    assert doc["ok"] is True and len(doc["checks"]) == len(CHECKS)
     assert {c["verdict"] for c in doc["checks"]} <= {"PASS", "WARN"}
 
 

@@ -7,6 +7,7 @@ import pytest
 from conftest import with_section
 
 from designer import law
+from designer.geometry import torque_authority
 from designer.reference import Reference, State, quaternion_from_euler
 
 N = 4000
@@ -95,10 +96,11 @@ def sig_sensitivity(design, delta: float = 1e-15) -> float:
     """Largest torque change from an angle rounding of delta through k1 J sig^alpha1(e):
     sig^alpha is not Lipschitz at 0, so last-bit differences in eta (two implementations of
     atan2 on the same quaternion) show up as delta^alpha1 in the torque, and divided by
-    torque_max in the normalized torque."""
+    the torque authority in the normalized torque."""
     c, v = design.controller, design.vehicle
     gains = [
-        k * j * max(1.0, 1.0 / t) for k, j, t in zip(c.k1, v.inertia, v.torque_max, strict=True)
+        k * j * max(1.0, 1.0 / t)
+        for k, j, t in zip(c.k1, v.inertia, torque_authority(v), strict=True)
     ]
     return max(gains) * delta**c.alpha1
 
@@ -108,12 +110,18 @@ def compare(design, rng, n=N) -> float:
     der = np.array(g.derive(law.params_vector(design))).ravel()
     c = random_cases(rng, n)
     step = g.step.map(n)
+    # dt outside [dt_min, dt_max]: P_step (and Reference.step) start from the initial state
+    outside = (c["dt"] < design.loop.dt_min) | (c["dt"] > design.loop.dt_max)
+    x_init = np.array(g.init.map(n)(c["q"].T, c["omega"].T)).T
+    c["x"] = np.where(outside[:, None], x_init, c["x"])
     xn, out = step(
         c["x"].T,
         c["q"].T,
         c["omega"].T,
         c["q_sp"].T,
         c["dt"][None, :],
+        *[np.zeros((3, n))] * 4,
+        np.zeros((1, n)),
         np.tile(der[:, None], (1, n)),
     )
     xn, out = np.array(xn).T, np.array(out).T

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+from designer.analysis.actuators import check_actuators
 from designer.analysis.discrete import check_discrete
 from designer.analysis.hurwitz import check_hurwitz
 from designer.analysis.lemma1 import check_lemma1
@@ -18,6 +19,7 @@ CHECKS: tuple[Callable[[Design], CheckResult], ...] = (
     check_hurwitz,
     check_positivity,
     check_nonsingular,
+    check_actuators,
     check_observer,
     check_reaching,
     check_discrete,

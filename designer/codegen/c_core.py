@@ -38,16 +38,48 @@ EPARAM_BASE = 16
 
 @dataclass(frozen=True)
 class ParamRule:
-    """Validity rule of one PARAMS field: every element finite and > 0, plus ``extra``."""
+    """Validity rule of one PARAMS field: every element finite, ``lo < v <= hi``, plus
+    ``extra`` (a C condition on ``p``, fields by name).  The ranges are plausibility bounds:
+    wider than any real quadrotor needs, narrow enough that a unit slip (g for kg, deg for rad)
+    or a zero is refused rather than flown."""
 
-    text: str
-    extra: str = ""  # C condition on ``p`` (fields by name), e.g. "p->dt_max >= p->dt_min"
+    lo: float
+    hi: float
+    extra: str = ""
+    why: str = ""
+
+    @property
+    def text(self) -> str:
+        t = f"finite, > {self.lo:g} and <= {self.hi:g}"
+        return t + (f", {self.why}" if self.why else "")
 
 
 PARAM_RULES: dict[str, ParamRule] = {
-    name: ParamRule("finite and > 0") for name, _, _ in PARAMS.blocks
+    "k1": ParamRule(0.0, 1e4),
+    "k2": ParamRule(0.0, 1e4),
+    "nu": ParamRule(0.0, 1e3),
+    "mu": ParamRule(0.0, 1e3),
+    "rho": ParamRule(0.0, 1e3),
+    "L": ParamRule(0.0, 1e6),
+    "J": ParamRule(1e-5, 10.0),
+    "torque_max": ParamRule(0.0, 100.0),
+    "torque_authority": ParamRule(
+        0.0, 1e3,
+        "p->torque_authority[0] >= p->torque_max[0] && p->torque_authority[1] >= "
+        "p->torque_max[1] && p->torque_authority[2] >= p->torque_max[2]",
+        ">= torque_max (the allocator cannot make more)"),
+    "gyro_max": ParamRule(0.0, 200.0),
+    "un_max": ParamRule(0.0, 1e4),
+    "sp_omega": ParamRule(0.0, 1e3),
+    "sp_zeta": ParamRule(0.0, 10.0),
+    "dt_min": ParamRule(1e-6, 1.0),
+    "dt_max": ParamRule(1e-6, 1.0, "p->dt_max >= p->dt_min", ">= dt_min"),
 }
-PARAM_RULES["dt_max"] = ParamRule("finite, > 0 and >= dt_min", "p->dt_max >= p->dt_min")
+
+
+# |q.q - 1| above which a quaternion input is refused (EQUAT): 1 % in the squared norm, 0.5 %
+# in the norm, far above float32 rounding of a normalised quaternion (~1e-7).
+QUAT_TOL = 0.01
 
 
 def source_name(design: Design) -> str:
@@ -228,10 +260,6 @@ def render_context(
                    for oi, row in CPrinter.nonfinite_cover(graphs.step)]
     step_checks = [c for c in step_checks if c.startswith("y")] + \
         [c for c in step_checks if c.startswith("x")]
-    # inputs that flow into those: a non-finite one is caught with the results (not landed)
-    step = graphs.step
-    covered = {f"{step.name_in(ii)}[{row}]" if step.size1_in(ii) > 1 else step.name_in(ii)
-               for ii, row in CPrinter.nonfinite_inputs_covered(step)}
     input_reals = [*(f"q[{i}]" for i in range(4)), *(f"omega[{i}]" for i in range(3)),
                    *(f"q_sp[{i}]" for i in range(4)), "dt"]
     values = params_vector(design)
@@ -250,7 +278,8 @@ def render_context(
     for i, (name, size, _) in enumerate(PARAMS.blocks):
         rule = PARAM_RULES[name]
         ref = f"p->{name}" if size > 1 else f"&p->{name}"
-        check = f"{P}_all_positive({ref}, {size})"
+        check = (f"{P}_all_within({ref}, {size}, {config.literal(rule.lo)}, "
+                 f"{config.literal(rule.hi)})")
         if rule.extra:
             check += f" && {rule.extra}"
         rules.append({
@@ -282,8 +311,11 @@ def render_context(
         "derived_size": DERIVED.size,
         "output_size": OUTPUTS.size,
         "step_checks": step_checks,
+        "one": config.literal(1.0),
+        "quat_tol": f"{QUAT_TOL:g}",
+        "quat_tol_lit": config.literal(QUAT_TOL),
+        "torque_offsets": [OUTPUTS.offset(n) for n in ("torque", "torque_norm", "torque_cmd")],
         "input_reals": input_reals,
-        "input_checks": [e for e in input_reals if e not in covered],
         "fma_fn": "fmaf" if config.precision == "f32" else "fma",
         "fast_fma_macro": "__FP_FAST_FMAF" if config.precision == "f32" else "__FP_FAST_FMA",
         "math_mode": config.math_mode if config.precision == "f32" else "exact",

@@ -14,9 +14,12 @@
 
 Two PX4 module APIs are supported (``api``):
 
-* ``"v1.16"``: ``class X : public ModuleBase<X>`` (CRTP), PX4 up to and including v1.16;
-* ``"main"``: the non-template ``ModuleBase`` with a per-module ``ModuleBase::Descriptor``
-  (PX4 pull request #26476, on ``main`` since February 2026).
+* ``"main"`` (default): the non-template ``ModuleBase`` with a per-module
+  ``ModuleBase::Descriptor`` (PX4 pull request #26476, on ``main`` since February 2026);
+* ``"v1.16"``: ``class X : public ModuleBase<X>`` (CRTP), PX4 up to and including v1.16.
+
+:func:`detect_api` tells them apart from a PX4 tree's ``module.h``.  ``external=False``
+(the in-tree layout) adds ``px4/<module.name>.px4board``, the board-configuration line.
 
 Every name that reaches C++/CMake/YAML comes from the design and is checked here against the
 identifier rules again (the design loader checks them too), so nothing can be injected into the
@@ -29,14 +32,20 @@ import json
 import math
 import re
 from dataclasses import dataclass
-from pathlib import PurePath
+from pathlib import Path, PurePath
 from typing import Any
 
 from designer.codegen.render import GENERATOR_VERSION, environment, preamble
 from designer.design import Design
+from designer.geometry import quad_x
 from designer.law import PARAMS, params_vector
 
-APIS = ("v1.16", "main")
+APIS = ("main", "v1.16")
+DEFAULT_API = "main"  # the ModuleBase of current PX4 main
+LAYOUTS = ("external", "in-tree")  # EXTERNAL_MODULES_LOCATION, or PX4's own src/modules
+
+# Where a PX4-Autopilot tree declares ModuleBase (read by detect_api).
+MODULE_H = "platforms/common/include/px4_platform_common/module.h"
 
 PARAM_NAME_MAX = 16  # PX4 parameter names: at most 16 characters
 
@@ -99,19 +108,31 @@ _META: dict[str, _Meta] = {
     "L": _Meta(
         "OBS_L", ("",), "Observer bound L on |d''|",
         "Lipschitz bound L of the disturbance derivative used by the observer (eq. 5), rad/s^4.",
-        None, 0.0001, 100000.0, 4,
+        None, 0.0001, 1000000.0, 4,
     ),
     "J": _Meta(
         "J", ("XX", "YY", "ZZ"), "Inertia J{i}",
         "Principal moment of inertia of the vehicle (eqs. 2-4: g = 1/J and the gyroscopic "
         "coefficients of f).",
-        "kg m^2", 0.00001, 100.0, 5,
+        "kg m^2", 0.00001, 10.0, 5,
     ),
     "torque_max": _Meta(
         "TQ_MAX", _AXIS_SUFFIXES, "Torque saturation, {i}",
-        "Saturation of the controller torque; the published vehicle_torque_setpoint is the "
-        "applied torque divided by this value (normalised to [-1, 1]).",
+        "Saturation of the controller torque (at most the torque authority of the axis).",
+        "Nm", 0.0001, 100.0, 4,
+    ),
+    "torque_authority": _Meta(
+        "TQ_AUTH", _AXIS_SUFFIXES, "Torque per normalised unit, {i}",
+        "Torque that a normalised vehicle_torque_setpoint of 1 produces through PX4's control "
+        "allocator on this frame (from the design's rotor geometry); the published setpoint is "
+        "the applied torque divided by this value.",
         "Nm", 0.0001, 1000.0, 4,
+    ),
+    "gyro_max": _Meta(
+        "GYRO_MAX", ("",), "Largest plausible body rate",
+        "A vehicle_angular_velocity component beyond this is refused as implausible (zero "
+        "torque, controller reset).",
+        "rad/s", 0.01, 200.0, 2,
     ),
     "un_max": _Meta(
         "UN_MAX", ("",), "Reaching state clamp",
@@ -326,24 +347,116 @@ def _core_files(design: Design) -> dict[str, str]:
     return dict(sorted(found.items()))
 
 
+class Px4TreeError(ValueError):
+    """A ``--px4-tree`` that is not a PX4-Autopilot checkout, or whose API is unclear."""
+
+
+_COMMENT_RE = re.compile(r"/\*.*?\*/|//[^\n]*", re.S)
+_TEMPLATE_BASE_RE = re.compile(r"template\s*<\s*(?:class|typename)\s+\w+\s*>\s*class\s+ModuleBase\b")
+_DESCRIPTOR_RE = re.compile(r"\bclass\s+ModuleBase\s*\{.*?\bstruct\s+Descriptor\b", re.S)
+
+
+def detect_api(tree: str | Path) -> str:
+    """The module API (``"main"`` or ``"v1.16"``) of the PX4 tree at ``tree``, read from
+    its ``platforms/common/include/px4_platform_common/module.h``.
+
+    ``"main"``: a non-template ``class ModuleBase`` with a nested ``struct Descriptor``;
+    ``"v1.16"``: ``template<class T> class ModuleBase``.  Comments are ignored (current
+    main mentions ``ModuleBase<T>`` in one).  Raises :class:`Px4TreeError`.
+    """
+    root = Path(tree)
+    header = root / MODULE_H
+    if not root.is_dir():
+        raise Px4TreeError(f"--px4-tree {root}: no such directory")
+    if not header.is_file():
+        raise Px4TreeError(
+            f"--px4-tree {root}: not a PX4-Autopilot tree (no {MODULE_H}); pass the root of "
+            "a PX4-Autopilot checkout, or --px4-api main|v1.16"
+        )
+    code = _COMMENT_RE.sub(" ", header.read_text(encoding="utf-8", errors="replace"))
+    template = _TEMPLATE_BASE_RE.search(code) is not None
+    descriptor = _DESCRIPTOR_RE.search(code) is not None
+    if template == descriptor:
+        raise Px4TreeError(
+            f"{header}: cannot tell the ModuleBase API (template ModuleBase<T>: {template}, "
+            f"ModuleBase::Descriptor: {descriptor}); pass --px4-api main or v1.16"
+        )
+    return "v1.16" if template else "main"
+
+
+@dataclass(frozen=True)
+class _Bound:
+    """A module.yaml range the module enforces at parameter update (PX4 does not)."""
+
+    name: str
+    member: str
+    min: str  # C float literal
+    max: str
+
+
+def _bounds(params: list[Px4Param]) -> list[_Bound]:
+    out = []
+    for p in params:
+        if p.min is None:
+            continue
+        if p.max is None:  # pragma: no cover - every ranged parameter has both bounds
+            raise ValueError(f"{p.name}: a minimum without a maximum")
+        out.append(_Bound(p.name, p.member, _c_float(p.min), _c_float(p.max)))
+    return out
+
+
+def _rotor_shape(design: Design) -> list[dict[str, str]]:
+    """The design's X quad (designer.geometry.quad_x, PX4 rotor order) as the module compares
+    it with CA_ROTORn_PX/PY/KM/CT: positions in units of the mean arm component, moment and
+    thrust coefficients in units of their mean magnitude (the allocator normalises each axis,
+    so only this shape matters)."""
+    rotors = quad_x(design.vehicle)
+    arm = sum(abs(r.px) + abs(r.py) for r in rotors) / (2 * len(rotors))
+    km = sum(abs(r.km) for r in rotors) / len(rotors)
+    ct = sum(abs(r.ct) for r in rotors) / len(rotors)
+    if not (arm > 0 and km > 0 and ct > 0):
+        raise ValueError("vehicle: arm_length, yaw_moment_coefficient and max_motor_thrust "
+                         "must be > 0 for the allocator geometry check")
+    return [
+        {"px": _c_float(r.px / arm), "py": _c_float(r.py / arm), "km": _c_float(r.km / km),
+         "ct": _c_float(r.ct / ct)}
+        for r in rotors
+    ]
+
+
+def board_config(design: Design) -> str:
+    """Body of ``px4/<module.name>.px4board``: the line that enables the module in a PX4
+    board configuration (in-tree layout), with how to use it."""
+    name = _check(_NAME_RE, design.module.name, "module.name")
+    return (
+        f"# In-tree build of {name}: copy px4/{name}/ to PX4-Autopilot/src/modules/{name}/\n"
+        "# (src/modules/Kconfig picks up its Kconfig) and append the line below to the board\n"
+        "# configuration, e.g. boards/px4/sitl/default.px4board or\n"
+        "# boards/px4/fmu-v6x/default.px4board. Keep CONFIG_MODULES_MC_ATT_CONTROL and\n"
+        "# CONFIG_MODULES_MC_RATE_CONTROL: PX4 main needs them to build and boot; replace them\n"
+        f"# at run time (docs/px4.md).\nCONFIG_MODULES_{name.upper()}=y\n"
+    )
+
+
 # ----------------------------------------------------------------------------- render
 
 
 def render_px4(
     design: Design,
-    api: str = "v1.16",
+    api: str = DEFAULT_API,
     *,
     include_core: bool = True,
     external: bool = True,
 ) -> dict[str, str]:
     """Files of the PX4 module, ``{"px4/<module.name>/<file>": text}``, byte-deterministic.
 
-    ``api``: ``"v1.16"`` (``ModuleBase<T>``, PX4 <= v1.16) or ``"main"`` (non-template
-    ``ModuleBase`` with ``Descriptor``).  ``include_core``: also place the generated float32
-    core (``<prefix>_f32.{h,c}``, from :func:`designer.codegen.c_core.render_c`) in the module
-    directory; RuntimeError if that generator is unavailable.  ``external``: mark the module
-    ``EXTERNAL`` in ``px4_add_module`` (for ``EXTERNAL_MODULES_LOCATION`` builds; use False
-    when the directory is copied into PX4's own ``src/modules``).
+    ``api``: ``"main"`` (non-template ``ModuleBase`` with ``Descriptor``, current PX4) or
+    ``"v1.16"`` (``ModuleBase<T>``, PX4 <= v1.16).  ``include_core``: also place the generated
+    float32 core (``<prefix>_f32.{h,c}``, from :func:`designer.codegen.c_core.render_c`) in
+    the module directory; RuntimeError if that generator is unavailable.  ``external``: mark
+    the module ``EXTERNAL`` in ``px4_add_module`` (for ``EXTERNAL_MODULES_LOCATION`` builds);
+    False is the in-tree layout (the directory goes into PX4's ``src/modules``) and adds
+    ``px4/<module.name>.px4board`` (:func:`board_config`).
     """
     if api not in APIS:
         raise ValueError(f"api = {api!r}: must be one of {', '.join(repr(a) for a in APIS)}")
@@ -368,6 +481,8 @@ def render_px4(
         "core_params": [p for p in params if p.field is not None],
         "en": next(p for p in params if p.name == f"{param_prefix}_EN"),
         "stale": next(p for p in params if p.name == f"{param_prefix}_STALE_TMO"),
+        "bounds": _bounds(params),
+        "rotors": _rotor_shape(design),
         "nominal_dt": _c_float(design.dt),
         "rate_hz": design.loop.rate_hz,
         "external": external,
@@ -388,7 +503,10 @@ def render_px4(
     }
     if include_core:
         files.update(_core_files(design))
-    return {f"px4/{name}/{fname}": text for fname, text in sorted(files.items())}
+    out = {f"px4/{name}/{fname}": text for fname, text in sorted(files.items())}
+    if not external:
+        out[f"px4/{name}.px4board"] = hash_comment + board_config(design)
+    return out
 
 
 def _c_float(value: float) -> str:
