@@ -1,4 +1,4 @@
-"""Command-line interface: `designer init | check | generate | verify | simulate | report`.
+"""Command-line interface: `designer init | check | generate | verify | simulate | report | log`.
 
 Results go to stdout, errors to stderr.  Exit codes: 0 success, 1 a check or verification
 failed, 2 bad input (unreadable or invalid design, bad arguments).
@@ -184,6 +184,49 @@ def cmd_report(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_log(args: argparse.Namespace) -> int:
+    from designer.flightlog import LogError, compute_metrics, read_ulog
+    from designer.flightlog.report import report_text, write_outputs
+
+    out = Path(args.out) if args.out else None
+    if out is not None and out.exists() and not out.is_dir():
+        _err(f"--out {out}: exists and is not a directory")
+        return EXIT_USAGE
+    authority = None
+    if args.design:
+        from designer.geometry import torque_authority
+
+        authority = torque_authority(load_design(args.design).vehicle)
+    logs, bad = [], False
+    for path in args.ulog:
+        try:
+            logs.append(read_ulog(path))
+        except LogError as exc:
+            _err(str(exc))
+            bad = True
+    if bad:
+        return EXIT_USAGE
+    metrics = []
+    for log in logs:
+        if log.corrupt:
+            _err(f"{log.path}: corrupt or truncated ULog; read up to the damage")
+        try:
+            metrics.append(compute_metrics(log))
+        except Exception as exc:  # a log the metrics cannot handle: name it, no traceback
+            _err(f"{log.path}: cannot evaluate ({type(exc).__name__}: {exc}); "
+                 "this is a designer bug, please report it with the log")
+            return EXIT_USAGE
+    print(report_text(metrics, authority))
+    if out is not None:
+        try:
+            write_outputs(metrics, out, authority)
+        except OSError as exc:
+            _err(f"--out {out}: cannot write ({exc.strerror or exc})")
+            return EXIT_USAGE
+        _err(f"wrote {out}")
+    return EXIT_OK
+
+
 def _positive_int(text: str) -> int:
     try:
         value = int(text)
@@ -291,6 +334,17 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", default="sim", metavar="DIR",
                    help="folder written by `designer simulate` (default: sim)")
     s.set_defaults(func=cmd_report)
+
+    s = sub.add_parser("log", help="read PX4 flight logs: phases, tracking, effort, oscillations",
+                       description="Read PX4 ULog files (.ulg or .ulg.xz) and print, one column "
+                       "per log: flight phases, attitude-error RMS/max and ISE, torque-setpoint "
+                       "IADU and variation, motor variation and saturation, the dominant "
+                       "oscillation per axis, failsafes and warnings.")
+    s.add_argument("ulog", nargs="+", metavar="ULOG", help="PX4 log file(s), .ulg or .ulg.xz")
+    s.add_argument("--design", help="design TOML: also give torques in N m (PX4 allocator)")
+    s.add_argument("--out", metavar="DIR",
+                   help="also write DIR/summary.md and DIR/<log>/ (CSV, PNG plots)")
+    s.set_defaults(func=cmd_log)
     return p
 
 

@@ -1,0 +1,146 @@
+"""Reading PX4 ULog files (``.ulg`` or ``.ulg.xz``) with pyulog into plain numpy arrays.
+
+Only the topics the metrics use are parsed (first instance, ``multi_id`` 0).  Times are seconds
+from the log's start timestamp.  A file that is missing, empty, not a ULog, or so truncated that
+no data message survives raises :class:`LogError` naming the file; a log cut short in its data
+section is read up to the cut and flagged (``FlightLog.corrupt``).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import lzma
+import re
+import struct
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+TOPICS = (
+    "vehicle_status",
+    "vehicle_land_detected",
+    "vehicle_local_position",
+    "vehicle_attitude",
+    "vehicle_attitude_setpoint",
+    "vehicle_torque_setpoint",
+    "actuator_motors",
+    "failure_detector_status",
+)
+
+# ULog logging levels: ASCII '0' (emergency) .. '7' (debug); warning is '4'
+LEVELS = {48: "emergency", 49: "alert", 50: "critical", 51: "error", 52: "warning",
+          53: "notice", 54: "info", 55: "debug"}
+WARNING = 52
+_ANSI = re.compile(r"\x1b\[[0-9;]*m")
+
+
+class LogError(ValueError):
+    """A file that cannot be read as a PX4 ULog; the message names the file."""
+
+
+@dataclass(frozen=True)
+class Message:
+    """One logged text message."""
+
+    t: float  # s from the log start
+    level: str  # "warning", "error", ...
+    severity: int  # ASCII level code, lower is worse (52 = warning)
+    text: str
+
+
+@dataclass
+class FlightLog:
+    """The topics of one log as ``{topic: {field: array, "t": seconds}}``."""
+
+    path: Path
+    name: str
+    topics: dict[str, dict[str, np.ndarray]]
+    messages: list[Message]
+    duration: float  # s, header start to the last timestamp
+    info: dict[str, str] = field(default_factory=dict)
+    corrupt: bool = False  # pyulog found corruption (e.g. truncated); read up to it
+
+    def topic(self, name: str) -> dict[str, np.ndarray] | None:
+        """The fields of a topic, or None when the log has no sample of it."""
+        return self.topics.get(name)
+
+
+def log_name(path: Path) -> str:
+    """The file name without ``.ulg`` / ``.ulg.xz``."""
+    name = path.name
+    for suffix in (".xz", ".ulg"):
+        if name.endswith(suffix):
+            name = name[: -len(suffix)]
+    return name
+
+
+def _open_bytes(path: Path) -> bytes:
+    if not path.exists():
+        raise LogError(f"{path}: no such file")
+    if not path.is_file():
+        raise LogError(f"{path}: not a file")
+    try:
+        if path.name.endswith(".xz"):
+            with lzma.open(path) as fh:
+                data = fh.read()
+        else:
+            data = path.read_bytes()
+    except lzma.LZMAError as exc:
+        raise LogError(f"{path}: not a readable .xz file ({exc})") from None
+    except OSError as exc:
+        raise LogError(f"{path}: cannot read ({exc.strerror or exc})") from None
+    if not data:
+        raise LogError(f"{path}: empty file; a ULog starts with the 16-byte header 'ULog'")
+    return data
+
+
+def read_ulog(path: str | Path) -> FlightLog:
+    """Parse one ULog (decompressing ``.xz`` on the fly); raises :class:`LogError`."""
+    from pyulog import ULog
+    from pyulog.core import ULogException
+
+    path = Path(path)
+    data = _open_bytes(path)
+    if not data.startswith(b"ULog\x01\x12\x35"):
+        raise LogError(f"{path}: not a ULog file (the first bytes are not the ULog magic "
+                       f"'ULog\\x01\\x12\\x35')")
+    sink = io.StringIO()
+    try:
+        with contextlib.redirect_stdout(sink):  # pyulog prints corruption notices to stdout
+            ulog = ULog(io.BytesIO(data), list(TOPICS))
+    except (ULogException, ValueError, IndexError, KeyError, struct.error) as exc:
+        raise LogError(f"{path}: not a readable ULog ({exc})") from None
+    t0 = ulog.start_timestamp
+    topics: dict[str, dict[str, np.ndarray]] = {}
+    for d in ulog.data_list:
+        if d.multi_id != 0 or d.name in topics:
+            continue
+        ts = np.asarray(d.data["timestamp"], dtype=np.int64)
+        if ts.size == 0:
+            continue
+        fields = {k: np.asarray(v) for k, v in d.data.items() if k != "timestamp"}
+        fields["t"] = (ts - t0) * 1e-6
+        topics[d.name] = fields
+    if not topics and not ulog.logged_messages:
+        if ulog.file_corruption:
+            raise LogError(f"{path}: truncated or corrupt ULog: cut before its first data "
+                           f"message ({len(data)} bytes)")
+        if not ulog.message_formats:
+            raise LogError(f"{path}: truncated ULog: a header but no message definitions "
+                           f"({len(data)} bytes)")
+    msgs = list(ulog.logged_messages)
+    for tagged in getattr(ulog, "logged_messages_tagged", {}).values():
+        msgs.extend(tagged)
+    messages = sorted(
+        (Message((m.timestamp - t0) * 1e-6, LEVELS.get(m.log_level, str(m.log_level)),
+                 m.log_level, _ANSI.sub("", m.message).strip()) for m in msgs),
+        key=lambda m: m.t,
+    )
+    info = {k: str(v) for k, v in ulog.msg_info_dict.items()
+            if k in ("ver_hw", "sys_name", "ver_sw", "sys_os_name")}
+    return FlightLog(path=path, name=log_name(path), topics=topics, messages=messages,
+                     duration=max(0.0, (ulog.last_timestamp - t0) * 1e-6), info=info,
+                     corrupt=bool(ulog.file_corruption))
+
