@@ -104,7 +104,7 @@ def _refuse_on_failure(design, force: bool) -> bool:
 
 def cmd_generate(args: argparse.Namespace) -> int:
     from designer.codegen import generate_files
-    from designer.codegen.output import OutputError, write_tree
+    from designer.codegen.output import OutputError, resolve_target, write_tree
 
     design = load_design(args.design)
     if _refuse_on_failure(design, args.ignore_checks):
@@ -181,6 +181,11 @@ def cmd_report(args: argparse.Namespace) -> int:
         return EXIT_USAGE
     rows = [r.to_dict() for r in run_checks(design)]
     print(write_report(design, out, rows))
+    try:  # refuse an output that can never be replaced before running anything
+        resolve_target(args.output)
+    except OutputError as exc:
+        _err(str(exc))
+        return EXIT_USAGE
     return EXIT_OK
 
 
@@ -189,6 +194,10 @@ def cmd_log(args: argparse.Namespace) -> int:
     from designer.flightlog.report import report_text, write_outputs
 
     out = Path(args.out) if args.out else None
+    if result.restored:
+        _err(f"{args.output}: put back the tree a killed run had left aside")
+    if result.cleaned:
+        _err(f"{args.output}: removed leftovers of killed runs: {', '.join(result.cleaned)}")
     if out is not None and out.exists() and not out.is_dir():
         _err(f"--out {out}: exists and is not a directory")
         return EXIT_USAGE
@@ -286,7 +295,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--ignore-checks", action="store_true",
                    help="generate even if a stability check fails")
     s.add_argument("--force", action="store_true",
-                   help="overwrite generated files that were edited; keep foreign files")
+                   help="also replace generated files that were edited by hand (a file "
+                   "designer did not write is never touched)")
     s.set_defaults(func=cmd_generate)
 
     s = sub.add_parser("verify", help="compile the generated C and compare it with Python",
