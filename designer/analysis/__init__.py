@@ -8,8 +8,10 @@ from designer.analysis.actuators import check_actuators
 from designer.analysis.discrete import check_discrete
 from designer.analysis.hurwitz import check_hurwitz
 from designer.analysis.lemma1 import check_lemma1
+from designer.analysis.loop_timing import check_loop_timing
 from designer.analysis.observer import check_observer
 from designer.analysis.positivity import check_nonsingular, check_positivity
+from designer.analysis.px4_names import check_px4_names
 from designer.analysis.reaching import check_reaching
 from designer.analysis.result import CheckResult, Verdict
 from designer.design import Design
@@ -23,6 +25,8 @@ CHECKS: tuple[Callable[[Design], CheckResult], ...] = (
     check_observer,
     check_reaching,
     check_discrete,
+    check_loop_timing,
+    check_px4_names,
 )
 
 __all__ = ["CHECKS", "CheckResult", "Verdict", "run_checks", "has_failure"]

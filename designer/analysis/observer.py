@@ -89,6 +89,15 @@ def check_observer(design: Design) -> CheckResult:
             rule,
             "rho_i and L must be > 0",
         )
+    if not all(j > 0 for j in design.vehicle.inertia):
+        # the test disturbance is the load's torque over Jxx: meaningless without inertia
+        return CheckResult(
+            name,
+            Verdict.FAIL,
+            f"not run: vehicle.inertia = {list(design.vehicle.inertia)}",
+            rule,
+            "make every vehicle.inertia entry > 0 (see Positivity)",
+        )
     t, d, est = simulate_observer(design, design.dt)
     times = [convergence_time(t, est[i] - d[i], TOLERANCE) for i in range(d.shape[0])]
     worst = max(times)
