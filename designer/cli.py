@@ -107,6 +107,11 @@ def cmd_generate(args: argparse.Namespace) -> int:
     from designer.codegen.output import OutputError, resolve_target, write_tree
 
     design = load_design(args.design)
+    try:  # refuse an output that can never be replaced before running anything
+        resolve_target(args.output)
+    except OutputError as exc:
+        _err(str(exc))
+        return EXIT_USAGE
     if _refuse_on_failure(design, args.ignore_checks):
         return EXIT_FAIL
     try:
@@ -115,6 +120,10 @@ def cmd_generate(args: argparse.Namespace) -> int:
     except (OutputError, ValueError) as exc:
         _err(str(exc))
         return EXIT_USAGE
+    if result.restored:
+        _err(f"{args.output}: put back the tree a killed run had left aside")
+    if result.cleaned:
+        _err(f"{args.output}: removed leftovers of killed runs: {', '.join(result.cleaned)}")
     for rel in result.written:
         print(Path(args.output) / rel)
     if not result.changed:
@@ -181,11 +190,6 @@ def cmd_report(args: argparse.Namespace) -> int:
         return EXIT_USAGE
     rows = [r.to_dict() for r in run_checks(design)]
     print(write_report(design, out, rows))
-    try:  # refuse an output that can never be replaced before running anything
-        resolve_target(args.output)
-    except OutputError as exc:
-        _err(str(exc))
-        return EXIT_USAGE
     return EXIT_OK
 
 
@@ -194,10 +198,6 @@ def cmd_log(args: argparse.Namespace) -> int:
     from designer.flightlog.report import report_text, write_outputs
 
     out = Path(args.out) if args.out else None
-    if result.restored:
-        _err(f"{args.output}: put back the tree a killed run had left aside")
-    if result.cleaned:
-        _err(f"{args.output}: removed leftovers of killed runs: {', '.join(result.cleaned)}")
     if out is not None and out.exists() and not out.is_dir():
         _err(f"--out {out}: exists and is not a directory")
         return EXIT_USAGE
