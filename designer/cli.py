@@ -1,13 +1,15 @@
 """Command-line interface: `designer init | check | generate | verify | simulate | report | log`.
 
 Results go to stdout, errors to stderr.  Exit codes: 0 success, 1 a check or verification
-failed, 2 bad input (unreadable or invalid design, bad arguments).
+failed, 2 bad input (unreadable or invalid design, bad arguments, an output path that cannot
+be written), 3 an internal error (a bug: a short message, ``DESIGNER_DEBUG=1`` re-raises).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import textwrap
 from pathlib import Path
@@ -15,11 +17,37 @@ from pathlib import Path
 from designer import __version__
 from designer.design import DesignError, design_to_toml, load_design
 
-EXIT_OK, EXIT_FAIL, EXIT_USAGE = 0, 1, 2
+EXIT_OK, EXIT_FAIL, EXIT_USAGE, EXIT_BUG = 0, 1, 2, 3
+BUG_HINT = ("this is a bug in designer, not in your input: please report it with the command "
+            "line and the design file (DESIGNER_DEBUG=1 shows the traceback)")
 
 
 def _err(msg: str) -> None:
     print(f"designer: {msg}", file=sys.stderr)
+
+
+def _os_reason(path: str | Path, exc: OSError, doing: str) -> str:
+    """``PATH: cannot DOING: REASON`` (the OS's words) for an output path."""
+    where = f" ({exc.filename})" if exc.filename and str(exc.filename) != str(path) else ""
+    return f"{path}: cannot {doing}{where}: {exc.strerror or exc}"
+
+
+def _failed_rows(design, ignore: bool, what: str) -> bool:
+    """Run the checks; report FAIL rows on stderr.  True when ``what`` must not go on."""
+    from designer.analysis import run_checks
+
+    failed = [r for r in run_checks(design) if r.verdict == "FAIL"]
+    for r in failed:
+        _err(f"check failed: {r.check}: {r.value} (rule: {r.rule}; fix: {r.fix})")
+    if not failed:
+        return False
+    if ignore:
+        _err(f"--ignore-checks: {what} a design that fails {len(failed)} check(s)")
+        return False
+    names = ", ".join(r.check for r in failed)
+    _err(f"not {what} a design that fails its checks ({names}); fix the design, or use "
+         "--ignore-checks to override")
+    return True
 
 
 def format_table(rows: list[dict[str, str]], columns: list[str], width: int = 100) -> str:
@@ -54,10 +82,29 @@ def cmd_init(args: argparse.Namespace) -> int:
         sys.stdout.write(text)
         return EXIT_OK
     path = Path(args.path)
+    if not args.path.strip():
+        _err("init: empty path; name a file, e.g. design.toml ('-' for stdout)")
+        return EXIT_USAGE
+    if path.is_dir():
+        _err(f"{path}: is a directory; name a file inside it, e.g. {path / 'design.toml'}")
+        return EXIT_USAGE
     if path.exists() and not args.force:
         _err(f"{path}: exists; not overwritten (use --force)")
         return EXIT_USAGE
-    path.write_text(text, encoding="utf-8")
+    if not path.parent.is_dir():
+        _err(f"{path}: cannot write: its directory {path.parent} does not exist (create it "
+             "first)")
+        return EXIT_USAGE
+    tmp = path.parent / f".{path.name}.tmp-{os.getpid()}"
+    try:  # a temporary file renamed into place: never a half-written design
+        with open(tmp, "x", encoding="utf-8") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except OSError as exc:
+        if tmp.exists():
+            tmp.unlink()
+        _err(_os_reason(path, exc, "write the design file"))
+        return EXIT_USAGE
     print(path)
     return EXIT_OK
 
@@ -132,11 +179,24 @@ def cmd_generate(args: argparse.Namespace) -> int:
 
 
 def cmd_verify(args: argparse.Namespace) -> int:
-    from designer.verify import main_verify
+    from designer.verify import design_mismatch, inspect_output, main_verify
 
     design = load_design(args.design)
     if not Path(args.dir).is_dir():
         _err(f"{args.dir}: no such directory; run `designer generate -o {args.dir}` first")
+        return EXIT_USAGE
+    try:
+        info = inspect_output(args.dir)
+    except OSError as exc:
+        _err(_os_reason(args.dir, exc, "read the generated directory"))
+        return EXIT_USAGE
+    if not info.cores:
+        _err(f"{args.dir}: holds no generated C core (c/<prefix>_f32.c); run "
+             f"`designer generate -o {args.dir}` first")
+        return EXIT_USAGE
+    mismatch = design_mismatch(design, args.dir, info)
+    if mismatch:
+        _err(mismatch)
         return EXIT_USAGE
     ok, text = main_verify(design, args.dir, n=args.cases)
     print(text)
@@ -144,11 +204,37 @@ def cmd_verify(args: argparse.Namespace) -> int:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
+    from designer.analysis.positivity import check_positivity
     from designer.sim import MonteCarloSpec, Unstable, run_montecarlo, run_simulation
+    from designer.sim.run import max_montecarlo, resolve_arguments
 
     design = load_design(args.design)
     out = Path(args.out)
     progress = not args.quiet and sys.stderr.isatty()
+    try:  # every argument before anything runs or is written
+        _, controllers, _ = resolve_arguments(design, args.scenario, args.controllers,
+                                              args.plant, args.backend)
+    except KeyError as exc:
+        _err(str(exc).strip("'\""))
+        return EXIT_USAGE
+    except ValueError as exc:
+        _err(str(exc))
+        return EXIT_USAGE
+    if args.montecarlo:
+        n_mc = len(controllers) if args.controllers else len(MonteCarloSpec().controllers)
+        if args.montecarlo > max_montecarlo(n_mc):
+            _err(f"--montecarlo {args.montecarlo}: at most {max_montecarlo(n_mc)} flights for "
+                 f"{n_mc} controller(s) (their per-flight results must fit 1 GiB)")
+            return EXIT_USAGE
+    if out.exists() and not out.is_dir():
+        _err(f"{out}: exists and is not a directory (--out names a folder)")
+        return EXIT_USAGE
+    positivity = check_positivity(design)
+    if positivity.verdict == "FAIL":  # no plant can be built: --ignore-checks cannot help
+        _err(f"cannot simulate: {positivity.value} ({positivity.rule}); fix: {positivity.fix}")
+        return EXIT_FAIL
+    if _failed_rows(design, args.ignore_checks, "simulating"):
+        return EXIT_FAIL
     try:
         if not args.quiet and args.backend == "compiled" and (args.plant != "euler"
                                                               or args.montecarlo):
@@ -170,6 +256,9 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     except (KeyError, ValueError) as exc:
         _err(str(exc).strip("'\""))
         return EXIT_USAGE
+    except OSError as exc:
+        _err(_os_reason(out, exc, "write the simulation results"))
+        return EXIT_USAGE
     for name in res.tables:
         md = out / f"table2_{name}.md"
         print(md.read_text(encoding="utf-8"))
@@ -185,11 +274,32 @@ def cmd_report(args: argparse.Namespace) -> int:
 
     design = load_design(args.design)
     out = Path(args.out)
-    if not (out / "results.json").is_file():
+    results = out / "results.json"
+    if not results.is_file():
         _err(f"{out}: no simulation results; run `designer simulate --out {out}` first")
         return EXIT_USAGE
+    try:
+        made_from = json.loads(results.read_text(encoding="utf-8")).get("design_digest")
+    except (OSError, ValueError, AttributeError) as exc:
+        _err(f"{results}: unreadable simulation results ({exc}); run `designer simulate "
+             f"--out {out}` again")
+        return EXIT_USAGE
+    if made_from != design.digest():
+        design_arg = "" if args.design is None else f" {args.design}"
+        _err(f"{results}: simulated from design hash {made_from}, not {design.source} (hash "
+             f"{design.digest()}): run `designer simulate{design_arg} --out {out}` first, or "
+             "report the design that made these results")
+        return EXIT_USAGE
+    if _failed_rows(design, args.ignore_checks, "reporting"):
+        return EXIT_FAIL
     rows = [r.to_dict() for r in run_checks(design)]
-    print(write_report(design, out, rows))
+    try:
+        md = write_report(design, out, rows)
+    except OSError as exc:
+        _err(_os_reason(out, exc, "write the report"))
+        return EXIT_USAGE
+    print(md)
+    print(md.with_suffix(".html"))
     return EXIT_OK
 
 
@@ -246,12 +356,47 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _bounded_int(lo: int, hi: int, why: str):
+    """argparse type: an integer in [lo, hi] (``why`` explains the upper bound)."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r}: must be an integer in [{lo}, {hi}]") \
+                from None
+        if not lo <= value <= hi:
+            raise argparse.ArgumentTypeError(f"{text!r}: must be an integer in [{lo}, {hi}]"
+                                             + (f" ({why})" if value > hi else ""))
+        return value
+
+    return parse
+
+
+MAX_CASES = 100_000  # verify: ~7 kB per case (0.7 GB, about a minute at the bound)
+MAX_WORKERS = 256
+MAX_SEED = 2**63 - 1
+
+
+def _controller_list(text: str) -> list[str]:
+    """argparse type of --controllers: a non-empty comma-separated list without repeats."""
+    names = [c.strip() for c in text.split(",")]
+    if not text.strip() or any(not c for c in names):
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: an empty name; give a comma-separated list such as ctsmbaadc,px4")
+    dupes = sorted({c for c in names if names.count(c) > 1})
+    if dupes:
+        raise argparse.ArgumentTypeError(f"{text!r}: {', '.join(dupes)} given twice")
+    return names
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="designer",
         description="CTSMBAADC quadrotor attitude controller: design file -> stability checks "
         "-> C99 + PX4 module -> verification against the Python reference.",
-        epilog="Exit status: 0 ok, 1 a check or verification failed, 2 bad input.",
+        epilog="Exit status: 0 ok, 1 a check or verification failed, 2 bad input, 3 internal "
+        "error (a bug; DESIGNER_DEBUG=1 shows the traceback).",
     )
     p.add_argument("--version", action="version", version=f"designer {__version__}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND", required=True)
@@ -305,8 +450,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("dir", nargs="?", default="generated",
                    help="directory written by `designer generate` (default: generated)")
     s.add_argument("--design", help="design TOML the code was generated from (default: built-in)")
-    s.add_argument("-n", "--cases", type=_positive_int, default=10000,
-                   help="number of random cases (default 10000)")
+    s.add_argument("-n", "--cases", type=_bounded_int(1, MAX_CASES, "about 7 kB of memory per "
+                                                      "case"), default=10000,
+                   help=f"number of random cases (default 10000, at most {MAX_CASES})")
     s.set_defaults(func=cmd_verify)
 
     s = sub.add_parser("simulate", help="simulate the paper's experiments against rival laws",
@@ -317,17 +463,19 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--scenario", action="append", metavar="NAME|FILE",
                    help="stabilisation, tracking, load or a scenario TOML (repeatable; "
                    "default: all three)")
-    s.add_argument("--controllers", type=lambda t: [c for c in t.split(",") if c],
-                   metavar="LIST", help="comma-separated: ctsmbaadc,bssmc,bssmc_sign,tc,anftsmc,"
+    s.add_argument("--controllers", type=_controller_list, metavar="LIST",
+                   help="comma-separated: ctsmbaadc,bssmc,bssmc_sign,tc,anftsmc,"
                    "px4 (default: ctsmbaadc,bssmc,tc,anftsmc,px4)")
     s.add_argument("--plant", choices=("rigid", "euler", "ideal-rigid"), default="rigid",
                    help="rigid: realistic (motors, noise, delay; default); euler: the paper's "
                    "eq. 2; ideal-rigid: rigid body without noise or lag")
-    s.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    s.add_argument("--seed", type=_bounded_int(0, MAX_SEED, "a 64-bit seed"), default=0,
+                   help="random seed, a non-negative integer (default 0)")
     s.add_argument("--montecarlo", type=_positive_int, metavar="N",
                    help="also run N randomised flights per controller of --controllers (load "
                    "scenario, rigid plant)")
-    s.add_argument("--workers", type=_positive_int, default=1,
+    s.add_argument("--workers", type=_bounded_int(1, MAX_WORKERS, "more threads than cores "
+                                                  "only slow the run down"), default=1,
                    help="threads/processes for the Monte-Carlo (default 1)")
     s.add_argument("--backend", choices=("compiled", "numpy"), default="compiled",
                    help="rigid-plant flights in the compiled kernel (default) or the numpy "
@@ -335,6 +483,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", default="sim", metavar="DIR", help="output folder (default: sim)")
     s.add_argument("--no-plots", action="store_true", help="skip the figures")
     s.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
+    s.add_argument("--ignore-checks", action="store_true",
+                   help="simulate even if a stability check fails (not a Positivity failure)")
     s.set_defaults(func=cmd_simulate)
 
     s = sub.add_parser("report", help="one markdown/HTML page: checks, comparison, plots",
@@ -343,6 +493,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("design", nargs="?", help="design TOML (default: the built-in paper design)")
     s.add_argument("--out", default="sim", metavar="DIR",
                    help="folder written by `designer simulate` (default: sim)")
+    s.add_argument("--ignore-checks", action="store_true",
+                   help="report even if a stability check fails")
     s.set_defaults(func=cmd_report)
 
     s = sub.add_parser("log", help="read PX4 flight logs: phases, tracking, effort, oscillations",
@@ -371,6 +523,17 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_USAGE
     except BrokenPipeError:
         return EXIT_OK
+    except KeyboardInterrupt:
+        _err("interrupted")
+        return 130
+    except Exception as exc:  # the one guard: a traceback never reaches a user
+        if os.environ.get("DESIGNER_DEBUG") == "1":
+            raise
+        text = str(exc)
+        text = text if len(text) <= 300 else text[:300] + " ..."
+        _err(f"internal error: {type(exc).__name__}: {text}")
+        _err(BUG_HINT)
+        return EXIT_BUG
 
 
 if __name__ == "__main__":

@@ -20,7 +20,7 @@ from designer.sim import metrics as M
 from designer.sim.controllers import NAMES, RivalGains, make_controller, tune_rivals
 from designer.sim.plants import PlantConfig, ideal_config
 from designer.sim.plots import write_figures
-from designer.sim.scenarios import Scenario, get_scenario
+from designer.sim.scenarios import Scenario, ScenarioError, get_scenario
 from designer.sim.simulate import SimResult, effective_config, simulate
 
 DEFAULT_CONTROLLERS = ("ctsmbaadc", "bssmc", "tc", "anftsmc", "px4")
@@ -78,6 +78,89 @@ def flight_metrics(res: SimResult) -> dict[str, list[float]]:
     return {k: [float(x) for x in np.asarray(v)] for k, v in out.items()}
 
 
+# Resource bounds (measured: ~330 B of recorded trajectory and figure data per sample and
+# controller, ~300 B of per-flight results per Monte-Carlo flight and controller).
+MEMORY_BUDGET = 2**30  # bytes
+RECORD_BYTES_PER_SAMPLE = 400
+MC_BYTES_PER_FLIGHT = 300
+MIN_SAMPLES = 10  # a flight of fewer samples has no step response to measure (nor a figure)
+PITCH_LIMIT_DEG = 90.0  # the ZYX Euler model (eq. 2) is singular at pitch +-90 deg
+
+
+def max_samples(n_controllers: int) -> int:
+    """Largest flight (samples) whose recordings for n controllers fit MEMORY_BUDGET."""
+    return MEMORY_BUDGET // (RECORD_BYTES_PER_SAMPLE * max(1, n_controllers))
+
+
+def max_montecarlo(n_controllers: int) -> int:
+    """Largest Monte-Carlo N whose per-flight results for n controllers fit MEMORY_BUDGET."""
+    return MEMORY_BUDGET // (MC_BYTES_PER_FLIGHT * max(1, n_controllers))
+
+
+def validate_scenario(sc: Scenario, design: Design, n_controllers: int, where: str) -> None:
+    """ScenarioError unless the scenario's sample count fits the resources and its attitudes
+    lie in the model's domain; ``where`` names the scenario (file or built-in name)."""
+    rate = design.loop.rate_hz
+    k = int(round(sc.duration * rate))
+    top = max_samples(n_controllers)
+    if k < MIN_SAMPLES:
+        raise ScenarioError(
+            f"{where}: scenario.duration = {sc.duration:g} s: {k} samples at {rate:g} Hz; at "
+            f"least {MIN_SAMPLES} are needed (duration >= {MIN_SAMPLES / rate:g} s)")
+    if k > top:
+        raise ScenarioError(
+            f"{where}: scenario.duration = {sc.duration:g} s: {k:.3g} samples at {rate:g} Hz for "
+            f"{n_controllers} controller(s) need ~{k * n_controllers * RECORD_BYTES_PER_SAMPLE:.2g}"
+            f" bytes of recordings; at most {top} samples fit the {MEMORY_BUDGET / 2**30:g} GiB "
+            f"budget (duration <= {top / rate:.4g} s, or fewer controllers)")
+    lim = math.radians(PITCH_LIMIT_DEG)
+    rule = (f"|pitch| < {PITCH_LIMIT_DEG:g} deg: the ZYX Euler model is singular at "
+            f"+-{PITCH_LIMIT_DEG:g} deg")
+    pitch0 = sc.initial_attitude[1]
+    if not abs(pitch0) < lim:
+        raise ScenarioError(f"{where}: scenario.initial_attitude[1] = {math.degrees(pitch0):g} "
+                            f"deg: {rule}; start from a pitch inside (-90, 90) deg")
+    for i, st in enumerate(sc.steps):
+        if st.axis == 1 and not abs(st.value) < lim:
+            raise ScenarioError(f"{where}: scenario.step[{i}].value = "
+                                f"{math.degrees(st.value):g} deg (pitch): {rule}")
+    for i, sn in enumerate(sc.sinusoids):
+        if sn.axis == 1 and not abs(sn.offset) + abs(sn.amplitude) < lim:
+            raise ScenarioError(
+                f"{where}: scenario.sinusoid[{i}]: pitch offset + amplitude = "
+                f"{math.degrees(abs(sn.offset) + abs(sn.amplitude)):g} deg: {rule}")
+
+
+def resolve_arguments(
+    design: Design,
+    scenarios: list[str] | None,
+    controllers: list[str] | None,
+    plant: str = "rigid",
+    backend: str = "compiled",
+    plant_overrides: dict | None = None,
+) -> tuple[dict[str, Scenario], list[str], PlantConfig]:
+    """Validate the arguments of :func:`run_simulation` before anything runs or is written:
+    (scenarios by name, controllers, plant config).  KeyError for an unknown controller,
+    ScenarioError for a bad scenario, ValueError for the rest."""
+    scenarios = list(DEFAULT_SCENARIOS) if not scenarios else scenarios
+    controllers = list(DEFAULT_CONTROLLERS) if not controllers else list(controllers)
+    for c in controllers:
+        if c not in NAMES:
+            raise KeyError(f"unknown controller {c!r}: choose from {', '.join(NAMES)}")
+    if backend not in ("compiled", "numpy"):
+        raise ValueError(f"backend = {backend!r}: must be 'compiled' or 'numpy'")
+    cfg = plant_config(plant, **(plant_overrides or {}))
+    scs: dict[str, Scenario] = {}
+    for s in scenarios:
+        sc = get_scenario(s)
+        validate_scenario(sc, design, len(controllers), s)
+        if sc.name in scs:
+            raise ScenarioError(f"{s}: scenario.name = {sc.name!r} is given twice; each scenario "
+                                "names its output files, so the names must differ")
+        scs[sc.name] = sc
+    return scs, controllers, cfg
+
+
 def run_simulation(
     design: Design,
     scenarios: list[str] | None,
@@ -104,19 +187,9 @@ def run_simulation(
     Writes into ``out_dir``: ``metrics.csv`` (long form), ``table2_<scenario>.md/.csv``,
     ``tuning.md``, ``results.json`` and (``plots``) ``figures/<scenario>_*.png|svg``.
     """
-    scenarios = list(DEFAULT_SCENARIOS) if not scenarios else scenarios
-    controllers = list(DEFAULT_CONTROLLERS) if not controllers else controllers
+    scs, controllers, cfg = resolve_arguments(design, scenarios, controllers, plant, backend,
+                                              plant_overrides)
     out_dir = Path(out_dir)
-    for c in controllers:
-        if c not in NAMES:
-            raise KeyError(f"unknown controller {c!r}: choose from {', '.join(NAMES)}")
-    if backend not in ("compiled", "numpy"):
-        raise ValueError(f"backend = {backend!r}: must be 'compiled' or 'numpy'")
-    cfg = plant_config(plant, **(plant_overrides or {}))
-    scs = {}
-    for s in scenarios:
-        sc = get_scenario(s)
-        scs[sc.name] = sc
     out_dir.mkdir(parents=True, exist_ok=True)  # only once every argument is known good
     tuned = any(c not in ("ctsmbaadc", "px4") for c in controllers)
     tuning = tune_rivals(design) if tuned else None
