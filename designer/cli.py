@@ -32,6 +32,21 @@ def _os_reason(path: str | Path, exc: OSError, doing: str) -> str:
     return f"{path}: cannot {doing}{where}: {exc.strerror or exc}"
 
 
+def _unwritable(path: Path) -> str | None:
+    """Why a directory could not be created or written at ``path`` (checked without writing:
+    its first existing ancestor must be a writable directory), or None."""
+    p = path.absolute()
+    while not p.exists() and p != p.parent:
+        if p.is_symlink():
+            return f"{path}: cannot write: {p} is a dangling symbolic link"
+        p = p.parent
+    if not p.is_dir():
+        return f"{path}: cannot write: {p} is not a directory"
+    if not os.access(p, os.W_OK | os.X_OK):
+        return f"{path}: cannot write: {p} is not writable"
+    return None
+
+
 def _failed_rows(design, ignore: bool, what: str) -> bool:
     """Run the checks; report FAIL rows on stderr.  True when ``what`` must not go on."""
     from designer.analysis import run_checks
@@ -149,10 +164,37 @@ def _refuse_on_failure(design, force: bool) -> bool:
     return has_failure(results) and not force
 
 
+def _px4_api(api: str, tree: str | None) -> str | None:
+    """The PX4 module API to generate: ``api``, or with ``auto`` the one of ``tree``'s
+    module.h; None (after a message) for a missing, invalid or contradicting tree."""
+    from designer.codegen.px4 import Px4TreeError, detect_api
+
+    if tree is None:
+        if api == "auto":
+            _err("--px4-api auto needs --px4-tree PATH (a PX4-Autopilot checkout)")
+            return None
+        return api
+    try:
+        found = detect_api(tree)
+    except Px4TreeError as exc:
+        _err(str(exc))
+        return None
+    if api not in ("auto", found):
+        _err(f"--px4-api {api} contradicts --px4-tree {tree}, whose ModuleBase is the {found} "
+             "API (use --px4-api auto)")
+        return None
+    if api == "auto":
+        _err(f"--px4-tree {tree}: ModuleBase API {found}")
+    return found
+
+
 def cmd_generate(args: argparse.Namespace) -> int:
     from designer.codegen import generate_files
     from designer.codegen.output import OutputError, resolve_target, write_tree
 
+    api = _px4_api(args.px4_api, args.px4_tree)
+    if api is None:
+        return EXIT_USAGE
     design = load_design(args.design)
     try:  # refuse an output that can never be replaced before running anything
         resolve_target(args.output)
@@ -162,7 +204,7 @@ def cmd_generate(args: argparse.Namespace) -> int:
     if _refuse_on_failure(design, args.ignore_checks):
         return EXIT_FAIL
     try:
-        files = generate_files(design, px4_api=args.px4_api, math=args.math)
+        files = generate_files(design, px4_api=api, math=args.math, px4_layout=args.px4_layout)
         result = write_tree(files, args.output, force=args.force)
     except (OutputError, ValueError) as exc:
         _err(str(exc))
@@ -229,6 +271,10 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     if out.exists() and not out.is_dir():
         _err(f"{out}: exists and is not a directory (--out names a folder)")
         return EXIT_USAGE
+    reason = _unwritable(out)
+    if reason:
+        _err(reason)
+        return EXIT_USAGE
     positivity = check_positivity(design)
     if positivity.verdict == "FAIL":  # no plant can be built: --ignore-checks cannot help
         _err(f"cannot simulate: {positivity.value} ({positivity.rule}); fix: {positivity.fix}")
@@ -244,10 +290,11 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             warm_up(design, notify=_err)
         res = run_simulation(design, args.scenario, args.controllers, out, seed=args.seed,
                              plant=args.plant, progress=progress, plots=not args.no_plots,
-                             backend=args.backend)
+                             backend=args.backend, precision=args.precision)
         if args.montecarlo:
-            spec = MonteCarloSpec() if args.controllers is None else MonteCarloSpec(
-                controllers=tuple(args.controllers))
+            spec = MonteCarloSpec(precision=args.precision) if args.controllers is None \
+                else MonteCarloSpec(controllers=tuple(args.controllers),
+                                    precision=args.precision)
             run_montecarlo(design, args.montecarlo, args.seed, out, progress=progress,
                            workers=args.workers, spec=spec, backend=args.backend)
     except Unstable as exc:
@@ -431,9 +478,17 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("design", nargs="?", help="design TOML (default: the built-in paper design)")
     s.add_argument("-o", "--output", default="generated", metavar="DIR",
                    help="output directory (default: generated)")
-    s.add_argument("--px4-api", choices=("v1.16", "main"), default="v1.16",
-                   help="PX4 ModuleBase flavour: v1.16 (template, PX4 <= v1.16) or main "
-                   "(non-template ModuleBase with a Descriptor)")
+    s.add_argument("--px4-api", choices=("main", "v1.16", "auto"), default="main",
+                   help="PX4 ModuleBase flavour: main (non-template ModuleBase with a "
+                   "Descriptor, current PX4; default), v1.16 (template, PX4 <= v1.16) or auto "
+                   "(read from --px4-tree)")
+    s.add_argument("--px4-tree", metavar="PATH",
+                   help="PX4-Autopilot checkout whose platforms/common/include/"
+                   "px4_platform_common/module.h --px4-api auto reads (with main or v1.16: "
+                   "checked against it)")
+    s.add_argument("--px4-layout", choices=("external", "in-tree"), default="external",
+                   help="external: for EXTERNAL_MODULES_LOCATION (default); in-tree: for "
+                   "PX4's src/modules, plus px4/<module>.px4board with the board line")
     s.add_argument("--math", choices=("exact", "fast"), default="exact",
                    help="float32 powers/atan2/asin: libm (exact, default) or the polynomial "
                         "helpers (fast; error bounds in docs/target.md)")
@@ -478,8 +533,12 @@ def build_parser() -> argparse.ArgumentParser:
                                                   "only slow the run down"), default=1,
                    help="threads/processes for the Monte-Carlo (default 1)")
     s.add_argument("--backend", choices=("compiled", "numpy"), default="compiled",
-                   help="rigid-plant flights in the compiled kernel (default) or the numpy "
-                   "model it is checked against (same results to ~1e-11, slower)")
+                   help="rigid-plant flights in the compiled kernel, CTSMBAADC being the "
+                   "generated C core (default), or the numpy model and oracle they are checked "
+                   "against (slower)")
+    s.add_argument("--precision", choices=("f32", "f64"), default="f32",
+                   help="of the generated C core flown by the compiled kernel: f32 (what the "
+                   "PX4 module runs, default) or f64 (equal to the numpy oracle to ~1e-11)")
     s.add_argument("--out", default="sim", metavar="DIR", help="output folder (default: sim)")
     s.add_argument("--no-plots", action="store_true", help="skip the figures")
     s.add_argument("-q", "--quiet", action="store_true", help="no progress bars")

@@ -21,10 +21,12 @@ TOL = 1e-9  # absolute, on angles (rad), torques (N m), d_hat (rad/s^2) and ever
 METRICS = tuple(Accumulated.__dataclass_fields__)
 
 
-def _max_diffs(design, sc, cfg, n, seed, controller="ctsmbaadc", threads=1) -> dict[str, float]:
-    """Max |compiled - numpy| per recorded signal and metric, same flights and seed."""
+def _max_diffs(design, sc, cfg, n, seed, controller="ctsmbaadc", threads=1,
+               precision="f64") -> dict[str, float]:
+    """Max |compiled - numpy| per recorded signal and metric, same flights and seed (the
+    generated C core of CTSMBAADC in ``precision``, against the numpy oracle in double)."""
     rc = simulate_compiled(design, sc, cfg, n=n, seed=seed, record=True, controller=controller,
-                           threads=threads)
+                           threads=threads, precision=precision)
     ctrl = make_controller(controller, design, n)
     rn = simulate(design, sc, ctrl, cfg, n=n, seed=seed, record=True)
     numpy_rec = {"eta": rn.traj.eta, "torque": rn.traj.torque, "torque_cmd": rn.traj.torque_cmd,
@@ -54,8 +56,8 @@ def _report(name: str, diffs: dict[str, float]) -> None:
           + ", ".join(f"{k} {v:.1e}" for k, v in diffs.items()))
 
 
-@pytest.mark.parametrize("controller", ["ctsmbaadc", "px4", "bssmc", "bssmc_sign", "tc",
-                                        "anftsmc"])
+@pytest.mark.parametrize("controller", ["ctsmbaadc", "ctsmbaadc_ff", "px4", "bssmc",
+                                        "bssmc_sign", "tc", "anftsmc"])
 def test_kernel_matches_numpy_on_randomised_montecarlo_flights(controller):
     # 8 flights x 2 s of the Monte-Carlo plant (inertia error, motor lag, gyro and attitude
     # noise, the load in a random direction), with 10 deg roll and 20 deg yaw steps
@@ -117,7 +119,9 @@ def test_kernel_rejects_unsupported_combinations():
 
 
 def test_montecarlo_backends_agree():
-    spec = MonteCarloSpec(scenario="load", controllers=("ctsmbaadc", "px4"), duration=1.0)
+    # the generated C in double against the numpy oracle in double
+    spec = MonteCarloSpec(scenario="load", controllers=("ctsmbaadc", "px4"), duration=1.0,
+                          precision="f64")
     a = run_montecarlo(D, 5, 3, spec=spec, backend="compiled", workers=2)
     b = run_montecarlo(D, 5, 3, spec=spec, backend="numpy")
     for c in ("ctsmbaadc", "px4"):

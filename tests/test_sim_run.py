@@ -46,7 +46,8 @@ def test_run_simulation_backends_agree(tmp_path):
                   'initial_attitude = [10.0, -5.0, 8.0]\n'
                   '[scenario.load]\nmass = 0.117\nposition = [0.0, 0.225, 0.0]\n')
     names = ["ctsmbaadc", "px4", "bssmc", "tc", "anftsmc"]
-    a = run_simulation(D, [str(sc)], names, tmp_path / "a", seed=3, plots=False)
+    a = run_simulation(D, [str(sc)], names, tmp_path / "a", seed=3, plots=False,
+                       precision="f64")  # the generated C in double: the oracle's precision
     b = run_simulation(D, [str(sc)], names, tmp_path / "b", seed=3, plots=False,
                        backend="numpy")
     for c in names:

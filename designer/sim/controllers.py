@@ -91,9 +91,14 @@ class Controller:
 
 
 class CTSMBAADC(Controller):
-    """The paper's law via the independent numpy reference (observer + HCNTSMC + reaching)."""
+    """The paper's law as deployed, computed by the independent numpy reference (the oracle
+    the generated C is held to): the attitude and body rates and the set-point quaternion in,
+    the module's reference filter (``ff_mask`` 0) or the scenario's reference rate and
+    acceleration fed forward (``ff_mask`` 7), as ``P_step`` does.  The compiled simulation
+    runs the generated C itself (:mod:`designer.sim.cstep`)."""
 
     name = "ctsmbaadc"
+    ff_mask = 0
 
     def __init__(self, design: Design, n: int) -> None:
         super().__init__(design, n)
@@ -101,16 +106,22 @@ class CTSMBAADC(Controller):
         self.state = None
 
     def reset(self, meas: Measurement) -> None:
-        self.state = self.ref.initial_state(meas.eta, meas.eta_dot)
+        self.state = None  # initialised by the first step, from its measurement
 
     def step(self, meas: Measurement, ref: RefSample, h: float) -> np.ndarray:
-        if self.state is None:
-            self.reset(meas)
-        self.state, out = self.ref.core(
-            self.state, meas.eta, meas.eta_dot, ref.eta_d, ref.eta_d_dot, ref.eta_d_ddot, h
-        )
+        q_sp = quaternion_from_euler(np.broadcast_to(ref.eta_d, meas.eta.shape))
+        self.state, out = self.ref.step(
+            self.state, meas.q, meas.omega, q_sp, h, ff_mask=self.ff_mask,
+            rate_ff=ref.eta_d_dot, acc_ff=ref.eta_d_ddot)
         self.last = {"d_hat": out["d_hat"], "torque_cmd": out["torque_cmd"]}
         return out["torque"]
+
+
+class CTSMBAADCFeedForward(CTSMBAADC):
+    """CTSMBAADC with the reference's rate and acceleration fed forward on every axis."""
+
+    name = "ctsmbaadc_ff"
+    ff_mask = 7
 
 
 class BSSMC(Controller):
@@ -322,7 +333,7 @@ class PX4Cascade(Controller):
 
 # ----------------------------------------------------------------------------- tuning
 
-NAMES = ("ctsmbaadc", "bssmc", "bssmc_sign", "tc", "anftsmc", "px4")
+NAMES = ("ctsmbaadc", "ctsmbaadc_ff", "bssmc", "bssmc_sign", "tc", "anftsmc", "px4")
 DISTURBANCE_FRACTION = 0.25  # robust terms sized for |tau_d| <= 25 % of torque_max per axis
 TUNE_DISTURBANCE = 0.2  # tuning scenario: constant torque of 20 % of torque_max per axis
 SWITCH_BANDWIDTH = 40.0  # rad/s: small-signal bandwidth of a smoothed switching term
@@ -361,6 +372,8 @@ def make_controller(name: str, design: Design, n: int) -> Controller:
     """A controller by name (see :data:`NAMES`) for N flights, rivals tuned by the rule."""
     if name == "ctsmbaadc":
         return CTSMBAADC(design, n)
+    if name == "ctsmbaadc_ff":
+        return CTSMBAADCFeedForward(design, n)
     if name == "px4":
         return PX4Cascade(design, n)
     if name not in NAMES:
@@ -407,8 +420,10 @@ def tune_rivals(design: Design) -> RivalGains:
     disturbance rejection count.  omega is the *smallest* value (least aggressive) whose ISE
     in that scenario is no larger than CTSMBAADC's (the best achievable if none matches),
     found by a coarse then a fine log grid, each grid simulated as one batch of flights.
+    The target is CTSMBAADC fed the scenario's exact reference (``ctsmbaadc_ff``), as the
+    rivals are: the deployed set-point filter's lag would otherwise lower the bar.
     """
-    target, target_ts = tuning_scores(design, lambda n: CTSMBAADC(design, n), 1)
+    target, target_ts = tuning_scores(design, lambda n: CTSMBAADCFeedForward(design, n), 1)
     target, target_ts = target[0], target_ts[0]
     out, achieved, achieved_ts = {}, {}, {}
     m = 24

@@ -54,15 +54,16 @@ from dataclasses import replace
 import numpy as np
 from numba import njit
 
+from designer.codegen.config import Precision
 from designer.design import Design
 from designer.reference import (
-    Reference,
     euler_from_quaternion,
     euler_rates_from_body,
     quaternion_from_euler,
 )
 from designer.sim import controllers as ctl
 from designer.sim.controllers import PX4Cascade
+from designer.sim.cstep import LAYOUT_KEYS, CStep, call_step
 from designer.sim.plants import (
     Allocation,
     G,
@@ -85,8 +86,11 @@ from designer.sim.simulate import (
 )
 
 CTSM, PX4, BSSMC, TC, ANFTSMC = 0, 1, 2, 3, 4  # controller codes of the kernel
-_CODES = {"ctsmbaadc": CTSM, "px4": PX4, "bssmc": BSSMC, "bssmc_sign": BSSMC, "tc": TC,
-          "anftsmc": ANFTSMC}
+_CODES = {"ctsmbaadc": CTSM, "ctsmbaadc_ff": CTSM, "px4": PX4, "bssmc": BSSMC,
+          "bssmc_sign": BSSMC, "tc": TC, "anftsmc": ANFTSMC}
+# the generated C step, and its ff_mask: the set-point filter, or the scenario's reference
+# rate and acceleration fed forward on every axis
+CTSM_VARIANTS = {"ctsmbaadc": 0, "ctsmbaadc_ff": 7}
 COMPILED_CONTROLLERS = tuple(_CODES)
 PX4_I_RANGE = 400.0 * (math.pi / 180.0)  # RateControl integrator factor range, as controllers.py
 # share of a flight-step's work the calling thread spends drawing one flight's noise, used to
@@ -95,6 +99,8 @@ DRAW_COST = 0.05
 BLOCK_VALUES = 1 << 18  # random numbers per pre-generated block (2 MB, about the L2 size)
 # recorded with ``record``, 3 columns each (eta, eta_dot: true attitude and Euler rates)
 REC_FIELDS = ("eta", "torque", "torque_cmd", "applied", "d_hat", "eta_dot")
+# then, for the C step, the quaternion and body rates it was given (``c_q``, ``c_omega``)
+_REC_CIN = 3 * len(REC_FIELDS)
 
 # rows of the plant array P (rows, flights): state (quaternion, body rates, motor thrusts),
 # motor commands (or the held torque), applied torque, the largest sub-step rotation angle of
@@ -337,7 +343,8 @@ def _rival_step(i, k, ctrl, f0, f1, f2, CS, SC, ref, cvec, cscal, h):
 
 @njit(cache=True, fastmath=False, error_model="numpy", nogil=True)
 def _run_block(k0, k1, off, B, Binv, pconst, iconst, cvec, cscal, ref, qref, ffref, ext,
-               tk, flags, band, P, GS, ATT, CS, UP, AP, ACC, MR, BAD, SC, noise, rec, record):
+               tk, flags, cfn, lay, band, P, GS, ATT, CS, UP, AP, ACC, MR, BAD, SC, CTX, INR,
+               INI, OUTR, STAT, noise, rec, record):
     """Advance the group's flights over samples k0 .. k1-1 (see the module docstring).
 
     Per sample: (A) sensors, controller, truth metrics and motor commands, flight by flight;
@@ -350,9 +357,8 @@ def _run_block(k0, k1, off, B, Binv, pconst, iconst, cvec, cscal, ref, qref, ffr
     n = P.shape[1]
     h, hs, galpha, tmax_motor = pconst[0], pconst[1], pconst[2], pconst[3]
     substeps, delay, alloc, has_load = iconst[0], iconst[1], iconst[2], iconst[3]
-    gyro_on, att_on, K, kw0, implicit = iconst[4], iconst[5], iconst[6], iconst[7], iconst[8]
-    ctrl = iconst[9]
-    a1, a2, nu, mu, un_max = cscal[0], cscal[1], cscal[2], cscal[3], cscal[4]
+    gyro_on, att_on, K, kw0 = iconst[4], iconst[5], iconst[6], iconst[7]
+    ctrl, ffmask = iconst[9], iconst[10]
     ia = 1 if gyro_on else 0
     nbuf = delay + 1
     # the torque rows of B as a tuple of scalars: no array (no alias check) in the sub-step
@@ -401,44 +407,34 @@ def _run_block(k0, k1, off, B, Binv, pconst, iconst, cvec, cscal, ref, qref, ffr
             elif ctrl != CTSM:
                 _rival_step(i, k, ctrl, f0, f1, f2, CS, SC, ref, cvec, cscal, h)
             else:
-                if k == 0:  # controller reset from the first measurement
-                    for a in range(3):
-                        CS[i, a], CS[i, 3 + a], CS[i, 6 + a] = SC[i, 1, a], 0.0, 0.0
-                        CS[i, 9 + a] = 0.0
-                # ---- controller (Reference.core)
+                # ---- the generated C step (designer.sim.cstep), inputs as the PX4 module's
+                INR[i, lay[0]], INR[i, lay[0] + 1] = mw, mx
+                INR[i, lay[0] + 2], INR[i, lay[0] + 3] = my, mz
                 for a in range(3):
-                    f = f0 if a == 0 else (f1 if a == 1 else f2)
-                    l0, l1, l2 = cvec[0, a], cvec[1, a], cvec[2, a]
-                    kc1, kc2, jc, tm = cvec[3, a], cvec[4, a], cvec[5, a], cvec[7, a]
-                    g0, g1, g2, un = CS[i, a], CS[i, 3 + a], CS[i, 6 + a], CS[i, 9 + a]
-                    ed = SC[i, 1, a]
-                    ea = _wrap(SC[i, 0, a] - ref[k, a])
-                    r = ed - ref[k, 3 + a]
-                    lam0 = -l0 * _sig(g0 - ed, 2.0 / 3.0) + g1
-                    lam1 = -l1 * _sig(g1 - lam0, 0.5) + g2
-                    lam2 = -l2 * _sign(g2 - lam1)
-                    s_hat = un + lam0 - g1
-                    ua = jc * (-f - kc1 * _sig(ea, a1) - kc2 * _sig(r, a2) - g1 + ref[k, 6 + a]
-                               + un)
-                    usa = _clip(ua, -tm, tm)
-                    gain = nu + mu * abs(un)
-                    if implicit:
-                        c = lam0 - g1
-                        hk = h * gain
-                        sigma = _clip((un + (1.0 + h * mu) * c) / hk, -1.0, 1.0)
-                        un_new = (un - hk * sigma) / (1.0 + h * mu)
-                    else:
-                        un_new = un + h * (-mu * un - gain * _sign(s_hat))
-                    step = un_new - un
-                    if (ua - usa) * step > 0.0:
-                        step = 0.0
+                    INR[i, lay[1] + a] = GS[i, a]
+                for c4 in range(4):
+                    INR[i, lay[2] + c4] = qref[k, c4]
+                INR[i, lay[3]] = h
+                if ffmask != 0:
+                    for a in range(3):
+                        INR[i, lay[4] + a] = ref[k, 3 + a]
+                        INR[i, lay[5] + a] = ref[k, 6 + a]
+                INI[i, lay[8]] = ffmask
+                status = call_step(cfn, CTX.ctypes.data + i * CTX.strides[0],
+                                   INR.ctypes.data + i * INR.strides[0],
+                                   OUTR.ctypes.data + i * OUTR.strides[0])
+                if status != 0:
+                    STAT[i] += 1
+                if record:  # the C step's own inputs, as rounded into its struct
+                    for c4 in range(4):
+                        rec[j, off + i, _REC_CIN + c4] = INR[i, lay[0] + c4]
+                    for a in range(3):
+                        rec[j, off + i, _REC_CIN + 4 + a] = INR[i, lay[1] + a]
+                for a in range(3):
+                    SC[i, 3, a] = OUTR[i, lay[11] + a]
+                    SC[i, 4, a] = OUTR[i, lay[10] + a]
                     if record:
-                        rec[j, off + i, 12 + a] = g1
-                    CS[i, a] = g0 + h * (lam0 + f + usa / jc)
-                    CS[i, 3 + a] = g1 + h * lam1
-                    CS[i, 6 + a] = g2 + h * lam2
-                    CS[i, 9 + a] = _clip(un + step, -un_max, un_max)
-                    SC[i, 3, a], SC[i, 4, a] = ua, usa
+                        rec[j, off + i, 12 + a] = OUTR[i, lay[12] + a]
             # ---- truth and metrics (simulate)
             t0_, t1_, t2_, tsr, tcr, tsp, tcp = _euler(qw, qx, qy, qz)
             SC[i, 2, 0], SC[i, 2, 1], SC[i, 2, 2] = t0_, t1_, t2_
@@ -669,6 +665,7 @@ def simulate_compiled(
     settle_band: np.ndarray | float | None = None,
     threads: int = 1,
     controller: str = "ctsmbaadc",
+    precision: Precision = "f32",
 ) -> SimResult:
     """:func:`designer.sim.simulate.simulate` for any controller of COMPILED_CONTROLLERS on the
     rigid plant, compiled.
@@ -736,20 +733,17 @@ def simulate_compiled(
         cscal = np.array([px.yaw_w, 1.0 - math.exp(-2.0 * math.pi * px.p.dgyro_cutoff_hz * h)])
         qref = np.ascontiguousarray(quaternion_from_euler(eta_d))
         ffref = np.ascontiguousarray(body_from_euler_rates(eta_d, eta_d_dot))
-        implicit = False
-    elif controller != "ctsmbaadc":
+    elif controller not in CTSM_VARIANTS:
         cvec, cscal = _rival_constants(design, controller)
-        implicit = False
-    else:
-        R = Reference(design)
-        cvec = np.stack([np.broadcast_to(np.asarray(x, dtype=float), (3,)) for x in
-                         (R.l0, R.l1, R.l2, R.k1, R.k2, R.J, R.gyro, R.torque_max)])
-        cscal = np.array([R.alpha1, R.alpha2, R.nu, R.mu, R.un_max], dtype=float)
-        implicit = R.implicit
+    else:  # the generated C step: the set-point quaternion in, the module's own filter
+        cvec, cscal = np.zeros((8, 3)), np.zeros(1)
+        cvec[7] = v.torque_max  # the time-saturated metric's threshold
+        qref = np.ascontiguousarray(quaternion_from_euler(eta_d))
+    cstep = CStep.of(design, precision) if controller in CTSM_VARIANTS else None
     pconst = np.array([h, hs, galpha, v.max_motor_thrust], dtype=float)
     iconst = np.array([cfg.substeps, delay, bool(cfg.allocation), bool(np.any(load_mass)),
-                       gyro_on, att_on, K, kw0, implicit, _CODES[controller]],
-                      dtype=np.int64)
+                       gyro_on, att_on, K, kw0, 0, _CODES[controller],
+                       CTSM_VARIANTS.get(controller, 0)], dtype=np.int64)
     # ---- state, as the numpy plant's constructor
     q0 = quaternion_from_euler(np.broadcast_to(np.asarray(scenario.initial_attitude, float),
                                                (n, 3)))
@@ -766,6 +760,14 @@ def simulate_compiled(
     MR = np.zeros(n)
     BAD = np.zeros(n, dtype=np.bool_)
     SC = np.zeros((n, 5, 3))  # per flight: measured eta, eta', true eta, torque_cmd, torque
+    STAT = np.zeros(n, dtype=np.int64)  # samples whose C step returned a status other than OK
+    if cstep is not None:
+        CTX, INR, INI, OUTR = cstep.buffers(n)
+        cfn, lay = cstep.address, cstep.layout_vector()
+    else:  # placeholders of the C step's buffers (one type for every controller)
+        CTX, INR, INI, OUTR = (np.zeros((n, 1), dtype=np.uint8), np.zeros((n, 1)),
+                               np.zeros((n, 1), dtype=np.int32), np.zeros((n, 1)))
+        cfn, lay = 0, np.zeros(len(LAYOUT_KEYS), dtype=np.int64)
     # ---- flight groups, one per thread: the (rows, flights) arrays are copied per group so
     # that each is contiguous; the per-flight arrays are views (results land in them)
     # the calling thread runs group 0 and then draws the next noise block for all flights:
@@ -780,7 +782,7 @@ def simulate_compiled(
         sl = slice(lo, hi)
         groups.append((int(lo), np.ascontiguousarray(P[:, sl]),
                        GS[sl], ATT[sl], CS[sl], UP[sl], AP[sl], ACC[sl], MR[sl], BAD[sl],
-                       SC[sl]))
+                       SC[sl], CTX[sl], INR[sl], INI[sl], OUTR[sl], STAT[sl]))
     # ---- noise blocks, drawn in the numpy plant's order: (samples, kinds, flights, 3)
     rng = np.random.default_rng(seed)
     nd = int(gyro_on) + int(att_on)
@@ -795,9 +797,9 @@ def simulate_compiled(
         _draw(rng, out)
         return out
 
-    rec_all = np.zeros((K if record else 0, n, 3 * len(REC_FIELDS)))
+    rec_all = np.zeros((K if record else 0, n, _REC_CIN + 7))
     consts = (alloc.B, alloc.B_inv, pconst, iconst, cvec, cscal, ref, qref, ffref, ext, t,
-              flags)
+              flags, cfn, lay)
 
     def run(g: tuple, k0: int, k1: int, noise: np.ndarray, rec: np.ndarray) -> None:
         off, p, *state = g
@@ -825,6 +827,9 @@ def simulate_compiled(
     acc = Accumulated(*(ACC[:, r].copy() for r in range(8)), MR.copy())
     res = SimResult(scenario, controller, cfg, n, seed, acc)
     res.extra["unstable"] = np.flatnonzero(BAD)
+    if cstep is not None:
+        res.extra["c_status_samples"] = STAT.copy()
+        res.extra["c_library"] = str(cstep.lib)
     if check and BAD.any():
         idx = np.flatnonzero(BAD)
         raise Unstable(
@@ -835,6 +840,10 @@ def simulate_compiled(
     if record:
         recs = {f: rec_all[:, :, 3 * c:3 * c + 3] for c, f in enumerate(REC_FIELDS)}
         res.extra["record"] = recs
+        if cstep is not None:
+            res.extra["c_inputs"] = {"q": rec_all[:, :, _REC_CIN:_REC_CIN + 4],
+                                     "omega": rec_all[:, :, _REC_CIN + 4:_REC_CIN + 7],
+                                     "q_sp": qref, "dt": h}
         res.extra["t"] = t
         # the Trajectory, as the numpy path's (its plant only gives the load torque)
         q_end = np.concatenate([g[1][_Q:_Q + 4].T for g in groups])
@@ -843,5 +852,6 @@ def simulate_compiled(
         plant = make_plant(design, cfg, n, np.random.default_rng(0),
                            np.array(scenario.initial_attitude))
         res.traj = trajectory(design, scenario, plant, recs,
-                              recs["d_hat"] if controller == "ctsmbaadc" else None, rate_end)
+                              recs["d_hat"] if controller in CTSM_VARIANTS else None,
+                              rate_end)
     return res

@@ -30,7 +30,8 @@ PAPER_TABLE2: dict[str, dict[str, tuple[float, float, float]]] = {
     "ctsmbaadc": {"ise": (0.066, 0.064, 0.02512), "iadu": (1.425, 1.610, 0.535)},
 }
 LABELS = {
-    "ctsmbaadc": "CTSMBAADC", "bssmc": "BSSMC", "bssmc_sign": "BSSMC (sign)", "tc": "TC",
+    "ctsmbaadc": "CTSMBAADC", "ctsmbaadc_ff": "CTSMBAADC + feed-forward", "bssmc": "BSSMC",
+    "bssmc_sign": "BSSMC (sign)", "tc": "TC",
     "anftsmc": "ANFTSMC", "px4": "PX4 cascade",
 }
 

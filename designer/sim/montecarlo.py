@@ -57,6 +57,7 @@ class MonteCarloSpec:
     load_radius: float | None = None  # m; None: the design's arm length
     base: PlantConfig = PlantConfig()
     duration: float | None = None  # s, override the scenario's duration
+    precision: str = "f32"  # of the generated C core CTSMBAADC flies (compiled backend)
 
 
 def sample_parameters(design: Design, spec: MonteCarloSpec, n: int, seed: int) -> dict:
@@ -99,7 +100,7 @@ def _chunk_job(args) -> dict:
         from designer.sim.kernel import simulate_compiled
 
         res = simulate_compiled(design, sc, cfg, n=n, seed=seed, check=False,
-                                controller=controller)
+                                controller=controller, precision=spec.precision)
     else:
         res = simulate(design, sc, make_controller(controller, design, n), cfg, n=n,
                        seed=seed, record=False, check=False)
@@ -136,7 +137,7 @@ def run_montecarlo(
     if backend not in BACKENDS:
         raise ValueError(f"backend = {backend!r}: must be one of {', '.join(BACKENDS)}")
     params = sample_parameters(design, spec, n, seed)
-    if any(c not in ("ctsmbaadc", "px4") for c in spec.controllers):
+    if any(c not in ("ctsmbaadc", "ctsmbaadc_ff", "px4") for c in spec.controllers):
         tune_rivals(design)  # once, before forking workers
     chunks = [np.arange(i, min(i + CHUNK, n)) for i in range(0, n, CHUNK)]
     seeds = np.random.SeedSequence(seed).spawn(len(chunks) + 1)[1:]

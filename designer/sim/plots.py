@@ -25,7 +25,8 @@ from designer.sim.simulate import Trajectory  # noqa: E402
 
 AXIS_LABELS = ("roll φ", "pitch θ", "yaw ψ")
 COLORS = {
-    "ctsmbaadc": "#d62728", "bssmc": "#1f77b4", "bssmc_sign": "#17becf", "tc": "#2ca02c",
+    "ctsmbaadc": "#d62728", "ctsmbaadc_ff": "#8c564b", "bssmc": "#1f77b4",
+    "bssmc_sign": "#17becf", "tc": "#2ca02c",
     "anftsmc": "#9467bd", "px4": "#ff7f0e",
 }
 MAX_POINTS = 6000

@@ -23,7 +23,7 @@ from designer.sim.plots import write_figures
 from designer.sim.scenarios import Scenario, ScenarioError, get_scenario
 from designer.sim.simulate import SimResult, effective_config, simulate
 
-DEFAULT_CONTROLLERS = ("ctsmbaadc", "bssmc", "tc", "anftsmc", "px4")
+DEFAULT_CONTROLLERS = ("ctsmbaadc", "ctsmbaadc_ff", "bssmc", "tc", "anftsmc", "px4")
 DEFAULT_SCENARIOS = ("stabilisation", "tracking", "load")
 SETTLE_BAND_DEG = 0.1
 PAPER_SCENARIO = "load"  # Table II is the load experiment
@@ -173,13 +173,15 @@ def run_simulation(
     plots: bool = True,
     formats: tuple[str, ...] = ("png", "svg"),
     backend: str = "compiled",
+    precision: str = "f32",
 ) -> SimulationResults:
     """Simulate each scenario (built-in name or TOML path) with each controller, one flight.
 
     ``backend="compiled"`` runs the flights on the rigid plant through the numba kernel
-    (:func:`designer.sim.kernel.simulate_compiled`, the same results to ~1e-11, about 50×
-    faster for one flight); the Euler plant, and ``backend="numpy"``, use
-    :func:`designer.sim.simulate.simulate`.
+    (:func:`designer.sim.kernel.simulate_compiled`, about 50× faster for one flight), where
+    CTSMBAADC is the generated C core itself in ``precision`` (in f64 the same results as the
+    numpy oracle to ~1e-11); the Euler plant, and ``backend="numpy"``, use
+    :func:`designer.sim.simulate.simulate` with the numpy oracle.
 
     ``None`` or empty lists mean DEFAULT_SCENARIOS / DEFAULT_CONTROLLERS.  Raises Unstable if a
     flight diverges, KeyError for an unknown controller, ScenarioError for a bad scenario.
@@ -191,7 +193,7 @@ def run_simulation(
                                               plant_overrides)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)  # only once every argument is known good
-    tuned = any(c not in ("ctsmbaadc", "px4") for c in controllers)
+    tuned = any(c not in ("ctsmbaadc", "ctsmbaadc_ff", "px4") for c in controllers)
     tuning = tune_rivals(design) if tuned else None
     runs: dict[str, dict[str, SimResult]] = {}
     mets: dict[str, dict[str, dict[str, list[float]]]] = {}
@@ -202,7 +204,7 @@ def run_simulation(
         for c in controllers:
             if backend == "compiled" and kernel.supported(c, effective_config(sc, cfg)):
                 res = kernel.simulate_compiled(design, sc, cfg, n=1, seed=seed, record=True,
-                                               check=True, controller=c)
+                                               check=True, controller=c, precision=precision)
             else:
                 res = simulate(design, sc, make_controller(c, design, 1), cfg, n=1, seed=seed,
                                record=True, check=True, progress=progress)
