@@ -309,6 +309,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     for name in res.tables:
         md = out / f"table2_{name}.md"
         print(md.read_text(encoding="utf-8"))
+    print((out / "oscillations.md").read_text(encoding="utf-8"))
     if args.montecarlo:
         print((out / "montecarlo.md").read_text(encoding="utf-8"))
     _err(f"wrote {out}")
@@ -521,9 +522,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--controllers", type=_controller_list, metavar="LIST",
                    help="comma-separated: ctsmbaadc,bssmc,bssmc_sign,tc,anftsmc,"
                    "px4 (default: ctsmbaadc,bssmc,tc,anftsmc,px4)")
-    s.add_argument("--plant", choices=("rigid", "euler", "ideal-rigid"), default="rigid",
+    s.add_argument("--plant", choices=("rigid", "euler", "ideal-rigid", "sih"),
+                   default="rigid",
                    help="rigid: realistic (motors, noise, delay; default); euler: the paper's "
-                   "eq. 2; ideal-rigid: rigid body without noise or lag")
+                   "eq. 2; ideal-rigid: rigid body without noise or lag; sih: PX4's SIH quad "
+                   "(50 ms motors, its gyro noise)")
     s.add_argument("--seed", type=_bounded_int(0, MAX_SEED, "a 64-bit seed"), default=0,
                    help="random seed, a non-negative integer (default 0)")
     s.add_argument("--montecarlo", type=_positive_int, metavar="N",

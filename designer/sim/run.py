@@ -44,17 +44,31 @@ class SimulationResults:
     files: list[Path] = field(default_factory=list)
 
 
+# PX4's SIH quad (src/modules/simulation/simulator_sih, PX4 02e73e3b): first-order motors of
+# SIH_T_TAU = 0.05 s both ways, thrust linear in the command; gyro noise 0.14 / 0.07 / 0.03
+# rad/s per axis (sih.cpp, armed), here 0.07 on every axis (the plant has one level), through
+# PX4's IMU_GYRO_CUTOFF 40 Hz; the estimate one sample late.  Not modelled: SIH_KDW's angular
+# damping (0.025 N m s: a 1.2 s time constant on yaw, slow against the loop) and the
+# accelerometer/EKF path.  The vehicle (mass, inertia, 5 N motors, 0.2 m arms) is the design's.
+SIH_PLANT = PlantConfig(motor_tau_up=0.05, motor_tau_down=0.05, gyro_noise=0.07,
+                        gyro_cutoff_hz=40.0, att_noise=0.0002, att_delay=1)
+PLANTS = ("rigid", "euler", "ideal-rigid", "sih")
+
+
 def plant_config(plant: str = "rigid", **overrides: object) -> PlantConfig:
-    """``"rigid"`` (realistic defaults), ``"euler"`` (paper model, ideal) or ``"ideal-rigid"``
-    (rigid body, no noise/lag/delay), with field overrides."""
+    """``"rigid"`` (realistic defaults), ``"euler"`` (paper model, ideal), ``"ideal-rigid"``
+    (rigid body, no noise/lag/delay) or ``"sih"`` (PX4's SIH quad, :data:`SIH_PLANT`), with
+    field overrides."""
     if plant == "rigid":
         cfg = PlantConfig()
+    elif plant == "sih":
+        cfg = SIH_PLANT
     elif plant == "euler":
         cfg = ideal_config("euler")
     elif plant == "ideal-rigid":
         cfg = ideal_config("rigid")
     else:
-        raise ValueError(f"plant = {plant!r}: must be 'rigid', 'euler' or 'ideal-rigid'")
+        raise ValueError(f"plant = {plant!r}: must be one of {', '.join(PLANTS)}")
     return cfg.with_(**overrides) if overrides else cfg
 
 
@@ -76,6 +90,38 @@ def flight_metrics(res: SimResult) -> dict[str, list[float]]:
         else:
             out["overshoot_pct"] = M.overshoot(e)
     return {k: [float(x) for x in np.asarray(v)] for k, v in out.items()}
+
+
+SPECTRUM_SKIP = 2.0  # s: the start of a flight (its transient) is left out of the spectrum
+
+
+def limit_cycles(res: SimResult) -> list | None:
+    """Dominant torque oscillation per axis of flight 0 (``Oscillation`` or None each), by the
+    detector ``designer log`` applies to flight logs (designer.flightlog.metrics.spectrum),
+    after SPECTRUM_SKIP s; None when the flight is too short for its windows."""
+    from designer.flightlog.metrics import spectrum
+
+    tr = res.traj
+    if tr is None:
+        return None
+    sp = spectrum(tr.t, tr.torque[:, 0, :], [(SPECTRUM_SKIP, float(tr.t[-1]))])
+    return None if sp is None else sp.peaks
+
+
+def oscillation_markdown(runs: dict[str, dict[str, SimResult]]) -> str:
+    """Table of the dominant torque oscillations (frequency, amplitude) per run and axis."""
+    lines = ["| scenario | controller | roll | pitch | yaw |", "|---|---|---|---|---|"]
+    for name, by_ctrl in runs.items():
+        for c, r in by_ctrl.items():
+            peaks = limit_cycles(r)
+            if peaks is None:
+                cells = ["(flight too short)"] * 3
+            else:
+                cells = ["none" if p is None else f"{p.freq:.2f} Hz, {p.amp:.3g} N m"
+                         for p in peaks]
+            lines.append(f"| {name} | {M.LABELS.get(c, c)} | " + " | ".join(cells) + " |")
+    return ("Dominant torque oscillation above 1 Hz (the `designer log` detector), after "
+            f"{SPECTRUM_SKIP:g} s:\n\n" + "\n".join(lines) + "\n")
 
 
 # Resource bounds (measured: ~330 B of recorded trajectory and figure data per sample and
@@ -225,6 +271,9 @@ def run_simulation(
         for s, cm in mets.items() for c, m in cm.items() for k, v in m.items() for i in range(3)
     ]
     files.append(M.write_csv(out_dir / "metrics.csv", long_rows))
+    osc = out_dir / "oscillations.md"
+    osc.write_text(oscillation_markdown(runs), encoding="utf-8")
+    files.append(osc)
     files.append(_write_tuning(out_dir / "tuning.md", tuning))
     res = SimulationResults(design, cfg, seed, scs, runs, mets, tables, tuning, files)
     files.append(_write_json(out_dir / "results.json", res))

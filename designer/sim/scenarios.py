@@ -219,7 +219,20 @@ def load_steps() -> Scenario:
     )
 
 
-BUILTIN = {"stabilisation": stabilisation, "tracking": tracking, "load": load_steps}
+def hover() -> Scenario:
+    """Level hover at eta_d = 0 for 20 s from rest: what a limit cycle shows on (the PX4 SIH
+    flights hold such a hover for 15 s)."""
+    return Scenario(
+        name="hover",
+        duration=20.0,
+        initial_attitude=(0.0, 0.0, 0.0),
+        filter=False,
+        description="level hover at eta_d = 0 from rest, 20 s (limit cycles, noise)",
+    )
+
+
+BUILTIN = {"stabilisation": stabilisation, "tracking": tracking, "load": load_steps,
+           "hover": hover}
 
 
 # ----------------------------------------------------------------------------- TOML
