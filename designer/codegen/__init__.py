@@ -9,21 +9,26 @@ from designer.design import Design
 
 
 def generate_files(
-    design: Design, px4_api: str = "v1.16", math: MathMode = "exact"
+    design: Design, px4_api: str = "main", math: MathMode = "exact",
+    px4_layout: str = "external",
 ) -> dict[str, str]:
     """Every generated file of a design, ``{relative path: text}`` (sorted, deterministic).
 
     ``c/<prefix>_f32.{h,c}``, ``c/<prefix>_f64.{h,c}`` and the PX4 module ``px4/<module>/...``
-    (API ``px4_api``, see :func:`designer.codegen.px4.render_px4`).  ``math``: ``"exact"``
+    (API ``px4_api``, layout ``px4_layout`` ``"external"`` or ``"in-tree"``, see
+    :func:`designer.codegen.px4.render_px4`).  ``math``: ``"exact"``
     (libm) or ``"fast"`` (polynomial helpers in the float32 core, also in the PX4 module's
     copy of it; see :class:`designer.codegen.config.CConfig`).
     """
     from designer.codegen.c_core import render_c
     from designer.codegen.px4 import render_px4
 
+    if px4_layout not in ("external", "in-tree"):
+        raise ValueError(f"px4_layout = {px4_layout!r}: must be 'external' or 'in-tree'")
     files = dict(render_c(design, math=math))
     core = {PurePosixPath(p).name: t for p, t in files.items()}
-    for path, text in render_px4(design, px4_api).items():
+    px4 = render_px4(design, px4_api, external=px4_layout == "external")
+    for path, text in px4.items():
         name = PurePosixPath(path).name
         if math != "exact" and name.startswith(f"{design.module.c_prefix}_f32."):
             text = core[name]  # the module carries the core generated in this mode

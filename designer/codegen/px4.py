@@ -352,7 +352,8 @@ class Px4TreeError(ValueError):
 
 
 _COMMENT_RE = re.compile(r"/\*.*?\*/|//[^\n]*", re.S)
-_TEMPLATE_BASE_RE = re.compile(r"template\s*<\s*(?:class|typename)\s+\w+\s*>\s*class\s+ModuleBase\b")
+_TEMPLATE_BASE_RE = re.compile(
+    r"template\s*<\s*(?:class|typename)\s+\w+\s*>\s*class\s+ModuleBase\b")
 _DESCRIPTOR_RE = re.compile(r"\bclass\s+ModuleBase\s*\{.*?\bstruct\s+Descriptor\b", re.S)
 
 
@@ -482,6 +483,8 @@ def render_px4(
         "en": next(p for p in params if p.name == f"{param_prefix}_EN"),
         "stale": next(p for p in params if p.name == f"{param_prefix}_STALE_TMO"),
         "bounds": _bounds(params),
+        "authority": "/".join(p.name for p in params
+                              if (p.field or "").startswith("torque_authority")),
         "rotors": _rotor_shape(design),
         "nominal_dt": _c_float(design.dt),
         "rate_hz": design.loop.rate_hz,

@@ -1,17 +1,21 @@
 /* TEST FIXTURE: closed-loop-free scenario driver for the generated PX4 module, linked with
  * the module, the generated core and px4_mock_runtime.cpp (see tests/px4_mock/README.md).
- * Compile-time inputs: PX4_MOCK_MAIN (the module's <name>_main), PX4_MOCK_P_K1_R and
- * PX4_MOCK_P_EN (px4::params names). Prints "KEY values..." lines that the test parses. */
+ * Compile-time inputs: PX4_MOCK_MAIN (the module's <name>_main) and the px4::params names
+ * PX4_MOCK_P_K1_R, PX4_MOCK_P_EN, PX4_MOCK_P_STALE, PX4_MOCK_P_DT_MIN, PX4_MOCK_P_DT_MAX.
+ * Prints "KEY values..." lines that the test parses; "MARK name" lines split the log. */
 
 #include <drivers/drv_hrt.h>
 #include <px4_platform_common/module_params.h>
 #include <px4_platform_common/px4_work_queue/ScheduledWorkItem.hpp>
+#include <uORB/Publication.hpp>
 #include <uORB/topics/parameter_update.h>
+#include <uORB/topics/rate_ctrl_status.h>
 #include <uORB/topics/vehicle_angular_velocity.h>
 #include <uORB/topics/vehicle_attitude.h>
 #include <uORB/topics/vehicle_attitude_setpoint.h>
 #include <uORB/topics/vehicle_control_mode.h>
 #include <uORB/topics/vehicle_land_detected.h>
+#include <uORB/topics/vehicle_rates_setpoint.h>
 #include <uORB/topics/vehicle_thrust_setpoint.h>
 #include <uORB/topics/vehicle_torque_setpoint.h>
 
@@ -25,17 +29,64 @@ void px4_mock_set_time(hrt_abstime now);
 static hrt_abstime g_t = 1000000;
 static bool g_armed = true;
 
-static int module(const char *command)
+static int module(const char *command, const char *arg = nullptr)
 {
 	char name[] = "module";
 	char cmd[32];
+	char opt[32];
 	std::snprintf(cmd, sizeof(cmd), "%s", command);
-	char *argv[] = {name, cmd, nullptr};
+	std::snprintf(opt, sizeof(opt), "%s", arg ? arg : "");
+	char *argv[] = {name, cmd, arg ? opt : nullptr, nullptr};
 	std::fflush(stdout);
-	const int rc = PX4_MOCK_MAIN(2, argv);
+	const int rc = PX4_MOCK_MAIN(arg ? 3 : 2, argv);
 	std::fflush(stdout);
 	return rc;
 }
+
+static void mark(const char *name)
+{
+	std::printf("MARK %s\n", name);
+	std::fflush(stdout);
+}
+
+/* PX4's stock controllers as far as the module can see them: their publications */
+struct FakeRateControl {
+	/* mc_rate_control advertises rate_ctrl_status in its constructor */
+	FakeRateControl() { _status_pub.advertise(); }
+	uORB::Publication<rate_ctrl_status_s> _status_pub{ORB_ID(rate_ctrl_status)};
+};
+
+struct FakeAttControl {
+	/* mc_att_control publishes vehicle_rates_setpoint once attitude control is enabled */
+	FakeAttControl()
+	{
+		vehicle_rates_setpoint_s sp{};
+		_rates_pub.publish(sp);
+	}
+	uORB::Publication<vehicle_rates_setpoint_s> _rates_pub{ORB_ID(vehicle_rates_setpoint)};
+};
+
+/* control_allocator's CA_ROTOR* of a 4-rotor frame: px, py, km per rotor */
+static void set_rotors(int count, const float geometry[4][3])
+{
+	px4_mock_param_set_named("CA_ROTOR_COUNT", static_cast<float>(count));
+
+	for (int i = 0; i < 4; i++) {
+		char name[24];
+		std::snprintf(name, sizeof(name), "CA_ROTOR%d_PX", i);
+		px4_mock_param_set_named(name, geometry[i][0]);
+		std::snprintf(name, sizeof(name), "CA_ROTOR%d_PY", i);
+		px4_mock_param_set_named(name, geometry[i][1]);
+		std::snprintf(name, sizeof(name), "CA_ROTOR%d_KM", i);
+		px4_mock_param_set_named(name, geometry[i][2]);
+		std::snprintf(name, sizeof(name), "CA_ROTOR%d_CT", i);
+		px4_mock_param_set_named(name, 6.5f);
+	}
+}
+
+// ROMFS/px4fmu_common/init.d-posix/airframes: 10040_sihsim_quadx and 4001_gz_x500
+static const float SIH_QUAD[4][3] {{1.f, 1.f, 0.05f}, {-1.f, -1.f, 0.05f}, {1.f, -1.f, -0.05f}, {-1.f, 1.f, -0.05f}};
+static const float X500[4][3] {{0.13f, 0.22f, 0.05f}, {-0.13f, -0.20f, 0.05f}, {0.13f, -0.22f, -0.05f}, {-0.13f, 0.20f, -0.05f}};
 
 static unsigned torque_pubs() { return px4_mock_orb_generation(ORB_ID(vehicle_torque_setpoint)); }
 
@@ -49,6 +100,8 @@ static void publish_mode(bool armed)
 	m.flag_control_altitude_enabled = true;
 	px4_mock_orb_publish(ORB_ID(vehicle_control_mode), &m);
 }
+
+static void set_param(px4::params p, float value) { px4_mock_param_set(static_cast<int>(p), value); }
 
 static void publish_param_update()
 {
@@ -109,7 +162,51 @@ int main()
 	}
 
 	px4_mock_set_time(g_t);
+
+	// PX4's controllers running: refused, naming them
+	mark("refusals");
+	FakeRateControl *rate_control = new FakeRateControl();
+	std::printf("START_RATE_CONTROL rc=%d\n", module("start"));
+	delete rate_control; // mc_rate_control stop
+
+	{
+		// some other torque publisher
+		uORB::Publication<vehicle_torque_setpoint_s> other{ORB_ID(vehicle_torque_setpoint)};
+		vehicle_torque_setpoint_s tq{};
+		other.publish(tq);
+		std::printf("START_TORQUE rc=%d\n", module("start"));
+	}
+
+	FakeAttControl *att_control = new FakeAttControl();
+	std::printf("START_ATT_CONTROL rc=%d\n", module("start"));
+	std::printf("START_BAD_FLAG rc=%d\n", module("start", "-x"));
+
+	// -a: mc_att_control may keep running; CA_ROTOR* not set: geometry not checked
+	mark("allow_att");
+	std::printf("START_ALLOW_ATT rc=%d\n", module("start", "-a"));
+	module("status");
+	module("stop");
+	step();
+	delete att_control; // mc_att_control stop
+
+	// a frame of another shape than the design's X quad, then another rotor count
+	mark("x500");
+	set_rotors(4, X500);
+	std::printf("START_X500 rc=%d\n", module("start"));
+	module("status");
+	module("stop");
+	step();
+	mark("hex");
+	set_rotors(6, SIH_QUAD);
+	std::printf("START_HEX rc=%d\n", module("start"));
+	module("stop");
+	step();
+
+	// the SIH quad: the design's shape
+	mark("sih");
+	set_rotors(4, SIH_QUAD);
 	std::printf("START rc=%d\n", module("start"));
+	mark("scenario");
 
 	vehicle_land_detected_s land{};
 	land.timestamp = g_t;
@@ -182,28 +279,75 @@ int main()
 
 	for (int i = 0; i < 200; i++) { step(); }
 
-	// an invalid parameter set is rejected, the controller keeps running
-	px4_mock_param_set(static_cast<int>(px4::params::PX4_MOCK_P_K1_R), -1.f);
+	// mc_rate_control started while the module runs: reported once
+	mark("rate_control_started");
+	rate_control = new FakeRateControl();
+
+	for (int i = 0; i < 500; i++) { step(); }
+
+	module("status");
+	delete rate_control;
+
+	for (int i = 0; i < 500; i++) { step(); }
+
+	mark("parameters");
+
+	// values outside the module.yaml range: the set is rejected, the controller keeps running
+	const float stale = px4_mock_param_value(static_cast<int>(px4::params::PX4_MOCK_P_STALE));
+	const float k1_r = px4_mock_param_value(static_cast<int>(px4::params::PX4_MOCK_P_K1_R));
+	set_param(px4::params::PX4_MOCK_P_K1_R, -1.f);
+	set_param(px4::params::PX4_MOCK_P_STALE, 20.f);
 	publish_param_update();
 	before = torque_pubs();
 
 	for (int i = 0; i < 10; i++) { step(); }
 
 	print_outputs("REJECTED", before);
-	px4_mock_param_set(static_cast<int>(px4::params::PX4_MOCK_P_K1_R), 35.f);
+
+	// the stale timeout of 20 s was refused with the set: the previous one still applies
+	before = torque_pubs();
+
+	for (int i = 0; i < 80; i++) { step(true, 0.f, false); }
+
+	print_outputs("STALE_AFTER_REJECT", before);
+
+	for (int i = 0; i < 200; i++) { step(); }
+
+	set_param(px4::params::PX4_MOCK_P_K1_R, k1_r);
+	set_param(px4::params::PX4_MOCK_P_STALE, stale);
+	publish_param_update();
+	step();
+
+	// in range, but rejected by the core (dt_max < dt_min): named by its status code
+	const float dt_min = px4_mock_param_value(static_cast<int>(px4::params::PX4_MOCK_P_DT_MIN));
+	const float dt_max = px4_mock_param_value(static_cast<int>(px4::params::PX4_MOCK_P_DT_MAX));
+	set_param(px4::params::PX4_MOCK_P_DT_MIN, 0.01f);
+	set_param(px4::params::PX4_MOCK_P_DT_MAX, 0.005f);
+	publish_param_update();
+	before = torque_pubs();
+
+	for (int i = 0; i < 10; i++) { step(); }
+
+	print_outputs("CORE_REJECTED", before);
+	set_param(px4::params::PX4_MOCK_P_DT_MIN, dt_min);
+	set_param(px4::params::PX4_MOCK_P_DT_MAX, dt_max);
 	publish_param_update();
 	step();
 	module("status");
 
+	for (int i = 0; i < 200; i++) { step(); }
+
+	mark("end_parameters");
+
 	// disabled: one zero setpoint, then nothing
-	px4_mock_param_set(static_cast<int>(px4::params::PX4_MOCK_P_EN), 0.f);
+	set_param(px4::params::PX4_MOCK_P_EN, 0.f);
 	publish_param_update();
 	before = torque_pubs();
 
 	for (int i = 0; i < 10; i++) { step(); }
 
 	print_outputs("DISABLED", before);
-	px4_mock_param_set(static_cast<int>(px4::params::PX4_MOCK_P_EN), 1.f);
+	set_param(px4::params::PX4_MOCK_P_EN, 1.f);
 	publish_param_update();
 
 	for (int i = 0; i < 100; i++) { step(); }
@@ -215,7 +359,9 @@ int main()
 	for (int i = 0; i < 10; i++) { step(); }
 
 	print_outputs("DISARMED", before);
+	mark("disarmed_status");
 	module("status");
+	mark("end_disarmed_status");
 
 	// stop: the work item exits on its next cycle
 	module("stop");

@@ -4,17 +4,20 @@
 
 #include <drivers/drv_hrt.h>
 #include <lib/perf/perf_counter.h>
+#include <px4_platform_common/getopt.h>
 #include <px4_platform_common/log.h>
 #include <px4_platform_common/module.h>
 #include <px4_platform_common/module_params.h>
 #include <px4_platform_common/px4_work_queue/ScheduledWorkItem.hpp>
 #include <uORB/SubscriptionCallback.hpp>
 #include <uORB/topics/parameter_update.h>
+#include <uORB/topics/rate_ctrl_status.h>
 #include <uORB/topics/vehicle_angular_velocity.h>
 #include <uORB/topics/vehicle_attitude.h>
 #include <uORB/topics/vehicle_attitude_setpoint.h>
 #include <uORB/topics/vehicle_control_mode.h>
 #include <uORB/topics/vehicle_land_detected.h>
+#include <uORB/topics/vehicle_rates_setpoint.h>
 #include <uORB/topics/vehicle_thrust_setpoint.h>
 #include <uORB/topics/vehicle_torque_setpoint.h>
 
@@ -30,11 +33,13 @@
 	extern "C" const struct orb_metadata __orb_##name = {#name, sizeof(name##_s), sizeof(name##_s), 0, 0, 1}
 
 PX4_MOCK_TOPIC(parameter_update);
+PX4_MOCK_TOPIC(rate_ctrl_status);
 PX4_MOCK_TOPIC(vehicle_angular_velocity);
 PX4_MOCK_TOPIC(vehicle_attitude);
 PX4_MOCK_TOPIC(vehicle_attitude_setpoint);
 PX4_MOCK_TOPIC(vehicle_control_mode);
 PX4_MOCK_TOPIC(vehicle_land_detected);
+PX4_MOCK_TOPIC(vehicle_rates_setpoint);
 PX4_MOCK_TOPIC(vehicle_thrust_setpoint);
 PX4_MOCK_TOPIC(vehicle_torque_setpoint);
 
@@ -61,6 +66,7 @@ extern "C" void px4_mock_log(int level, const char *fmt, ...)
 struct Topic {
 	std::vector<unsigned char> data;
 	unsigned generation{0};
+	bool advertised{false}; ///< uORB::DeviceNode::_advertised of instance 0
 };
 
 static std::map<const orb_metadata *, Topic> g_topics;
@@ -98,6 +104,17 @@ void px4_mock_orb_publish(const orb_metadata *meta, const void *data)
 			cb.second->call();
 		}
 	}
+}
+
+/* as uORB::DeviceNode: one flag per instance, set by any advertiser and cleared by any
+ * unadvertise (uORB::DeviceNode::unadvertise), even if another publisher is left */
+void px4_mock_orb_advertise(const orb_metadata *meta) { g_topics[meta].advertised = true; }
+void px4_mock_orb_unadvertise(const orb_metadata *meta) { g_topics[meta].advertised = false; }
+
+int orb_exists(const orb_metadata *meta, int instance)
+{
+	auto it = g_topics.find(meta);
+	return (instance == 0 && it != g_topics.end() && it->second.advertised) ? PX4_OK : PX4_ERROR;
 }
 
 void px4_mock_orb_register_callback(const orb_metadata *meta, uORB::SubscriptionCallback *callback)
@@ -179,6 +196,80 @@ static float g_params[512];
 float px4_mock_param_value(int index) { return g_params[index]; }
 void px4_mock_param_set(int index, float value) { g_params[index] = value; }
 
+static std::vector<std::pair<std::string, float>> g_named;
+
+void px4_mock_param_set_named(const char *name, float value)
+{
+	for (auto &p : g_named) {
+		if (p.first == name) {
+			p.second = value;
+			return;
+		}
+	}
+
+	g_named.emplace_back(name, value);
+}
+
+void px4_mock_param_clear_named() { g_named.clear(); }
+
+param_t param_find(const char *name)
+{
+	for (size_t i = 0; i < g_named.size(); i++) {
+		if (g_named[i].first == name) {
+			return static_cast<param_t>(i);
+		}
+	}
+
+	return PARAM_INVALID;
+}
+
+int param_get(param_t param, float *val)
+{
+	if (param >= g_named.size()) {
+		return PX4_ERROR;
+	}
+
+	*val = g_named[param].second;
+	return PX4_OK;
+}
+
+int param_get(param_t param, int32_t *val)
+{
+	if (param >= g_named.size()) {
+		return PX4_ERROR;
+	}
+
+	*val = static_cast<int32_t>(g_named[param].second);
+	return PX4_OK;
+}
+
+/* ------------------------------------------------------------------ getopt */
+
+extern "C" int px4_getopt(int argc, char *argv[], const char *options, int *myoptind, const char **myoptarg)
+{
+	if (*myoptind >= argc || argv[*myoptind][0] != '-' || argv[*myoptind][1] == '\0') {
+		return EOF;
+	}
+
+	const char c = argv[*myoptind][1];
+	const char *spec = std::strchr(options, c);
+	(*myoptind)++;
+
+	if (spec == nullptr || c == ':') {
+		return '?';
+	}
+
+	if (spec[1] == ':') {
+		if (*myoptind >= argc) {
+			return '?';
+		}
+
+		*myoptarg = argv[(*myoptind)++];
+	}
+
+	return c;
+}
+
 /* ------------------------------------------------------------------ perf */
 
 struct perf_ctr_header {
@@ -223,6 +314,12 @@ extern "C" void PRINT_MODULE_USAGE_COMMAND_DESCR(const char *name, const char *d
 	(void)description;
 	std::printf("USAGE_COMMAND %s\n", name);
 }
+extern "C" void PRINT_MODULE_USAGE_PARAM_FLAG(char option_char, const char *description, bool is_optional)
+{
+	(void)description;
+	(void)is_optional;
+	std::printf("USAGE_FLAG -%c\n", option_char);
+}
 extern "C" void PRINT_MODULE_USAGE_ARG(const char *values, const char *description, bool is_optional)
 {
 	(void)values;
@@ -230,7 +327,7 @@ extern "C" void PRINT_MODULE_USAGE_ARG(const char *values, const char *descripti
 	(void)is_optional;
 }
 
-#ifdef PX4_MOCK_API_MAIN
+#ifndef PX4_MOCK_API_V1_16
 
 int ModuleBase::main(Descriptor &desc, int argc, char *argv[])
 {
@@ -260,7 +357,13 @@ int ModuleBase::start_command(Descriptor &desc, int argc, char *argv[])
 		return -1;
 	}
 
-	return desc.task_spawn(argc, argv);
+	const int ret = desc.task_spawn(argc, argv);
+
+	if (ret < 0) {
+		PX4_ERR("Task start failed (%i)", ret);
+	}
+
+	return ret;
 }
 
 int ModuleBase::stop_command(Descriptor &desc)

@@ -1,6 +1,7 @@
 /* TEST FIXTURE: minimal mock of PX4's px4_platform_common/module.h (see tests/px4_mock/README.md).
- * Default: ModuleBase<T> (CRTP, PX4 <= v1.16).
- * -DPX4_MOCK_API_MAIN: non-template ModuleBase with Descriptor (PX4 main, PR #26476). */
+ * Default, as PX4 main (PR #26476): the non-template ModuleBase with a Descriptor; like the real
+ * header it declares no ModuleBase template, so `ModuleBase<T>` does not compile against it.
+ * -DPX4_MOCK_API_V1_16: ModuleBase<T> (CRTP, PX4 <= v1.16) instead. */
 #pragma once
 
 #include <px4_platform_common/atomic.h>
@@ -9,7 +10,7 @@
 
 #include <cstring>
 
-#ifdef PX4_MOCK_API_MAIN
+#ifndef PX4_MOCK_API_V1_16
 
 class ModuleBase
 {

@@ -11,6 +11,17 @@
 float px4_mock_param_value(int index);
 void px4_mock_param_set(int index, float value);
 
+/* lib/parameters/param.h: parameters of other modules by name (e.g. control_allocator's
+ * CA_ROTOR*), set by the test driver with px4_mock_param_set_named; C++ has the typed
+ * param_get overloads of PX4's param.h. */
+typedef uint16_t param_t;
+#define PARAM_INVALID ((uint16_t)0xffff)
+param_t param_find(const char *name);
+int param_get(param_t param, float *val);
+int param_get(param_t param, int32_t *val);
+void px4_mock_param_set_named(const char *name, float value);
+void px4_mock_param_clear_named();
+
 template<px4::params p>
 class ParamFloat
 {

@@ -22,7 +22,12 @@ namespace uORB
 class SubscriptionCallback;
 }
 
+/* PX4_OK if instance of the topic is advertised (a publisher exists), as uORB::Manager::orb_exists */
+int orb_exists(const struct orb_metadata *meta, int instance);
+
 /* in-process topic store of the mock runtime (px4_mock_runtime.cpp) */
+void px4_mock_orb_advertise(const orb_metadata *meta);
+void px4_mock_orb_unadvertise(const orb_metadata *meta);
 unsigned px4_mock_orb_generation(const orb_metadata *meta);
 bool px4_mock_orb_copy(const orb_metadata *meta, void *dst);
 void px4_mock_orb_publish(const orb_metadata *meta, const void *data);
