@@ -10,8 +10,8 @@ noise, 4 integration sub-steps per period):
   measured on a few flights and reported per flight-step;
 * vectorised (numpy), 1 core: all N flights in one batch;
 * vectorised (numpy), 2 workers: N/2 flights in each of two processes (multiprocessing);
-* compiled (numba kernel, designer.sim.kernel), 1 core: serial kernel, noise drawn in blocks
-  between kernel calls (same numbers as the numpy path);
+* compiled (numba kernel, designer.sim.kernel), 1 core: serial kernel, CTSMBAADC being the
+  generated float32 C step called per flight-step, noise drawn in blocks between kernel calls;
 * compiled, 2 threads (groups): ``simulate_compiled(threads=2)``, two groups of the flights
   advanced in two threads (the calling one runs the smaller group, then draws the next noise
   block);
@@ -54,13 +54,13 @@ def _run(args: tuple[int, float, float, int, int]) -> float:
     return time.perf_counter() - t0
 
 
-def _run_compiled(args: tuple[int, float, float, int, int, int]) -> float:
+def _run_compiled(args: tuple, controller: str = "ctsmbaadc") -> float:
     n, duration, rate, substeps, seed, threads = args
     d = _design(rate)
     sc = replace(stabilisation(), duration=duration)
     t0 = time.perf_counter()
     simulate_compiled(d, sc, PlantConfig(substeps=substeps), n=n, seed=seed, check=True,
-                      threads=threads)
+                      threads=threads, controller=controller)
     return time.perf_counter() - t0
 
 
@@ -97,6 +97,12 @@ def main() -> None:
         list(ex.map(_run_compiled, [(half, a.duration, a.rate, a.substeps, 0, 1),
                                     (a.flights - half, a.duration, a.rate, a.substeps, 1, 1)]))
         tct = time.perf_counter() - t0
+    # the generated C step's share: the same kernel and plant with PX4's cascade (no C call)
+    _run_compiled((8, 0.05, a.rate, a.substeps, 0, 1), "px4")
+    tpx = _run_compiled((a.flights, a.duration, a.rate, a.substeps, 0, 1), "px4")
+    print(f"kernel, 1 core: CTSMBAADC (the generated f32 C step, called per flight-step) "
+          f"{tc1 / total * 1e9:.0f} ns per flight-step, PX4 cascade (numba) "
+          f"{tpx / total * 1e9:.0f} ns")
     rows = [
         ("vectorised numpy, 1 core", t1), ("vectorised numpy, 2 workers", t2),
         ("compiled, 1 core", tc1), ("compiled, 2 threads (groups)", tc2),
