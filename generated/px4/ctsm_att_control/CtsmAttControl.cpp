@@ -15,9 +15,9 @@
 //    an active or failsafe state);
 //  - vehicle_attitude_setpoint older than CTSM_STALE_TMO: the last one is held;
 //  - no attitude setpoint yet: zero torque and zero thrust; vehicle_attitude older than
-//    CTSM_STALE_TMO, no gyro sample for CTSM_STALE_TMO, or ctsm_f32_step() not
-//    CTSM_F32_OK: zero torque with the setpoint's thrust, controller reset;
-//  - vehicle_land_detected landed || maybe_landed holds the observer and reaching state;
+//    CTSM_STALE_TMO, no gyro sample for CTSM_STALE_TMO, or a ctsm_f32_step() status that
+//    rejects the step: zero torque with the setpoint's thrust, controller reset;
+//  - vehicle_land_detected landed || maybe_landed sets the core's input.landed;
 //  - dt from timestamp_sample deltas, clamped to [CTSM_DT_MIN, CTSM_DT_MAX];
 //  - publishes vehicle_thrust_setpoint (vehicle_attitude_setpoint.thrust_body) and then
 //    vehicle_torque_setpoint (torque_norm), both with the gyro timestamp_sample;
@@ -379,7 +379,7 @@ void CtsmAttControl::Run()
 	vehicle_land_detected_s vehicle_land_detected;
 
 	if (_vehicle_land_detected_sub.update(&vehicle_land_detected)) {
-		// as mc_rate_control: the core holds its integrators while (maybe) landed
+		// landed || maybe_landed, as mc_rate_control resets its integrators (input.landed: docs/c_api.md)
 		_landed = vehicle_land_detected.landed || vehicle_land_detected.maybe_landed;
 	}
 

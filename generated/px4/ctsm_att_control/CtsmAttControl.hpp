@@ -64,7 +64,7 @@ private:
 		Inactive,   ///< disarmed or attitude/rate control not enabled: nothing published
 		Active,     ///< controller stepped, torque published
 		StaleInput, ///< no setpoint yet, attitude or gyro too old: zero torque, controller reset
-		StepError,  ///< ctsm_f32_step() not CTSM_F32_OK: zero torque, controller reset
+		StepError,  ///< ctsm_f32_step() rejected the step: zero torque, controller reset
 	};
 
 	/** CA_ROTOR* against the design's X quad (check_allocator_geometry) */
