@@ -17,7 +17,8 @@
 //  - no attitude setpoint yet: zero torque and zero thrust; vehicle_attitude older than
 //    CTSM_STALE_TMO, no gyro sample for CTSM_STALE_TMO, or a ctsm_f32_step() status that
 //    rejects the step: zero torque with the setpoint's thrust, controller reset;
-//  - vehicle_land_detected landed || maybe_landed sets the core's input.landed;
+//  - vehicle_land_detected.landed sets the core's input.landed (zero torque on the ground);
+//  - vehicle_attitude_setpoint.yaw_sp_move_rate, while non-zero, is fed forward on yaw;
 //  - dt from timestamp_sample deltas, clamped to [CTSM_DT_MIN, CTSM_DT_MAX];
 //  - publishes vehicle_thrust_setpoint (vehicle_attitude_setpoint.thrust_body) and then
 //    vehicle_torque_setpoint (torque_norm), both with the gyro timestamp_sample;
@@ -379,8 +380,9 @@ void CtsmAttControl::Run()
 	vehicle_land_detected_s vehicle_land_detected;
 
 	if (_vehicle_land_detected_sub.update(&vehicle_land_detected)) {
-		// landed || maybe_landed, as mc_rate_control resets its integrators (input.landed: docs/c_api.md)
-		_landed = vehicle_land_detected.landed || vehicle_land_detected.maybe_landed;
+		// landed only: the core gives zero torque while landed (docs/c_api.md), and
+		// maybe_landed is also set in the first instants of a takeoff, which needs torque
+		_landed = vehicle_land_detected.landed;
 	}
 
 	_vehicle_attitude_sub.update(&_vehicle_attitude);
@@ -486,6 +488,16 @@ void CtsmAttControl::control_step(const vehicle_angular_velocity_s &angular_velo
 
 	input.dt = dt;
 	input.landed = _landed ? 1 : 0;
+
+	// yaw feed-forward, as mc_att_control: while the yaw setpoint moves, its rate feeds the
+	// reference forward on yaw (the core then takes the set-point yaw unfiltered); else the
+	// core's own reference filter
+	const float yaw_rate_ff = _vehicle_attitude_setpoint.yaw_sp_move_rate;
+
+	if (PX4_ISFINITE(yaw_rate_ff) && fabsf(yaw_rate_ff) > 1e-4f) {
+		input.ff_mask = 4;
+		input.rate_ff[2] = yaw_rate_ff;
+	}
 
 	const int status = ctsm_f32_step(&_ctx, &input, &_output);
 #ifdef CTSM_F32_STATUS_REJECTS
