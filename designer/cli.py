@@ -107,8 +107,9 @@ def cmd_init(args: argparse.Namespace) -> int:
         _err(f"{path}: exists; not overwritten (use --force)")
         return EXIT_USAGE
     if not path.parent.is_dir():
-        _err(f"{path}: cannot write: its directory {path.parent} does not exist (create it "
-             "first)")
+        why = ("is not a directory" if path.parent.exists() or path.parent.is_symlink() or
+               any(p.is_file() for p in path.parents) else "does not exist (create it first)")
+        _err(f"{path}: cannot write: {path.parent} {why}")
         return EXIT_USAGE
     tmp = path.parent / f".{path.name}.tmp-{os.getpid()}"
     try:  # a temporary file renamed into place: never a half-written design
@@ -221,7 +222,7 @@ def cmd_generate(args: argparse.Namespace) -> int:
 
 
 def cmd_verify(args: argparse.Namespace) -> int:
-    from designer.verify import design_mismatch, inspect_output, main_verify
+    from designer.verify import check_manifest, design_mismatch, inspect_output, main_verify
 
     design = load_design(args.design)
     if not Path(args.dir).is_dir():
@@ -236,8 +237,9 @@ def cmd_verify(args: argparse.Namespace) -> int:
         _err(f"{args.dir}: holds no generated C core (c/<prefix>_f32.c); run "
              f"`designer generate -o {args.dir}` first")
         return EXIT_USAGE
-    mismatch = design_mismatch(design, args.dir, info)
-    if mismatch:
+    edited = info.manifest is not None and check_manifest(args.dir, info.manifest)[0]
+    mismatch = None if edited else design_mismatch(design, args.dir, info)
+    if mismatch:  # (an edited file's design hash is not evidence: verify names the file)
         _err(mismatch)
         return EXIT_USAGE
     ok, text = main_verify(design, args.dir, n=args.cases)

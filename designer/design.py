@@ -12,6 +12,7 @@ and the rule.
 
 from __future__ import annotations
 
+import datetime
 import hashlib
 import json
 import math
@@ -164,9 +165,20 @@ def default_design() -> Design:
 
 
 def _fmt(value: Any) -> str:
-    if isinstance(value, int) and not isinstance(value, bool) and abs(value) > 10**20:
+    """A value as it reads in TOML (true, 1979-05-27, [1.0, 2.0], {a = 1}), shortened."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return json.dumps(value)
+    if isinstance(value, int) and abs(value) > 10**20:
         return f"{str(value)[:12]}... ({len(str(abs(value)))} digits)"
-    return json.dumps(value) if isinstance(value, str) else repr(value)
+    if isinstance(value, datetime.date | datetime.time):
+        return value.isoformat()
+    if isinstance(value, list):
+        return "[" + ", ".join(_fmt(v) for v in value) + "]"
+    if isinstance(value, dict):
+        return "{" + ", ".join(f"{k} = {_fmt(v)}" for k, v in value.items()) + "}"
+    return repr(value)
 
 
 def _coerce(where: str, key: str, value: Any, default: Any) -> Any:

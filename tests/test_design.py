@@ -32,7 +32,8 @@ def test_digest_changes_with_content(design_file):
         ("[observer]", "[observr]", "unknown section [observr]"),
         ("L = 1.2", "L = 1.2\nLd = 3.0", "unknown key observer.Ld = 3.0"),
         ("L = 1.2", 'L = "big"', 'observer.L = "big": must be a number'),
-        ("L = 1.2", "L = true", "observer.L = True: must be a number"),
+        ("L = 1.2", "L = true", "observer.L = true: must be a number"),  # TOML, not Python
+        ("mass = 1.636", "mass = 1979-05-27", "vehicle.mass = 1979-05-27: must be a number"),
         ("L = 1.2", "L = nan", "observer.L = nan: must be finite"),
         ("nu = 0.001", "nu = inf", "controller.nu = inf: must be finite"),
         (

@@ -254,16 +254,15 @@ def _inspect(out: Path) -> _Existing:
         rel_dir = stack.pop()
         with os.scandir(out / rel_dir) as it:
             entries = sorted(it, key=lambda e: e.name)
+        if rel_dir and rel_dir not in dirs_needed and not entries:
+            ex.foreign.append(rel_dir + "/")  # an empty directory the manifest does not need
         for e in entries:
             rel = f"{rel_dir}/{e.name}" if rel_dir else e.name
             if rel == MANIFEST and ex.manifest is not None:
                 continue
             st = e.stat(follow_symlinks=False)
             if stat.S_ISDIR(st.st_mode):
-                if rel not in dirs_needed:
-                    ex.foreign.append(rel + "/")
-                else:
-                    stack.append(rel)
+                stack.append(rel)  # its files are named (foreign unless listed)
             elif stat.S_ISREG(st.st_mode) and rel in listed:
                 with open(out / rel, "rb") as fh:
                     digest = hashlib.file_digest(fh, "sha256").hexdigest()
