@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import sys
 import textwrap
 from pathlib import Path
@@ -65,27 +66,48 @@ def _failed_rows(design, ignore: bool, what: str) -> bool:
     return True
 
 
-def format_table(rows: list[dict[str, str]], columns: list[str], width: int = 100) -> str:
-    """Plain-text table; long cells wrap within their column."""
-    max_w = {"check": 22, "verdict": 7, "value": 44, "rule": 34, "fix": 30}
-    wid = {c: min(max_w.get(c, 30), max([len(c)] + [len(r[c]) for r in rows])) for c in columns}
+_COLOURS = {"PASS": "32", "WARN": "33", "FAIL": "1;31"}  # green, yellow, bold red
 
-    def cells(r: dict[str, str]) -> list[list[str]]:
-        return [textwrap.wrap(r[c], wid[c]) or [""] for c in columns]
 
-    lines = [
-        "  ".join(c.upper().ljust(wid[c]) for c in columns).rstrip(),
-        "  ".join("-" * wid[c] for c in columns),
-    ]
+def use_colour(stream: object) -> bool:
+    """Colour only on a terminal, and never with NO_COLOR set (https://no-color.org)."""
+    isatty = getattr(stream, "isatty", None)
+    return bool(isatty and isatty()) and not os.environ.get("NO_COLOR") \
+        and os.environ.get("TERM") != "dumb"
+
+
+def output_width(stream: object) -> int:
+    """At most 100 columns; fewer on a narrower terminal (never below 60)."""
+    isatty = getattr(stream, "isatty", None)
+    if not (isatty and isatty()):
+        return 100
+    return max(60, min(100, shutil.get_terminal_size((100, 24)).columns))
+
+
+def check_table(rows: list[dict[str, str]], width: int = 100, verbose: bool = False,
+                colour: bool = False) -> str:
+    """CHECK, VERDICT and DETAILS (the value, and the fix of a WARN or FAIL; ``verbose`` adds
+    every rule and fix) within ``width`` columns; long cells wrap in their column."""
+    cw = min(20, max(len(r["check"]) for r in rows))
+    vw = len("VERDICT")
+    dw = width - cw - vw - 4
+    lines = [f"{'CHECK':<{cw}}  {'VERDICT':<{vw}}  DETAILS", f"{'-' * cw}  {'-' * vw}  {'-' * dw}"]
     for r in rows:
-        cs = cells(r)
-        for k in range(max(len(x) for x in cs)):
-            lines.append(
-                "  ".join(
-                    (x[k] if k < len(x) else "").ljust(wid[c])
-                    for x, c in zip(cs, columns, strict=True)
-                ).rstrip()
-            )
+        details = textwrap.wrap(r["value"], dw) or [""]
+        extra = [("fix: ", r["fix"])] if r["fix"] and (verbose or r["verdict"] != "PASS") else []
+        if verbose:
+            extra.append(("rule: ", r["rule"]))
+        for label, text in extra:
+            details += textwrap.wrap(text, dw, initial_indent=label, subsequent_indent="  ")
+        names = textwrap.wrap(r["check"], cw) or [""]
+        verdict = f"{r['verdict']:<{vw}}"
+        if colour and r["verdict"] in _COLOURS:
+            verdict = f"\033[{_COLOURS[r['verdict']]}m{verdict}\033[0m"
+        for k in range(max(len(details), len(names))):
+            name = names[k] if k < len(names) else ""
+            v = verdict if k == 0 else " " * vw
+            d = details[k] if k < len(details) else ""
+            lines.append(f"{name:<{cw}}  {v}  {d}".rstrip())
     return "\n".join(lines)
 
 
@@ -140,14 +162,12 @@ def cmd_check(args: argparse.Namespace) -> int:
         print(json.dumps(doc, indent=2))
     else:
         print(f"design: {design.source} ({design.digest()})")
-        print(
-            format_table(
-                [r.to_dict() for r in results], ["check", "verdict", "value", "rule", "fix"]
-            )
-        )
+        print(check_table([r.to_dict() for r in results], output_width(sys.stdout),
+                          args.verbose, use_colour(sys.stdout)))
         n_fail = sum(r.verdict == "FAIL" for r in results)
         n_warn = sum(r.verdict == "WARN" for r in results)
-        print(f"\n{len(results)} checks: {n_fail} FAIL, {n_warn} WARN")
+        more = "" if args.verbose else " (rules: --verbose or --json)"
+        print(f"\n{len(results)} checks: {n_fail} FAIL, {n_warn} WARN{more}")
     return EXIT_FAIL if has_failure(results) else EXIT_OK
 
 
@@ -473,6 +493,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     s.add_argument("design", nargs="?", help="design TOML (default: the built-in paper design)")
     s.add_argument("--json", action="store_true", help="machine-readable output")
+    s.add_argument("-v", "--verbose", action="store_true",
+                   help="also every check's rule (and fix) in the table")
     s.set_defaults(func=cmd_check)
 
     s = sub.add_parser("generate", help="generate the C99 core and the PX4 module",

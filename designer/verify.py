@@ -29,6 +29,7 @@ from __future__ import annotations
 import hashlib
 import re
 import tempfile
+import textwrap
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -379,26 +380,39 @@ class VerifyReport:
         return not self.problems and all(c.ok for c in self.comparisons)
 
     def table(self) -> str:
-        lines = [
-            f"one-step equivalence of the generated C on {self.n} random cases",
-            "err = max |c - ref| / max(1, |ref|); pass when every entry has |c - ref| <=",
-            f"  tol max(1, |ref|) + {SPREAD_FACTOR:g} spread (spread: movement of the exact "
-            f"answer under {PERTURB_ULPS:g}-ulp input noise), i.e. ratio <= 1",
-            "",
-        ]
-        head = (f"{'C':<4} {'reference':<9} {'block':<16} {'max abs':>9} {'err':>9} "
-                f"{'ratio':>7} {'flips':>5}  worst case")
+        """The measured errors, one verdict in words per block and per compiled file."""
+        legend = (
+            "err = max |c - ref| / max(1, |ref|).  An entry passes when |c - ref| <= tol "
+            f"max(1, |ref|) + {SPREAD_FACTOR:g} spread, spread being how far the exact answer "
+            f"moves under {PERTURB_ULPS:g}-ulp input noise; ratio = |c - ref| / that allowance "
+            "(within: ratio <= 1).  flips: f32 observer sign steps lost to cancellation, "
+            "excused (designer.verify.sign_flips).")
+        lines = [f"one-step equivalence of the generated C on {self.n} random cases",
+                 *textwrap.wrap(legend, 100), ""]
+        head = (f"{'block':<16} {'max |c-ref|':>11} {'err':>9} {'ratio':>7} {'flips':>5}  "
+                f"{'verdict':<8} worst case")
         for cmp_ in self.comparisons:
-            lines += [head, "-" * len(head)]
-            for b in cmp_.blocks:
-                lines.append(f"{cmp_.precision:<4} {cmp_.reference:<9} {b.block:<16} "
-                             f"{b.max_abs:9.2e} {b.max_err:9.2e} {b.max_ratio:7.3f} "
-                             f"{b.sign_flips:5d}  #{b.worst_case} ({b.worst_category})")
-            verdict = "ok" if cmp_.ok else "FAIL"
             what = f"{cmp_.source} ({cmp_.precision})" if cmp_.source else cmp_.precision
-            lines.append(f"{what} vs {cmp_.reference}: max err {cmp_.max_err:.3g}, "
-                         f"tol {cmp_.tolerance:.0e}, max ratio {cmp_.max_ratio:.3g}, "
-                         f"non-OK status {cmp_.bad_status}: {verdict}")
+            lines += [f"{what} against the {cmp_.reference} reference (tol {cmp_.tolerance:.0e})",
+                      head, "-" * len(head)]
+            for b in cmp_.blocks:
+                words = "within" if b.max_ratio <= 1.0 else "EXCEEDS"
+                lines.append(f"{b.block:<16} {b.max_abs:11.2e} {b.max_err:9.2e} "
+                             f"{b.max_ratio:7.3f} {b.sign_flips:5d}  {words:<8} "
+                             f"#{b.worst_case} ({b.worst_category})")
+            over = sum(b.max_ratio > 1.0 for b in cmp_.blocks)
+            if cmp_.ok:
+                verdict = "PASS: every entry within its allowance"
+            else:
+                why = []
+                if over:
+                    why.append(f"{over} block(s) exceed their allowance")
+                if cmp_.bad_status:
+                    why.append(f"{cmp_.bad_status} case(s) returned an unexpected status")
+                verdict = "FAIL: " + " and ".join(why)
+            lines.append(f"{what} vs {cmp_.reference}: {verdict}")
+            lines.append(f"  (largest ratio {cmp_.max_ratio:.3g}, largest err "
+                         f"{cmp_.max_err:.3g})")
             lines.append("")
         lines += [f"note: {p}" for p in self.notes]
         lines += [f"problem: {p}" for p in self.problems]

@@ -147,3 +147,37 @@ def test_generate_bad_input_writes_nothing(design_file, tmp_path):
     r = run("generate", str(path), "-o", str(out))
     assert r.returncode == 2 and "module.c_prefix" in r.stderr
     assert not out.exists()
+
+
+def test_check_fits_100_columns_details_under_verbose(capsys):
+    assert main(["check"]) == 0
+    out = capsys.readouterr().out
+    assert max(len(line) for line in out.splitlines()) <= 100
+    assert "\033[" not in out  # not a terminal: no colour
+    assert "Routh" not in out and "rules: --verbose or --json" in out
+    assert "fix: nu >= 1" in out  # a WARN row shows its fix
+    assert main(["check", "--verbose"]) == 0
+    out = capsys.readouterr().out
+    assert max(len(line) for line in out.splitlines()) <= 100
+    assert "rule: 0 < alpha2 < 1" in out
+
+
+def test_check_colour_only_on_a_terminal_without_no_color(monkeypatch):
+    import io
+
+    from designer.cli import use_colour
+
+    class Tty(io.StringIO):
+        def isatty(self) -> bool:
+            return True
+
+    monkeypatch.delenv("NO_COLOR", raising=False)
+    monkeypatch.setenv("TERM", "xterm")
+    assert use_colour(Tty()) and not use_colour(io.StringIO())
+    monkeypatch.setenv("NO_COLOR", "1")
+    assert not use_colour(Tty())
+    monkeypatch.delenv("NO_COLOR")
+    tty = Tty()
+    monkeypatch.setattr(sys, "stdout", tty)
+    assert main(["check"]) == 0
+    assert "\033[33mWARN" in tty.getvalue() and "\033[32mPASS" in tty.getvalue()

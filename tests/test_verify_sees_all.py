@@ -45,7 +45,8 @@ def test_pristine_tree_passes_and_every_core_is_compared(
     assert code == 0, text
     for core in ("c/ctsm_f32.c", "c/ctsm_f64.c", PX4_CORE):
         assert f"{core} (f" in text and "vs casadi" in text, text
-    assert text.count(": ok") == 6 and "verify: PASSED" in text
+    assert text.count(": PASS: every entry within its allowance") == 6, text
+    assert "EXCEEDS" not in text and "verify: PASSED" in text
 
 
 def _one_byte_edit(path: Path) -> None:
@@ -84,8 +85,10 @@ def test_sign_flip_in_the_px4_copy_fails_even_with_a_consistent_manifest(
     (out / MANIFEST).write_text(manifest_text(files))  # hashes agree with the edit
     code, text = verify(capsys, str(out))
     assert code == 1, text
-    lines = [ln for ln in text.splitlines() if " vs " in ln and "max err" in ln]
-    assert all(ln.endswith("FAIL") == ln.startswith(PX4_CORE) for ln in lines), text
+    lines = [ln for ln in text.splitlines() if " vs " in ln and (": PASS: " in ln
+                                                                 or ": FAIL: " in ln)]
+    assert len(lines) == 6
+    assert all((": FAIL: " in ln) == ln.startswith(PX4_CORE) for ln in lines), text
     assert any(ln.startswith(PX4_CORE) for ln in lines)
 
 
