@@ -43,6 +43,9 @@ class Vehicle:
     max_motor_thrust: float = 8.0  # N per motor
     yaw_moment_coefficient: float = 0.016  # m, reaction torque per unit thrust
     torque_max: tuple[float, float, float] = (1.2, 1.2, 0.25)  # N m per axis, saturation
+    # s, first-order lag from motor command to thrust (not in the paper: a typical ESC and
+    # motor; PX4's SIH quad has 0.05)
+    motor_time_constant: float = 0.02
 
 
 @dataclass(frozen=True)
@@ -139,13 +142,14 @@ _NAME_RULES = {
     ("module", "param_prefix"): (r"[A-Z][A-Z0-9]{0,4}", "1-5 upper-case letters/digits"),
 }
 # Keys that may be left out (files written before they existed); the default is then used.
-OPTIONAL_KEYS = {("loop", "gyro_max")}
+OPTIONAL_KEYS = {("loop", "gyro_max"), ("vehicle", "motor_time_constant")}
 # Resource bounds on the loop rate: every check simulates at most CHECK_HORIZON_S seconds at
 # the loop rate (designer.analysis.observer.HORIZON) and measures over the last second.
 MIN_RATE_HZ = 10.0
 MAX_RATE_HZ = 100_000.0
 CHECK_HORIZON_S = 10.0
 _POSITIVE_AT_LOAD = {
+    ("vehicle", "motor_time_constant"),
     ("loop", "gyro_max"),
     ("loop", "rate_hz"),
     ("loop", "dt_min"),
@@ -300,6 +304,7 @@ _COMMENTS: dict[str, dict[str, str]] = {
         "max_motor_thrust": "N, thrust of one motor at full command",
         "yaw_moment_coefficient": "m, rotor reaction torque per newton of thrust",
         "torque_max": "[roll, pitch, yaw] N m, torque saturation of the controller output",
+        "motor_time_constant": "s, first-order lag from motor command to thrust (PX4 SIH: 0.05)",
     },
     "controller": {
         "_": "Sliding manifold s = e'' + k1 sig^alpha1(e) + k2 sig^alpha2(e') (eq. 8),\n"

@@ -17,10 +17,13 @@ from designer.analysis.positivity import check_nonsingular, check_positivity, ne
 from designer.analysis.reaching import check_reaching
 
 
-def test_builtin_design_all_pass_but_the_inert_reaching_law(design):
+def test_builtin_design_all_pass_but_the_inert_reaching_law_and_the_yaw_cycle(design):
     results = run_checks(design)
     verdicts = {r.check: r.verdict for r in results}
     assert verdicts.pop("Reaching time") is Verdict.WARN
+    # the paper's yaw gains against 20 ms motors: a 9 Hz cycle of 7 % of torque_max
+    deployed = next(r for r in results if r.check == "Deployed closed loop")
+    assert verdicts.pop("Deployed closed loop") is Verdict.WARN and "yaw" in deployed.fix
     assert set(verdicts.values()) == {Verdict.PASS}, results
     assert not has_failure(results)
     lemma = next(r for r in results if r.check == "Lemma 1 exponents")

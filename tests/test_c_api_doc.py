@@ -80,7 +80,8 @@ def test_layout_tables_match_the_compiled_structs(headers) -> None:
     for s in STRUCTS:
         assert _header_fields(hdr["f64"], s, "ctsm_f64") == fields[s]
         documented = [r[0] for r in doc[s] if r[0] != "sizeof"]
-        assert documented == fields[s], f"P_{s}: docs/c_api.md lists {documented}, header {fields[s]}"
+        assert documented == fields[s], (
+            f"P_{s}: docs/c_api.md lists {documented}, header {fields[s]}")
     measured = {pr: _measured(tmp, f"ctsm_{pr}", fields) for pr in ("f32", "f64")}
     for s in STRUCTS:
         for name, o32, o64 in doc[s]:

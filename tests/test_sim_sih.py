@@ -1,7 +1,7 @@
 """The SIH plant preset predicts the SIH flight: with the design that was flown in PX4's SIH
 (its 50 ms motors), `designer simulate --plant sih` shows the yaw-torque limit cycle that the
-flight log shows, within +-25 % in frequency, and PX4's cascade none; with the paper's faster
-motors the cycle is gone (the motor lag is the part of the SIH model that makes it)."""
+flight log shows, within +-25 % in frequency, and PX4's cascade none.  (How the cycle scales
+with the motor lag: tests/test_deployed_check.py.)"""
 
 from __future__ import annotations
 
@@ -11,9 +11,7 @@ from pathlib import Path
 import pytest
 
 from designer.design import default_design, load_design
-from designer.sim.kernel import simulate_compiled
-from designer.sim.run import SIH_PLANT, limit_cycles, run_simulation
-from designer.sim.scenarios import hover
+from designer.sim.run import limit_cycles, run_simulation
 
 ULOG = Path(__file__).resolve().parents[2] / "shared" / "data" / "ulog"
 FLOWN_YAW_HZ = 4.35  # `designer log sih_ctsm_sihdesign.ulg.xz` (docs/px4.md)
@@ -60,16 +58,3 @@ def test_sih_preset_shows_the_flight_s_yaw_limit_cycle(tmp_path):
     assert yaw is not None and abs(yaw.freq - flown) <= 0.25 * flown
     assert limit_cycles(res.runs["hover"]["px4"]) == [None, None, None]
     assert "Hz" in (tmp_path / "oscillations.md").read_text()
-
-
-def test_the_motor_lag_makes_it():
-    d = sih_design()
-    fast = replace(SIH_PLANT, motor_tau_up=0.0125, motor_tau_down=0.0125, gyro_noise=0.0)
-    slow = replace(SIH_PLANT, gyro_noise=0.0)
-    peaks = {}
-    for name, cfg in (("fast", fast), ("slow", slow)):
-        r = simulate_compiled(d, hover(), cfg, record=True)
-        peaks[name] = limit_cycles(r)
-    print(f"\nnoise-free hover: 12.5 ms motors {peaks['fast']}, 50 ms {peaks['slow']}")
-    assert peaks["slow"][2] is not None and peaks["slow"][2].ratio > 1000  # a true cycle
-    assert peaks["fast"][2] is None or peaks["fast"][2].amp < 0.1 * peaks["slow"][2].amp

@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 from designer.analysis.actuators import check_actuators
+from designer.analysis.deployed import check_deployed
 from designer.analysis.discrete import check_discrete
 from designer.analysis.hurwitz import check_hurwitz
 from designer.analysis.lemma1 import check_lemma1
@@ -25,6 +26,7 @@ CHECKS: tuple[Callable[[Design], CheckResult], ...] = (
     check_observer,
     check_reaching,
     check_discrete,
+    check_deployed,
     check_loop_timing,
     check_px4_names,
 )
@@ -32,26 +34,29 @@ CHECKS: tuple[Callable[[Design], CheckResult], ...] = (
 __all__ = ["CHECKS", "CheckResult", "Verdict", "run_checks", "has_failure"]
 
 
+# closed-loop checks run only on designs that pass the conditions they rely on
+_NEEDS = {
+    check_discrete: ("Discrete closed loop", ("Positivity", "Hurwitz (manifold)",
+                                              "Lemma 1 exponents")),
+    check_deployed: ("Deployed closed loop", ("Positivity", "Hurwitz (manifold)",
+                                              "Lemma 1 exponents", "Actuators")),
+}
+
+
 def run_checks(design: Design) -> list[CheckResult]:
-    """Every check, in order.  The closed-loop check is skipped (FAIL, said so) when a
-    positivity rule fails, since the simulation would be meaningless."""
+    """Every check, in order.  A closed-loop check is skipped (FAIL, said so) when a condition
+    it relies on fails, since the simulation would be meaningless."""
     results = []
     for check in CHECKS:
-        if check is check_discrete and any(
-            r.verdict is Verdict.FAIL
-            and r.check in ("Positivity", "Hurwitz (manifold)", "Lemma 1 exponents")
-            for r in results
-        ):
-            results.append(
-                CheckResult(
-                    "Discrete closed loop",
-                    Verdict.FAIL,
-                    "not run: an earlier condition fails",
-                    "runs only on designs that pass Lemma 1, Hurwitz and positivity",
-                    "fix the failures above first",
-                )
-            )
-            continue
+        if check in _NEEDS:
+            name, needs = _NEEDS[check]
+            failed = [r.check for r in results if r.verdict is Verdict.FAIL and r.check in needs]
+            if failed:
+                results.append(CheckResult(
+                    name, Verdict.FAIL, f"not run: {', '.join(failed)} fails",
+                    f"runs only on designs that pass {', '.join(needs)}",
+                    "fix the failures above first"))
+                continue
         results.append(check(design))
     return results
 

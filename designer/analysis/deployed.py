@@ -1,0 +1,103 @@
+"""The deployed closed loop: what flies, on a plant with the design's actuators.
+
+Where :mod:`designer.analysis.discrete` checks the paper's property (the law on the nominal
+Euler model, exact reference), this check flies the **generated float32 C core** (the file the
+PX4 module compiles, :mod:`designer.sim.cstep`) with its own set-point filter, in the compiled
+kernel, on the rigid-body plant with the X allocation and thrust limits, first-order motors of
+``vehicle.motor_time_constant``, the attitude estimate one sample late, at ``loop.rate_hz``, no
+sensor noise:
+
+1. the [20, -20, 15] deg stabilisation for STAB_DURATION s: it must settle (|e| within
+   SETTLE_DEG for the last second), else FAIL;
+2. a hover from a HOVER_OFFSET_DEG offset for HOVER_DURATION s: the dominant torque oscillation
+   per axis after 2 s, by the detector ``designer log`` applies to flight logs.  A homogeneous
+   (sig^alpha) feedback against a lagging actuator holds a limit cycle whose frequency falls
+   and amplitude grows with the lag (measured: 12.5 ms motors about 13 Hz, 50 ms about 4.5 Hz
+   on the paper's gains); WARN when its torque amplitude exceeds CYCLE_TORQUE_FRACTION of
+   torque_max or its attitude amplitude CYCLE_ATTITUDE_DEG on some axis (what the PX4 SIH
+   flight of the paper's gains shows in yaw: 4.35 Hz, 0.06 N m of 0.4).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+
+from designer.analysis.result import CheckResult, Verdict
+from designer.design import AXES, Design
+
+NAME = "Deployed closed loop"
+STAB_DURATION = 6.0  # s
+SETTLE_DEG = 1.0
+HOVER_DURATION = 10.0  # s
+HOVER_OFFSET_DEG = (2.0, -2.0, 3.0)
+CYCLE_TORQUE_FRACTION = 0.05
+CYCLE_ATTITUDE_DEG = 0.1
+
+
+def _rule(design: Design) -> str:
+    return (f"generated f32 C with its filter, rigid plant, {design.loop.rate_hz:g} Hz, motors "
+            f"{design.vehicle.motor_time_constant * 1e3:g} ms, 1-sample delay: [20, -20, 15] deg "
+            f"settles within {SETTLE_DEG:g} deg; hover limit cycle <= "
+            f"{CYCLE_TORQUE_FRACTION:.0%} torque_max and {CYCLE_ATTITUDE_DEG:g} deg (WARN)")
+
+
+def check_deployed(design: Design) -> CheckResult:
+    from designer.flightlog.metrics import spectrum
+    from designer.sim.kernel import simulate_compiled
+    from designer.sim.plants import PlantConfig
+    from designer.sim.scenarios import hover, stabilisation
+    from designer.sim.simulate import Unstable
+
+    rule = _rule(design)
+    tau = design.vehicle.motor_time_constant
+    cfg = PlantConfig(motor_tau_up=tau, motor_tau_down=tau, gyro_noise=0.0, att_noise=0.0,
+                      att_delay=1)
+    try:
+        stab = simulate_compiled(design, replace(stabilisation(), duration=STAB_DURATION), cfg,
+                                 record=True)
+        offset = tuple(math.radians(x) for x in HOVER_OFFSET_DEG)
+        hov = simulate_compiled(design, replace(hover(), duration=HOVER_DURATION,
+                                                initial_attitude=offset), cfg, record=True)
+    except ValueError as exc:  # the core refuses the parameters (e.g. torque_max > authority)
+        return CheckResult(NAME, Verdict.FAIL, f"not run: {exc}", rule,
+                           "fix the failures above first")
+    except Unstable as exc:
+        return CheckResult(NAME, Verdict.FAIL, f"diverged: {exc}", rule,
+                           "lower k1/k2, raise the loop rate or use faster motors")
+    t = stab.traj.t
+    err = np.degrees(np.abs(stab.traj.error[:, 0, :]))
+    late = t > t[-1] - 1.0
+    worst_late = err[late].max(axis=0)
+    outside = np.flatnonzero(np.max(err, axis=1) > SETTLE_DEG)
+    settle = float(t[outside[-1]] + design.dt) if outside.size else 0.0
+    tr = hov.traj
+    window = [(2.0, float(tr.t[-1]))]
+    sp_t = spectrum(tr.t, tr.torque[:, 0, :], window)
+    sp_e = spectrum(tr.t, np.degrees(tr.error[:, 0, :]), window)
+    tmax = np.array(design.vehicle.torque_max)
+    cycles, loud = [], []
+    for a in range(3):
+        p = sp_t.peaks[a] if sp_t is not None else None
+        if p is None:
+            cycles.append(f"{AXES[a]} none")
+            continue
+        e = sp_e.peaks[a] if sp_e is not None else None
+        e_amp = e.amp if e is not None and abs(e.freq - p.freq) < 0.5 else 0.0
+        cycles.append(f"{AXES[a]} {p.freq:.3g} Hz {p.amp:.2g} N m ({e_amp:.2g} deg)")
+        if p.amp > CYCLE_TORQUE_FRACTION * tmax[a] or e_amp > CYCLE_ATTITUDE_DEG:
+            loud.append(f"{AXES[a]} {p.freq:.3g} Hz, {p.amp / tmax[a]:.0%} of torque_max")
+    value = (f"settles to {SETTLE_DEG:g} deg in {settle:.3g} s; hover limit cycle: "
+             + ", ".join(cycles))
+    if np.any(worst_late > SETTLE_DEG):
+        return CheckResult(NAME, Verdict.FAIL, value, rule,
+                           "the deployed loop does not settle: lower k1/k2 or the filter's "
+                           "sp_omega, or check the motor time constant")
+    if loud:
+        return CheckResult(NAME, Verdict.WARN, value, rule,
+                           "limit cycle " + "; ".join(loud) + ": the sig^alpha feedback "
+                           "against the motor lag; lower k1/k2 on that axis (hot motors, "
+                           "audible chatter)")
+    return CheckResult(NAME, Verdict.PASS, value, rule)
