@@ -104,6 +104,22 @@ def _fail_os(err: int, suffix: str) -> Callable[[Path, pytest.MonkeyPatch], None
     return setup
 
 
+def _fail_mkdir(err: int, name: str) -> Callable[[Path, pytest.MonkeyPatch], None]:
+    """Make os.mkdir fail with ``err`` for a directory called ``name``."""
+
+    def setup(_tmp: Path, mp: pytest.MonkeyPatch) -> None:
+        real = os.mkdir
+
+        def fake(path, *a, **k):  # type: ignore[no-untyped-def]
+            if Path(path).name == name:
+                raise OSError(err, os.strerror(err), str(path))
+            return real(path, *a, **k)
+
+        mp.setattr(os, "mkdir", fake)
+
+    return setup
+
+
 def _fail_replace(err: int) -> Callable[[Path, pytest.MonkeyPatch], None]:
     """Make os.replace fail with ``err`` (the last step of writing a file)."""
 
@@ -288,6 +304,14 @@ CASES: list[Case] = [
          {"f": "x"}),
     Case("out-under-file", ["simulate", *SIM, "--out", "f/sim"], 2, ["f/sim", "not a directory"],
          {"f": "x"}),
+    Case("out-proc", ["simulate", *SIM, "--out", "/proc/designer-x"], 2,
+         ["/proc/designer-x", "cannot write"]),
+    Case("out-sys", ["simulate", *SIM, "--out", "/sys/designer-x"], 2,
+         ["/sys/designer-x", "cannot write"]),
+    Case("out-read-only", ["simulate", *SIM, "--out", "sim"], 2, ["sim", "Read-only file system"],
+         setup=_fail_mkdir(errno.EROFS, "sim")),
+    Case("out-permission", ["simulate", *SIM, "--out", "sim"], 2, ["sim", "Permission denied"],
+         setup=_fail_mkdir(errno.EACCES, "sim")),
     # ---- generate outputs (exit 2)
     Case("o-dot", ["generate", "-o", "."], 2, ["current directory"]),
     Case("o-empty", ["generate", "-o", ""], 2, ["empty"]),
@@ -318,6 +342,7 @@ CASES: list[Case] = [
     Case("init-under-file", ["init", "f/d.toml"], 2, ["f/d.toml", "is not a directory"],
          {"f": "x"}),
     Case("init-proc", ["init", "/proc/designer-x.toml"], 2, ["/proc/designer-x.toml", "cannot"]),
+    Case("init-sys", ["init", "/sys/designer-x.toml"], 2, ["/sys/designer-x.toml", "cannot"]),
     Case("init-read-only", ["init", "d.toml"], 2, ["d.toml", "Read-only file system"],
          setup=_fail_replace(errno.EROFS)),
     Case("init-empty", ["init", ""], 2, ["empty path"]),

@@ -4,6 +4,7 @@ included."""
 
 from __future__ import annotations
 
+import math
 import shutil
 from pathlib import Path
 
@@ -69,6 +70,18 @@ def test_one_byte_edit_of_any_file_fails_naming_it(
     code, text = verify(capsys, str(out))
     assert code == 1, text
     assert rel in text and "verify: FAILED" in text and "Traceback" not in text
+
+
+def test_one_ulp_constant_change_fails_naming_the_file(
+        generated: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = copy(generated, tmp_path)
+    core = out / "c" / "ctsm_f64.c"
+    text = core.read_text()
+    pi = repr(math.pi)  # 3.141592653589793, the shortest repr: its neighbour is 1 ulp away
+    assert pi in text
+    core.write_text(text.replace(pi, repr(math.nextafter(math.pi, 4.0)), 1))
+    code, text = verify(capsys, str(out))
+    assert code == 1 and "c/ctsm_f64.c: sha256" in text, text
 
 
 def test_sign_flip_in_the_px4_copy_fails_even_with_a_consistent_manifest(
