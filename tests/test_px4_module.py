@@ -508,6 +508,20 @@ def test_module_behaviour(harness: dict[str, str]) -> None:
     assert _fields(out["STOPPED"])["rc"] == [-1.0] and "INFO not running" in log
 
 
+def test_landed_allocator_and_dt_gap(harness: dict[str, str]) -> None:
+    """landed gives zero torque, maybe_landed alone does not; a fresh control_allocator_status
+    feeds the observer the achieved torque; a gyro gap beyond DT_MAX is counted, control goes
+    on (the core's EDT)."""
+    assert _fields(harness["LANDED"])["torque"] == [0.0, 0.0, 0.0]
+    assert _fields(harness["LANDED"])["pubs"] == [20.0]
+    assert _fields(harness["MAYBE_LANDED"])["torque"][0] > 0.0
+    log = harness["_log"]
+    assert "observer fed: the achieved torque (control_allocator_status)" in log
+    gap = _fields(harness["DT_GAP"])
+    assert gap["pubs"] == [1.0] and gap["torque"][0] > 0.0
+    assert "outside it 1 times" in log
+
+
 def test_gyro_timeout_keeps_thrust(harness: dict[str, str]) -> None:
     """No gyro sample for the stale timeout: one zero-torque setpoint with the setpoint's
     thrust (docs/px4.md: cutting thrust in flight would be worse), from the watchdog."""

@@ -16,6 +16,7 @@
 #include <uORB/topics/vehicle_control_mode.h>
 #include <uORB/topics/vehicle_land_detected.h>
 #include <uORB/topics/vehicle_rates_setpoint.h>
+#include <uORB/topics/control_allocator_status.h>
 #include <uORB/topics/vehicle_thrust_setpoint.h>
 #include <uORB/topics/vehicle_torque_setpoint.h>
 
@@ -265,6 +266,50 @@ int main()
 	for (int i = 0; i < 200; i++) { step(); }
 
 	print_outputs("AFTER_NONFINITE", before);
+
+	// landed: zero torque (the core's rule); maybe_landed alone (early in a takeoff): control
+	mark("landed");
+	land.timestamp = g_t;
+	land.landed = true;
+	px4_mock_orb_publish(ORB_ID(vehicle_land_detected), &land);
+	before = torque_pubs();
+
+	for (int i = 0; i < 20; i++) { step(); }
+
+	print_outputs("LANDED", before);
+	land.landed = false;
+	land.maybe_landed = true;
+	px4_mock_orb_publish(ORB_ID(vehicle_land_detected), &land);
+	before = torque_pubs();
+
+	for (int i = 0; i < 20; i++) { step(); }
+
+	print_outputs("MAYBE_LANDED", before);
+	land.maybe_landed = false;
+	px4_mock_orb_publish(ORB_ID(vehicle_land_detected), &land);
+
+	// the allocator reports what it achieved: the observer is fed that
+	mark("allocator");
+	for (int i = 0; i < 20; i++) {
+		step();
+		control_allocator_status_s ca{};
+		ca.timestamp = g_t;
+		ca.unallocated_torque[0] = 0.01f;
+		px4_mock_orb_publish(ORB_ID(control_allocator_status), &ca);
+	}
+
+	step();
+	module("status");
+
+	// a gap of 30 ms in the gyro samples (> DT_MAX): counted, control goes on
+	mark("dt_gap");
+	g_t += 30000;
+	before = torque_pubs();
+	step();
+	print_outputs("DT_GAP", before);
+	module("status");
+
+	for (int i = 0; i < 200; i++) { step(); }
 
 	// gyro stops: the watchdog publishes one zero setpoint after the stale timeout
 	before = torque_pubs();

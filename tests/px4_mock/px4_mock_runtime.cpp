@@ -18,6 +18,7 @@
 #include <uORB/topics/vehicle_control_mode.h>
 #include <uORB/topics/vehicle_land_detected.h>
 #include <uORB/topics/vehicle_rates_setpoint.h>
+#include <uORB/topics/control_allocator_status.h>
 #include <uORB/topics/vehicle_thrust_setpoint.h>
 #include <uORB/topics/vehicle_torque_setpoint.h>
 
@@ -32,6 +33,7 @@
 #define PX4_MOCK_TOPIC(name) \
 	extern "C" const struct orb_metadata __orb_##name = {#name, sizeof(name##_s), sizeof(name##_s), 0, 0, 1}
 
+PX4_MOCK_TOPIC(control_allocator_status);
 PX4_MOCK_TOPIC(parameter_update);
 PX4_MOCK_TOPIC(rate_ctrl_status);
 PX4_MOCK_TOPIC(vehicle_angular_velocity);

@@ -466,14 +466,16 @@ void CtsmAttControl::control_step(const vehicle_angular_velocity_s &angular_velo
 		return;
 	}
 
+	// the sample interval as measured: outside [DT_MIN, DT_MAX] (a gap in the gyro samples, a
+	// repeated or reversed timestamp) the core re-initialises and says CTSM_F32_EDT
 	float dt = NOMINAL_DT;
 
-	if ((_last_timestamp_sample != 0) && (angular_velocity.timestamp_sample > _last_timestamp_sample)) {
-		dt = static_cast<float>(angular_velocity.timestamp_sample - _last_timestamp_sample) * 1e-6f;
+	if (_last_timestamp_sample != 0) {
+		dt = (angular_velocity.timestamp_sample > _last_timestamp_sample)
+		     ? static_cast<float>(angular_velocity.timestamp_sample - _last_timestamp_sample) * 1e-6f : 0.f;
 	}
 
 	_last_timestamp_sample = angular_velocity.timestamp_sample;
-	dt = (dt < _params.dt_min) ? _params.dt_min : ((dt > _params.dt_max) ? _params.dt_max : dt);
 
 	ctsm_f32_input input{};
 
@@ -499,6 +501,31 @@ void CtsmAttControl::control_step(const vehicle_angular_velocity_s &angular_velo
 		input.rate_ff[2] = yaw_rate_ff;
 	}
 
+	// the observer is fed the torque the allocator achieved for our last setpoint (setpoint -
+	// unallocated, in N m) rather than the command: what the motors could not make is then
+	// not learnt as a disturbance.  Only a fresh report after our last publication counts.
+	control_allocator_status_s allocator_status;
+
+	if (_control_allocator_status_sub.update(&allocator_status)) {
+		_allocator_status = allocator_status;
+	}
+
+	_applied_fed = false;
+
+	if (_allocator_status.timestamp != 0 && _state == State::Active
+	    && hrt_elapsed_time(&_allocator_status.timestamp) < 2 * static_cast<hrt_abstime>(1e6f * NOMINAL_DT) + 1000) {
+		bool finite = true;
+
+		for (int i = 0; i < 3; i++) {
+			const float achieved = _last_torque_norm[i] - _allocator_status.unallocated_torque[i];
+			finite = finite && PX4_ISFINITE(achieved);
+			input.torque_applied[i] = achieved * _params.torque_authority[i];
+		}
+
+		input.use_applied = finite ? 1 : 0;
+		_applied_fed = finite;
+	}
+
 	const int status = ctsm_f32_step(&_ctx, &input, &_output);
 #ifdef CTSM_F32_STATUS_REJECTS
 	const bool rejected = CTSM_F32_STATUS_REJECTS(status); // other codes: outputs valid
@@ -512,6 +539,10 @@ void CtsmAttControl::control_step(const vehicle_angular_velocity_s &angular_velo
 		failsafe(State::StepError, _step_error_count, ctsm_f32_status_name(status),
 			 angular_velocity.timestamp_sample, thrust);
 		return;
+	}
+
+	if (status == CTSM_F32_EDT) {
+		_dt_anomaly_count++; // outputs valid: those of the freshly initialised controller
 	}
 
 	publish_setpoints(angular_velocity.timestamp_sample, thrust, _output.torque_norm);
@@ -608,9 +639,11 @@ int CtsmAttControl::print_status()
 		 _stale_count, _gyro_timeout_count, _step_error_count,
 		 _step_error_count ? ctsm_f32_status_name(_last_step_status) : "none", _param_reject_count,
 		 _setpoint_hold_count, _holding_setpoint ? " (holding now)" : "");
-	PX4_INFO("stale timeout %.3f s, dt clamp [%.5f, %.5f] s",
+	PX4_INFO("stale timeout %.3f s, dt accepted in [%.5f, %.5f] s, outside it %" PRIu32 " times",
 		 static_cast<double>(_stale_timeout_us) * 1e-6,
-		 static_cast<double>(_params.dt_min), static_cast<double>(_params.dt_max));
+		 static_cast<double>(_params.dt_min), static_cast<double>(_params.dt_max), _dt_anomaly_count);
+	PX4_INFO("observer fed: %s", _applied_fed ? "the achieved torque (control_allocator_status)"
+		 : "the commanded torque");
 	PX4_INFO("allocator geometry: %s", geometry_name(_geometry));
 
 	if (_rate_control_running) {

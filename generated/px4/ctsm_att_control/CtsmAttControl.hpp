@@ -17,6 +17,7 @@
 #include <uORB/SubscriptionCallback.hpp>
 #include <uORB/SubscriptionInterval.hpp>
 #include <uORB/uORB.h>
+#include <uORB/topics/control_allocator_status.h>
 #include <uORB/topics/parameter_update.h>
 #include <uORB/topics/rate_ctrl_status.h>
 #include <uORB/topics/vehicle_angular_velocity.h>
@@ -129,6 +130,7 @@ private:
 	uORB::Subscription _vehicle_attitude_setpoint_sub{ORB_ID(vehicle_attitude_setpoint)};
 	uORB::Subscription _vehicle_control_mode_sub{ORB_ID(vehicle_control_mode)};
 	uORB::Subscription _vehicle_land_detected_sub{ORB_ID(vehicle_land_detected)};
+	uORB::Subscription _control_allocator_status_sub{ORB_ID(control_allocator_status)};
 	uORB::SubscriptionInterval _parameter_update_sub{ORB_ID(parameter_update), 1000000};
 
 	uORB::Publication<vehicle_thrust_setpoint_s> _vehicle_thrust_setpoint_pub{ORB_ID(vehicle_thrust_setpoint)};
@@ -152,6 +154,9 @@ private:
 	hrt_abstime _last_gyro_sample{0};      ///< timestamp_sample of the last gyro sample
 	hrt_abstime _stale_timeout_us{100000};
 	float _last_torque_norm[3] {};
+	control_allocator_status_s _allocator_status{}; ///< the allocator's report of our last setpoint
+	bool _applied_fed{false};      ///< the last step fed the observer the achieved torque
+	uint32_t _dt_anomaly_count{0}; ///< samples the core answered CTSM_F32_EDT (gap, repeat)
 	float _last_thrust[3] {};
 
 	bool _holding_setpoint{false}; ///< the attitude setpoint is stale and held
