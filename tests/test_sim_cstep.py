@@ -84,3 +84,26 @@ def test_cstep_refuses_parameters_the_core_refuses():
     bad = replace(D, vehicle=replace(D.vehicle, torque_max=(9.0, 1.2, 0.25)))  # > authority
     with pytest.raises(ValueError, match="EPARAM_TORQUE_AUTHORITY"):
         CStep.of(bad)
+
+
+def test_euler_plant_flies_the_c_core_too(tmp_path):
+    from designer.sim.cstep import CCoreController
+    from designer.sim.plants import ideal_config
+    from designer.sim.run import run_simulation
+    from designer.sim.scenarios import stabilisation
+
+    sc = replace(stabilisation(), duration=1.0)
+    c = CCoreController(D, 2, precision="f64")
+    rc = simulate(D, sc, c, ideal_config("euler"), n=2, record=True)
+    rn = simulate(D, sc, make_controller("ctsmbaadc", D, 2), ideal_config("euler"), n=2,
+                  record=True)
+    np.testing.assert_allclose(rc.traj.torque, rn.traj.torque, rtol=0, atol=1e-9)
+    toml = tmp_path / "s.toml"
+    toml.write_text('[scenario]\nname = "s"\nduration = 0.5\n'
+                    'initial_attitude = [10.0, -5.0, 8.0]\n')
+    res = run_simulation(D, [str(toml)], ["ctsmbaadc"], tmp_path / "o", plant="euler",
+                         plots=False)
+    # the numpy path (Euler plant) with the generated C as the controller
+    assert res.runs["s"]["ctsmbaadc"].extra["c_library"] == str(library(D, "f32"))
+    assert res.runs["s"]["ctsmbaadc"].config.kind == "euler"
+    assert res.metrics["s"]["ctsmbaadc"]["ise"][0] > 0

@@ -143,3 +143,44 @@ class CStep:
 LAYOUT_KEYS = ("in_q", "in_omega", "in_q_sp", "in_dt", "in_rate_ff", "in_acc_ff",
                "in_torque_applied", "in_landed", "in_ff_mask", "in_use_applied", "out_torque",
                "out_torque_cmd", "out_d_hat")
+
+
+class CCoreController:
+    """The generated C core as a controller of the numpy simulation path
+    (:func:`designer.sim.simulate.simulate`), for plants the kernel does not compile (the
+    paper's Euler model): one context per flight, stepped through ctypes with what the PX4
+    module gives it (attitude quaternion, body rates, set-point quaternion, dt), the reference
+    filter on (``ff_mask`` 0) or the reference fed forward (7)."""
+
+    def __init__(self, design: Design, n: int, ff_mask: int = 0,
+                 precision: Precision = "f32") -> None:
+        from designer.reference import quaternion_from_euler
+
+        self.name = "ctsmbaadc_ff" if ff_mask else "ctsmbaadc"
+        self.design, self.n, self.ff_mask = design, n, ff_mask
+        self._q = quaternion_from_euler
+        self.lib = lib = library(design, precision)
+        self.ctrls = [CController(lib, precision, design.module.c_prefix) for _ in range(n)]
+        for c in self.ctrls:
+            code = c.init(params_vector(design))
+            if code != OK:
+                raise ValueError(f"{design.source}: the generated core refuses the design's "
+                                 f"parameters: {c.status_name(code)}")
+        self.torque_max = np.array(design.vehicle.torque_max)
+        self.last: dict[str, np.ndarray] = {}
+
+    def reset(self, meas) -> None:  # noqa: ANN001 - a designer.sim.plants.Measurement
+        for c in self.ctrls:
+            c.reset()
+
+    def step(self, meas, ref, h: float) -> np.ndarray:  # noqa: ANN001
+        q_sp = self._q(np.broadcast_to(ref.eta_d, meas.eta.shape))
+        rate = np.broadcast_to(ref.eta_d_dot, meas.eta.shape)
+        acc = np.broadcast_to(ref.eta_d_ddot, meas.eta.shape)
+        torque, cmd, d_hat = (np.zeros((self.n, 3)) for _ in range(3))
+        for i, c in enumerate(self.ctrls):
+            out = c.step(meas.q[i], meas.omega[i], q_sp[i], h, ff_mask=self.ff_mask,
+                         rate_ff=rate[i], acc_ff=acc[i])
+            torque[i], cmd[i], d_hat[i] = out["torque"], out["torque_cmd"], out["d_hat"]
+        self.last = {"d_hat": d_hat, "torque_cmd": cmd}
+        return torque

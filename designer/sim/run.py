@@ -18,6 +18,7 @@ from designer.design import AXES, Design
 from designer.sim import kernel
 from designer.sim import metrics as M
 from designer.sim.controllers import NAMES, RivalGains, make_controller, tune_rivals
+from designer.sim.cstep import CCoreController
 from designer.sim.plants import PlantConfig, ideal_config
 from designer.sim.plots import write_figures
 from designer.sim.scenarios import Scenario, ScenarioError, get_scenario
@@ -252,8 +253,13 @@ def run_simulation(
                 res = kernel.simulate_compiled(design, sc, cfg, n=1, seed=seed, record=True,
                                                check=True, controller=c, precision=precision)
             else:
-                res = simulate(design, sc, make_controller(c, design, 1), cfg, n=1, seed=seed,
-                               record=True, check=True, progress=progress)
+                ctrl = make_controller(c, design, 1)
+                if backend == "compiled" and c in kernel.CTSM_VARIANTS:  # the C, on any plant
+                    ctrl = CCoreController(design, 1, kernel.CTSM_VARIANTS[c], precision)
+                res = simulate(design, sc, ctrl, cfg, n=1, seed=seed, record=True, check=True,
+                               progress=progress)
+                if isinstance(ctrl, CCoreController):
+                    res.extra["c_library"] = str(ctrl.lib)
             runs[name][c] = res
             mets[name][c] = flight_metrics(res)
         tables[name] = M.table2_rows({c: {k: np.array(v) for k, v in m.items()}
