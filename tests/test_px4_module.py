@@ -845,3 +845,14 @@ def test_cli_in_tree_layout(tmp_path: Path) -> None:
     assert str(px / "ctsm_att_control.px4board") in stdout
     rc, _, err = _cli("generate", "-o", str(tmp_path / "x"), "--px4-layout", "inside")
     assert rc == 2 and "invalid choice" in err
+
+
+def test_px4_range_refusal_names_the_design_key() -> None:
+    from dataclasses import replace
+
+    from designer.codegen.px4 import px4_params
+
+    d = default_design()
+    bad = replace(d, controller=replace(d.controller, k1=(40.0, 2e4, 30.0)))
+    with pytest.raises(ValueError, match=r"controller\.k1\[1\] = 20000\.0: outside .* CTSM_K1_P"):
+        px4_params(bad)

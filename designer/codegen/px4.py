@@ -151,17 +151,30 @@ _META: dict[str, _Meta] = {
         None, 0.01, 10.0, 2,
     ),
     "dt_min": _Meta(
-        "DT_MIN", ("",), "Lower clamp on the sample interval",
-        "The interval between vehicle_angular_velocity samples (timestamp_sample deltas) is "
-        "clamped to [DT_MIN, DT_MAX] before the controller step.",
-        "s", 0.00001, 1.0, 5,
+        "DT_MIN", ("",), "Shortest accepted sample interval",
+        "An interval between vehicle_angular_velocity samples (timestamp_sample deltas) "
+        "outside [DT_MIN, DT_MAX] (a gap, a repeated sample) re-initialises the controller, "
+        "which then runs that step with the interval clamped (core status EDT).",
+        "s", 0.000001, 1.0, 6,
     ),
     "dt_max": _Meta(
-        "DT_MAX", ("",), "Upper clamp on the sample interval",
-        "The interval between vehicle_angular_velocity samples (timestamp_sample deltas) is "
-        "clamped to [DT_MIN, DT_MAX] before the controller step.",
-        "s", 0.00001, 1.0, 5,
+        "DT_MAX", ("",), "Longest accepted sample interval",
+        "An interval between vehicle_angular_velocity samples (timestamp_sample deltas) "
+        "outside [DT_MIN, DT_MAX] (a gap, a repeated sample) re-initialises the controller, "
+        "which then runs that step with the interval clamped (core status EDT).",
+        "s", 0.000001, 1.0, 6,
     ),
+}
+
+# The design key behind each PARAMS block (named in range errors).
+_DESIGN_KEYS = {
+    "k1": "controller.k1", "k2": "controller.k2", "nu": "controller.nu", "mu": "controller.mu",
+    "rho": "observer.rho", "L": "observer.L", "J": "vehicle.inertia",
+    "torque_max": "vehicle.torque_max",
+    "torque_authority": "the torque authority (from vehicle.arm_length, max_motor_thrust and "
+    "yaw_moment_coefficient)",
+    "gyro_max": "loop.gyro_max", "un_max": "controller.un_max", "sp_omega": "setpoint.omega",
+    "sp_zeta": "setpoint.zeta", "dt_min": "loop.dt_min", "dt_max": "loop.dt_max",
 }
 
 _ELEMENT_WORDS: dict[str, tuple[str, ...]] = {
@@ -252,9 +265,11 @@ def px4_params(design: Design) -> list[Px4Param]:
             value = values[off + i]
             name = f"{prefix}_{meta.short}{suffix}"
             if value < meta.min or (meta.max is not None and value > meta.max):
+                key = _DESIGN_KEYS[block] + (f"[{i}]" if size > 1 else "")
                 raise ValueError(
-                    f"{name}: the design's value {value!r} lies outside the PX4 parameter "
-                    f"range [{meta.min!r}, {meta.max!r}]"
+                    f"{design.source}: {key} = {value!r}: outside [{meta.min!r}, {meta.max!r}],"
+                    f" the range of its PX4 parameter {name} (module.yaml); bring it into that "
+                    "range"
                 )
             field = f"{block}[{i}]" if size > 1 else block
             out.append(

@@ -121,8 +121,8 @@ void CtsmAttControl::parameters_update()
 	in_range = param_in_range("CTSM_UN_MAX", _param_ctsm_un_max.get(), 0.01f, 100000.0f) && in_range;
 	in_range = param_in_range("CTSM_SP_OMEGA", _param_ctsm_sp_omega.get(), 0.01f, 1000.0f) && in_range;
 	in_range = param_in_range("CTSM_SP_ZETA", _param_ctsm_sp_zeta.get(), 0.01f, 10.0f) && in_range;
-	in_range = param_in_range("CTSM_DT_MIN", _param_ctsm_dt_min.get(), 1e-05f, 1.0f) && in_range;
-	in_range = param_in_range("CTSM_DT_MAX", _param_ctsm_dt_max.get(), 1e-05f, 1.0f) && in_range;
+	in_range = param_in_range("CTSM_DT_MIN", _param_ctsm_dt_min.get(), 1e-06f, 1.0f) && in_range;
+	in_range = param_in_range("CTSM_DT_MAX", _param_ctsm_dt_max.get(), 1e-06f, 1.0f) && in_range;
 	in_range = param_in_range("CTSM_STALE_TMO", _param_ctsm_stale_tmo.get(), 0.002f, 10.0f) && in_range;
 
 	if (!in_range) {

@@ -274,25 +274,25 @@ parameters:
         volatile: false
       CTSM_DT_MIN:
         description:
-          short: "Lower clamp on the sample interval"
-          long: "The interval between vehicle_angular_velocity samples (timestamp_sample deltas) is clamped to [DT_MIN, DT_MAX] before the controller step."
+          short: "Shortest accepted sample interval"
+          long: "An interval between vehicle_angular_velocity samples (timestamp_sample deltas) outside [DT_MIN, DT_MAX] (a gap, a repeated sample) re-initialises the controller, which then runs that step with the interval clamped (core status EDT)."
         type: float
         default: 0.0005
         unit: "s"
-        min: 1.0e-05
+        min: 1.0e-06
         max: 1.0
-        decimal: 5
+        decimal: 6
         volatile: false
       CTSM_DT_MAX:
         description:
-          short: "Upper clamp on the sample interval"
-          long: "The interval between vehicle_angular_velocity samples (timestamp_sample deltas) is clamped to [DT_MIN, DT_MAX] before the controller step."
+          short: "Longest accepted sample interval"
+          long: "An interval between vehicle_angular_velocity samples (timestamp_sample deltas) outside [DT_MIN, DT_MAX] (a gap, a repeated sample) re-initialises the controller, which then runs that step with the interval clamped (core status EDT)."
         type: float
         default: 0.02
         unit: "s"
-        min: 1.0e-05
+        min: 1.0e-06
         max: 1.0
-        decimal: 5
+        decimal: 6
         volatile: false
       CTSM_EN:
         description:
