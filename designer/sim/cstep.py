@@ -60,7 +60,9 @@ def library(design: Design, precision: Precision = "f32") -> Path:
     with tempfile.TemporaryDirectory(dir=out.parent) as tmp:
         (Path(tmp) / f"{base}.h").write_text(header)
         (Path(tmp) / f"{base}.c").write_text(source)
-        built = compile_shared(Path(tmp) / f"{base}.c", Path(tmp) / out.name, opt=SIM_OPT)
+        opt, *extra = SIM_OPT.split()
+        built = compile_shared(Path(tmp) / f"{base}.c", Path(tmp) / out.name, opt=opt,
+                               extra=extra)
         os.replace(built, out)  # atomic: a concurrent build of the same key is harmless
     return out
 

@@ -389,23 +389,23 @@ def _run_block(k0, k1, off, B, Binv, pconst, iconst, cvec, cscal, ref, qref, ffr
                 ATT[i, s, 0], ATT[i, s, 1], ATT[i, s, 2], ATT[i, s, 3] = mw, mx, my, mz
                 s = (k - delay) % nbuf if k >= delay else 0
                 mw, mx, my, mz = ATT[i, s, 0], ATT[i, s, 1], ATT[i, s, 2], ATT[i, s, 3]
-            # euler_rates_from_body(eta, gyro_state), sin/cos of the angles from _euler
-            e0, e1, e2, sr, cr, sp, cp = _euler(mw, mx, my, mz)
-            SC[i, 0, 0], SC[i, 0, 1], SC[i, 0, 2] = e0, e1, e2
-            cp = max(cp, 0.05)
-            t_ = sr * GS[i, 1] + cr * GS[i, 2]
-            ed0 = GS[i, 0] + t_ * sp / cp
-            ed1 = cr * GS[i, 1] - sr * GS[i, 2]
-            ed2 = t_ / cp
-            SC[i, 1, 0], SC[i, 1, 1], SC[i, 1, 2] = ed0, ed1, ed2
-            # gyroscopic term f of the model-based laws (cvec row 6: their gyro coefficients)
-            f0 = cvec[6, 0] * (ed1 * ed2)
-            f1 = cvec[6, 1] * (ed0 * ed2)
-            f2 = cvec[6, 2] * (ed0 * ed1)
-            if ctrl == PX4:
-                _px4_step(i, k, k == 0, mw, mx, my, mz, GS, CS, SC, qref, ffref, cvec, cscal, h)
-            elif ctrl != CTSM:
+            if ctrl != CTSM and ctrl != PX4:  # the rivals work on measured Euler angles
+                # euler_rates_from_body(eta, gyro_state), sin/cos of the angles from _euler
+                e0, e1, e2, sr, cr, sp, cp = _euler(mw, mx, my, mz)
+                SC[i, 0, 0], SC[i, 0, 1], SC[i, 0, 2] = e0, e1, e2
+                cp = max(cp, 0.05)
+                t_ = sr * GS[i, 1] + cr * GS[i, 2]
+                ed0 = GS[i, 0] + t_ * sp / cp
+                ed1 = cr * GS[i, 1] - sr * GS[i, 2]
+                ed2 = t_ / cp
+                SC[i, 1, 0], SC[i, 1, 1], SC[i, 1, 2] = ed0, ed1, ed2
+                # gyroscopic term f of the model-based laws (cvec row 6: their gyro coefficients)
+                f0 = cvec[6, 0] * (ed1 * ed2)
+                f1 = cvec[6, 1] * (ed0 * ed2)
+                f2 = cvec[6, 2] * (ed0 * ed1)
                 _rival_step(i, k, ctrl, f0, f1, f2, CS, SC, ref, cvec, cscal, h)
+            elif ctrl == PX4:
+                _px4_step(i, k, k == 0, mw, mx, my, mz, GS, CS, SC, qref, ffref, cvec, cscal, h)
             else:
                 # ---- the generated C step (designer.sim.cstep), inputs as the PX4 module's
                 INR[i, lay[0]], INR[i, lay[0] + 1] = mw, mx
