@@ -589,8 +589,11 @@ def test_parameter_bounds_and_rejections(harness: dict[str, str]) -> None:
         "the previous set" in params
     assert _fields(out["CORE_REJECTED"])["torque"][0] > 0.0
     assert not re.search(r"error -?\d+|\(\d+\)", params)  # no raw status numbers
-    assert "failsafes: stale input 2, gyro timeout 1, step errors 1 (last CTSM_F32_ENONFINITE);" \
-        " rejected parameter sets 2; held setpoints 1" in params
+    assert "failsafes: stale input 2, gyro timeout 1, step errors 1 (last CTSM_F32_ENONFINITE)" \
+        in params and "rejected parameter sets 2; held setpoints 1" in params
+    for line in params.splitlines():  # PX4 cuts the module's log lines at about 120 characters
+        if line.startswith(("INFO ", "WARN ", "ERROR ")):
+            assert len(line) <= 120, line
 
 
 def test_status_after_disarm_is_clean(harness: dict[str, str]) -> None:

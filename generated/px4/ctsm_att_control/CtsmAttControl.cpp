@@ -634,10 +634,11 @@ int CtsmAttControl::print_status()
 		 static_cast<double>(_output.e[0]), static_cast<double>(_output.e[1]),
 		 static_cast<double>(_output.e[2]), static_cast<double>(_output.d_hat[0]),
 		 static_cast<double>(_output.d_hat[1]), static_cast<double>(_output.d_hat[2]));
+	// two lines: PX4's log lines are cut at about 120 characters
 	PX4_INFO("failsafes: stale input %" PRIu32 ", gyro timeout %" PRIu32 ", step errors %" PRIu32
-		 " (last %s); rejected parameter sets %" PRIu32 "; held setpoints %" PRIu32 "%s",
-		 _stale_count, _gyro_timeout_count, _step_error_count,
-		 _step_error_count ? ctsm_f32_status_name(_last_step_status) : "none", _param_reject_count,
+		 " (last %s)", _stale_count, _gyro_timeout_count, _step_error_count,
+		 _step_error_count ? ctsm_f32_status_name(_last_step_status) : "none");
+	PX4_INFO("rejected parameter sets %" PRIu32 "; held setpoints %" PRIu32 "%s", _param_reject_count,
 		 _setpoint_hold_count, _holding_setpoint ? " (holding now)" : "");
 	PX4_INFO("stale timeout %.3f s, dt accepted in [%.5f, %.5f] s, outside it %" PRIu32 " times",
 		 static_cast<double>(_stale_timeout_us) * 1e-6,
