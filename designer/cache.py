@@ -1,0 +1,126 @@
+"""Cache of the check results, keyed by what they depend on.
+
+``designer generate`` runs every check before it writes anything, and the closed-loop checks
+(the discrete law on the Euler model, the deployed C in the kernel, the observer) take about
+two seconds.  :func:`cached_checks` keeps the rows of :func:`designer.analysis.run_checks` in
+``<cache dir>/checks/<key>.json`` (the cache dir of :func:`designer.sim.cstep.cache_dir`:
+``$DESIGNER_CACHE``, else ``~/.cache/designer``), where the key is the sha256 of
+
+* the design's content (``Design.to_dict()``, the fields its digest hashes: its file's
+  formatting and comments do not matter),
+* the generator version (:data:`designer.codegen.render.GENERATOR_VERSION`) and the package
+  version,
+* the **checks' source**: every ``.py`` file of the ``designer`` package and every template of
+  ``designer.templates`` (the deployed check flies the generated C through the simulation
+  kernel, so nearly the whole package is a dependency; hashing all of it is ~5 ms and never
+  misses a change),
+* the versions of Python and of the numerical libraries the checks call (numpy, scipy, sympy,
+  casadi, numba).
+
+A change of any of them is a different key, so a stale entry is never read (old entries stay
+until the cache folder is removed).  A missing, unreadable or malformed entry is recomputed
+and rewritten (atomically: a temporary file renamed into place), and a cache folder that
+cannot be written only costs the time.  ``use_cache=False`` (``--no-cache``) bypasses it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import platform
+import sys
+import tempfile
+from functools import cache
+from importlib import metadata
+from pathlib import Path
+
+from designer.design import Design
+
+LIBRARIES = ("numpy", "scipy", "sympy", "casadi", "numba")
+FORMAT = 1  # of the cache entries
+
+
+def _package_roots() -> list[Path]:
+    import designer
+    import designer.templates
+
+    return [Path(designer.__file__).parent, Path(designer.templates.__file__).parent]
+
+
+@cache
+def source_hash() -> str:
+    """sha256 of every source file of the package and of its templates (path and content)."""
+    h = hashlib.sha256()
+    for root in _package_roots():
+        files = sorted(p for p in root.rglob("*") if p.is_file() and "__pycache__" not in p.parts
+                       and p.suffix not in (".pyc", ".so"))
+        for p in files:
+            h.update(str(p.relative_to(root)).encode() + b"\0")
+            h.update(p.read_bytes() + b"\0")
+    return h.hexdigest()
+
+
+def _versions() -> dict[str, str]:
+    out = {"python": platform.python_version(), "implementation": sys.implementation.name}
+    for lib in LIBRARIES:
+        try:
+            out[lib] = metadata.version(lib)
+        except metadata.PackageNotFoundError:
+            out[lib] = "absent"
+    return out
+
+
+def check_key(design: Design) -> str:
+    """The cache key of ``design``'s check results (see the module docstring)."""
+    from designer import __version__
+    from designer.codegen.render import GENERATOR_VERSION
+
+    blob = json.dumps({"format": FORMAT, "design": design.to_dict(), "package": __version__,
+                       "generator": GENERATOR_VERSION, "source": source_hash(),
+                       "versions": _versions()}, sort_keys=True, default=str)
+    return hashlib.sha256(blob.encode()).hexdigest()[:32]
+
+
+def checks_dir() -> Path:
+    from designer.sim.cstep import cache_dir
+
+    return cache_dir() / "checks"
+
+
+def _read(path: Path) -> list | None:
+    from designer.analysis.result import CheckResult, Verdict
+
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+        return [CheckResult(r["check"], Verdict(r["verdict"]), r["value"], r["rule"], r["fix"])
+                for r in doc["checks"]]
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
+def _write(path: Path, design: Design, rows: list) -> None:
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=".json")
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            json.dump({"design_digest": design.digest(), "checks": [r.to_dict() for r in rows]},
+                      fh, indent=1)
+        os.replace(tmp, path)
+    except OSError:  # an unwritable cache only costs the time
+        pass
+
+
+def cached_checks(design: Design, use_cache: bool = True) -> tuple[list, bool]:
+    """(the rows of ``run_checks(design)``, whether they came from the cache)."""
+    from designer.analysis import run_checks
+
+    if not use_cache:
+        return run_checks(design), False
+    path = checks_dir() / f"{check_key(design)}.json"
+    rows = _read(path) if path.is_file() else None
+    if rows is not None:
+        return rows, True
+    rows = run_checks(design)
+    _write(path, design, rows)
+    return rows, False
