@@ -171,11 +171,13 @@ def cmd_check(args: argparse.Namespace) -> int:
     return EXIT_FAIL if has_failure(results) else EXIT_OK
 
 
-def _refuse_on_failure(design, force: bool) -> bool:
-    """Run the checks before generating; True when generation must stop."""
-    from designer.analysis import has_failure, run_checks
+def _refuse_on_failure(design, force: bool, use_cache: bool = True) -> bool:
+    """Run the checks (or read them from the check cache, designer.cache) before generating;
+    True when generation must stop."""
+    from designer.analysis import has_failure
+    from designer.cache import cached_checks
 
-    results = run_checks(design)
+    results, _ = cached_checks(design, use_cache)
     failed = [r for r in results if r.verdict == "FAIL"]
     for r in failed:
         _err(f"check failed: {r.check}: {r.value} (rule: {r.rule}; fix: {r.fix})")
@@ -222,7 +224,7 @@ def cmd_generate(args: argparse.Namespace) -> int:
     except OutputError as exc:
         _err(str(exc))
         return EXIT_USAGE
-    if _refuse_on_failure(design, args.ignore_checks):
+    if _refuse_on_failure(design, args.ignore_checks, not args.no_cache):
         return EXIT_FAIL
     try:
         files = generate_files(design, px4_api=api, math=args.math, px4_layout=args.px4_layout)
@@ -519,6 +521,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "helpers (fast; error bounds in docs/target.md)")
     s.add_argument("--ignore-checks", action="store_true",
                    help="generate even if a stability check fails")
+    s.add_argument("--no-cache", action="store_true",
+                   help="run the checks even when their results for this design, generator "
+                   "and checks' source are cached (designer cache dir, checks/)")
     s.add_argument("--force", action="store_true",
                    help="also replace generated files that were edited by hand (a file "
                    "designer did not write is never touched)")
