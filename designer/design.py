@@ -60,6 +60,9 @@ class Controller:
     mu: float = 0.1  # reaching damping
     un_max: float = 20.0  # rad/s^2, clamp on the reaching state u_n
     reaching_update: str = "implicit"  # "implicit" (Acary-Brogliato) or "explicit" Euler
+    # [eps_e (rad), eps_r (rad/s)]: sig^alpha linear below eps (bounded slope, noise-robust
+    # variant, docs/derivation.md); 0 = the paper's law
+    linear_zone: tuple[float, float] = (0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -142,7 +145,10 @@ _NAME_RULES = {
     ("module", "param_prefix"): (r"[A-Z][A-Z0-9]{0,4}", "1-5 upper-case letters/digits"),
 }
 # Keys that may be left out (files written before they existed); the default is then used.
-OPTIONAL_KEYS = {("loop", "gyro_max"), ("vehicle", "motor_time_constant")}
+OPTIONAL_KEYS = {("loop", "gyro_max"), ("vehicle", "motor_time_constant"),
+                 ("controller", "linear_zone")}
+# Keys whose every element must be >= 0 (0 switches the feature off).
+_NONNEGATIVE_AT_LOAD = {("controller", "linear_zone")}
 # Resource bounds on the loop rate: every check simulates at most CHECK_HORIZON_S seconds at
 # the loop rate (designer.analysis.observer.HORIZON) and measures over the last second.
 MIN_RATE_HZ = 10.0
@@ -249,6 +255,9 @@ def design_from_dict(data: dict[str, Any], source: str = "<dict>") -> Design:
                 pattern, rule = _NAME_RULES[(sname, name)]
                 if not re.fullmatch(pattern, v):
                     raise DesignError(f"{source}: {full} = {_fmt(v)}: must be a {rule}")
+            if (sname, name) in _NONNEGATIVE_AT_LOAD and not all(x >= 0.0 for x in v):
+                raise DesignError(f"{source}: {full} = {_fmt(list(v))}: every element must be "
+                                  ">= 0 (0: no linear zone)")
             if (sname, name) in _POSITIVE_AT_LOAD and not v > 0.0:
                 raise DesignError(f"{source}: {full} = {_fmt(v)}: must be > 0")
             values[name] = v
@@ -317,6 +326,8 @@ _COMMENTS: dict[str, dict[str, str]] = {
         "mu": "1/s, reaching damping (> 0)",
         "un_max": "rad/s^2, clamp on the reaching state u_n",
         "reaching_update": '"implicit" (Acary-Brogliato, no chattering) or "explicit" Euler',
+        "linear_zone": "[eps_e rad, eps_r rad/s]: sig^alpha linear below eps (noise-robust); "
+        "0 = the paper's law",
     },
     "observer": {
         "_": "Finite-time disturbance observer (eq. 5, Table I).",

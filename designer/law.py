@@ -235,9 +235,23 @@ def observer_terms(B: Any, g0: Any, g1: Any, g2: Any, y: Any, lam: list[Any]) ->
     return g1 - c0, g2 - c1, -lam[2] * sgn
 
 
-def manifold(B: Any, e_ddot: Any, e: Any, r: Any, k1: Any, k2: Any, a1: Any, a2: Any) -> Any:
-    """s of eq. 8 (with the acceleration error e'' = eta'' - eta_d'')."""
-    return e_ddot + k1 * B.sig(e, a1) + k2 * B.sig(r, a2)
+def sig_zone(B: Any, x: Any, a: Any, eps: float = 0.0) -> Any:
+    """sig^a(x) with a linear zone |x| < eps: eps^(a-1) x there, |x|^a sign(x) outside
+    (continuous, slope bounded by eps^(a-1) instead of unbounded at 0); eps = 0 is sig^a.
+
+    Written sign(x) max(|x|, eps)^a min(|x| / eps, 1): no branch, no power of a quantity that
+    can be 0 (the base is >= eps > 0)."""
+    if not eps > 0.0:
+        return B.sig(x, a)
+    ax = B.fabs(x)
+    return B.sign(x) * B.fmax(ax, eps) ** a * B.fmin(ax * (1.0 / eps), 1.0)
+
+
+def manifold(B: Any, e_ddot: Any, e: Any, r: Any, k1: Any, k2: Any, a1: Any, a2: Any,
+             zone: tuple[float, float] = (0.0, 0.0)) -> Any:
+    """s of eq. 8 (with the acceleration error e'' = eta'' - eta_d''); ``zone`` the linear
+    zones (eps_e, eps_r) of the noise-robust variant."""
+    return e_ddot + k1 * sig_zone(B, e, a1, zone[0]) + k2 * sig_zone(B, r, a2, zone[1])
 
 
 def control_acceleration(
@@ -252,9 +266,11 @@ def control_acceleration(
     d_hat: Any,
     acc_d: Any,
     un: Any,
+    zone: tuple[float, float] = (0.0, 0.0),
 ) -> Any:
-    """g u of eqs. 9 and 11 (eta_d'' where the paper prints eta_d')."""
-    return -f - k1 * B.sig(e, a1) - k2 * B.sig(r, a2) - d_hat + acc_d + un
+    """g u of eqs. 9 and 11 (eta_d'' where the paper prints eta_d'); ``zone`` as manifold."""
+    return (-f - k1 * sig_zone(B, e, a1, zone[0]) - k2 * sig_zone(B, r, a2, zone[1]) - d_hat
+            + acc_d + un)
 
 
 def reaching_rate(B: Any, un: Any, s: Any, nu: Any, mu: Any) -> Any:
@@ -331,6 +347,7 @@ def core_step(
     alpha: tuple[Any, Any],
     implicit: bool,
     applied: tuple[list[Any], Any] | None = None,
+    zone: tuple[float, float] = (0.0, 0.0),
 ) -> tuple[dict[str, list[Any]], dict[str, list[Any]]]:
     """One sample of observer + HCNTSMC + reaching law.  Returns (next core state, outputs).
 
@@ -351,7 +368,8 @@ def core_step(
         c0, c1, sgn = observer_innovations(B, g0, eta_dot[i], p["lam"])
         lam0, lam1, lam2 = g1 - c0, g2 - c1, -p["lam"][2] * sgn  # eq. 5
         c = -c0  # Lambda0 - gamma1
-        acc = control_acceleration(B, f[i], e, r, p["k1"][i], p["k2"][i], a1, a2, g1, acc_d[i], un)
+        acc = control_acceleration(B, f[i], e, r, p["k1"][i], p["k2"][i], a1, a2, g1, acc_d[i], un,
+                                   zone)
         u = p["J"][i] * acc
         tmax = p["torque_max"][i]
         u_sat = clamp(B, u, -tmax, tmax)
@@ -486,6 +504,7 @@ def build_graphs(design: Design) -> Graphs:
     B = CasadiOps
     alpha = (design.controller.alpha1, design.controller.alpha2)
     implicit = design.controller.reaching_update == "implicit"
+    zone = tuple(float(x) for x in design.controller.linear_zone)
 
     pv = ca.SX.sym("params", PARAMS.size)
     der = derive(B, PARAMS.split(pv))
@@ -512,6 +531,7 @@ def build_graphs(design: Design) -> Graphs:
         p,
         alpha,
         implicit,
+        zone=zone,
     )
     f_core = ca.Function(
         "core",
@@ -550,7 +570,7 @@ def build_graphs(design: Design) -> Graphs:
     fnxt, sample = filter_step(B, xs, target, hh, p)
     fnxt, (ref, rate, acc) = feed_forward(fnxt, sample, target, sl(ffm), sl(rff), sl(aff))
     cnxt, cout = core_step(B, xs, e_m, r_m, ref, rate, acc, hh, p, alpha, implicit,
-                           applied=(sl(tap), use_app))
+                           applied=(sl(tap), use_app), zone=zone)
     outs = dict(cout)
     outs["torque_norm"] = [cout["torque"][i] / p["torque_authority"][i] for i in range(3)]
     outs["eta"] = e_m

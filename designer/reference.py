@@ -25,6 +25,14 @@ def sig(x: np.ndarray, a: float) -> np.ndarray:
     return np.sign(x) * np.abs(x) ** a
 
 
+def sig_linear(x: np.ndarray, a: float, eps: float) -> np.ndarray:
+    """sig^a with a linear zone: eps^(a-1) x for |x| < eps, sig^a(x) beyond (eps 0: sig^a)."""
+    if not eps > 0.0:
+        return sig(x, a)
+    ax = np.abs(x)
+    return np.where(ax < eps, eps ** (a - 1.0) * x, sig(x, a))
+
+
 def wrap_angle(x: np.ndarray) -> np.ndarray:
     """Angle in [-pi, pi)."""
     return x - TWO_PI * np.floor((x + np.pi) / TWO_PI)
@@ -101,6 +109,7 @@ class Reference:
     def __init__(self, design: Design) -> None:
         c, o, v = design.controller, design.observer, design.vehicle
         self.alpha1, self.alpha2 = c.alpha1, c.alpha2
+        self.eps_e, self.eps_r = c.linear_zone
         self.k1, self.k2 = np.array(c.k1), np.array(c.k2)
         self.nu, self.mu = c.nu, c.mu
         rho = np.array(o.rho)
@@ -166,8 +175,8 @@ class Reference:
         # eqs. 9 + 11: u = J (-f - k1 sig(e) - k2 sig(r) - d_hat + eta_d'' + u_n)
         u = self.J * (
             -f
-            - self.k1 * sig(e, self.alpha1)
-            - self.k2 * sig(r, self.alpha2)
+            - self.k1 * sig_linear(e, self.alpha1, self.eps_e)
+            - self.k2 * sig_linear(r, self.alpha2, self.eps_r)
             - st.gamma1
             + eta_d_ddot
             + st.un

@@ -24,6 +24,8 @@ def test_builtin_design_all_pass_but_the_inert_reaching_law_and_the_yaw_cycle(de
     # the paper's yaw gains against 20 ms motors: a 9 Hz cycle of 7 % of torque_max
     deployed = next(r for r in results if r.check == "Deployed closed loop")
     assert verdicts.pop("Deployed closed loop") is Verdict.WARN and "yaw" in deployed.fix
+    # and the rate gain of sig^0.7 at the gyro noise level against those motors
+    assert verdicts.pop("Small-signal gain") is Verdict.WARN
     assert set(verdicts.values()) == {Verdict.PASS}, results
     assert not has_failure(results)
     lemma = next(r for r in results if r.check == "Lemma 1 exponents")

@@ -76,7 +76,8 @@ def negative_powers(design: Design) -> list[tuple[sp.Expr, sp.Expr]]:
     a1 = sp.nsimplify(design.controller.alpha1)
     a2 = sp.nsimplify(design.controller.alpha2)
     implicit = design.controller.reaching_update == "implicit"
-    nxt, out = law.core_step(B, state, *sym3, h, p, (a1, a2), implicit)
+    zone = tuple(float(x) for x in design.controller.linear_zone)
+    nxt, out = law.core_step(B, state, *sym3, h, p, (a1, a2), implicit, zone=zone)
     exprs = [e for v in (*nxt.values(), *out.values()) for e in v]
     found = []
     for expr in exprs:
