@@ -1,4 +1,4 @@
-"""One-page report (markdown + simple HTML) of a simulation output folder.
+"""One-page report (markdown + HTML) of a simulation output folder.
 
 ``write_report`` reads what :func:`designer.sim.run.run_simulation` (``results.json``,
 ``table2_*.md``, ``tuning.md``, ``figures/``) and :func:`designer.sim.montecarlo.run_montecarlo`
@@ -8,78 +8,41 @@
 
 from __future__ import annotations
 
-import html
 import json
 import re
 from pathlib import Path
 
 from designer.design import Design
 
-CHECK_COLUMNS = ("name", "status", "value", "limit", "message")
+# the columns of `designer check` (its DETAILS are the value and the fix), then the rule
+CHECK_COLUMNS = (("check", "CHECK"), ("verdict", "VERDICT"), ("value", "VALUE"),
+                 ("fix", "FIX"), ("rule", "RULE"))
+
+_MD_SPECIAL = re.compile(r"([\\`*_\[\]|])")  # backslash-escaped in a table cell
+_HTML_LIKE = re.compile(r"<(?=[A-Za-z/!?])|&(?=#?\w+;)")  # would start a tag or an entity
+
+
+def md_cell(value: object) -> str:
+    """``value`` as the text of one markdown table cell: its characters that markdown would
+    read as a cell boundary (``|``), emphasis, code, a link or HTML are escaped."""
+    s = _MD_SPECIAL.sub(r"\\\1", " ".join(str(value).split()))
+    return _HTML_LIKE.sub(lambda m: "&lt;" if m.group() == "<" else "&amp;", s)
 
 
 def _md_table(rows: list[dict]) -> str:
-    cols = [c for c in CHECK_COLUMNS if any(c in r for r in rows)]
-    cols += [k for r in rows for k in r if k not in cols]
-    cols = list(dict.fromkeys(cols))
-    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
-    for r in rows:
-        lines.append("| " + " | ".join(str(r.get(c, "")).replace("|", "\\|") for c in cols)
-                     + " |")
+    known = [k for k, _ in CHECK_COLUMNS]
+    cols = list(CHECK_COLUMNS) + [(k, k.upper()) for k in dict.fromkeys(
+        k for r in rows for k in r) if k not in known]
+    lines = ["| " + " | ".join(h for _, h in cols) + " |", "|" + "---|" * len(cols)]
+    lines += ["| " + " | ".join(md_cell(r.get(k, "")) for k, _ in cols) + " |" for r in rows]
     return "\n".join(lines)
 
 
-def _md_to_html(md: str) -> str:
-    """Enough markdown for this report: headings, pipe tables, images, paragraphs, code."""
-    out, table, para = [], [], []
+def md_to_html(md: str) -> str:
+    """The report's markdown as HTML (Python-Markdown with pipe tables)."""
+    import markdown
 
-    def flush_para() -> None:
-        if para:
-            out.append("<p>" + _inline(" ".join(para)) + "</p>")
-            para.clear()
-
-    def flush_table() -> None:
-        if table:
-            rows = [r for r in table if not re.fullmatch(r"\|?(\s*:?-+:?\s*\|)+\s*", r)]
-            out.append("<table>")
-            for i, r in enumerate(rows):
-                cells = [c.strip() for c in r.strip().strip("|").split(" | ")]
-                tag = "th" if i == 0 else "td"
-                out.append("<tr>" + "".join(f"<{tag}>{_inline(c)}</{tag}>" for c in cells)
-                           + "</tr>")
-            out.append("</table>")
-            table.clear()
-
-    for line in md.splitlines():
-        if line.startswith("|"):
-            flush_para()
-            table.append(line)
-            continue
-        flush_table()
-        m = re.match(r"(#{1,4}) (.*)", line)
-        img = re.match(r"!\[(.*?)\]\((.*?)\)", line.strip())
-        if m:
-            flush_para()
-            n = len(m.group(1))
-            out.append(f"<h{n}>{_inline(m.group(2))}</h{n}>")
-        elif img:
-            flush_para()
-            out.append(f'<figure><img src="{html.escape(img.group(2))}" '
-                       f'alt="{html.escape(img.group(1))}" style="max-width:100%">'
-                       f"<figcaption>{html.escape(img.group(1))}</figcaption></figure>")
-        elif not line.strip():
-            flush_para()
-        else:
-            para.append(line)
-    flush_para()
-    flush_table()
-    return "\n".join(out)
-
-
-def _inline(s: str) -> str:
-    s = html.escape(s)
-    s = re.sub(r"`(.+?)`", r"<code>\1</code>", s)
-    return re.sub(r"\*\*(.+?)\*\*", r"<b>\1</b>", s)
+    return markdown.markdown(md, extensions=["tables"], output_format="html")
 
 
 def write_report(design: Design, out_dir: Path, check_rows: list[dict] | None = None) -> Path:
@@ -100,7 +63,8 @@ def write_report(design: Design, out_dir: Path, check_rows: list[dict] | None = 
         plant = data.get("plant", {})
         parts += ["## Simulation", "",
                   f"Plant: `{plant.get('kind')}`, seed {data.get('seed')}.  Scenarios: "
-                  + "; ".join(f"**{k}**: {v}" for k, v in data.get("scenarios", {}).items()),
+                  + "; ".join(f"**{md_cell(k)}**: {md_cell(v)}"
+                            for k, v in data.get("scenarios", {}).items()),
                   ""]
         for name in data.get("scenarios", {}):
             t = out_dir / f"table2_{name}.md"
@@ -115,8 +79,8 @@ def write_report(design: Design, out_dir: Path, check_rows: list[dict] | None = 
         figs = data.get("figures", [])
         if figs:
             parts += ["## Figures", ""]
-            parts += [f"![{Path(f).stem}]({f})" for f in figs]
-            parts.append("")
+            for f in figs:  # one paragraph each
+                parts += [f'![{Path(f).stem}]({f} "{Path(f).stem}")', ""]
     else:
         parts += ["## Simulation", "", "No simulation results in this folder "
                   "(run the simulation first).", ""]
@@ -130,8 +94,9 @@ def write_report(design: Design, out_dir: Path, check_rows: list[dict] | None = 
         "<!DOCTYPE html><html><head><meta charset='utf-8'><title>CTSMBAADC report</title>"
         "<style>body{font-family:sans-serif;max-width:1100px;margin:2em auto}"
         "table{border-collapse:collapse;margin:1em 0;font-size:90%}"
-        "td,th{border:1px solid #bbb;padding:3px 6px}th{background:#eee}</style></head><body>"
-        + _md_to_html(md) + "</body></html>\n"
+        "td,th{border:1px solid #bbb;padding:3px 6px;vertical-align:top}"
+        "th{background:#eee;text-align:left}img{max-width:100%}</style></head><body>\n"
+        + md_to_html(md) + "</body></html>\n"
     )
     (out_dir / "report.html").write_text(page, encoding="utf-8")
     return md_path
