@@ -71,7 +71,7 @@ def test_kernel_matches_numpy_on_randomised_montecarlo_flights(controller):
 
 
 @pytest.mark.parametrize("variant", ["explicit_delay2_noalloc_dist", "gyro_noise_only_1sub",
-                                     "noalloc_load_threads3"])
+                                     "noalloc_load_threads3", "sih_per_axis_noise"])
 def test_kernel_matches_numpy_on_other_options(variant):
     n = 4
     sc = replace(stabilisation(), duration=1.0)
@@ -82,6 +82,10 @@ def test_kernel_matches_numpy_on_other_options(variant):
     elif variant == "gyro_noise_only_1sub":
         design = D
         cfg = PlantConfig(att_noise=0.0, substeps=1, motor_tau_down=0.0, load_mass=0.1)
+    elif variant == "sih_per_axis_noise":  # the SIH preset: a gyro noise level per axis
+        from designer.sim.run import SIH_PLANT
+
+        design, cfg = D, SIH_PLANT
     else:  # the held-torque sub-step with a load, flights split over 3 threads
         design = D
         cfg = PlantConfig(allocation=False, load_mass=0.117, substeps=3)

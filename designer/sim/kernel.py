@@ -107,9 +107,10 @@ _REC_CIN = 3 * len(REC_FIELDS)
 # the sample, then the per-flight parameters.  One array, so that LLVM vectorises the
 # sub-step loop (a second array would need more run-time alias checks than it allows).
 _Q, _W, _TH, _CMD, _TAU, _ANG = 0, 4, 7, 11, 15, 18
+# (_SG: the gyro noise level per axis, 3 rows)
 _JINV, _GP, _LP, _MG, _HOVER, _KUP, _KDOWN, _SG, _SA = (19 + r for r in (0, 3, 6, 9, 10, 11,
-                                                                         12, 13, 14))
-_NP = 34
+                                                                         12, 13, 16))
+_NP = 36
 _QEXP_SERIES = 0.5  # rad: rotation angle below which _qexp uses the series (half < 0.25)
 _C2, _C12, _C30, _C56, _C90, _C132 = (1.0 / d for d in (2.0, 12.0, 30.0, 56.0, 90.0, 132.0))
 _S6, _S20, _S42, _S72, _S110, _S156 = (1.0 / d for d in (6.0, 20.0, 42.0, 72.0, 110.0, 156.0))
@@ -373,10 +374,10 @@ def _run_block(k0, k1, off, B, Binv, pconst, iconst, cvec, cscal, ref, qref, ffr
                 continue
             qw, qx, qy, qz = P[_Q, i], P[_Q + 1, i], P[_Q + 2, i], P[_Q + 3, i]
             # ---- sensors (RigidBodyPlant.measure)
-            sg, sa = P[_SG, i], P[_SA, i]
+            sa = P[_SA, i]
             for a in range(3):
                 wa = P[_W + a, i]
-                gy = wa + sg * noise[j, 0, off + i, a] if gyro_on else wa
+                gy = wa + P[_SG + a, i] * noise[j, 0, off + i, a] if gyro_on else wa
                 GS[i, a] = GS[i, a] + galpha * (gy - GS[i, a])
             mw, mx, my, mz = qw, qx, qy, qz
             if att_on:
@@ -702,7 +703,7 @@ def simulate_compiled(
     pf[:, _HOVER] = np.broadcast_to(hover, (n, 1))[:, 0]
     pf[:, _KUP] = gain(_col(cfg.motor_tau_up, n, 1))[:, 0]
     pf[:, _KDOWN] = gain(_col(cfg.motor_tau_down, n, 1))[:, 0]
-    pf[:, _SG] = _col(cfg.gyro_noise, n, 1)[:, 0]
+    pf[:, _SG:_SG + 3] = _col(cfg.gyro_noise, n, 3)
     pf[:, _SA] = _col(cfg.att_noise, n, 1)[:, 0]
     alloc = Allocation.of(design)
     gyro_on, att_on = bool(np.any(cfg.gyro_noise)), bool(np.any(cfg.att_noise))

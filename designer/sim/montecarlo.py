@@ -9,7 +9,10 @@ Each flight draws (uniformly, independently; ``MonteCarloSpec`` holds the ranges
 * the 117 g load at arm length in a random direction of the body x-y plane (load placement).
 
 Flights are simulated in fixed chunks with seeds from one ``SeedSequence``, so results do not
-depend on the number of workers.  Any diverged or non-finite flight raises
+depend on the number of workers, nor on where the chunks run: ``client`` (a
+``dask.distributed.Client``, see :func:`dask_client`) sends every chunk to a Dask cluster (a
+LocalCluster of processes on this machine, or an existing cluster by its scheduler address),
+and the summary equals the in-process one (tested).  Any diverged or non-finite flight raises
 :class:`designer.sim.simulate.Unstable` naming the flights and their parameters.
 
 ``backend="compiled"`` (default) runs every controller on the rigid plant through the numba
@@ -20,10 +23,13 @@ kernel :mod:`designer.sim.kernel` (same model, same noise, results equal to the 
 
 from __future__ import annotations
 
+import contextlib
 import json
+import logging
 import math
 import multiprocessing as mp
 import sys
+from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
@@ -71,8 +77,8 @@ def sample_parameters(design: Design, spec: MonteCarloSpec, n: int, seed: int) -
         "inertia_scale": np.asarray(spec.base.inertia_scale) * (1.0 + rng.uniform(-s, s, (n, 3))),
         "motor_tau_up": up[:, None],
         "motor_tau_down": spec.motor_down_ratio * up[:, None],
-        "gyro_noise": rng.uniform(0.0, spec.gyro_noise_max_factor * float(spec.base.gyro_noise),
-                                  n)[:, None],
+        "gyro_noise": rng.uniform(0.0, spec.gyro_noise_max_factor
+                                  * float(np.max(spec.base.gyro_noise)), n)[:, None],
         "att_noise": rng.uniform(0.0, spec.att_noise_max_factor * float(spec.base.att_noise),
                                  n)[:, None],
         "load_mass": np.full((n, 1), spec.load_mass),
@@ -112,6 +118,47 @@ def _chunk_job(args) -> dict:
     }
 
 
+@contextlib.contextmanager
+def dask_client(scheduler: str | None = None, workers: int = 1) -> Iterator:
+    """A ``dask.distributed.Client``: of the cluster whose scheduler is at ``scheduler``
+    (``tcp://host:8786``, started with ``dask scheduler``), else of a LocalCluster of
+    ``workers`` single-threaded worker processes on this machine, its scheduler on loopback and
+    no dashboard; closed (and the LocalCluster stopped) on exit."""
+    from distributed import Client, LocalCluster
+
+    if scheduler:
+        client = Client(scheduler, timeout="20s")
+        try:
+            yield client
+        finally:
+            client.close()
+        return
+    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                           host="127.0.0.1", dashboard_address=None,
+                           silence_logs=logging.ERROR)
+    try:
+        client = Client(cluster)
+        try:
+            yield client
+        finally:
+            client.close()
+    finally:
+        cluster.close()
+
+
+def _dask_map(client, fn, items: list, on_done) -> list:
+    """``[fn(x) for x in items]`` on a Dask cluster, in order; ``on_done()`` per result."""
+    from distributed import as_completed
+
+    futures = client.map(fn, items, pure=False)
+    try:
+        for _ in as_completed(futures):
+            on_done()
+        return client.gather(futures)
+    finally:
+        client.cancel(futures)
+
+
 def run_montecarlo(
     design: Design,
     n: int,
@@ -121,11 +168,14 @@ def run_montecarlo(
     spec: MonteCarloSpec | None = None,
     workers: int = 1,
     backend: str = "compiled",
+    client=None,  # noqa: ANN001 - a dask.distributed.Client
 ) -> dict:
     """Simulate N randomised flights per controller; return (and write) the summary.
 
     ``backend``: "compiled" (numba kernel where available, see the module docstring) or
-    "numpy"; ``workers``: threads (compiled jobs) and processes (numpy jobs).
+    "numpy"; ``workers``: threads (compiled jobs) and processes (numpy jobs); ``client``: a
+    ``dask.distributed.Client`` to which every chunk is sent instead (``workers`` unused; same
+    result).
 
     The summary maps controller -> metric -> axis -> {p50, p95, max, worst_flight}; it also
     holds the sampled parameters' ranges.  Raises Unstable if any flight diverged.
@@ -155,6 +205,9 @@ def run_montecarlo(
             outs[i] = o
             bar.update(1)
 
+    if client is not None:  # every chunk a task of the Dask cluster, results in job order
+        outs = _dask_map(client, _chunk_job, jobs, lambda: bar.update(1))
+        slow = fast = []
     # numpy jobs first: fork the process pool before any compiled (threaded) work
     if workers > 1 and len(slow) > 1:
         with mp.get_context("fork").Pool(workers) as pool:

@@ -49,8 +49,9 @@ class PlantConfig:
     motor_tau_up: float | np.ndarray = 0.0125  # s, first-order lag when thrust rises
     motor_tau_down: float | np.ndarray = 0.025  # s, ... when it falls (0: no lag)
     hover_thrust: float | None = None  # N total; None: (mass + load_mass) * g
-    # rad/s, white gyro noise per sample (PX4 SITL density 3.4e-4 rad/s/sqrt(Hz) at 400 Hz)
-    gyro_noise: float | np.ndarray = 0.007
+    # rad/s, white gyro noise per sample (PX4 SITL density 3.4e-4 rad/s/sqrt(Hz) at 400 Hz);
+    # a scalar, per axis (3,), per flight (N, 1) or both (N, 3)
+    gyro_noise: float | tuple[float, float, float] | np.ndarray = 0.007
     gyro_cutoff_hz: float = 40.0  # first-order low-pass on the gyro (PX4 IMU_GYRO_CUTOFF)
     att_noise: float | np.ndarray = 0.0002  # rad, white jitter of the (gyro-propagated) estimate
     att_delay: int = 1  # samples of delay of the attitude estimate
@@ -70,9 +71,10 @@ def ideal_config(kind: str = "euler") -> PlantConfig:
 
 
 def _col(x: float | np.ndarray, n: int, k: int) -> np.ndarray:
-    """Broadcast a scalar, (k,), (N,) or (N, k) value to (N, k)."""
+    """Broadcast a scalar, (k,), (N,) or (N, k) value to (N, k) (a 1-D array of length
+    k = N is taken as (k,))."""
     a = np.asarray(x, dtype=float)
-    if a.ndim == 1 and a.shape[0] == n and k == 1:
+    if a.ndim == 1 and a.shape[0] == n and (k == 1 or n != k):
         a = a[:, None]
     return np.broadcast_to(a, (n, k)).astype(float, copy=True)
 
@@ -272,7 +274,7 @@ class EulerPlant(_PlantBase):
         if np.any(cfg.att_noise):
             eta = eta + _col(cfg.att_noise, self.n, 1) * self.rng.standard_normal((self.n, 3))
         if np.any(cfg.gyro_noise):
-            eta_dot = eta_dot + _col(cfg.gyro_noise, self.n, 1) * self.rng.standard_normal(
+            eta_dot = eta_dot + _col(cfg.gyro_noise, self.n, 3) * self.rng.standard_normal(
                 (self.n, 3)
             )
         if cfg.att_delay > 0:
@@ -371,7 +373,7 @@ class RigidBodyPlant(_PlantBase):
         cfg, n = self.cfg, self.n
         gyro = self.omega
         if np.any(cfg.gyro_noise):
-            gyro = gyro + _col(cfg.gyro_noise, n, 1) * self.rng.standard_normal((n, 3))
+            gyro = gyro + _col(cfg.gyro_noise, n, 3) * self.rng.standard_normal((n, 3))
         self.gyro_state = self.gyro_state + self.gyro_alpha * (gyro - self.gyro_state)
         q = self.q
         if np.any(cfg.att_noise):

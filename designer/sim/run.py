@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from designer.design import AXES, Design
+from designer.progress import Steps, steps, wanted
 from designer.sim import kernel
 from designer.sim import metrics as M
 from designer.sim.controllers import NAMES, RivalGains, make_controller, tune_rivals
@@ -47,11 +48,11 @@ class SimulationResults:
 
 # PX4's SIH quad (src/modules/simulation/simulator_sih, PX4 02e73e3b): first-order motors of
 # SIH_T_TAU = 0.05 s both ways, thrust linear in the command; gyro noise 0.14 / 0.07 / 0.03
-# rad/s per axis (sih.cpp, armed), here 0.07 on every axis (the plant has one level), through
-# PX4's IMU_GYRO_CUTOFF 40 Hz; the estimate one sample late.  Not modelled: SIH_KDW's angular
+# rad/s per axis (sih.cpp, armed) through PX4's IMU_GYRO_CUTOFF 40 Hz; the estimate one
+# sample late.  Not modelled: SIH_KDW's angular
 # damping (0.025 N m s: a 1.2 s time constant on yaw, slow against the loop) and the
 # accelerometer/EKF path.  The vehicle (mass, inertia, 5 N motors, 0.2 m arms) is the design's.
-SIH_PLANT = PlantConfig(motor_tau_up=0.05, motor_tau_down=0.05, gyro_noise=0.07,
+SIH_PLANT = PlantConfig(motor_tau_up=0.05, motor_tau_down=0.05, gyro_noise=(0.14, 0.07, 0.03),
                         gyro_cutoff_hz=40.0, att_noise=0.0002, att_delay=1)
 PLANTS = ("rigid", "euler", "ideal-rigid", "sih")
 
@@ -241,14 +242,17 @@ def run_simulation(
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)  # only once every argument is known good
     tuned = any(c not in ("ctsmbaadc", "ctsmbaadc_ff", "px4") for c in controllers)
-    tuning = tune_rivals(design) if tuned else None
+    bars = bool(progress) and wanted()  # a bar per scenario over its flights, on a terminal
+    with Steps(1, "simulate", bars and tuned) as bar:  # the tuning takes seconds
+        bar.start("tuning the rivals (equal-effort rule)")
+        tuning = tune_rivals(design) if tuned else None
     runs: dict[str, dict[str, SimResult]] = {}
     mets: dict[str, dict[str, dict[str, list[float]]]] = {}
     tables: dict[str, list[dict]] = {}
     files: list[Path] = []
     for name, sc in scs.items():
         runs[name], mets[name] = {}, {}
-        for c in controllers:
+        for c in steps(controllers, len(controllers), name, bars):
             if backend == "compiled" and kernel.supported(c, effective_config(sc, cfg)):
                 res = kernel.simulate_compiled(design, sc, cfg, n=1, seed=seed, record=True,
                                                check=True, controller=c, precision=precision)
