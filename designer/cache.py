@@ -111,16 +111,18 @@ def _write(path: Path, design: Design, rows: list) -> None:
         pass
 
 
-def cached_checks(design: Design, use_cache: bool = True) -> tuple[list, bool]:
-    """(the rows of ``run_checks(design)``, whether they came from the cache)."""
-    from designer.analysis import run_checks
+def cached_checks(design: Design, use_cache: bool = True, progress: bool = False,
+                  ) -> tuple[list, bool]:
+    """(the rows of ``run_checks(design)``, whether they came from the cache); ``progress``:
+    a bar on stderr while the checks run (see :mod:`designer.progress`)."""
+    from designer.progress import run_checks
 
     if not use_cache:
-        return run_checks(design), False
+        return run_checks(design, progress), False
     path = checks_dir() / f"{check_key(design)}.json"
     rows = _read(path) if path.is_file() else None
     if rows is not None:
         return rows, True
-    rows = run_checks(design)
+    rows = run_checks(design, progress)
     _write(path, design, rows)
     return rows, False

@@ -48,11 +48,13 @@ def _unwritable(path: Path) -> str | None:
     return None
 
 
-def _failed_rows(design, ignore: bool, what: str) -> bool:
-    """Run the checks; report FAIL rows on stderr.  True when ``what`` must not go on."""
-    from designer.analysis import run_checks
+def _failed_rows(design, ignore: bool, what: str, results: list | None = None) -> bool:
+    """Run the checks (or take their ``results``); report FAIL rows on stderr.  True when
+    ``what`` must not go on."""
+    from designer.progress import run_checks, wanted
 
-    failed = [r for r in run_checks(design) if r.verdict == "FAIL"]
+    results = run_checks(design, wanted()) if results is None else results
+    failed = [r for r in results if r.verdict == "FAIL"]
     for r in failed:
         _err(f"check failed: {r.check}: {r.value} (rule: {r.rule}; fix: {r.fix})")
     if not failed:
@@ -148,10 +150,11 @@ def cmd_init(args: argparse.Namespace) -> int:
 
 
 def cmd_check(args: argparse.Namespace) -> int:
-    from designer.analysis import has_failure, run_checks
+    from designer.analysis import has_failure
+    from designer.progress import run_checks, wanted
 
     design = load_design(args.design)
-    results = run_checks(design)
+    results = run_checks(design, wanted())  # a bar on stderr while they run, on a terminal
     if args.json:
         doc = {
             "design": design.source,
@@ -176,8 +179,9 @@ def _refuse_on_failure(design, force: bool, use_cache: bool = True) -> bool:
     True when generation must stop."""
     from designer.analysis import has_failure
     from designer.cache import cached_checks
+    from designer.progress import wanted
 
-    results, _ = cached_checks(design, use_cache)
+    results, _ = cached_checks(design, use_cache, wanted())
     failed = [r for r in results if r.verdict == "FAIL"]
     for r in failed:
         _err(f"check failed: {r.check}: {r.value} (rule: {r.rule}; fix: {r.fix})")
@@ -244,6 +248,7 @@ def cmd_generate(args: argparse.Namespace) -> int:
 
 
 def cmd_verify(args: argparse.Namespace) -> int:
+    from designer.progress import Steps, wanted
     from designer.verify import check_manifest, design_mismatch, inspect_output, main_verify
 
     design = load_design(args.design)
@@ -264,13 +269,15 @@ def cmd_verify(args: argparse.Namespace) -> int:
     if mismatch:  # (an edited file's design hash is not evidence: verify names the file)
         _err(mismatch)
         return EXIT_USAGE
-    ok, text = main_verify(design, args.dir, n=args.cases)
+    with Steps(1 + len(info.cores_of(design.module.c_prefix)), "verify", wanted()) as bar:
+        ok, text = main_verify(design, args.dir, n=args.cases, on_step=bar.start)
     print(text)
     return EXIT_OK if ok else EXIT_FAIL
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     from designer.analysis.positivity import check_positivity
+    from designer.progress import run_checks
     from designer.sim import MonteCarloSpec, Unstable, run_montecarlo, run_simulation
     from designer.sim.run import max_montecarlo, resolve_arguments
 
@@ -303,7 +310,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     if positivity.verdict == "FAIL":  # no plant can be built: --ignore-checks cannot help
         _err(f"cannot simulate: {positivity.value} ({positivity.rule}); fix: {positivity.fix}")
         return EXIT_FAIL
-    if _failed_rows(design, args.ignore_checks, "simulating"):
+    if _failed_rows(design, args.ignore_checks, "simulating", run_checks(design, progress)):
         return EXIT_FAIL
     try:
         if not args.quiet and args.backend == "compiled" and (args.plant != "euler"
@@ -341,7 +348,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def cmd_report(args: argparse.Namespace) -> int:
-    from designer.analysis import run_checks
+    from designer.progress import run_checks, wanted
     from designer.sim import write_report
 
     design = load_design(args.design)
@@ -362,9 +369,10 @@ def cmd_report(args: argparse.Namespace) -> int:
              f"{design.digest()}): run `designer simulate{design_arg} --out {out}` first, or "
              "report the design that made these results")
         return EXIT_USAGE
-    if _failed_rows(design, args.ignore_checks, "reporting"):
+    checks = run_checks(design, wanted())  # once, with a bar on a terminal
+    if _failed_rows(design, args.ignore_checks, "reporting", checks):
         return EXIT_FAIL
-    rows = [r.to_dict() for r in run_checks(design)]
+    rows = [r.to_dict() for r in checks]
     try:
         md = write_report(design, out, rows)
     except OSError as exc:

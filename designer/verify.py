@@ -549,11 +549,13 @@ def check_manifest(gen_dir: str | Path, manifest: dict[str, str] | None) -> tupl
 
 def verify(
     design: Design, gen_dir: str | Path, n: int = 10000, seed: int = 0,
-    build_dir: str | Path | None = None,
+    build_dir: str | Path | None = None, on_step: Callable[[str], None] | None = None,
 ) -> VerifyReport:
     """Check ``gen_dir`` against its manifest, then compile every copy of the core of the
     design's c_prefix (``c/<prefix>_{f32,f64}.c`` and the PX4 module's ``<prefix>_f32.c``)
-    and compare one step on ``n`` cases."""
+    and compare one step on ``n`` cases.  ``on_step(name)`` is called before the references
+    are built and before each copy is compiled (1 + the number of copies: a progress bar)."""
+    step = on_step or (lambda _name: None)
     gen = Path(gen_dir)
     report = VerifyReport(n)
     info = inspect_output(gen)
@@ -564,11 +566,13 @@ def verify(
         rel = f"c/{CConfig(precision, prefix).basename}.c"
         if rel not in dict(cores):
             report.problems.append(f"{gen / rel}: missing; run `designer generate` first")
+    step("references")
     graphs = build_graphs(design)
     cases = random_cases(design, n, seed, graphs)
     with tempfile.TemporaryDirectory(prefix="designer-verify-") as tmp:
         bdir = Path(build_dir) if build_dir is not None else Path(tmp)
         for k, (rel, precision) in enumerate(cores):
+            step(rel)
             src = gen / rel
             if not src.is_file():
                 continue  # named by the manifest check
@@ -589,9 +593,11 @@ def verify(
     return report
 
 
-def main_verify(design: Design, gen_dir: str | Path, n: int = 10000) -> tuple[bool, str]:
-    """``designer verify [DIR]``: (passed, table of measured errors); prints nothing."""
+def main_verify(design: Design, gen_dir: str | Path, n: int = 10000,
+                on_step: Callable[[str], None] | None = None) -> tuple[bool, str]:
+    """``designer verify [DIR]``: (passed, table of measured errors); prints nothing
+    (``on_step``: see :func:`verify`)."""
     if n < 1:
         raise ValueError(f"n = {n}: must be a positive number of cases")
-    report = verify(design, gen_dir, n)
+    report = verify(design, gen_dir, n, on_step=on_step)
     return report.ok, report.table()

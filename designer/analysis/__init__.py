@@ -45,11 +45,16 @@ _NEEDS = {
 }
 
 
-def run_checks(design: Design) -> list[CheckResult]:
+def run_checks(design: Design,
+               on_check: Callable[[Callable[[Design], CheckResult]], None] | None = None,
+               ) -> list[CheckResult]:
     """Every check, in order.  A closed-loop check is skipped (FAIL, said so) when a condition
-    it relies on fails, since the simulation would be meaningless."""
+    it relies on fails, since the simulation would be meaningless.  ``on_check(check)`` is
+    called before each check (a progress bar)."""
     results = []
     for check in CHECKS:
+        if on_check is not None:
+            on_check(check)
         if check in _NEEDS:
             name, needs = _NEEDS[check]
             failed = [r.check for r in results if r.verdict is Verdict.FAIL and r.check in needs]
