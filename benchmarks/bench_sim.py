@@ -6,8 +6,13 @@
 Ways of running the same closed loop (CTSMBAADC + rigid-body plant with motors, sensors and
 noise, 4 integration sub-steps per period):
 
-* naive: one flight at a time (batch of 1), i.e. a per-step Python loop over single flights;
-  measured on a few flights and reported per flight-step;
+* plain Python: one flight of the same closed loop in scalar Python, no numpy in the loop
+  (:func:`scalar_flight`: the rigid-plant model written out with floats and tuples, the law
+  being designer.law's own definition evaluated with Python floats, ``ScalarOps``); checked
+  against the numpy path on a noise-free flight (ISE and IADU agree to 1.6e-14) and reported
+  per flight-step: the honest naive baseline;
+* naive numpy: one flight at a time (batch of 1) through the vectorised numpy code, i.e. numpy's
+  per-call overhead on (1, 3) arrays; measured on a few flights;
 * vectorised (numpy), 1 core: all N flights in one batch;
 * vectorised (numpy), 2 workers: N/2 flights in each of two processes (multiprocessing);
 * compiled (numba kernel, designer.sim.kernel), 1 core: serial kernel, CTSMBAADC being the
@@ -26,7 +31,9 @@ Target (task brief): >= 5 M closed-loop steps/s, i.e. 1000 flights x 20 s x 1 kH
 from __future__ import annotations
 
 import argparse
+import math
 import multiprocessing as mp
+import random
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import replace
@@ -34,7 +41,7 @@ from dataclasses import replace
 from designer.design import default_design
 from designer.sim.controllers import CTSMBAADC
 from designer.sim.kernel import simulate_compiled
-from designer.sim.plants import PlantConfig
+from designer.sim.plants import Allocation, PlantConfig
 from designer.sim.scenarios import stabilisation
 from designer.sim.simulate import simulate
 
@@ -64,6 +71,187 @@ def _run_compiled(args: tuple, controller: str = "ctsmbaadc") -> float:
     return time.perf_counter() - t0
 
 
+# ----------------------------------------------------------------------------- plain Python
+
+
+class ScalarOps:
+    """Python-float operations (the math module) for the one definition of the law in
+    designer.law: the same core_step / filter_step the C is generated from, numpy-free."""
+
+    name = "python"
+    pi = math.pi
+    const = staticmethod(float)
+    fabs = staticmethod(abs)
+    sin, cos, tan = staticmethod(math.sin), staticmethod(math.cos), staticmethod(math.tan)
+    asin, atan2, sqrt = staticmethod(math.asin), staticmethod(math.atan2), staticmethod(math.sqrt)
+    floor = staticmethod(math.floor)
+    fmin, fmax = staticmethod(min), staticmethod(max)
+
+    @staticmethod
+    def sign(x: float) -> float:
+        return (x > 0.0) - (x < 0.0)
+
+    @staticmethod
+    def sig(x: float, a: float) -> float:
+        return math.copysign(abs(x) ** float(a), x)
+
+    @staticmethod
+    def gt(a: float, b: float) -> float:
+        return 1.0 if a > b else 0.0
+
+
+def scalar_flight(design, duration: float, substeps: int, seed: int, noise: bool = True,
+                  eta0=(20.0, -20.0, 15.0)) -> tuple[float, list[float], list[float]]:
+    """One flight of the closed loop in plain scalar Python: no numpy in the loop.
+
+    Plant: the rigid-plant model of designer.sim.plants (X allocation with per-motor clipping,
+    first-order motor lag up/down with exact exponential gains, RK4 of J w' = tau - w x J w per
+    sub-step, quaternion exponential map and renormalisation, gyro white noise through the
+    40 Hz first-order low-pass, attitude jitter and a one-sample delay line), default
+    PlantConfig values; law: designer.law's core_step + filter_step + quat_to_euler_trig +
+    euler_rates_trig with ScalarOps (what designer.reference.Reference.step does for valid
+    inputs: set-point filter on the set-point quaternion's angles, ff_mask 0; its dt, landed
+    and status branches, never taken here, are left out).  Noise from Python's random.gauss
+    (not numpy's stream).  Returns (seconds, ISE per axis, IADU per axis) on the
+    [20, -20, 15] deg stabilisation."""
+    from designer import law
+    from designer.backend import wrap
+
+    B = ScalarOps
+    cfg = PlantConfig(substeps=substeps)
+    v = design.vehicle
+    alloc = Allocation.of(design)
+    Binv = [[float(x) for x in row] for row in alloc.B_inv]
+    Bm = [[float(x) for x in row] for row in alloc.B]
+    J = [float(x) for x in v.inertia]
+    jinv = [1.0 / x for x in J]
+    gc = [(J[1] - J[2]) / J[0], (J[2] - J[0]) / J[1], (J[0] - J[1]) / J[2]]
+    h = design.dt
+    hs = h / substeps
+    k_up = -math.expm1(-hs / cfg.motor_tau_up)
+    k_down = -math.expm1(-hs / cfg.motor_tau_down)
+    tmax_m = v.max_motor_thrust
+    hover = v.mass * 9.81
+    g_sig = cfg.gyro_noise if noise else 0.0
+    a_sig = cfg.att_noise if noise else 0.0
+    galpha = 1.0 - math.exp(-2.0 * math.pi * cfg.gyro_cutoff_hz * h)
+    names = [name for name, _, _ in law.PARAMS.blocks]
+    sizes = [n for _, n, _ in law.PARAMS.blocks]
+    pv = law.params_vector(design)
+    raw, i0 = {}, 0
+    for name, n in zip(names, sizes, strict=True):
+        raw[name] = pv[i0:i0 + n]
+        i0 += n
+    p = law.derive(B, raw)
+    alpha = (design.controller.alpha1, design.controller.alpha2)
+    implicit = design.controller.reaching_update == "implicit"
+    zone = tuple(getattr(design.controller, "linear_zone", (0.0, 0.0)))
+    rng = random.Random(seed)
+    gauss = rng.gauss
+
+    def qmul(a, b):
+        aw, ax, ay, az = a
+        bw, bx, by, bz = b
+        return (aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+                aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw)
+
+    def qexp(vx, vy, vz):
+        ang = math.sqrt(vx * vx + vy * vy + vz * vz)
+        half = 0.5 * ang
+        k = 0.5 - ang * ang / 48.0 if ang < 1e-4 else math.sin(half) / ang
+        return (math.cos(half), k * vx, k * vy, k * vz)
+
+    def euler_q(r, pch, y):
+        cr, sr = math.cos(0.5 * r), math.sin(0.5 * r)
+        cp, sp = math.cos(0.5 * pch), math.sin(0.5 * pch)
+        cy, sy = math.cos(0.5 * y), math.sin(0.5 * y)
+        return (cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+                cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy)
+
+    def wdot(w, tj):
+        return (tj[0] + gc[0] * w[1] * w[2], tj[1] + gc[1] * w[0] * w[2],
+                tj[2] + gc[2] * w[0] * w[1])
+
+    def thrusts(tx, ty, tz):
+        c = (hover, tx, ty, tz)
+        return [min(max(sum(Binv[m][j] * c[j] for j in range(4)), 0.0), tmax_m)
+                for m in range(4)]
+
+    q = euler_q(*(math.radians(x) for x in eta0))
+    w = (0.0, 0.0, 0.0)
+    thrust = thrusts(0.0, 0.0, 0.0)
+    gyro = list(w)
+    att_line = []
+    x = None
+    target = (0.0, 0.0, 0.0)  # the set-point quaternion's angles (identity)
+    ise, iadu, u_prev = [0.0] * 3, [0.0] * 3, None
+    K = int(round(duration * design.loop.rate_hz))
+    t0 = time.perf_counter()
+    for _ in range(K):
+        # sensors
+        g = [w[i] + g_sig * gauss(0.0, 1.0) for i in range(3)] if g_sig else list(w)
+        gyro = [gyro[i] + galpha * (g[i] - gyro[i]) for i in range(3)]
+        qm = q
+        if a_sig:
+            qm = qmul(q, qexp(a_sig * gauss(0.0, 1.0), a_sig * gauss(0.0, 1.0),
+                              a_sig * gauss(0.0, 1.0)))
+        att_line.append(qm)
+        qm = att_line.pop(0) if len(att_line) > 1 else att_line[0]
+        # the law
+        eta, trig = law.quat_to_euler_trig(B, list(qm))
+        eta_dot = law.euler_rates_trig(B, trig, gyro)
+        if x is None:
+            x = law.init_state(B, eta, eta_dot)
+        fx, (ref, rate, acc) = law.filter_step(B, x, list(target), h, p)
+        nxt, out = law.core_step(B, x, eta, eta_dot, ref, rate, acc, h, p, alpha, implicit,
+                                 zone=zone)
+        nxt.update(fx)
+        x = nxt
+        u = out["torque"]
+        # metrics on the true attitude (the scenario's raw reference: 0)
+        w_, x_, y_, z_ = q
+        true = (math.atan2(2 * (w_ * x_ + y_ * z_), 1 - 2 * (x_ * x_ + y_ * y_)),
+                math.asin(min(max(2 * (w_ * y_ - z_ * x_), -1.0), 1.0)),
+                math.atan2(2 * (w_ * z_ + x_ * y_), 1 - 2 * (y_ * y_ + z_ * z_)))
+        for i in range(3):
+            e = wrap(B, true[i])
+            ise[i] += e * e * h
+            if u_prev is not None:
+                iadu[i] += abs(u[i] - u_prev[i])
+        u_prev = u
+        # plant: hold the torque for one period
+        cmd = thrusts(*u)
+        for _s in range(substeps):
+            thrust = [th + (k_up if c > th else k_down) * (c - th)
+                      for th, c in zip(thrust, cmd, strict=True)]
+            tj = [sum(Bm[r][m] * thrust[m] for m in range(4)) * jinv[r - 1] for r in (1, 2, 3)]
+            a1 = wdot(w, tj)
+            a2 = wdot([w[i] + 0.5 * hs * a1[i] for i in range(3)], tj)
+            a3 = wdot([w[i] + 0.5 * hs * a2[i] for i in range(3)], tj)
+            a4 = wdot([w[i] + hs * a3[i] for i in range(3)], tj)
+            wn = tuple(w[i] + hs / 6.0 * (a1[i] + 2 * a2[i] + 2 * a3[i] + a4[i])
+                       for i in range(3))
+            q = qmul(q, qexp(*(0.5 * hs * (w[i] + wn[i]) for i in range(3))))
+            w = wn
+        nq = math.sqrt(sum(c * c for c in q))
+        q = tuple(c / nq for c in q)
+    return time.perf_counter() - t0, ise, iadu
+
+
+def scalar_agreement(rate: float, substeps: int, duration: float = 2.0) -> float:
+    """Largest relative difference of ISE and IADU between :func:`scalar_flight` and the
+    numpy path (simulate + the numpy oracle) on one noise-free flight."""
+    import numpy as np
+
+    d = _design(rate)
+    _, ise, iadu = scalar_flight(d, duration, substeps, 0, noise=False)
+    sc = replace(stabilisation(), duration=duration)
+    res = simulate(d, sc, CTSMBAADC(d, 1), PlantConfig(substeps=substeps, gyro_noise=0.0,
+                                                       att_noise=0.0), n=1, seed=0)
+    a, b = np.r_[ise, iadu], np.r_[res.acc.ise[0], res.acc.iadu[0]]
+    return float(np.max(np.abs(a - b) / np.abs(b)))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--flights", type=int, default=1000)
@@ -77,8 +265,16 @@ def main() -> None:
     print(f"closed loop: CTSMBAADC + rigid plant, {a.rate:g} Hz, {a.substeps} sub-steps, "
           f"{a.flights} flights x {a.duration:g} s = {total / 1e6:.2f} M flight-steps")
 
+    d = _design(a.rate)
+    t_py = sum(scalar_flight(d, a.duration, a.substeps, i)[0] for i in range(a.naive_flights))
+    python = a.naive_flights * steps / t_py
+    agree = scalar_agreement(a.rate, a.substeps)
     t_naive = sum(_run((1, a.duration, a.rate, a.substeps, i)) for i in range(a.naive_flights))
     naive = a.naive_flights * steps / t_naive
+    print(f"plain Python, one flight: {1e6 / python:.1f} us per flight-step; naive numpy (one "
+          f"flight per batch): {1e6 / naive:.1f} us, {python / naive:.1f}x slower than plain "
+          f"Python; plain Python vs the numpy path, noise-free flight: ISE/IADU within "
+          f"{agree:.1e} relative")
     t1 = _run((a.flights, a.duration, a.rate, a.substeps, 0))
     one = total / t1
     half = a.flights // 2
@@ -108,13 +304,17 @@ def main() -> None:
         ("compiled, 1 core", tc1), ("compiled, 2 threads (groups)", tc2),
         ("compiled, 2 threads x chunks", tct),
     ]
-    print(f"{'mode':30s} {'time (s)':>9s} {'M steps/s':>10s} {'vs naive':>9s} "
-          f"{'vs numpy 1c':>11s}")
-    print(f"{'naive (1 flight per batch)':30s} {total / naive:9.2f} {naive / 1e6:10.4f} "
-          f"{1.0:9.1f} {naive / one:11.4f}  (extrapolated from {a.naive_flights} flights)")
+    print(f"{'mode':30s} {'time (s)':>9s} {'M steps/s':>10s} {'vs python':>9s} "
+          f"{'vs naive':>9s} {'vs numpy 1c':>11s}")
+    print(f"{'plain Python (1 flight)':30s} {total / python:9.2f} {python / 1e6:10.4f} "
+          f"{1.0:9.1f} {python / naive:9.1f} {python / one:11.4f}  (extrapolated from "
+          f"{a.naive_flights} flights)")
+    print(f"{'naive numpy (1 flight/batch)':30s} {total / naive:9.2f} {naive / 1e6:10.4f} "
+          f"{naive / python:9.2f} {1.0:9.1f} {naive / one:11.4f}  (extrapolated)")
     for name, t in rows:
         r = total / t
-        print(f"{name:30s} {t:9.2f} {r / 1e6:10.3f} {r / naive:9.0f} {r / one:11.2f}")
+        print(f"{name:30s} {t:9.2f} {r / 1e6:10.3f} {r / python:9.0f} {r / naive:9.0f} "
+              f"{r / one:11.2f}")
     best = total / min(t for _, t in rows)
     target = 5e6
     print(f"target 5 M steps/s: {'met' if best >= target else 'NOT met'} "
