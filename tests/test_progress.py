@@ -62,7 +62,8 @@ def test_check_bar_on_a_terminal_only() -> None:
     assert f"checks: {len(CHECKS) - 1}/{len(CHECKS)}" in err and "px4 names" in err
     assert "deployed" in err  # the running check is named
     piped = run_piped("check")
-    assert piped.returncode == 0 and piped.stderr == ""  # silent into a pipe
+    assert piped.returncode == 0, piped.stderr
+    assert piped.stderr == ""  # silent into a pipe
     assert out == piped.stdout  # stdout is the same table: the bar never goes there
     assert "\r" not in out
 
@@ -76,7 +77,8 @@ def test_generate_and_verify_bars(tmp_path: Path) -> None:
     assert "verify: 1/4" in err and "c/ctsm_f64.c" in err and "px4/" in err
     assert "verify: PASSED" in out and "\r" not in out
     piped = run_piped("verify", str(tmp_path / "g"), "-n", "300")
-    assert piped.returncode == 0 and piped.stderr == ""
+    assert piped.returncode == 0, piped.stderr
+    assert piped.stderr == ""
 
 
 def test_simulate_and_report_bars_and_quiet(tmp_path: Path) -> None:
