@@ -1,4 +1,5 @@
-"""Command-line interface: `designer init | check | generate | verify | simulate | report | log`.
+"""Command-line interface: `designer init | check | generate | verify | simulate | tune | report |
+log`.
 
 Results go to stdout, errors to stderr.  Exit codes: 0 success, 1 a check or verification
 failed, 2 bad input (unreadable or invalid design, bad arguments, an output path that cannot
@@ -347,6 +348,78 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_tune(args: argparse.Namespace) -> int:
+    from designer.sim.scenarios import ScenarioError, get_scenario
+    from designer.tune import SCENARIO_SETS, Objective, TuneError, TuneSpec, run_tune, write_outputs
+
+    design = load_design(args.design)
+    out = Path(args.out)
+    try:
+        objective = Objective.parse(args.objective, args.statistic)
+        names: list[str] = []
+        for s in args.scenario or ["hover+load"]:
+            names += SCENARIO_SETS.get(s, (s,))
+        for s in names:
+            get_scenario(s)
+        if len(set(names)) != len(names):
+            raise TuneError(f"--scenario: {', '.join(names)}: a scenario given twice")
+    except (TuneError, ScenarioError) as exc:
+        _err(str(exc))
+        return EXIT_USAGE
+    for path, what in ((out, "--out"), (Path(args.output).parent if args.output else None,
+                                        "-o")):
+        if path is None:
+            continue
+        if path.exists() and not path.is_dir():
+            _err(f"{what} {path}: exists and is not a directory")
+            return EXIT_USAGE
+        reason = _unwritable(path)
+        if reason:
+            _err(reason)
+            return EXIT_USAGE
+    spec = TuneSpec(plant=args.plant, scenarios=tuple(names), objective=objective,
+                    budget=args.budget, seed=args.seed, flights=args.flights, batch=args.batch,
+                    linear_zone=not args.no_linear_zone)
+    progress = not args.quiet and sys.stderr.isatty()
+    import contextlib
+
+    from designer.sim.montecarlo import dask_client
+
+    where = (f"the Dask cluster at {args.scheduler}" if args.scheduler else
+             f"a LocalCluster of {args.workers} worker processes" if args.workers > 1
+             else "this process")
+    _err(f"tune: {spec.budget} candidates in batches of {spec.batch} on {where}")
+    interrupted = False
+    try:
+        with (dask_client(args.scheduler, args.workers) if args.scheduler or args.workers > 1
+              else contextlib.nullcontext()) as client:
+            result = run_tune(design, spec, client=client, progress=progress)
+    except TuneError as exc:
+        _err(str(exc))
+        return EXIT_USAGE
+    except OSError as exc:  # e.g. a scheduler that cannot be reached
+        _err(f"--scheduler {args.scheduler}: {exc}" if args.scheduler else str(exc))
+        return EXIT_USAGE
+    interrupted = result.interrupted
+    try:
+        files = write_outputs(result, design, out,
+                              Path(args.output) if args.output else None)
+    except OSError as exc:
+        _err(_os_reason(out, exc, "write the tune results"))
+        return EXIT_USAGE
+    print(files["tune.md"].read_text(encoding="utf-8"))
+    best = result.best
+    if best is None:
+        _err(f"no candidate passed the checks ({len(result.candidates)} rejected); wrote {out}")
+        return 130 if interrupted else EXIT_FAIL
+    if not best.feasible:
+        _err("the result does not meet every constraint (see tune.md): a longer search "
+             "(--budget) or another objective may")
+    _err(f"wrote {files['tuned']} and {out}" + (" (interrupted: the best so far)"
+                                                if interrupted else ""))
+    return 130 if interrupted else EXIT_OK
+
+
 def cmd_report(args: argparse.Namespace) -> int:
     from designer.progress import run_checks, wanted
     from designer.sim import write_report
@@ -585,6 +658,48 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--ignore-checks", action="store_true",
                    help="simulate even if a stability check fails (not a Positivity failure)")
     s.set_defaults(func=cmd_simulate)
+
+    s = sub.add_parser("tune", help="search the gains, every candidate passing the checks",
+                       description="Search k1, k2 (per axis), rho, L (and linear_zone) of a "
+                       "design to minimise a Monte-Carlo objective on a plant preset; every "
+                       "candidate must pass the checks (a FAIL is rejected and counted). "
+                       "Writes the tuned design (-o), DIR/tune.md, pareto.md/png, trials.csv.")
+    s.add_argument("design", nargs="?", help="start design TOML (default: the built-in paper "
+                   "design)")
+    s.add_argument("--plant", choices=("rigid", "ideal-rigid", "sih"), default="sih",
+                   help="plant preset flown (default sih: PX4's SIH quad, 50 ms motors)")
+    s.add_argument("--scenario", action="append", metavar="NAME|FILE",
+                   help="scenario (repeatable): hover, load, stabilisation, tracking, a TOML "
+                   "file, or the sets hover+load (default) and paper (the three of Section IV)")
+    s.add_argument("--objective", default="ise+0.2*iadu",
+                   help="'ise' or 'ise+W*iadu': the statistic of ISE plus W times that of the "
+                   "motors' IADU, each relative to the start design (default ise+0.2*iadu)")
+    s.add_argument("--statistic", choices=("p50", "p95", "max"), default="p95",
+                   help="over the Monte-Carlo flights (default p95)")
+    s.add_argument("--budget", type=_bounded_int(1, 100_000, "candidates"), default=100,
+                   help="candidates to evaluate beyond the start design (default 100)")
+    s.add_argument("--seed", type=_bounded_int(0, 2**32 - 1, "optuna's seed range"), default=0,
+                   help="seed of the sampler and of the Monte-Carlo flights (default 0)")
+    s.add_argument("--flights", type=_bounded_int(1, 10_000, "per candidate"), default=32,
+                   help="Monte-Carlo flights per scenario and candidate (default 32)")
+    s.add_argument("--batch", type=_bounded_int(1, 256, "candidates at a time"), default=4,
+                   help="candidates asked and evaluated in parallel at a time (default 4; the "
+                   "result depends on it, never on --workers)")
+    s.add_argument("--workers", type=_bounded_int(1, MAX_WORKERS, "more processes than cores "
+                                                  "only slow the run down"),
+                   default=min(2, os.cpu_count() or 1),
+                   help="worker processes of the LocalCluster on this machine (default: 2, or "
+                   "the cores if fewer; 1 runs in this process)")
+    s.add_argument("--scheduler", metavar="ADDRESS",
+                   help="an existing Dask cluster's scheduler, e.g. tcp://10.0.0.5:8786")
+    s.add_argument("--no-linear-zone", action="store_true",
+                   help="keep the start design's controller.linear_zone")
+    s.add_argument("-o", "--output", metavar="TUNED.toml",
+                   help="the tuned design file (default DIR/tuned.toml)")
+    s.add_argument("--out", default="tune", metavar="DIR",
+                   help="folder of the report, Pareto front and trials (default: tune)")
+    s.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    s.set_defaults(func=cmd_tune)
 
     s = sub.add_parser("report", help="one markdown/HTML page: checks, comparison, plots",
                        description="Write DIR/report.md and DIR/report.html from the stability "
