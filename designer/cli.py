@@ -327,8 +327,20 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             spec = MonteCarloSpec(precision=args.precision) if args.controllers is None \
                 else MonteCarloSpec(controllers=tuple(args.controllers),
                                     precision=args.precision)
-            run_montecarlo(design, args.montecarlo, args.seed, out, progress=progress,
-                           workers=args.workers, spec=spec, backend=args.backend)
+            if args.scheduler:  # every chunk of flights a task of that Dask cluster
+                from designer.sim.montecarlo import dask_client
+
+                try:
+                    with dask_client(args.scheduler) as client:
+                        run_montecarlo(design, args.montecarlo, args.seed, out,
+                                       progress=progress, spec=spec, backend=args.backend,
+                                       client=client)
+                except OSError as exc:  # no scheduler there, or it went away
+                    _err(f"--scheduler {args.scheduler}: {exc}")
+                    return EXIT_USAGE
+            else:
+                run_montecarlo(design, args.montecarlo, args.seed, out, progress=progress,
+                               workers=args.workers, spec=spec, backend=args.backend)
     except Unstable as exc:
         _err(f"unstable: {exc}")
         return EXIT_FAIL
@@ -645,6 +657,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--workers", type=_bounded_int(1, MAX_WORKERS, "more threads than cores "
                                                   "only slow the run down"), default=1,
                    help="threads/processes for the Monte-Carlo (default 1)")
+    s.add_argument("--scheduler", metavar="ADDRESS",
+                   help="run the Monte-Carlo on the Dask cluster of this scheduler, e.g. "
+                   "tcp://10.0.0.5:8786 (same numbers as in this process)")
     s.add_argument("--backend", choices=("compiled", "numpy"), default="compiled",
                    help="rigid-plant flights in the compiled kernel, CTSMBAADC being the "
                    "generated C core (default), or the numpy model and oracle they are checked "

@@ -73,3 +73,25 @@ def test_tune_in_process_equals_two_dask_workers(client) -> None:
     assert ev["rejected"] is None and set(ev["mc"]) == {"hover", "load"}
     assert len(ev["checks"]) >= 11 and len(ev["cycles"]) == 3
     assert math.isclose(here.start.score["J"], 1.2)
+
+
+def test_simulate_montecarlo_on_a_scheduler_address(client, tmp_path, monkeypatch) -> None:
+    """`designer simulate --montecarlo N --scheduler ADDRESS` (an existing cluster, here the
+    LocalCluster's scheduler on loopback): the same montecarlo.json as without it."""
+    import json
+
+    from designer.cli import main
+
+    addr = client.scheduler.address
+    base = ["simulate", "--scenario", "hover", "--controllers", "ctsmbaadc", "--no-plots",
+            "-q", "--montecarlo", "6", "--seed", "2"]
+    assert main(base + ["--out", str(tmp_path / "here")]) == 0
+    assert main(base + ["--out", str(tmp_path / "there"), "--scheduler", addr]) == 0
+    here, there = (json.loads((tmp_path / d / "montecarlo.json").read_text())
+                   for d in ("here", "there"))
+    assert here == there and here["n"] == 6
+    import designer.sim.montecarlo as mc
+
+    monkeypatch.setattr(mc, "CONNECT_TIMEOUT", "1s")
+    assert main(base + ["--out", str(tmp_path / "none"), "--scheduler",
+                        "tcp://127.0.0.1:9"]) == 2

@@ -45,6 +45,7 @@ from designer.sim.scenarios import LOAD_MASS, get_scenario
 from designer.sim.simulate import Unstable, simulate
 
 CHUNK = 250  # flights per vectorised batch
+CONNECT_TIMEOUT = "20s"  # to reach an existing Dask scheduler
 BACKENDS = ("compiled", "numpy")
 
 
@@ -127,7 +128,7 @@ def dask_client(scheduler: str | None = None, workers: int = 1) -> Iterator:
     from distributed import Client, LocalCluster
 
     if scheduler:
-        client = Client(scheduler, timeout="20s")
+        client = Client(scheduler, timeout=CONNECT_TIMEOUT)
         try:
             yield client
         finally:
