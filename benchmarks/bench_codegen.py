@@ -26,6 +26,7 @@ from designer.design import default_design
 from designer.verify import verify
 
 DRIVER = r"""
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include "{P}.h"
@@ -40,15 +41,22 @@ int main(int argc, char **argv)
     unsigned s = 12345u;
     {P}_params p;
     {P}_ctx c;
-    {P}_input in[NIN];
+    static {P}_input in[NIN]; /* zero: no optional input */
     {P}_output out;
     {P}_real acc = 0;
     for (i = 0; i < NIN; ++i) {{ /* varied inputs: no constant folding, all branches */
         int j;
+        double nq = 0.0, nsp = 0.0;
         for (j = 0; j < 4; ++j) {{
             s = s * 1664525u + 1013904223u;
             in[i].q[j] = ({P}_real)((double)(s >> 8) / 16777216.0 - 0.5);
             in[i].q_sp[j] = in[i].q[j] + ({P}_real)0.05;
+            nq += (double)in[i].q[j] * (double)in[i].q[j];
+            nsp += (double)in[i].q_sp[j] * (double)in[i].q_sp[j];
+        }}
+        for (j = 0; j < 4; ++j) {{ /* unit quaternions: not refused as EQUAT */
+            in[i].q[j] = ({P}_real)((double)in[i].q[j] / sqrt(nq));
+            in[i].q_sp[j] = ({P}_real)((double)in[i].q_sp[j] / sqrt(nsp));
         }}
         for (j = 0; j < 3; ++j) {{
             s = s * 1664525u + 1013904223u;

@@ -5,12 +5,14 @@ sizes for (M4F, M7, x86-64 host) x (-O2, -Os) x (exact, fast maths) with the rat
 naive baseline (casadi's own C code with casadi_real = float, cross-compiled the same way;
 host counts by valgrind callgrind, as in bench_codegen.py), the same cross builds under PX4's
 own C flags (target.px4_options: GNU C11 with fused multiply-add, -freciprocal-math,
--fno-math-errno, ...), and newlib's cost per libm call with the number of calls in the
-generated step.
+-fno-math-errno, ...), also with the optional inputs as PX4 feeds them (the allocator's achieved
+torque, a yaw-rate feed-forward), an estimate of M4F cycles from an instruction trace
+(target.profile_step: divides and square roots counted, 14 cycles each), and newlib's cost per
+libm call with the number of calls in the generated step.
 
     python benchmarks/bench_target.py [--steps 400] [--repeats 5] [--workdir DIR]
 
-Counts are TCG-executed guest instructions, not cycles.
+Counts are TCG-executed guest instructions; the cycles are an estimate (docs/target.md).
 """
 
 from __future__ import annotations
@@ -75,17 +77,39 @@ def main(argv: list[str] | None = None) -> int:
                           f"{b.instructions / c.instructions:6.2f}")
         print(f"\nthe same under PX4's C flags ({' '.join(target.PX4_STANDARD)} "
               f"{' '.join(target.PX4_FP_FLAGS)}; GNU C: -ffp-contract=fast)")
-        head = f"{'cpu':4s} {'opt':4s} {'math':5s} {'ctsm insn':>10s} {'.text':>6s} {'+libm':>6s}"
+        head = (f"{'cpu':4s} {'opt':4s} {'math':5s} {'ctsm insn':>10s} {'.text':>6s} {'+libm':>6s} "
+                f"{'applied':>8s} {'+yaw ff':>8s}")
         print(head)
         print("-" * len(head))
         for name, cpu in target.CPUS.items():
             for opt in OPTS:
                 opts = target.px4_options(cpu, opt)
                 for m in MATHS:
-                    c = target.measure_step(design, srcs[m], opts, work / f"px4_{name}{opt}_{m}",
-                                            args.steps, args.repeats)
+                    w = work / f"px4_{name}{opt}_{m}"
+                    c = target.measure_step(design, srcs[m], opts, w, args.steps, args.repeats)
+                    a = target.measure_step(design, srcs[m], opts, w, args.steps, args.repeats,
+                                            use_applied=True)
+                    f = target.measure_step(design, srcs[m], opts, w, args.steps, args.repeats,
+                                            ff_mask=4, use_applied=True)
                     print(f"{name:4s} {opt:4s} {m:5s} {c.instructions:10.1f} {c.core.text:6d} "
-                          f"{c.linked_text:6d}")
+                          f"{c.linked_text:6d} {a.instructions:8.1f} {f.instructions:8.1f}")
+        print("(applied: use_applied with the allocator's torque; +yaw ff: and ff_mask = 4)")
+
+        print("\nM4F cycles per step, estimated from an instruction trace (PX4 flags, -O2; "
+              f"{target.M4_BRANCH_REFILL}-cycle branch refill, no wait states)")
+        head = (f"{'math':5s} {'insn':>7s} {'vdiv':>5s} {'vsqrt':>5s} {'static':>7s} "
+                f"{'simple':>7s} {'model':>7s} {'us@168MHz':>9s}")
+        print(head)
+        print("-" * len(head))
+        for m in MATHS:
+            pr = target.profile_step(design, srcs[m], target.px4_options(target.CPUS["m4f"]),
+                                     work / f"trace_{m}", n_steps=50)
+            print(f"{m:5s} {pr.instructions:7.1f} {pr.divides:5.1f} {pr.square_roots:5.1f} "
+                  f"{pr.static_divides:3d}/{pr.static_square_roots:<3d} "
+                  f"{pr.simple_cycles:7.0f} {pr.cycles:7.0f} {pr.cycles / 168:9.2f}")
+        print("(vdiv, vsqrt: executed per step; static: in the disassembly of ctsm_f32_step, every "
+              "path; simple: 1 cycle per instruction, 14 per divide and square root; model: "
+              "target.M4_CYCLES, e.g. vfma 3, vldr 2)")
         print()
         if shutil.which("valgrind") is not None:
             for m in MATHS:

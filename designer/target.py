@@ -678,23 +678,39 @@ class StepCost:
 
 def _bench_inputs(design: Design, n_steps: int) -> dict[str, np.ndarray]:
     sc = closed_loop(design, n_steps + 8, landed_steps=8)
+    # the optional inputs as PX4 feeds them: a yaw-rate feed-forward and the torque the
+    # allocator achieved (here: the reference controller's torque of the previous sample)
+    torque = numpy_replay(design, sc)[:, law.OUTPUTS.offset("torque"):][:, :3]
+    sc["torque_applied"] = _f32(np.concatenate([np.zeros((1, 3)), torque[:-1]]))
+    t = np.arange(len(sc["dt"])) * design.dt
+    sc["rate_ff"] = _f32(np.stack([0 * t, 0 * t, 0.2 * np.sin(3 * t)], axis=1))
     return {k: v[8:] for k, v in sc.items()}
 
 
+def render_bench(design: Design, n_steps: int, repeats: int, ff_mask: int = 0,
+                 use_applied: bool = False) -> str:
+    """The step-cost harness (``bench.c.j2``) on the in-flight closed-loop samples."""
+    sc = _bench_inputs(design, n_steps)
+    return environment().get_template("target/bench.c.j2").render(
+        prefix="ctsm_f32", n_steps=n_steps, repeats=repeats, ff_mask=ff_mask,
+        use_applied=use_applied,
+        sc={k: _c_array(sc[k]) for k in ("q", "omega", "q_sp", "rate_ff", "torque_applied")},
+        sc_dt=", ".join(_hexf(v) for v in sc["dt"]))
+
+
 def measure_step(design: Design, sources: Mapping[str, str], opts: BuildOptions, workdir: Path,
-                 n_steps: int = 400, repeats: int = 5) -> StepCost:
+                 n_steps: int = 400, repeats: int = 5, ff_mask: int = 0,
+                 use_applied: bool = False) -> StepCost:
     """Instructions per ``P_step`` of the float32 core on the emulated CPU.
 
-    The harness runs the in-flight part of the closed-loop scenario (``repeats`` passes over
-    ``n_steps`` samples) through ``P_step`` and through an empty function with the same loop,
-    reading the FPGA counter around each; the difference times 40 (ns per tick at 25 MHz,
-    1 ns per instruction) divided by the number of calls is the count per step.
+    The harness fills one input struct per in-flight sample of the closed-loop scenario before
+    timing, then runs ``repeats`` passes over the ``n_steps`` samples through ``P_step`` and
+    through an empty function with the same loop, reading the FPGA counter around each; the
+    difference times 40 (ns per tick at 25 MHz, 1 ns per instruction) divided by the number of
+    calls is the count per step.  ``ff_mask`` and ``use_applied`` set the optional inputs (a
+    yaw-rate feed-forward is ``ff_mask=4``; the applied torque is the previous sample's).
     """
-    sc = _bench_inputs(design, n_steps)
-    main = environment().get_template("target/bench.c.j2").render(
-        prefix="ctsm_f32", n_steps=n_steps, repeats=repeats,
-        sc={k: _c_array(sc[k]) for k in ("q", "omega", "q_sp")},
-        sc_dt=", ".join(_hexf(v) for v in sc["dt"]))
+    main = render_bench(design, n_steps, repeats, ff_mask, use_applied)
     core = f32_sources(sources)
     elf = build_elf(core, main, opts, workdir, "bench")
     text = run_qemu(elf, opts.cpu, icount=True)
@@ -710,6 +726,153 @@ def _cost(text: str, opts: BuildOptions, elf: Path, obj: Path, calls: int) -> St
     per = (t["step"] - t["empty"]) * ipt / calls
     harness = sum(sizes(elf.parent / f"{n}.o").text for n in (elf.stem, "semihost", "startup"))
     return StepCost(opts, per, ipt / calls, calls, sizes(obj), sizes(elf).text - harness)
+
+
+# ----------------------------------------------------------------------------- cycles (estimate)
+
+# Cortex-M4 cycles per executed instruction (ARM Cortex-M4 TRM r0p1: section 3.3 "Instruction set
+# summary" and table 7-1 "FPU instruction set"), for an estimate only: no memory wait states
+# (code and data at zero wait states), single loads and stores 2 cycles (the TRM's figure, before
+# the pipelining of neighbouring ones), no overlap of VDIV/VSQRT with later instructions, IT not
+# folded, a taken branch 1 + P with the pipeline refill P = 2 (1..3 on the core).  Mnemonics are
+# matched without their condition and size suffixes; anything not listed takes 1 cycle.
+M4_CYCLES: dict[str, int] = {
+    "vdiv": 14, "vsqrt": 14,
+    "vfma": 3, "vfms": 3, "vfnma": 3, "vfnms": 3, "vmla": 3, "vmls": 3, "vnmla": 3, "vnmls": 3,
+    "vldr": 2, "vstr": 2, "ldr": 2, "ldrb": 2, "ldrh": 2, "ldrsb": 2, "ldrsh": 2, "ldrd": 3,
+    "str": 2, "strb": 2, "strh": 2, "strd": 3, "mla": 2, "mls": 2, "sdiv": 12, "udiv": 12,
+}
+M4_BRANCH_REFILL = 2
+_MULTI = re.compile(r"^(v?push|v?pop|v?ldm\w*|v?stm\w*)$")
+_BRANCH = re.compile(r"^(b|bl|blx|bx|cbz|cbnz|tbb|tbh)(eq|ne|cs|hs|cc|lo|mi|pl|vs|vc|hi|ls|ge|lt|"
+                     r"gt|le|al)?(\.[nw])?$")
+_COND = re.compile(r"(eq|ne|cs|hs|cc|lo|mi|pl|vs|vc|hi|ls|ge|lt|gt|le)$")
+
+
+@dataclass(frozen=True)
+class StepProfile:
+    """Executed instructions of ``P_step`` by mnemonic (QEMU ``-singlestep -d exec`` trace of the
+    bench harness), and the cycle estimate of :data:`M4_CYCLES`; all figures per step."""
+
+    options: BuildOptions
+    steps: int
+    instructions: float  # inside P_step and what it calls
+    mnemonics: dict[str, float]
+    taken_branches: float
+    divides: float  # vdiv.f32 executed
+    square_roots: float  # vsqrt.f32 executed
+    cycles: float  # M4_CYCLES estimate
+    static_divides: int  # vdiv in the disassembly of P_step (every path, inlined helpers)
+    static_square_roots: int
+
+    @property
+    def simple_cycles(self) -> float:
+        """One cycle per instruction, 14 per divide and square root."""
+        return self.instructions + 13.0 * (self.divides + self.square_roots)
+
+
+def _disassembly(elf: Path) -> tuple[dict[int, tuple[str, str, int]], dict[str, tuple[int, int]]]:
+    """address -> (mnemonic, operands, size) and function -> (start, end) of an ELF."""
+    out = _run(["arm-none-eabi-objdump", "-d", "--no-show-raw-insn", str(elf)]).stdout
+    insn: dict[int, tuple[str, str]] = {}
+    funcs: dict[str, tuple[int, int]] = {}
+    name, start, last = None, 0, 0
+    for line in out.splitlines():
+        m = re.match(r"^([0-9a-f]+) <(.+)>:$", line)
+        if m:
+            if name is not None:
+                funcs[name] = (start, last)
+            name, start = m.group(2), int(m.group(1), 16)
+            continue
+        m = re.match(r"^\s+([0-9a-f]+):\s+(\S+)\s*(.*)$", line)
+        if m and not m.group(2).startswith("."):
+            last = int(m.group(1), 16)
+            insn[last] = (m.group(2), m.group(3))
+    if name is not None:
+        funcs[name] = (start, last)
+    # size from the next address; before a literal pool (a gap) 4: only a branch or a return
+    # precedes a pool, and those leave the fall-through address anyway
+    addrs = sorted(insn)
+    sized = {a: (*insn[a], (b - a) if b - a in (2, 4) else 4)
+             for a, b in zip(addrs, [*addrs[1:], addrs[-1] + 4], strict=True)}
+    return sized, funcs
+
+
+def _cycles(mnemonic: str, operands: str, taken: bool) -> int:
+    base = mnemonic.split(".")[0]
+    if _MULTI.match(base):
+        regs = re.findall(r"[rsd]\d+|lr|pc|ip|sp", operands.split("{")[-1].split("}")[0])
+        if "-" in operands:  # {d8-d15}
+            m = re.search(r"([rsd])(\d+)-[rsd](\d+)", operands)
+            if m:
+                regs = ["x"] * ((int(m.group(3)) - int(m.group(2)) + 1)
+                                * (2 if m.group(1) == "d" else 1))
+        n = 1 + len(regs)
+        return n + (M4_BRANCH_REFILL if "pc" in operands and base.endswith("pop") else 0)
+    key = base if base in M4_CYCLES else _COND.sub("", base)
+    c = M4_CYCLES.get(key, 1)
+    if taken:
+        c += M4_BRANCH_REFILL
+    return c
+
+
+def profile_step(design: Design, sources: Mapping[str, str], opts: BuildOptions, workdir: Path,
+                 n_steps: int = 50, ff_mask: int = 0, use_applied: bool = False,
+                 timeout: float = 120.0) -> StepProfile:
+    """Trace ``P_step`` instruction by instruction on the emulated CPU (``-singlestep -d
+    exec,nochain``): what it executes per in-flight step, by mnemonic, with the vdiv/vsqrt
+    counts and a cycle estimate (:data:`M4_CYCLES`; meaningful for the M4F only: the M7 is
+    dual-issue with other latencies).  Every instruction executed between entering ``P_step``
+    and returning to the harness counts (inlined helpers and any callee, e.g. libm)."""
+    workdir.mkdir(parents=True, exist_ok=True)
+    main = render_bench(design, n_steps, 1, ff_mask, use_applied)
+    elf = build_elf(f32_sources(sources), main, opts, workdir, "bench")
+    log = workdir / "exec.log"
+    cmd = [QEMU, "-M", opts.cpu.machine, "-nographic", "-monitor", "none", "-serial", "none",
+           "-semihosting-config", "enable=on,target=native", "-kernel", str(elf), "-singlestep",
+           "-d", "exec,nochain", "-D", str(log)]
+    try:
+        subprocess.run(cmd, capture_output=True, timeout=timeout, check=False)
+    except subprocess.TimeoutExpired as exc:
+        raise TargetError(f"QEMU trace timed out after {timeout} s") from exc
+    insn, funcs = _disassembly(elf)
+    step_lo, step_hi = funcs["ctsm_f32_step"]
+    harness = [funcs[f] for f in funcs
+               if f.startswith(("call_step", "call_empty", "timed", "main"))]
+    pcs = []
+    for line in log.read_text().splitlines():
+        m = re.search(r"\[[0-9a-f]+/([0-9a-f]+)/", line)
+        if m:
+            pcs.append(int(m.group(1), 16) & ~1)
+    mnem: dict[str, int] = {}
+    entries, total, taken, cycles = 0, 0, 0, 0
+    inside = False
+    for k, pc in enumerate(pcs):
+        if pc == step_lo:
+            entries += 1
+            inside = entries > 1  # the first call initialises the state (not in-flight)
+        elif inside and any(lo <= pc <= hi for lo, hi in harness):
+            inside = False
+        if not inside or pc not in insn:
+            continue
+        name, ops, size = insn[pc]
+        nxt = pcs[k + 1] if k + 1 < len(pcs) else pc + size
+        was_taken = bool(_BRANCH.match(name) or "pc" in ops.split(",")[0]) and nxt != pc + size
+        total += 1
+        taken += was_taken
+        mnem[name] = mnem.get(name, 0) + 1
+        cycles += _cycles(name, ops, was_taken and not _MULTI.match(name.split(".")[0]))
+    steps = entries - 1
+    if steps != n_steps:
+        raise TargetError(f"trace: {steps} timed steps, expected {n_steps}")
+    per = {k: v / steps for k, v in sorted(mnem.items(), key=lambda kv: -kv[1])}
+    static = [insn[a][0] for a in insn if step_lo <= a <= step_hi]
+    return StepProfile(
+        opts, steps, total / steps, per, taken / steps,
+        sum(v for k, v in per.items() if k.startswith("vdiv")),
+        sum(v for k, v in per.items() if k.startswith("vsqrt")),
+        cycles / steps,
+        sum(n.startswith("vdiv") for n in static), sum(n.startswith("vsqrt") for n in static))
 
 
 # ----------------------------------------------------------------------------- casadi baseline

@@ -234,3 +234,35 @@ def test_core_matches_double_references_under_px4_flags(design, cpu, math, tmp_p
     assert r.max_replay_error_graph < target.REPLAY_BOUND
     assert r.max_replay_error_numpy < target.REPLAY_BOUND
     assert r.nan_ok
+
+
+@NEEDS_QEMU
+def test_trace_counts_what_icount_counts_and_the_long_operations(design, fast_sources, tmp_path):
+    """profile_step's instruction trace agrees with the icount measurement (up to the few
+    instructions of the harness's call and the counter's 40-instruction tick over 20 calls) and
+    finds the divides and square roots the fast step executes; the cycle estimate adds their
+    14 cycles and the multi-cycle instructions."""
+    opts = target.px4_options(target.CPUS["m4f"])
+    pr = target.profile_step(design, fast_sources, opts, tmp_path / "t", n_steps=20)
+    c = target.measure_step(design, fast_sources, opts, tmp_path / "c", n_steps=20, repeats=1)
+    print(f"trace {pr.instructions:.1f}, icount {c.instructions:.1f}; vdiv {pr.divides:.1f} "
+          f"vsqrt {pr.square_roots:.1f} (static {pr.static_divides}/{pr.static_square_roots}); "
+          f"cycles {pr.simple_cycles:.0f} simple, {pr.cycles:.0f} model")
+    assert abs(pr.instructions - c.instructions) <= 8
+    assert sum(pr.mnemonics.values()) == pytest.approx(pr.instructions)
+    # per step: 4 atan2 + 2 asin + 3 reaching + 3 + 3 other divides; 3 sig^(1/2) + 2 asin + ...
+    assert 15 <= pr.divides <= pr.static_divides and 6 <= pr.square_roots <= 12
+    assert pr.instructions < pr.simple_cycles < pr.cycles
+    assert pr.simple_cycles == pytest.approx(pr.instructions + 13 * (pr.divides + pr.square_roots))
+
+
+@NEEDS_QEMU
+def test_step_cost_with_the_optional_inputs(design, fast_sources, tmp_path):
+    """The harness also feeds the applied torque and a yaw feed-forward (as the PX4 module
+    does): every timed step still returns OK, at a cost near the plain step's."""
+    opts = target.px4_options(target.CPUS["m4f"])
+    plain = target.measure_step(design, fast_sources, opts, tmp_path / "p", 100, 1)
+    full = target.measure_step(design, fast_sources, opts, tmp_path / "f", 100, 1, ff_mask=4,
+                               use_applied=True)
+    print(f"plain {plain.instructions:.1f}, applied + yaw feed-forward {full.instructions:.1f}")
+    assert plain.instructions < full.instructions < plain.instructions + 200
