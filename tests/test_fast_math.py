@@ -9,6 +9,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import casadi as ca
 import numpy as np
 import pytest
 
@@ -23,14 +24,19 @@ from designer.build import (
 )
 from designer.cli import main as cli_main
 from designer.codegen.c_core import (
+    CBRT_EXPONENTS,
     FAST_ASIN_MAX_ABS,
     FAST_ATAN2_MAX_ABS,
     FAST_POW_MAX_REL,
+    POW_TABLE_EXPONENTS,
+    ROOT5_EXPONENTS,
     FastPow,
+    pow_tables,
     render_c,
     render_helpers,
 )
 from designer.codegen.config import CConfig
+from designer.codegen.printer import CPrinter
 from designer.design import Design, default_design
 from designer.law import OBS_EXP, build_graphs
 from designer.verify import compare_precision, random_cases
@@ -56,11 +62,12 @@ def helpers(design: Design, tmp_path_factory: pytest.TempPathFactory) -> ctypes.
     """The generated helpers (exactly as rendered) behind array wrappers, strict flags."""
     exps = _exponents(design)
     used = {f"{P}_{k}_{t}" for t in exps for k in ("pow", "sig")} | {
-        f"{P}_{n}" for n in ("atan2", "asin", "floor", "fmin", "fmax", "sign")}
+        f"{P}_{n}" for n in ("atan2", "asin", "floor", "fmin", "fmax", "sign", "wrap")}
     src = ("#include <math.h>\n#include <stdint.h>\n#include <string.h>\n"
            f"typedef float {P}_real;\n" + render_helpers(CFG, used, exps))
     loops = {f"{k}_{t}": ("x", f"{P}_{k}_{t}(x[i])") for t in exps for k in ("pow", "sig")}
     loops |= {"asin": ("x", f"{P}_asin(x[i])"), "floor": ("x", f"{P}_floor(x[i])"),
+              "wrap": ("x", f"{P}_wrap(x[i])"),
               "sign": ("x", f"{P}_sign(x[i])"),
               "atan2": ("x, const float *y", f"{P}_atan2(y[i], x[i])"),
               "fmin": ("x, const float *y", f"{P}_fmin(x[i], y[i])"),
@@ -135,6 +142,86 @@ def test_fast_pow_relative_error_bound(helpers: ctypes.CDLL, design: Design,
         assert s[1] == 1.0 and np.isposinf(s[2]) and np.isnan(s[3])
         ref = exact["tail"] ** a
         assert np.all(np.abs(s[4:] - ref) <= FAST_POW_MAX_REL * ref), (tag, s[4:], ref)
+
+
+def _all_floats(lo: float, hi: float, chunk: int = 1 << 22):
+    """Every float32 in [lo, hi), in chunks."""
+    a, b = np.float32(lo).view(np.uint32), np.float32(hi).view(np.uint32)
+    for s in range(int(a), int(b), chunk):
+        yield np.arange(s, min(s + chunk, int(b)), dtype=np.uint32).view(np.float32)
+
+
+def _max_rel(helpers: ctypes.CDLL, name: str, a: float, lo: float, hi: float) -> float:
+    worst = 0.0
+    for x in _all_floats(lo, hi):
+        ref = x.astype(np.float64) ** a
+        got = _call(helpers, name, x).astype(np.float64)
+        worst = max(worst, float((np.abs(got - ref) / ref).max()))
+    return worst
+
+
+def test_root_helpers_on_every_float_of_a_period(helpers: ctypes.CDLL, design: Design) -> None:
+    """The root helpers' errors repeat with the exponent: v -> 2^3 v scales the cube root's
+    guess (u/3 on the bits) and every product exactly (period [1, 8)); v^0.7 = sqrt(v) / r,
+    r = v^(-1/5), repeats with v -> 2^10 v (the guess u/5 and sqrt(v)).  So every float of one
+    period bounds every normal float (denormals are scaled into normal floats exactly)."""
+    exps = _exponents(design)
+    periods = {a: 8.0 for a in CBRT_EXPONENTS} | {a: 1024.0 for a in ROOT5_EXPONENTS}
+    seen = 0
+    for tag, a in exps.items():
+        if a in periods:
+            worst = _max_rel(helpers, f"pow_{tag}", a, 1.0, periods[a])
+            print(f"pow_{tag}: max relative error {worst:.3e} on every float of [1, "
+                  f"{periods[a]:g})")
+            assert worst <= FAST_POW_MAX_REL, (tag, worst)
+            seen += 1
+    assert seen == 2  # 2/3 (observer) and 0.7 (the design's alpha2)
+
+
+def test_table_power_bound_from_every_mantissa(helpers: ctypes.CDLL, design: Design) -> None:
+    """The table helper's m^a part depends on the mantissa only: its error rho over every float
+    of [1, 2) (where 2^(a e) = 1 exactly), plus the rounding of the 2^(a e) entries (checked
+    <= 2^-24 here) and of the final product (2^-24), bounds the error over every float."""
+    exps = _exponents(design)
+    seen = 0
+    for tag, a in exps.items():
+        if a in CBRT_EXPONENTS or a in ROOT5_EXPONENTS:
+            continue
+        e_tab, m_tab = pow_tables(a)
+        exact = 2.0 ** (a * np.array(POW_TABLE_EXPONENTS, dtype=np.float64))
+        tau = float(np.max(np.abs(np.array(e_tab) - exact) / exact))
+        assert tau <= 2.0**-24 * (1 + 2.0**-20), (tag, tau)
+        assert len(m_tab) == 16 and all(len(row) == 6 for row in m_tab)
+        rho = _max_rel(helpers, f"pow_{tag}", a, 1.0, 2.0)
+        bound = rho + tau + 2.0**-24
+        print(f"pow_{tag}: mantissa error {rho:.3e}, table {tau:.3e}: bound {bound:.3e}")
+        assert bound <= FAST_POW_MAX_REL, (tag, rho, tau)
+        seen += 1
+    assert seen == 2  # the design's alpha1 and 1/3
+
+
+def test_wrap_helper_is_exact_and_keeps_nonfinite(helpers: ctypes.CDLL) -> None:
+    """wrap(v) in [-pi, pi) (float pi): where one 2 pi is enough (the exact k of
+    floor((v + pi) / (2 pi)) is -1, 0 or 1: |v| up to 3 pi), v - 2 pi k exactly; beyond, the
+    floor formula evaluated in float; NaN and infinities stay non-finite (they are caught after
+    the step)."""
+    pi, two_pi = np.float32(np.pi), np.float32(2 * np.pi)
+    rng = np.random.default_rng(4)
+    v = np.concatenate([rng.uniform(-4 * pi, 4 * pi, 400_000), rng.uniform(-1e4, 1e4, 100_000),
+                        [pi, -pi, np.nextafter(pi, 0), np.nextafter(-pi, -4), 3 * pi, -3 * pi,
+                         np.nextafter(3 * pi, 10), 0.0, -0.0, 1e-30, 1e7, -1e7]])
+    v = v.astype(np.float32)
+    k = np.floor((v.astype(np.float64) + np.float64(pi)) / np.float64(two_pi))
+    near = np.abs(k) <= 1
+    exact = (v.astype(np.float64) - k * np.float64(two_pi)).astype(np.float32)
+    floor_formula = v - two_pi * np.floor((v + pi) / two_pi)  # in float32, as printed in C
+    got = _call(helpers, "wrap", v)
+    assert near.sum() > 290_000 and (~near).sum() > 190_000
+    assert np.array_equal(got[near].view(np.uint32), exact[near].view(np.uint32))
+    assert np.all((got[near] >= -pi) & (got[near] < pi))
+    assert np.array_equal(got[~near].view(np.uint32), floor_formula[~near].view(np.uint32))
+    bad = _call(helpers, "wrap", np.array([np.nan, np.inf, -np.inf], dtype=np.float32))
+    assert not np.any(np.isfinite(bad))
 
 
 def test_sig_helpers_are_the_signed_powers_bit_for_bit(helpers: ctypes.CDLL, design: Design,
@@ -218,6 +305,52 @@ def test_default_is_exact_and_fast_replaces_libm(design: Design,
     assert fast_files["c/ctsm_f64.c"] == exact["c/ctsm_f64.c"]  # f64 stays on libm
     with pytest.raises(ValueError):
         render_c(design, math="quick")  # type: ignore[arg-type]
+
+
+def test_wrap_pattern_is_one_helper_call_in_fast_mode(design: Design,
+                                                      fast_files: dict[str, str]) -> None:
+    """The law's 9 angle wraps x - 2 pi floor((x + pi) / (2 pi)) are recognised whole: one
+    ctsm_f32_wrap call each in the fast step, the floor chain gone; the exact cores keep it."""
+    f_step = _step_body(fast_files["c/ctsm_f32.c"])
+    assert f_step.count(f"{P}_wrap(") == 9 and f"{P}_floor(" not in f_step
+    assert "6.2831855f *" not in f_step
+    exact = render_c(design)
+    e_step = _step_body(exact["c/ctsm_f32.c"])
+    assert f"{P}_wrap(" not in e_step and e_step.count(f"{P}_floor(") == 9
+    x = ca.SX.sym("x")
+    y = ca.SX.sym("y")
+
+    def hook(pr: CPrinter, v: str) -> str:
+        return pr.helper_call("my_wrap", v)
+
+    two_pi = 2 * np.pi
+    f = ca.Function("f", [x, y], [ca.vertcat(x - two_pi * ca.floor((x + np.pi) / two_pi),
+                                             y - two_pi * ca.floor((x + np.pi) / two_pi))],
+                    ["x", "y"], ["r"])
+    pr = CPrinter(CConfig("f32"), wrap_hooks=[hook])
+    body = "\n".join(pr.body(f))
+    # x's wrap is one call; y - 2 pi floor((x + pi) / 2 pi) is no wrap and keeps its floor
+    assert body.count("my_wrap(w0)") == 1 and "floorf(" in body and pr.used == {"my_wrap"}
+
+
+def test_scheduled_body_is_the_same_statements_in_a_valid_order(design: Design) -> None:
+    """schedule=True prints the same statements (same text: the same operations, the same
+    bits), each after the locals it reads, the output stores still after every statement."""
+    step = build_graphs(design).step
+    plain = CPrinter(CFG).body(step)
+    sched = CPrinter(CFG, schedule=True).body(step)
+    assert sorted(plain) == sorted(sched) and plain != sched
+    seen: set[str] = set()
+    stores = False
+    for line in sched:
+        m = re.match(r"const float (w\d+) = (.*);$", line)
+        if m is None:
+            stores = stores or "=" in line
+            continue
+        assert not stores, line  # no local after a store: outputs may alias inputs
+        reads = set(re.findall(r"\bw\d+\b", m.group(2)))
+        assert reads <= seen, (line, reads - seen)
+        seen.add(m.group(1))
 
 
 @pytest.mark.parametrize("opt", ["-O2", "-Os"])

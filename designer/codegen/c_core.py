@@ -116,27 +116,57 @@ def _fields(layout: Layout, ref: str) -> list[dict[str, Any]]:
 # ----------------------------------------------------------------------------- fast maths
 
 # Minimax coefficients (float32) of the fast helpers, fitted in double on dense grids:
-# log2(m) = s (c0 + c1 z + c2 z^2), z = s^2, |s| <= 3 - 2 sqrt(2)   (approximation 3.0e-8)
-LOG2_COEFFS = (2.8853912, 0.9614712, 0.59896153)
-# 2^f = 1 + f (d1 + d2 f + ... + d6 f^5), |f| <= 1/2 + 2^-12          (relative 2.0e-9)
-EXP2_COEFFS = (0.6931472, 0.24022648, 0.055503324, 0.009618438, 0.0013398884, 0.00015353192)
 # atan(a) = a (e0 + e1 z + ... + e7 z^7), z = a^2, 0 <= a <= 1        (absolute 3.8e-8)
 ATAN_COEFFS = (0.9999993443489075, -0.3332986533641815, 0.1994660496711731,
                -0.13908840715885162, 0.09642761945724487, -0.055920351296663284,
                0.021868715062737465, -0.004056207835674286)
 
 # Stated maximum errors of the float32 helpers (tests/test_fast_math.py checks them by dense
-# sampling against double references): relative for powers over every positive float
-# (denormals included), absolute (rad) for atan2 over every direction and asin over [-1, 1].
+# sampling against double references, the powers also on every mantissa or every float of a
+# period): relative for powers over every positive float (denormals included), absolute (rad)
+# for atan2 over every direction and asin over [-1, 1].
 FAST_POW_MAX_REL = 2.0e-7
 FAST_ATAN2_MAX_ABS = 4.0e-7
 FAST_ASIN_MAX_ABS = 3.0e-7
-# Exponents the fast power helper accepts: a e must stay an exponent of a normal float for
-# every float v (a * 149 < 120); 1/2 keeps sqrt (correctly rounded).
+# Exponents the fast power helper accepts: 2^(a e) must be a normal float for every float
+# v = 2^e m (a * 149 < 126); 1/2 keeps sqrt (correctly rounded).
 FAST_POW_RANGE = (0.0, 0.8)
-# Exponents printed with a Newton cube root instead of exp2/log2 (cheaper, same bound; 1/3
-# would need one more rounding, v r^2, and misses the bound: it keeps exp2/log2).
+# Exponents printed with a cube root (bit-trick guess, Halley) instead of the tables (cheaper, no
+# table; 1/3 would need one more rounding, v r^2, and misses the bound: it keeps the tables).
 CBRT_EXPONENTS = (2.0 / 3.0,)
+# Exponents printed as sqrt(v) / v^(-1/5) (0.7 = 1/2 + 1/5; the inverse fifth root by Halley):
+# no table, same bound (checked on every float of a period of 10 binades).
+ROOT5_EXPONENTS = (0.7,)
+# The table helper: 2^(a e) for e = -149..127, and per sixteenth of [1, 2) the Taylor
+# polynomial of degree POW_TABLE_DEGREE of (c + d)^a, |d| <= 1/32.
+POW_TABLE_EXPONENTS = range(-149, 128)
+POW_TABLE_DEGREE = 4
+
+
+def _f32(x: Any) -> float:
+    return float(np.float32(float(x)))
+
+
+def pow_tables(a: float) -> tuple[list[float], list[list[float]]]:
+    """The tables of the fast power helper for the exponent a (float32 values, computed with
+    mpmath at 80 bits, so the same on every machine): ``e[i] = 2^(a (i - 149))`` and, for the
+    sixteenth j of [1, 2) with midpoint c = 1 + (2j + 1)/32, ``m[j] = [hi, lo, t1, .., t4]``:
+    c^a = hi + lo and t_k = binom(a, k) c^(a - k) (Taylor coefficients of (c + d)^a in d)."""
+    import mpmath
+
+    with mpmath.workprec(80):
+        am = mpmath.mpf(a)
+        e = [_f32(mpmath.power(2, am * k)) for k in POW_TABLE_EXPONENTS]
+        m = []
+        for j in range(16):
+            c = 1 + mpmath.mpf(2 * j + 1) / 32
+            ca = mpmath.power(c, am)
+            hi = _f32(ca)
+            row = [hi, _f32(ca - hi)]
+            row += [_f32(mpmath.binomial(am, k) * mpmath.power(c, am - k))
+                    for k in range(1, POW_TABLE_DEGREE + 1)]
+            m.append(row)
+    return e, m
 
 
 @dataclass
@@ -174,6 +204,11 @@ class FastPow:
         return None if fn is None else printer.helper_call(fn, x)
 
 
+def fast_wrap(printer: CPrinter, x: str) -> str:
+    """``wrap_hook`` printing the angle wrap as a call of the conditional +-2 pi helper."""
+    return printer.helper_call(f"{printer.config.symbol_prefix}_wrap", x)
+
+
 def helper_names(config: CConfig) -> dict[str, str]:
     """math.h names printed as calls of the generated helpers in this configuration."""
     P = config.symbol_prefix
@@ -185,18 +220,14 @@ def helper_names(config: CConfig) -> dict[str, str]:
     return names
 
 
-def _split_exponent(a: float) -> tuple[float, float]:
-    """a = hi + lo with hi a multiple of 2^-12 (hi * e exact in float for |e| < 2^11)."""
-    hi = round(a * 4096.0) / 4096.0
-    return hi, float(np.float32(a - hi))
-
-
 def helpers_context(config: CConfig, used: set[str], exponents: dict[str, float]) -> dict:
     """Variables of templates/c/helpers.c.j2: which helpers to emit, constants as literals."""
     P, lit = config.symbol_prefix, config.literal
-    flags = {k: f"{P}_{k}" in used for k in ("fmin", "fmax", "sign", "floor", "atan2", "asin")}
+    flags = {k: f"{P}_{k}" in used
+             for k in ("fmin", "fmax", "sign", "floor", "atan2", "asin", "wrap")}
     flags["atan2_q"] = flags["atan2"] or flags["asin"]  # asin is written with atan2_q
-    pows, cbrts = [], []
+    flags["floor"] = flags["floor"] or flags["wrap"]  # wrap's general case uses floor
+    pows, cbrts, roots, tables = [], [], [], []
     for tag, a in exponents.items():
         kinds = [k for k in ("pow", "sig") if f"{P}_{k}_{tag}" in used]
         if not kinds:
@@ -204,19 +235,28 @@ def helpers_context(config: CConfig, used: set[str], exponents: dict[str, float]
         if a in CBRT_EXPONENTS:
             cbrts += [{"tag": tag, "exponent": format(a, ".9g"), "signed": k == "sig"}
                       for k in kinds]
+        elif a in ROOT5_EXPONENTS:
+            roots += [{"tag": tag, "exponent": format(a, ".9g"), "signed": k == "sig",
+                       "scale": lit(2.0 ** -round(30 * a))} for k in kinds]  # (2^30)^-a
         else:
-            hi, lo = _split_exponent(a)
-            pows += [{"tag": tag, "exponent": format(a, ".9g"), "hi": lit(hi),
-                      "lo": f"({lit(lo)})" if lo < 0 else lit(lo), "a": lit(a),
-                      "signed": k == "sig"} for k in kinds]
+            e, m = pow_tables(a)
+            per_line = 6
+            tables.append({
+                "tag": tag, "exponent": format(a, ".9g"),
+                "e_rows": [", ".join(lit(v) for v in e[i:i + per_line]) + ","
+                           for i in range(0, len(e), per_line)],
+                "m_rows": ["{" + ", ".join(lit(v) for v in row) + "}," for row in m],
+            })
+            pows += [{"tag": tag, "exponent": format(a, ".9g"), "signed": k == "sig"}
+                     for k in kinds]
     return {
-        "P": P, "M": config.macro_prefix, **flags, "pows": pows, "cbrts": cbrts,
-        "third": lit(1.0 / 3.0), "zero": lit(0.0), "one": lit(1.0),
+        "P": P, "M": config.macro_prefix, **flags, "pows": pows, "cbrts": cbrts, "roots": roots,
+        "pow_tables": tables,
+        "third": lit(1.0 / 3.0), "two_ninths": lit(2.0 / 9.0), "fifth": lit(0.2),
+        "three_25ths": lit(3.0 / 25.0), "zero": lit(0.0), "one": lit(1.0),
         "fmin_fn": config.math("fmin"), "fmax_fn": config.math("fmax"),
-        "log2_c": [lit(c) for c in LOG2_COEFFS],
-        "exp2_c": [lit(c) for c in EXP2_COEFFS],
         "atan_c": [f"({lit(c)})" if c < 0 else lit(c) for c in ATAN_COEFFS],
-        "pi": lit(math.pi), "pi_2": lit(math.pi / 2),
+        "pi": lit(math.pi), "pi_2": lit(math.pi / 2), "two_pi": lit(2 * math.pi),
         "pow_bound": f"{FAST_POW_MAX_REL:.1e}", "atan2_bound": f"{FAST_ATAN2_MAX_ABS:.1e}",
         "asin_bound": f"{FAST_ASIN_MAX_ABS:.1e}",
     }
@@ -246,8 +286,9 @@ def render_context(
     hooks = [*pow_hooks, fast_pow] if config.fast else list(pow_hooks)
     # the signed helpers only when no caller hook may want the powers inside sig^a
     sig_hooks = [fast_pow.sig] if config.fast and not pow_hooks else []
+    wrap_hooks = [fast_wrap] if config.fast else []
     printer = CPrinter(config, real=f"{P}_real", pow_hooks=hooks, helpers=helpers,
-                       sig_hooks=sig_hooks)
+                       sig_hooks=sig_hooks, wrap_hooks=wrap_hooks, schedule=config.fast)
     exact = CPrinter(config, real=f"{P}_real", pow_hooks=pow_hooks,
                      helpers={k: v for k, v in helpers.items()
                               if k in ("fmin", "fmax", "sign", "floor")})
@@ -295,6 +336,9 @@ def render_context(
         "zero": config.literal(0.0),
         "bits_type": "uint32_t" if config.precision == "f32" else "uint64_t",
         "exp_mask": "0x7f800000u" if config.precision == "f32" else "0x7ff0000000000000u",
+        "abs_mask": "0x7fffffffu" if config.precision == "f32" else "0x7fffffffffffffffu",
+        "sign_shift": 31 if config.precision == "f32" else 63,
+        "fabs_fn": config.math("fabs"),
         "design_hash": design.digest(),
         "generator_version": GENERATOR_VERSION,
         "alpha1": repr(c.alpha1),

@@ -19,13 +19,19 @@ and emits straight-line C99 in the precision of a :class:`~designer.codegen.conf
   :meth:`designer.backend.CasadiOps.sig`) is recognised as a whole and offered to the
   ``sig_hooks`` (e.g. one helper that handles the sign in the bits); without a hook that takes
   it, the three operations are printed as they are;
-* outputs are stored after every input has been read, so outputs may alias inputs.
+* likewise the angle wrap ``x - 2 pi floor((x + pi) / (2 pi))`` (:func:`designer.backend.wrap`)
+  is offered to the ``wrap_hooks`` (e.g. a conditional +-2 pi helper);
+* outputs are stored after every input has been read, so outputs may alias inputs;
+* with ``schedule=True`` the locals are printed depth-first from the outputs, the larger operand
+  tree first (Sethi-Ullman order), instead of in casadi's order: the same operations (the same
+  bits), fewer values live at once, hence fewer register spills (fast mode).
 
 Any opcode not listed in :data:`SUPPORTED_OPS` raises :class:`UnsupportedOperation`.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
@@ -37,6 +43,8 @@ from designer.codegen.config import CConfig
 PowHook = Callable[["CPrinter", str, float], "str | None"]
 # (printer, x, exponent) -> C expression of copysign(pow(fabs(x), exponent), x), or None.
 SigHook = Callable[["CPrinter", str, float], "str | None"]
+# (printer, x) -> C expression of x - 2 pi floor((x + pi) / (2 pi)), or None.
+WrapHook = Callable[["CPrinter", str], "str | None"]
 
 _BINARY_INFIX = {ca.OP_ADD: "+", ca.OP_SUB: "-", ca.OP_MUL: "*", ca.OP_DIV: "/"}
 _UNARY_CALL = {
@@ -100,14 +108,19 @@ class CPrinter:
     def __init__(
         self, config: CConfig, real: str | None = None, pow_hooks: Sequence[PowHook] = (),
         helpers: Mapping[str, str] | None = None, sig_hooks: Sequence[SigHook] = (),
+        wrap_hooks: Sequence[WrapHook] = (), schedule: bool = False,
     ) -> None:
         """``real`` is the C type name used for locals (default ``config.ctype``);
         ``helpers`` maps math.h names (double spelling) to C helper functions to call;
-        ``sig_hooks`` print ``copysign(pow(fabs(x), c), x)`` as one expression."""
+        ``sig_hooks`` print ``copysign(pow(fabs(x), c), x)`` as one expression, ``wrap_hooks``
+        the angle wrap ``x - 2 pi floor((x + pi) / (2 pi))``; ``schedule`` prints the locals in
+        Sethi-Ullman order (see the module docstring)."""
         self.config = config
         self.real = real or config.ctype
         self.pow_hooks = tuple(pow_hooks)
         self.sig_hooks = tuple(sig_hooks)
+        self.wrap_hooks = tuple(wrap_hooks)
+        self.schedule = schedule
         self.helpers = dict(helpers or {})
         self.used: set[str] = set()  # helper functions (C names) printed so far
 
@@ -217,7 +230,8 @@ class CPrinter:
         used_in: set[int] = set()
         stmts: list[tuple[str, str]] = []  # (local name, expression)
         stores: dict[tuple[int, int], str] = {}
-        # local name -> ("fabs", x) or ("pow", base, exponent): to find sig^c(x)
+        # local name -> ("fabs", x) or ("pow", base, exponent): to find sig^c(x); or one of
+        # ("wrap+", x), ("wrap/", x), ("wrapfloor", x), ("wrap*", x): to find wrap(x)
         origin: dict[str, tuple] = {}
 
         def operand(slot: int) -> str:
@@ -250,11 +264,17 @@ class CPrinter:
             else:
                 text = self._signed_power(op, ins, operand, origin)
                 if text is None:
+                    text = self._wrapped(op, ins, operand, origin)
+                if text is None:
                     text = self._expression(f, k, op, ins, operand, const)
                 if op == ca.OP_FABS:
                     origin[name] = ("fabs", operand(ins[0]))
                 elif op in (ca.OP_POW, ca.OP_CONSTPOW) and ins[1] in const:
                     origin[name] = ("pow", operand(ins[0]), const[ins[1]])
+                elif self.wrap_hooks:
+                    step = _wrap_step(op, ins, operand, const, origin)
+                    if step is not None:
+                        origin[name] = step
             const.pop(dst, None)
             stmts.append((name, text))
             expr[dst] = name
@@ -269,11 +289,16 @@ class CPrinter:
         # helpers printed only in dropped locals are not used
         new = self.used - used_before
         self.used = used_before | {h for h in new if any(f"{h}(" in t for _, t in kept)}
-        lines += [f"const {self.real} {nm} = {text};" for nm, text in reversed(kept)]
+        kept.reverse()
+        store_lines = []
         for oi in range(f.n_out()):
             for row in range(f.sparsity_out(oi).size1()):
                 value = stores.get((oi, row), self.literal(0.0))
-                lines.append(f"{f.name_out(oi)}[{row}] = {value};")
+                store_lines.append((f"{f.name_out(oi)}[{row}]", value))
+        if self.schedule:
+            kept = _sethi_ullman(kept, [v for _, v in store_lines])
+        lines += [f"const {self.real} {nm} = {text};" for nm, text in kept]
+        lines += [f"{lhs} = {value};" for lhs, value in store_lines]
         return lines
 
     @staticmethod
@@ -311,6 +336,21 @@ class CPrinter:
         if a is None or a != ("fabs", x):
             return None
         return self.sig_const(x, p[2])
+
+    def _wrapped(self, op: int, ins: list[int], operand: Callable[[int], str],
+                 origin: Mapping[str, tuple]) -> str | None:
+        """``x - t`` with ``t = 2 pi floor((x + pi) / (2 pi))`` printed by a wrap hook (the
+        locals of the chain are then dropped as dead unless something else reads them)."""
+        if op != ca.OP_SUB or not self.wrap_hooks:
+            return None
+        x = operand(ins[0])
+        if origin.get(operand(ins[1])) != ("wrap*", x):
+            return None
+        for hook in self.wrap_hooks:
+            text = hook(self, x)
+            if text is not None:
+                return text
+        return None
 
     def _expression(self, f: ca.Function, k: int, op: int, ins: list[int],
                     operand: Callable[[int], str], const: dict[int, float]) -> str:
@@ -396,6 +436,60 @@ def _nonfinite_flow(f: ca.Function) -> tuple[dict[int, list[tuple[int, int]]], d
     for k in range(n - 1, -1, -1):
         reaches[k] = any(c in out_nodes or reaches.get(c, False) for c in consumers.get(k, ()))
     return out_nodes, reaches, in_nodes
+
+
+def _sethi_ullman(stmts: list[tuple[str, str]], roots: Sequence[str]) -> list[tuple[str, str]]:
+    """The statements in depth-first post-order from the roots (the stored values, in store
+    order), each statement's operands visited larger tree first (tree size counting shared
+    subtrees again): a topological order that keeps fewer values live than casadi's."""
+    text = dict(stmts)
+    deps = {nm: list(dict.fromkeys(d for d in _names(t) if d in text)) for nm, t in stmts}
+    size: dict[str, int] = {}
+    for nm, _ in stmts:  # operands come before their users in stmts
+        size[nm] = 1 + sum(size[d] for d in deps[nm])
+    done: set[str] = set()
+    out: list[tuple[str, str]] = []
+    for root in roots:
+        if root not in text or root in done:
+            continue
+        stack = [(root, iter(sorted(deps[root], key=lambda d: -size[d])))]
+        done.add(root)
+        while stack:
+            nm, it = stack[-1]
+            d = next((d for d in it if d not in done), None)
+            if d is None:
+                stack.pop()
+                out.append((nm, text[nm]))
+            else:
+                done.add(d)
+                stack.append((d, iter(sorted(deps[d], key=lambda x: -size[x]))))
+    assert len(out) == len(stmts)  # every kept statement reaches a store
+    return out
+
+
+_TWO_PI = 2.0 * math.pi
+
+
+def _wrap_step(op: int, ins: list[int], operand: Callable[[int], str], const: Mapping[int, float],
+               origin: Mapping[str, tuple]) -> tuple | None:
+    """The origin of one link of ``x - 2 pi floor((x + pi) / (2 pi))``, or None."""
+    if op == ca.OP_ADD:
+        for a, b in ((0, 1), (1, 0)):
+            if const.get(ins[b]) == math.pi and ins[a] not in const:
+                return ("wrap+", operand(ins[a]))
+        return None
+    if op == ca.OP_DIV and const.get(ins[1]) == _TWO_PI:
+        o = origin.get(operand(ins[0]))
+        return ("wrap/", o[1]) if o is not None and o[0] == "wrap+" else None
+    if op == ca.OP_FLOOR:
+        o = origin.get(operand(ins[0]))
+        return ("wrapfloor", o[1]) if o is not None and o[0] == "wrap/" else None
+    if op == ca.OP_MUL:
+        for a, b in ((0, 1), (1, 0)):
+            o = origin.get(operand(ins[a]))
+            if const.get(ins[b]) == _TWO_PI and o is not None and o[0] == "wrapfloor":
+                return ("wrap*", o[1])
+    return None
 
 
 def _names(text: str) -> list[str]:

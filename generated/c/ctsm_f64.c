@@ -189,19 +189,35 @@ static int ctsm_f64_all_within(const ctsm_f64_real *v, int n, ctsm_f64_real lo, 
 static int ctsm_f64_unit_or_nan(const ctsm_f64_real q[4])
 {
     ctsm_f64_real n = q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3] - 1.0;
-    return !((n > 0.01) | (n < -0.01));
+    return !(fabs(n) > 0.01);
 }
 
-/* 1 unless some |v[i]| > bound[i]; a NaN passes. */
-static int ctsm_f64_bounded_or_nan(const ctsm_f64_real *v, const ctsm_f64_real *bound, int n)
+/* The sign bit is set when |v| > bound, for a finite v and a finite bound >= +0 (an infinite
+ * or NaN v also sets it): non-negative IEEE numbers are ordered as their bits are as unsigned
+ * integers, so bound - |v| on the bits wraps below zero exactly when |v| > bound.  OR the
+ * results and test the sign bit once: integer operations only, no FPU compare and flag
+ * transfer per element.  Callers test finiteness first. */
+static uint64_t ctsm_f64_above(ctsm_f64_real v, ctsm_f64_real bound)
 {
-    int i;
-    int ok = 1;
-    for (i = 0; i < n; ++i) {
-        ok &= !((v[i] > bound[i]) | (v[i] < -bound[i]));
-    }
-    return ok;
+    uint64_t a;
+    uint64_t b;
+    memcpy(&a, &v, sizeof a);
+    memcpy(&b, &bound, sizeof b);
+    return b - (a & 0x7fffffffffffffffu);
 }
+
+/* What the absent optional inputs are passed as (0), and ff_mask's bits as reals. */
+static const ctsm_f64_real ctsm_f64_zeros[3] = {0.0, 0.0, 0.0};
+static const ctsm_f64_real ctsm_f64_masks[8][3] = {
+    {0.0, 0.0, 0.0},
+    {1.0, 0.0, 0.0},
+    {0.0, 1.0, 0.0},
+    {1.0, 1.0, 0.0},
+    {0.0, 0.0, 1.0},
+    {1.0, 0.0, 1.0},
+    {0.0, 1.0, 1.0},
+    {1.0, 1.0, 1.0}
+};
 
 static void ctsm_f64_copy(ctsm_f64_real *dst, const ctsm_f64_real *src, int n)
 {
@@ -1164,12 +1180,14 @@ static int ctsm_f64_reject(ctsm_f64_ctx *c, ctsm_f64_output *out, int status)
 int ctsm_f64_step(ctsm_f64_ctx *c, const ctsm_f64_input *in, ctsm_f64_output *out)
 {
     ctsm_f64_real y[CTSM_F64_OUTPUT_SIZE];
-    ctsm_f64_real ff_mask[3];
-    ctsm_f64_real rate_ff[3];
-    ctsm_f64_real acc_ff[3];
-    ctsm_f64_real torque_applied[3];
-    ctsm_f64_real use_applied = in->use_applied ? 1.0 : 0.0;
-    ctsm_f64_real gyro_max[3];
+    ctsm_f64_real ff_buf[2][3]; /* rate_ff, acc_ff of a partial ff_mask */
+    const ctsm_f64_real *ff_mask = ctsm_f64_zeros;
+    const ctsm_f64_real *rate_ff = ctsm_f64_zeros;
+    const ctsm_f64_real *acc_ff = ctsm_f64_zeros;
+    const ctsm_f64_real *torque_applied = ctsm_f64_zeros;
+    ctsm_f64_real use_applied = 0.0;
+    const int ff = in->ff_mask & 7;
+    uint64_t over;
     int i;
     int finite;
     int status = CTSM_F64_OK;
@@ -1184,17 +1202,35 @@ int ctsm_f64_step(ctsm_f64_ctx *c, const ctsm_f64_input *in, ctsm_f64_output *ou
     if (!(ctsm_f64_unit_or_nan(in->q) & ctsm_f64_unit_or_nan(in->q_sp))) {
         return ctsm_f64_reject(c, out, CTSM_F64_EQUAT);
     }
-    gyro_max[0] = gyro_max[1] = gyro_max[2] = c->derived[CTSM_F64_D_GYRO_MAX];
-    if (!ctsm_f64_bounded_or_nan(in->omega, gyro_max, 3)) {
+    /* |omega[i]| > gyro_max (omega is finite here) */
+    over = ctsm_f64_above(in->omega[0], c->derived[CTSM_F64_D_GYRO_MAX])
+        | ctsm_f64_above(in->omega[1], c->derived[CTSM_F64_D_GYRO_MAX])
+        | ctsm_f64_above(in->omega[2], c->derived[CTSM_F64_D_GYRO_MAX]);
+    if (over >> 63) {
         return ctsm_f64_reject(c, out, CTSM_F64_EGYRO);
     }
-    /* optional inputs: what is absent is passed as 0 (the graph's blends are then exact) */
-    for (i = 0; i < 3; ++i) {
-        int on = (in->ff_mask >> i) & 1;
-        ff_mask[i] = on ? 1.0 : 0.0;
-        rate_ff[i] = on ? in->rate_ff[i] : 0.0;
-        acc_ff[i] = on ? in->acc_ff[i] : 0.0;
-        torque_applied[i] = in->use_applied ? in->torque_applied[i] : 0.0;
+    /* optional inputs: what is absent is passed as 0 (the graph's blends are then exact) and
+     * not read */
+    if (in->use_applied) {
+        torque_applied = in->torque_applied;
+        use_applied = 1.0;
+    }
+    if (ff == 7) {
+        ff_mask = ctsm_f64_masks[7];
+        rate_ff = in->rate_ff;
+        acc_ff = in->acc_ff;
+    } else if (ff) {
+        for (i = 0; i < 3; ++i) {
+            ff_buf[0][i] = 0.0;
+            ff_buf[1][i] = 0.0;
+            if ((ff >> i) & 1) {
+                ff_buf[0][i] = in->rate_ff[i];
+                ff_buf[1][i] = in->acc_ff[i];
+            }
+        }
+        ff_mask = ctsm_f64_masks[ff];
+        rate_ff = ff_buf[0];
+        acc_ff = ff_buf[1];
     }
     if ((in->dt < c->derived[CTSM_F64_D_DT_MIN]) | (in->dt > c->derived[CTSM_F64_D_DT_MAX])) {
         status = CTSM_F64_EDT;
@@ -1215,13 +1251,27 @@ int ctsm_f64_step(ctsm_f64_ctx *c, const ctsm_f64_input *in, ctsm_f64_output *ou
         ctsm_f64_fill(y + 6, 3);
     } else {
         finite = ctsm_f64_graph_step_finite(y, c->x);
-        finite &= ctsm_f64_all_finite(rate_ff, 3) & ctsm_f64_all_finite(acc_ff, 3)
-            & ctsm_f64_all_finite(torque_applied, 3);
+        if (in->use_applied) {
+            finite &= ctsm_f64_all_finite(torque_applied, 3);
+        }
+        if (ff) {
+            finite &= ctsm_f64_all_finite(rate_ff, 3) & ctsm_f64_all_finite(acc_ff, 3);
+        }
     }
     if (!finite) {
         return ctsm_f64_reject(c, out, CTSM_F64_ENONFINITE);
     }
-    if (!ctsm_f64_bounded_or_nan(c->x + CTSM_F64_X_GAMMA0, c->derived + CTSM_F64_D_X_BOUND, 9)) {
+    /* |gamma0|, |gamma1|, |gamma2| > x_bound (the state is finite here) */
+    over = ctsm_f64_above(c->x[CTSM_F64_X_GAMMA0], c->derived[CTSM_F64_D_X_BOUND])
+        | ctsm_f64_above(c->x[CTSM_F64_X_GAMMA0 + 1], c->derived[CTSM_F64_D_X_BOUND + 1])
+        | ctsm_f64_above(c->x[CTSM_F64_X_GAMMA0 + 2], c->derived[CTSM_F64_D_X_BOUND + 2])
+        | ctsm_f64_above(c->x[CTSM_F64_X_GAMMA0 + 3], c->derived[CTSM_F64_D_X_BOUND + 3])
+        | ctsm_f64_above(c->x[CTSM_F64_X_GAMMA0 + 4], c->derived[CTSM_F64_D_X_BOUND + 4])
+        | ctsm_f64_above(c->x[CTSM_F64_X_GAMMA0 + 5], c->derived[CTSM_F64_D_X_BOUND + 5])
+        | ctsm_f64_above(c->x[CTSM_F64_X_GAMMA0 + 6], c->derived[CTSM_F64_D_X_BOUND + 6])
+        | ctsm_f64_above(c->x[CTSM_F64_X_GAMMA0 + 7], c->derived[CTSM_F64_D_X_BOUND + 7])
+        | ctsm_f64_above(c->x[CTSM_F64_X_GAMMA0 + 8], c->derived[CTSM_F64_D_X_BOUND + 8]);
+    if (over >> 63) {
         return ctsm_f64_reject(c, out, CTSM_F64_ESTATE);
     }
     ctsm_f64_copy(out->torque, y + 0, 3);

@@ -189,19 +189,35 @@ static int ctsm_f32_all_within(const ctsm_f32_real *v, int n, ctsm_f32_real lo, 
 static int ctsm_f32_unit_or_nan(const ctsm_f32_real q[4])
 {
     ctsm_f32_real n = q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3] - 1.0f;
-    return !((n > 0.01f) | (n < -0.01f));
+    return !(fabsf(n) > 0.01f);
 }
 
-/* 1 unless some |v[i]| > bound[i]; a NaN passes. */
-static int ctsm_f32_bounded_or_nan(const ctsm_f32_real *v, const ctsm_f32_real *bound, int n)
+/* The sign bit is set when |v| > bound, for a finite v and a finite bound >= +0 (an infinite
+ * or NaN v also sets it): non-negative IEEE numbers are ordered as their bits are as unsigned
+ * integers, so bound - |v| on the bits wraps below zero exactly when |v| > bound.  OR the
+ * results and test the sign bit once: integer operations only, no FPU compare and flag
+ * transfer per element.  Callers test finiteness first. */
+static uint32_t ctsm_f32_above(ctsm_f32_real v, ctsm_f32_real bound)
 {
-    int i;
-    int ok = 1;
-    for (i = 0; i < n; ++i) {
-        ok &= !((v[i] > bound[i]) | (v[i] < -bound[i]));
-    }
-    return ok;
+    uint32_t a;
+    uint32_t b;
+    memcpy(&a, &v, sizeof a);
+    memcpy(&b, &bound, sizeof b);
+    return b - (a & 0x7fffffffu);
 }
+
+/* What the absent optional inputs are passed as (0), and ff_mask's bits as reals. */
+static const ctsm_f32_real ctsm_f32_zeros[3] = {0.0f, 0.0f, 0.0f};
+static const ctsm_f32_real ctsm_f32_masks[8][3] = {
+    {0.0f, 0.0f, 0.0f},
+    {1.0f, 0.0f, 0.0f},
+    {0.0f, 1.0f, 0.0f},
+    {1.0f, 1.0f, 0.0f},
+    {0.0f, 0.0f, 1.0f},
+    {1.0f, 0.0f, 1.0f},
+    {0.0f, 1.0f, 1.0f},
+    {1.0f, 1.0f, 1.0f}
+};
 
 static void ctsm_f32_copy(ctsm_f32_real *dst, const ctsm_f32_real *src, int n)
 {
@@ -1182,12 +1198,14 @@ static int ctsm_f32_reject(ctsm_f32_ctx *c, ctsm_f32_output *out, int status)
 int ctsm_f32_step(ctsm_f32_ctx *c, const ctsm_f32_input *in, ctsm_f32_output *out)
 {
     ctsm_f32_real y[CTSM_F32_OUTPUT_SIZE];
-    ctsm_f32_real ff_mask[3];
-    ctsm_f32_real rate_ff[3];
-    ctsm_f32_real acc_ff[3];
-    ctsm_f32_real torque_applied[3];
-    ctsm_f32_real use_applied = in->use_applied ? 1.0f : 0.0f;
-    ctsm_f32_real gyro_max[3];
+    ctsm_f32_real ff_buf[2][3]; /* rate_ff, acc_ff of a partial ff_mask */
+    const ctsm_f32_real *ff_mask = ctsm_f32_zeros;
+    const ctsm_f32_real *rate_ff = ctsm_f32_zeros;
+    const ctsm_f32_real *acc_ff = ctsm_f32_zeros;
+    const ctsm_f32_real *torque_applied = ctsm_f32_zeros;
+    ctsm_f32_real use_applied = 0.0f;
+    const int ff = in->ff_mask & 7;
+    uint32_t over;
     int i;
     int finite;
     int status = CTSM_F32_OK;
@@ -1202,17 +1220,35 @@ int ctsm_f32_step(ctsm_f32_ctx *c, const ctsm_f32_input *in, ctsm_f32_output *ou
     if (!(ctsm_f32_unit_or_nan(in->q) & ctsm_f32_unit_or_nan(in->q_sp))) {
         return ctsm_f32_reject(c, out, CTSM_F32_EQUAT);
     }
-    gyro_max[0] = gyro_max[1] = gyro_max[2] = c->derived[CTSM_F32_D_GYRO_MAX];
-    if (!ctsm_f32_bounded_or_nan(in->omega, gyro_max, 3)) {
+    /* |omega[i]| > gyro_max (omega is finite here) */
+    over = ctsm_f32_above(in->omega[0], c->derived[CTSM_F32_D_GYRO_MAX])
+        | ctsm_f32_above(in->omega[1], c->derived[CTSM_F32_D_GYRO_MAX])
+        | ctsm_f32_above(in->omega[2], c->derived[CTSM_F32_D_GYRO_MAX]);
+    if (over >> 31) {
         return ctsm_f32_reject(c, out, CTSM_F32_EGYRO);
     }
-    /* optional inputs: what is absent is passed as 0 (the graph's blends are then exact) */
-    for (i = 0; i < 3; ++i) {
-        int on = (in->ff_mask >> i) & 1;
-        ff_mask[i] = on ? 1.0f : 0.0f;
-        rate_ff[i] = on ? in->rate_ff[i] : 0.0f;
-        acc_ff[i] = on ? in->acc_ff[i] : 0.0f;
-        torque_applied[i] = in->use_applied ? in->torque_applied[i] : 0.0f;
+    /* optional inputs: what is absent is passed as 0 (the graph's blends are then exact) and
+     * not read */
+    if (in->use_applied) {
+        torque_applied = in->torque_applied;
+        use_applied = 1.0f;
+    }
+    if (ff == 7) {
+        ff_mask = ctsm_f32_masks[7];
+        rate_ff = in->rate_ff;
+        acc_ff = in->acc_ff;
+    } else if (ff) {
+        for (i = 0; i < 3; ++i) {
+            ff_buf[0][i] = 0.0f;
+            ff_buf[1][i] = 0.0f;
+            if ((ff >> i) & 1) {
+                ff_buf[0][i] = in->rate_ff[i];
+                ff_buf[1][i] = in->acc_ff[i];
+            }
+        }
+        ff_mask = ctsm_f32_masks[ff];
+        rate_ff = ff_buf[0];
+        acc_ff = ff_buf[1];
     }
     if ((in->dt < c->derived[CTSM_F32_D_DT_MIN]) | (in->dt > c->derived[CTSM_F32_D_DT_MAX])) {
         status = CTSM_F32_EDT;
@@ -1233,13 +1269,27 @@ int ctsm_f32_step(ctsm_f32_ctx *c, const ctsm_f32_input *in, ctsm_f32_output *ou
         ctsm_f32_fill(y + 6, 3);
     } else {
         finite = ctsm_f32_graph_step_finite(y, c->x);
-        finite &= ctsm_f32_all_finite(rate_ff, 3) & ctsm_f32_all_finite(acc_ff, 3)
-            & ctsm_f32_all_finite(torque_applied, 3);
+        if (in->use_applied) {
+            finite &= ctsm_f32_all_finite(torque_applied, 3);
+        }
+        if (ff) {
+            finite &= ctsm_f32_all_finite(rate_ff, 3) & ctsm_f32_all_finite(acc_ff, 3);
+        }
     }
     if (!finite) {
         return ctsm_f32_reject(c, out, CTSM_F32_ENONFINITE);
     }
-    if (!ctsm_f32_bounded_or_nan(c->x + CTSM_F32_X_GAMMA0, c->derived + CTSM_F32_D_X_BOUND, 9)) {
+    /* |gamma0|, |gamma1|, |gamma2| > x_bound (the state is finite here) */
+    over = ctsm_f32_above(c->x[CTSM_F32_X_GAMMA0], c->derived[CTSM_F32_D_X_BOUND])
+        | ctsm_f32_above(c->x[CTSM_F32_X_GAMMA0 + 1], c->derived[CTSM_F32_D_X_BOUND + 1])
+        | ctsm_f32_above(c->x[CTSM_F32_X_GAMMA0 + 2], c->derived[CTSM_F32_D_X_BOUND + 2])
+        | ctsm_f32_above(c->x[CTSM_F32_X_GAMMA0 + 3], c->derived[CTSM_F32_D_X_BOUND + 3])
+        | ctsm_f32_above(c->x[CTSM_F32_X_GAMMA0 + 4], c->derived[CTSM_F32_D_X_BOUND + 4])
+        | ctsm_f32_above(c->x[CTSM_F32_X_GAMMA0 + 5], c->derived[CTSM_F32_D_X_BOUND + 5])
+        | ctsm_f32_above(c->x[CTSM_F32_X_GAMMA0 + 6], c->derived[CTSM_F32_D_X_BOUND + 6])
+        | ctsm_f32_above(c->x[CTSM_F32_X_GAMMA0 + 7], c->derived[CTSM_F32_D_X_BOUND + 7])
+        | ctsm_f32_above(c->x[CTSM_F32_X_GAMMA0 + 8], c->derived[CTSM_F32_D_X_BOUND + 8]);
+    if (over >> 31) {
         return ctsm_f32_reject(c, out, CTSM_F32_ESTATE);
     }
     ctsm_f32_copy(out->torque, y + 0, 3);
