@@ -103,7 +103,7 @@ def main(argv: list[str] | None = None) -> int:
         print("-" * len(head))
         for m in MATHS:
             pr = target.profile_step(design, srcs[m], target.px4_options(target.CPUS["m4f"]),
-                                     work / f"trace_{m}", n_steps=50)
+                                     work / f"trace_{m}", n_steps=args.steps)
             print(f"{m:5s} {pr.instructions:7.1f} {pr.divides:5.1f} {pr.square_roots:5.1f} "
                   f"{pr.static_divides:3d}/{pr.static_square_roots:<3d} "
                   f"{pr.simple_cycles:7.0f} {pr.cycles:7.0f} {pr.cycles / 168:9.2f}")
