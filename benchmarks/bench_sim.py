@@ -2,6 +2,7 @@
 
     python benchmarks/bench_sim.py                 # 1000 flights x 2 s at 1 kHz
     python benchmarks/bench_sim.py --duration 20   # the Monte-Carlo target size (20 M steps)
+    python benchmarks/bench_sim.py --dask          # Dask LocalCluster, 1 vs 2 workers
 
 Ways of running the same closed loop (CTSMBAADC + rigid-body plant with motors, sensors and
 noise, 4 integration sub-steps per period):
@@ -252,6 +253,38 @@ def scalar_agreement(rate: float, substeps: int, duration: float = 2.0) -> float
     return float(np.max(np.abs(a - b) / np.abs(b)))
 
 
+def dask_scaling(flights: int, candidates: int) -> None:
+    """Wall time on a LocalCluster of 1 and of 2 worker processes (cluster start and the
+    workers' first use excluded: one warm-up task each): a Monte-Carlo (load scenario,
+    CTSMBAADC on the rigid plant, chunks of 250 flights) and a `designer tune` search of
+    ``candidates`` candidates (SIH preset, batches of 4); results must be equal."""
+    from designer.sim.montecarlo import MonteCarloSpec, dask_client, run_montecarlo
+    from designer.tune import TuneSpec, run_tune
+
+    d = default_design()
+    spec = MonteCarloSpec(scenario="load", controllers=("ctsmbaadc",))
+    tspec = TuneSpec(plant="sih", budget=candidates, batch=4, flights=32, seed=0)
+    times: dict[int, tuple[float, float]] = {}
+    results = {}
+    for k in (1, 2):
+        with dask_client(workers=k) as client:
+            run_montecarlo(d, 8, 0, spec=replace(spec, duration=0.5), client=client)
+            run_tune(d, replace(tspec, budget=k, batch=k), client=client)  # warm every worker
+            t0 = time.perf_counter()
+            mc = run_montecarlo(d, flights, 0, spec=spec, client=client)
+            t1 = time.perf_counter()
+            tr = run_tune(d, tspec, client=client)
+            t2 = time.perf_counter()
+        times[k] = (t1 - t0, t2 - t1)
+        results[k] = (mc, [c.params for c in tr.candidates], [c.score for c in tr.candidates])
+    assert results[1] == results[2], "the result depends on the number of workers"
+    for i, what in enumerate((f"Monte-Carlo, {flights} flights x 35 s (load)",
+                              f"tune, {candidates} candidates (SIH preset)")):
+        t1, t2 = times[1][i], times[2][i]
+        print(f"Dask LocalCluster, {what}: 1 worker {t1:.1f} s, 2 workers {t2:.1f} s, "
+              f"speed-up {t1 / t2:.2f}x (same result)")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--flights", type=int, default=1000)
@@ -259,7 +292,14 @@ def main() -> None:
     ap.add_argument("--rate", type=float, default=1000.0, help="controller rate, Hz")
     ap.add_argument("--substeps", type=int, default=4)
     ap.add_argument("--naive-flights", type=int, default=3)
+    ap.add_argument("--dask", action="store_true",
+                    help="only the Dask scaling: LocalCluster of 1 vs 2 workers")
+    ap.add_argument("--dask-flights", type=int, default=2000)
+    ap.add_argument("--dask-candidates", type=int, default=16)
     a = ap.parse_args()
+    if a.dask:
+        dask_scaling(a.dask_flights, a.dask_candidates)
+        return
     steps = int(round(a.duration * a.rate))
     total = a.flights * steps
     print(f"closed loop: CTSMBAADC + rigid plant, {a.rate:g} Hz, {a.substeps} sub-steps, "

@@ -25,17 +25,19 @@ the flights (``--statistic``), per scenario s the sums over the three axes
 where IADU is of the torque the motors produce (``iadu_applied``), so the start design scores
 1 + W.  Constraints (``Trial.set_constraint``, each met at <= 0): no scenario's ISE worse than
 the start's (``max_s ISE_s / ISE_s(start) - 1``), no WARN row beyond those the gains cannot
-change (:data:`INHERENT_WARNS`; their count), no limit cycle above 1 Hz in the preset's hover
+change (:data:`INHERENT_WARNS`; their count, plus how far the Small-signal gain row's phase
+margins fall short: :func:`_margins`), no limit cycle above 1 Hz in the preset's hover
 (0, else per axis with a cycle 1 + its amplitude in units of 5 % of torque_max).  The result
 is the candidate of smallest J that meets every constraint (else, said so, the smallest J that
 passed the checks).  The first candidates are the start's gains and, when the linear zone is
 searched, the start's gains with :data:`ZONE_WARM_START` (a warm start).
 
 Optimiser: optuna's TPE sampler (multivariate, ``constant_liar`` for batches, with the
-constraints: feasible candidates ranked by J, infeasible ones by their violation), seeded.  Candidates are asked in batches of a fixed size (``batch``), evaluated
-in parallel (in-process, or on a Dask cluster: :func:`designer.sim.montecarlo.dask_client`),
-and told in the order they were asked, so the sequence of candidates, and the result, depend
-on the seed and the batch size only, never on the number of workers.
+constraints: feasible candidates ranked by J, infeasible ones by their violation), seeded.
+Candidates are asked in batches of a fixed size (``batch``), evaluated in parallel (in
+process, or on a Dask cluster: :func:`designer.sim.montecarlo.dask_client`), and told in the
+order they were asked, so the sequence of candidates, and the result, depend on the seed and
+the batch size only, never on the number of workers.
 """
 
 from __future__ import annotations
@@ -224,12 +226,26 @@ def evaluate(design: Design, spec: TuneSpec) -> dict:
             peaks = limit_cycles(res)
             out["cycles"] = [None if p is None else [float(p.freq), float(p.amp)]
                              for p in (peaks or [None] * 3)]
+            out["margins"] = _margins(design)
         except Unstable as exc:
             out["rejected"] = f"diverged: {str(exc)[:200]}"
         except ValueError as exc:  # the core refuses the parameters
             out["rejected"] = f"refused: {str(exc)[:200]}"
     out["seconds"] = time.perf_counter() - t0
     return out
+
+
+def _margins(design: Design) -> dict[str, float]:
+    """How far below their WARN thresholds the analytic check rows are, for the rows that
+    expose a number (0 when met): the Small-signal gain row's rate-loop phase margin per axis,
+    in units of its threshold.  A slope toward PASS for the sampler (a WARN row alone is only
+    counted)."""
+    try:
+        from designer.analysis.linear_zone import NAME, PM_WARN_DEG, small_signal
+    except ImportError:  # a designer without that check
+        return {}
+    short = sum(max(0.0, PM_WARN_DEG - r["pm"]) / PM_WARN_DEG for r in small_signal(design))
+    return {NAME: float(short)}
 
 
 def totals(ev: dict, stat: str) -> dict[str, dict[str, float]]:
@@ -249,6 +265,8 @@ def score(ev: dict, ref: dict, objective: Objective,
     ise_r, iadu_r = float(np.mean(list(ise.values()))), float(np.mean(list(iadu.values())))
     warns = [r["check"] for r in ev["checks"] if r["verdict"] == "WARN"
              and r["check"] not in INHERENT_WARNS]
+    margins = ev.get("margins", {})
+    warn_v = len(warns) + sum(margins.get(w, 0.0) for w in warns)
     cyc = ev["cycles"] or [None] * 3
     cycles = [AXES[i] for i, c in enumerate(cyc) if c is not None]
     # 0 without a cycle, else 1 + the amplitude in units of 5 % of torque_max per axis: the
@@ -258,7 +276,7 @@ def score(ev: dict, ref: dict, objective: Objective,
     return {"J": ise_r + objective.iadu_weight * iadu_r, "ise_ratio": ise_r,
             "iadu_ratio": iadu_r, "ise_by_scenario": ise, "iadu_by_scenario": iadu,
             "warns": warns, "cycle_axes": cycles,
-            "constraints": [max(ise.values()) - 1.0, float(len(warns)), cycle_v]}
+            "constraints": [max(ise.values()) - 1.0, float(warn_v), cycle_v]}
 
 
 # ----------------------------------------------------------------------------- the search
