@@ -322,10 +322,13 @@ class TuneResult:
         pool = [c for c in self.candidates if c.feasible] or self.accepted
         return min(pool, key=lambda c: (c.score["J"], c.number)) if pool else None
 
-    def pareto(self) -> list[Candidate]:
-        """Accepted candidates not dominated in (ISE ratio, IADU ratio), by ISE."""
-        pts = sorted(self.accepted + ([self.start] if self.start.accepted else []),
-                     key=lambda c: (c.score["ise_ratio"], c.score["iadu_ratio"], c.number))
+    def pareto(self, feasible: bool = False) -> list[Candidate]:
+        """Accepted candidates (``feasible``: those meeting every constraint) not dominated in
+        (ISE ratio, IADU ratio), by ISE."""
+        pool = self.accepted + ([self.start] if self.start.accepted else [])
+        if feasible:
+            pool = [c for c in pool if c.feasible]
+        pts = sorted(pool, key=lambda c: (c.score["ise_ratio"], c.score["iadu_ratio"], c.number))
         front, best_iadu = [], math.inf
         for c in pts:
             if c.score["iadu_ratio"] < best_iadu:
@@ -477,11 +480,13 @@ def mc_markdown(result: TuneResult, b: Candidate) -> list[str]:
     return lines
 
 
-def pareto_markdown(result: TuneResult) -> list[str]:
+def pareto_markdown(result: TuneResult, feasible: bool = False) -> list[str]:
     b = result.best
+    zone = "eps_e" in result.space
     lines = ["| candidate | ISE ratio | motor IADU ratio | J | constraints met | k1 | k2 | rho | "
-             "L |", "|---|---|---|---|---|---|---|---|---|"]
-    for c in result.pareto():
+             "L |" + (" linear_zone |" if zone else ""),
+             "|---|---|---|---|---|---|---|---|---|" + ("---|" if zone else "")]
+    for c in result.pareto(feasible):
         d = c.design
         name = "start" if c.number < 0 else str(c.number)
         if b is not None and c is b:
@@ -491,8 +496,18 @@ def pareto_markdown(result: TuneResult) -> list[str]:
             f"{c.score['J']:.3f} | {'yes' if c.feasible else 'no'} | "
             f"{', '.join(f'{x:g}' for x in d.controller.k1)} | "
             f"{', '.join(f'{x:g}' for x in d.controller.k2)} | "
-            f"{', '.join(f'{x:g}' for x in d.observer.rho)} | {d.observer.L:g} |")
+            f"{', '.join(f'{x:g}' for x in d.observer.rho)} | {d.observer.L:g} |"
+            + (f" {', '.join(f'{x:g}' for x in d.controller.linear_zone)} |" if zone else ""))
     return lines
+
+
+def pareto_sections(result: TuneResult) -> list[str]:
+    """Both fronts: of every candidate that passed the checks, and of those meeting every
+    constraint (where the result lies)."""
+    return (["Every candidate that passed the checks:", ""] + pareto_markdown(result)
+            + ["", "Candidates meeting every constraint:", ""]
+            + (pareto_markdown(result, True) if any(c.feasible for c in result.candidates)
+               else ["(none)"]))
 
 
 def pareto_plot(result: TuneResult, path: Path) -> Path:
@@ -514,7 +529,13 @@ def pareto_plot(result: TuneResult, path: Path) -> Path:
                        [c.score["iadu_ratio"] for c in group], label=label, **style)
     front = result.pareto()
     ax.plot([c.score["ise_ratio"] for c in front], [c.score["iadu_ratio"] for c in front],
-            "-", color="tab:red", lw=1.2, drawstyle="steps-post", label="Pareto front")
+            "-", color="tab:red", lw=1.2, drawstyle="steps-post",
+            label="Pareto front (passed the checks)")
+    front = result.pareto(feasible=True)
+    if front:
+        ax.plot([c.score["ise_ratio"] for c in front], [c.score["iadu_ratio"] for c in front],
+                "-", color="tab:blue", lw=1.2, drawstyle="steps-post",
+                label="Pareto front (every constraint met)")
     if result.start.accepted:
         ax.scatter([1.0], [1.0], marker="s", color="k", s=40, label="start", zorder=5)
     b = result.best
@@ -572,7 +593,7 @@ def report_markdown(result: TuneResult, start: Design) -> str:
     lines += ["Checks of the result:", "", check_markdown(b.evaluation["checks"]), ""]
     lines += ["Monte-Carlo, start beside result:", ""] + mc_markdown(result, b) + [""]
     lines += ["### Pareto front (ISE against motor IADU, relative to the start)", ""]
-    lines += pareto_markdown(result) + ["", "![Pareto front](pareto.png)", ""]
+    lines += pareto_sections(result) + ["", "![Pareto front](pareto.png)", ""]
     return "\n".join(lines)
 
 
@@ -596,7 +617,7 @@ def write_outputs(result: TuneResult, start: Design, out_dir: Path,
         tuned.write_text(header(result, start) + design_to_toml(b.design), encoding="utf-8")
         files["tuned"] = tuned
         files["pareto.png"] = pareto_plot(result, out_dir / "pareto.png")
-        (out_dir / "pareto.md").write_text("\n".join(pareto_markdown(result)) + "\n",
+        (out_dir / "pareto.md").write_text("\n".join(pareto_sections(result)) + "\n",
                                            encoding="utf-8")
         files["pareto.md"] = out_dir / "pareto.md"
     md = out_dir / "tune.md"

@@ -113,6 +113,8 @@ def test_search_is_seeded_rejects_are_counted_and_never_a_result(fast, tmp_path:
     for f in front:
         assert not any(c.score["ise_ratio"] < f.score["ise_ratio"]
                        and c.score["iadu_ratio"] < f.score["iadu_ratio"] for c in r1.accepted)
+    # the result (least J = ISE + W IADU among the feasible) is on the feasible front
+    assert b in r1.pareto(feasible=True) and all(c.feasible for c in r1.pareto(feasible=True))
     files = write_outputs(r1, d, tmp_path)
     text = files["tuned"].read_text()
     assert text.startswith("# Tuned by `designer tune`") and d.digest() in text
