@@ -201,13 +201,15 @@ def _sih_start():
 def test_tune_on_the_sih_preset_removes_the_limit_cycle(tmp_path: Path) -> None:
     """The must-show of issue 13: from the paper's gains on the SIH vehicle (50 ms motors), a
     tuned design without a hover limit cycle, ISE no worse than the start, every check PASS
-    but Reaching time and Actuators (the vehicle's, not the gains')."""
+    but Reaching time and Actuators (the vehicle's, not the gains').  About 9 minutes on two
+    cores (docs/simulation.md section 9: with a budget of 200 no candidate met every
+    constraint)."""
     from designer.analysis import run_checks
     from designer.sim.montecarlo import dask_client
 
     start = _sih_start()
     with dask_client(workers=2) as client:
-        r = run_tune(start, TuneSpec(plant="sih", budget=120, seed=0), client=client)
+        r = run_tune(start, TuneSpec(plant="sih", budget=400, seed=0), client=client)
     b = r.best
     assert b is not None and b.feasible, "no candidate met every constraint"
     assert b.evaluation["cycles"] == [None, None, None]
