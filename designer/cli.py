@@ -49,6 +49,13 @@ def _unwritable(path: Path) -> str | None:
     return None
 
 
+def _output_dir_problem(path: Path, option: str) -> str | None:
+    """Why ``path`` cannot be the output folder of ``option``: a file there, or not writable."""
+    if path.exists() and not path.is_dir():
+        return f"{option} {path}: exists and is not a directory (it names a folder)"
+    return _unwritable(path)
+
+
 def _failed_rows(design, ignore: bool, what: str, results: list | None = None) -> bool:
     """Run the checks (or take their ``results``); report FAIL rows on stderr.  True when
     ``what`` must not go on."""
@@ -300,10 +307,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             _err(f"--montecarlo {args.montecarlo}: at most {max_montecarlo(n_mc)} flights for "
                  f"{n_mc} controller(s) (their per-flight results must fit 1 GiB)")
             return EXIT_USAGE
-    if out.exists() and not out.is_dir():
-        _err(f"{out}: exists and is not a directory (--out names a folder)")
-        return EXIT_USAGE
-    reason = _unwritable(out)
+    reason = _output_dir_problem(out, "--out")
     if reason:
         _err(reason)
         return EXIT_USAGE
@@ -382,10 +386,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
                                         "-o")):
         if path is None:
             continue
-        if path.exists() and not path.is_dir():
-            _err(f"{what} {path}: exists and is not a directory")
-            return EXIT_USAGE
-        reason = _unwritable(path)
+        reason = _output_dir_problem(path, what)
         if reason:
             _err(reason)
             return EXIT_USAGE

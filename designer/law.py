@@ -479,6 +479,9 @@ STEP_INPUTS = ["x", "q", "omega", "q_sp", "dt", "ff_mask", "rate_ff", "acc_ff",
                "torque_applied", "use_applied", "derived"]
 
 
+# the OUTPUTS blocks that are torques: zero while landed (P_step)
+TORQUE_OUTPUTS = ("torque", "torque_norm", "torque_cmd")
+
 @dataclass(frozen=True)
 class Graphs:
     """casadi Functions of a design: the single numerical definition used by codegen."""

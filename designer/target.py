@@ -468,7 +468,7 @@ class GraphReference:
             x, out = self.one(x, q, om, sc["q_sp"][k], dt)
             if landed:
                 x = self.init(q, om)
-                for name in ("torque", "torque_norm", "torque_cmd"):
+                for name in law.TORQUE_OUTPUTS:
                     off = law.OUTPUTS.offset(name)
                     out[off:off + 3] = 0.0
             xs.append(x)

@@ -55,6 +55,7 @@ from pathlib import Path
 
 import numpy as np
 
+from designer.analysis.deployed import CYCLE_TORQUE_FRACTION  # the constraint's scale
 from designer.design import AXES, Controller, Design, design_to_toml
 
 # what the gains cannot change: Table I's nu makes the reaching channel inert (Reaching time),
@@ -66,7 +67,6 @@ ZONE_RANGES = ((1e-3, 0.05), (1e-2, 1.0))  # eps_e rad, eps_r rad/s
 # a second first candidate when the zone is searched: the start's gains with the zone that
 # docs/derivation.md reports removing the SIH preset's hover cycle (a warm start, said so)
 ZONE_WARM_START = (0.02, 0.2)
-CYCLE_TORQUE_FRACTION = 0.05  # of torque_max: the scale of the limit-cycle constraint
 CONSTRAINTS = ("ise_not_worse", "no_avoidable_warn", "no_limit_cycle")
 REJECTED_VALUE = 100.0  # objective told to the sampler for a rejected candidate
 SCENARIO_SETS = {"hover+load": ("hover", "load"),

@@ -47,6 +47,7 @@ from designer.law import (
     OUTPUTS,
     PARAMS,
     STATE,
+    TORQUE_OUTPUTS,
     Graphs,
     Layout,
     build_graphs,
@@ -183,7 +184,7 @@ def expected_status(cases: Cases, params: list[float]) -> np.ndarray:
 def _zero_torques(y: np.ndarray, landed: np.ndarray) -> np.ndarray:
     """Outputs with the torques of landed cases zeroed (what P_step does while landed)."""
     y = y.copy()
-    for name in ("torque", "torque_norm", "torque_cmd"):
+    for name in TORQUE_OUTPUTS:
         off = OUTPUTS.offset(name)
         y[landed, off:off + 3] = 0.0
     return y

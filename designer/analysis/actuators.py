@@ -16,7 +16,7 @@ import math
 
 from designer.analysis.result import CheckResult, Verdict
 from designer.design import AXES, Design
-from designer.geometry import hover_torque, thrust_to_weight, torque_authority
+from designer.geometry import G, hover_torque, thrust_to_weight, torque_authority
 
 NAME = "Actuators"
 TW_WARN = 1.5  # below this, little thrust is left for attitude control at hover
@@ -41,7 +41,7 @@ def check_actuators(design: Design) -> CheckResult:
     value = (f"T/W {tw:.2f}; torque_max {_axes(tmax)} N m vs authority {_axes(auth)}, "
              f"hover {_axes(hover)}")
     if tw <= 1.0:
-        need = v.mass * 9.80665 / 4
+        need = v.mass * G / 4
         return CheckResult(NAME, Verdict.FAIL, value, RULE,
                            f"the motors cannot lift the vehicle: raise vehicle.max_motor_thrust "
                            f"above {need:.3g} N or lower vehicle.mass")

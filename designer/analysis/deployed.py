@@ -48,6 +48,7 @@ def check_deployed(design: Design) -> CheckResult:
     from designer.flightlog.metrics import spectrum
     from designer.sim.kernel import simulate_compiled
     from designer.sim.plants import PlantConfig
+    from designer.sim.run import SPECTRUM_SKIP, limit_cycles
     from designer.sim.scenarios import hover, stabilisation
     from designer.sim.simulate import Unstable
 
@@ -74,13 +75,12 @@ def check_deployed(design: Design) -> CheckResult:
     outside = np.flatnonzero(np.max(err, axis=1) > SETTLE_DEG)
     settle = float(t[outside[-1]] + design.dt) if outside.size else 0.0
     tr = hov.traj
-    window = [(2.0, float(tr.t[-1]))]
-    sp_t = spectrum(tr.t, tr.torque[:, 0, :], window)
-    sp_e = spectrum(tr.t, np.degrees(tr.error[:, 0, :]), window)
+    peaks = limit_cycles(hov)  # the torque's, as simulate reports them
+    sp_e = spectrum(tr.t, np.degrees(tr.error[:, 0, :]), [(SPECTRUM_SKIP, float(tr.t[-1]))])
     tmax = np.array(design.vehicle.torque_max)
     cycles, loud = [], []
     for a in range(3):
-        p = sp_t.peaks[a] if sp_t is not None else None
+        p = peaks[a] if peaks is not None else None
         if p is None:
             cycles.append(f"{AXES[a]} none")
             continue
