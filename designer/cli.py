@@ -289,6 +289,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from designer.analysis.positivity import check_positivity
     from designer.progress import run_checks
     from designer.sim import MonteCarloSpec, Unstable, run_montecarlo, run_simulation
+    from designer.sim.montecarlo import preset_spec
     from designer.sim.run import max_montecarlo, resolve_arguments
 
     design = load_design(args.design)
@@ -331,10 +332,9 @@ def cmd_simulate(args: argparse.Namespace) -> int:
                              backend=args.backend, precision=args.precision,
                              rival_tuning=args.rival_tuning)
         if args.montecarlo:
-            spec = MonteCarloSpec(precision=args.precision, rival_tuning=args.rival_tuning) \
-                if args.controllers is None \
-                else MonteCarloSpec(controllers=tuple(args.controllers),
-                                    precision=args.precision, rival_tuning=args.rival_tuning)
+            chosen = {} if args.controllers is None else {"controllers": tuple(args.controllers)}
+            spec = preset_spec(args.plant, precision=args.precision,
+                               rival_tuning=args.rival_tuning, **chosen)
             if args.scheduler:  # every chunk of flights a task of that Dask cluster
                 from designer.sim.montecarlo import dask_client
 
@@ -730,7 +730,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="random seed, a non-negative integer (default 0)")
     s.add_argument("--montecarlo", type=_positive_int, metavar="N",
                    help="also run N randomised flights per controller of --controllers (load "
-                   "scenario, rigid plant)")
+                   "scenario, randomised around the --plant preset: rigid motor lag 8-20 ms, "
+                   "another preset's +-20 %%, noise 0-2x the preset's)")
     s.add_argument("--workers", type=_bounded_int(1, MAX_WORKERS, "more threads than cores "
                                                   "only slow the run down"), default=1,
                    help="threads/processes for the Monte-Carlo (default 1)")

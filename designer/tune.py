@@ -22,8 +22,10 @@ How one candidate is judged (:func:`evaluate`, a plain function that a Dask work
 
 1. ``run_checks``: a FAIL row rejects the candidate (it is counted, never a result);
 2. a Monte-Carlo of ``flights`` randomised flights per scenario on the plant preset
-   (:func:`mc_spec`: inertia ±30 %, the preset's motor lag ±20 %, noise 0–2× the preset's,
-   the 117 g load at arm length in a random direction), CTSMBAADC being the generated f32 C
+   (:func:`mc_spec`, the Monte-Carlo of ``designer simulate --plant P --montecarlo N``,
+   :func:`designer.sim.montecarlo.preset_spec`: inertia ±30 %, the preset's motor lag ±20 %
+   (``rigid``: 8–20 ms), noise 0–2× the preset's per axis, the 117 g load at arm length in a
+   random direction), CTSMBAADC being the generated f32 C
    core, one seed for every candidate (common random numbers: candidates are compared on the
    same flights);
 3. ``hover_seeds`` recorded hovers on the preset itself (noise on, noise seeds ``seed``,
@@ -349,16 +351,11 @@ def exempt_warns(base: Design, spec: TuneSpec) -> tuple[str, ...]:
 
 
 def mc_spec(plant: str, scenario: str, duration: float | None):
-    """The Monte-Carlo of a candidate: around the plant preset (see the module docstring)."""
-    from designer.sim.montecarlo import MonteCarloSpec
-    from designer.sim.run import plant_config
+    """The Monte-Carlo of a candidate: ``designer simulate --montecarlo``'s around the plant
+    preset (:func:`designer.sim.montecarlo.preset_spec`), CTSMBAADC only."""
+    from designer.sim.montecarlo import preset_spec
 
-    base = plant_config(plant)
-    up = float(np.mean(base.motor_tau_up))
-    down = float(np.mean(base.motor_tau_down))
-    return MonteCarloSpec(scenario=scenario, controllers=("ctsmbaadc",), base=base,
-                          motor_tau_up=(0.8 * up, 1.2 * up),
-                          motor_down_ratio=down / up if up > 0 else 1.0, duration=duration)
+    return preset_spec(plant, scenario=scenario, controllers=("ctsmbaadc",), duration=duration)
 
 
 def evaluate(design: Design, spec: TuneSpec) -> dict:

@@ -1,12 +1,21 @@
 """Monte-Carlo robustness: N flights with randomised plants, vectorised, optionally 2 workers.
 
-Each flight draws (uniformly, independently; ``MonteCarloSpec`` holds the ranges):
+Each flight draws (uniformly, independently; ``MonteCarloSpec`` holds the ranges, around its
+``base`` plant):
 
 * plant inertia = design inertia x base inertia_scale x (1 + U(-30 %, +30 %)) per axis (the
   controllers keep the design's value);
-* motor time constants: up U(8, 20) ms, down = 2 x up;
-* gyro noise U(0, 2 x default) rad/s and attitude-estimate noise U(0, 2 x default) rad;
+* motor time constants: up U(``motor_tau_up``), down = ``motor_down_ratio`` x up;
+* gyro noise = U(0, 2) x the base plant's (one factor per flight, the base's per-axis ratios
+  kept) rad/s and attitude-estimate noise U(0, 2 x the base's) rad;
 * the 117 g load at arm length in a random direction of the body x-y plane (load placement).
+
+Around which plant (:func:`preset_spec`, used by ``designer simulate --plant P --montecarlo N``
+and by ``designer tune --plant P``): ``rigid`` (the default realistic plant, whose 12.5 / 25 ms
+motors are a generic small quad's, not one vehicle's) keeps the spec's own range of such
+motors, up U(8, 20) ms and down 2 x up; any other preset is the base and its motor lag is
+randomised +-20 % around the preset's (``sih``: 40-60 ms, down = up as in SIH), its noise
+0-2 x its own (``euler``, ``ideal-rigid``: no lag, no noise; only inertia and load vary).
 
 Flights are simulated in fixed chunks with seeds from one ``SeedSequence``, so results do not
 depend on the number of workers, nor on where the chunks run: ``client`` (a
@@ -76,6 +85,24 @@ class MonteCarloSpec:
     rival_tuning: str = "judged"  # the rivals' tuning flight: "judged" (base plant) or "ideal"
 
 
+PRESET_LAG_SPREAD = 0.20  # a preset's motor lag is randomised +-20 % around its value
+
+
+def preset_spec(plant: str = "rigid", **fields: object) -> MonteCarloSpec:
+    """The Monte-Carlo around the plant preset ``plant`` of :func:`designer.sim.run.plant_config`
+    (the rule in the module docstring); ``fields``: the other ``MonteCarloSpec`` fields."""
+    from designer.sim.run import plant_config
+
+    base = plant_config(plant)
+    if plant == "rigid":  # base == PlantConfig(): the spec's own motor range
+        return MonteCarloSpec(**fields)
+    up = float(np.mean(base.motor_tau_up))
+    down = float(np.mean(base.motor_tau_down))
+    s = PRESET_LAG_SPREAD
+    return MonteCarloSpec(base=base, motor_tau_up=((1.0 - s) * up, (1.0 + s) * up),
+                          motor_down_ratio=down / up if up > 0 else 1.0, **fields)
+
+
 def sample_parameters(design: Design, spec: MonteCarloSpec, n: int, seed: int) -> dict:
     """Per-flight plant parameters, each an (n, k) array."""
     rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(1)[0])
@@ -83,12 +110,17 @@ def sample_parameters(design: Design, spec: MonteCarloSpec, n: int, seed: int) -
     radius = design.vehicle.arm_length if spec.load_radius is None else spec.load_radius
     ang = rng.uniform(0.0, 2.0 * math.pi, n)
     up = rng.uniform(*spec.motor_tau_up, n)
+    inertia = np.asarray(spec.base.inertia_scale) * (1.0 + rng.uniform(-s, s, (n, 3)))
+    g = np.asarray(spec.base.gyro_noise, dtype=float)
+    g_max = float(np.max(g))
+    gyro = rng.uniform(0.0, spec.gyro_noise_max_factor * g_max, n)[:, None]
+    if g.ndim and g_max > 0:  # per-axis base noise: its ratios kept (a scalar: as drawn)
+        gyro = gyro * (g / g_max)
     return {
-        "inertia_scale": np.asarray(spec.base.inertia_scale) * (1.0 + rng.uniform(-s, s, (n, 3))),
+        "inertia_scale": inertia,
         "motor_tau_up": up[:, None],
         "motor_tau_down": spec.motor_down_ratio * up[:, None],
-        "gyro_noise": rng.uniform(0.0, spec.gyro_noise_max_factor
-                                  * float(np.max(spec.base.gyro_noise)), n)[:, None],
+        "gyro_noise": gyro,
         "att_noise": rng.uniform(0.0, spec.att_noise_max_factor * float(spec.base.att_noise),
                                  n)[:, None],
         "load_mass": np.full((n, 1), spec.load_mass),
@@ -297,10 +329,13 @@ def _write(out_dir: Path, summary: dict) -> None:
             for ax, st in axes.items():
                 rows.append({"controller": c, "metric": k, "axis": ax, **st})
     write_csv(out_dir / "montecarlo.csv", rows)
+    lag = [round(1e3 * t, 6) for t in summary["spec"]["motor_tau_up"]]
     lines = [f"### Monte-Carlo: {summary['n']} flights, scenario {summary['scenario']}, "
              f"seed {summary['seed']}", "",
-             "Per flight: inertia ×(1 ± 30 %) per axis, motor lag up 8–20 ms (down 2×), gyro "
-             "and attitude noise 0–2× default, 117 g load at arm length in a random direction.",
+             "Per flight: inertia ×(1 ± 30 %) per axis, motor lag up "
+             f"{lag[0]:g}–{lag[1]:g} ms (down {summary['spec']['motor_down_ratio']:g}×), gyro "
+             "and attitude noise 0–2× the base plant's, 117 g load at arm length in a random "
+             "direction.",
              "", "| controller | metric | roll p50 / p95 / max | pitch p50 / p95 / max | "
              "yaw p50 / p95 / max |", "|---|---|---|---|---|"]
     for c, cm in summary["controllers"].items():
