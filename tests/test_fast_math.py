@@ -63,7 +63,7 @@ def helpers(design: Design, tmp_path_factory: pytest.TempPathFactory) -> ctypes.
     """The generated helpers (exactly as rendered) behind array wrappers, strict flags."""
     exps = _exponents(design)
     used = {f"{P}_{k}_{t}" for t in exps for k in ("pow", "sig")} | {
-        f"{P}_{n}" for n in ("atan2", "asin", "floor", "fmin", "fmax", "sign", "wrap")}
+        f"{P}_{n}" for n in ("atan2", "asin", "floor", "fmin", "fmax", "sign", "wrap", "clamp")}
     src = ("#include <math.h>\n#include <stdint.h>\n#include <string.h>\n"
            f"typedef float {P}_real;\n" + render_helpers(CFG, used, exps))
     loops = {f"{k}_{t}": ("x", f"{P}_{k}_{t}(x[i])") for t in exps for k in ("pow", "sig")}
@@ -72,7 +72,9 @@ def helpers(design: Design, tmp_path_factory: pytest.TempPathFactory) -> ctypes.
               "sign": ("x", f"{P}_sign(x[i])"),
               "atan2": ("x, const float *y", f"{P}_atan2(y[i], x[i])"),
               "fmin": ("x, const float *y", f"{P}_fmin(x[i], y[i])"),
-              "fmax": ("x, const float *y", f"{P}_fmax(x[i], y[i])")}
+              "fmax": ("x, const float *y", f"{P}_fmax(x[i], y[i])"),
+              "clamp": ("x, const float *y", f"{P}_clamp(x[i], y[i])"),
+              "minmax": ("x, const float *y", f"{P}_fmin({P}_fmax(x[i], -y[i]), y[i])")}
     for name, (args, expr) in loops.items():
         sig = f"void ev_{name}(const float *{args}, float *r, long n)"
         src += f"{sig};\n{sig}\n{{\n    long i;\n    for (i = 0; i < n; ++i) {{\n" \
@@ -264,6 +266,21 @@ def test_floor_min_max_helpers_are_exact(helpers: ctypes.CDLL) -> None:
     assert np.array_equal(_call(helpers, "sign", s), want)
 
 
+def test_clamp_helper_is_fmin_fmax_bit_for_bit(helpers: ctypes.CDLL) -> None:
+    """clamp(x, m) has the bits of fmin(fmax(x, -m), m) for every x and m: inside, outside,
+    at the bounds, signed zeros, infinities, NaN, a negative or NaN m."""
+    rng = np.random.default_rng(2)
+    special = np.array([0.0, -0.0, 1.0, -1.0, np.inf, -np.inf, np.nan, 1e-45, -1e-45, 3.0e38],
+                       dtype=np.float32)
+    x = np.concatenate([rng.uniform(-3, 3, 100_000), rng.standard_cauchy(100_000),
+                        np.repeat(special, len(special))]).astype(np.float32)
+    m = np.concatenate([rng.uniform(0, 2, 100_000), rng.uniform(-1, 2, 100_000),
+                        np.tile(special, len(special))]).astype(np.float32)
+    m[:1000] = np.abs(x[:1000])  # at the bounds
+    got, want = _call(helpers, "clamp", x, m), _call(helpers, "minmax", x, m)
+    assert np.array_equal(got.view(np.uint32), want.view(np.uint32))
+
+
 # ----------------------------------------------------------------------------- generated code
 
 
@@ -320,6 +337,33 @@ def test_wrap_pattern_is_one_helper_call_in_fast_mode(design: Design,
     body = "\n".join(pr.body(f))
     # x's wrap is one call; y - 2 pi floor((x + pi) / 2 pi) is no wrap and keeps its floor
     assert body.count("my_wrap(w0)") == 1 and "floorf(" in body and pr.used == {"my_wrap"}
+
+
+def test_symmetric_clamp_is_one_helper_call_in_fast_mode(design: Design,
+                                                       fast_files: dict[str, str]) -> None:
+    """fmin(fmax(x, -m), m) (m a value and its negation, or constants -c and c) is one
+    ctsm_f32_clamp call in the fast step (the asin arguments, torque, applied torque, reaching
+    law and s_hat: 14); the dt clamp, whose bounds differ, keeps fmax and fmin; exact keeps
+    all."""
+    f_step = _step_body(fast_files["c/ctsm_f32.c"])
+    assert f_step.count(f"{P}_clamp(") == 14
+    assert f_step.count(f"{P}_fmin(") == 1 and f_step.count(f"{P}_fmax(") == 3
+    e_step = _step_body(render_c(design)["c/ctsm_f32.c"])
+    assert f"{P}_clamp(" not in e_step
+    x, m, lo = ca.SX.sym("x"), ca.SX.sym("m"), ca.SX.sym("lo")
+
+    def hook(pr: CPrinter, v: str, b: str) -> str:
+        return pr.helper_call("my_clamp", v, b)
+
+    f = ca.Function("f", [x, m, lo], [ca.vertcat(ca.fmin(ca.fmax(x, -m), m),
+                                                 ca.fmin(ca.fmax(x, -2.0), 2.0),
+                                                 ca.fmin(ca.fmax(x, lo), m),
+                                                 ca.fmin(ca.fmax(x, -2.0), 3.0))],
+                    ["x", "m", "lo"], ["r"])
+    pr = CPrinter(CConfig("f32"), clamp_hooks=[hook])
+    body = "\n".join(pr.body(f))
+    assert body.count("my_clamp(") == 2 and "my_clamp(w0, 2.0f)" in body
+    assert body.count("fminf(") == 2 and pr.used == {"my_clamp"}
 
 
 def test_scheduled_body_is_the_same_statements_in_a_valid_order(design: Design) -> None:

@@ -259,6 +259,11 @@ def fast_wrap(printer: CPrinter, x: str) -> str:
     return printer.helper_call(f"{printer.config.symbol_prefix}_wrap", x)
 
 
+def fast_clamp(printer: CPrinter, x: str, m: str) -> str:
+    """``clamp_hook`` printing ``fmin(fmax(x, -m), m)`` as a call of the one-compare helper."""
+    return printer.helper_call(f"{printer.config.symbol_prefix}_clamp", x, m)
+
+
 def helper_names(config: CConfig) -> dict[str, str]:
     """math.h names printed as calls of the generated helpers in this configuration."""
     P = config.symbol_prefix
@@ -274,7 +279,9 @@ def helpers_context(config: CConfig, used: set[str], exponents: dict[str, float]
     """Variables of templates/c/helpers.c.j2: which helpers to emit, constants as literals."""
     P, lit = config.symbol_prefix, config.literal
     flags = {k: f"{P}_{k}" in used
-             for k in ("fmin", "fmax", "sign", "floor", "atan2", "asin", "wrap")}
+             for k in ("fmin", "fmax", "sign", "floor", "atan2", "asin", "wrap", "clamp")}
+    flags["fmin"] = flags["fmin"] or flags["clamp"]  # clamp's saturated case uses both
+    flags["fmax"] = flags["fmax"] or flags["clamp"]
     flags["atan2_q"] = flags["atan2"] or flags["asin"]  # asin is written with atan2_q
     flags["floor"] = flags["floor"] or flags["wrap"]  # wrap's general case uses floor
     pows, tables = [], []
@@ -335,8 +342,10 @@ def render_context(
     # the signed helpers only when no caller hook may want the powers inside sig^a
     sig_hooks = [fast_pow.sig] if config.fast and not pow_hooks else []
     wrap_hooks = [fast_wrap] if config.fast else []
+    clamp_hooks = [fast_clamp] if config.fast else []
     printer = CPrinter(config, real=f"{P}_real", pow_hooks=hooks, helpers=helpers,
-                       sig_hooks=sig_hooks, wrap_hooks=wrap_hooks, schedule=config.fast)
+                       sig_hooks=sig_hooks, wrap_hooks=wrap_hooks, schedule=config.fast,
+                       clamp_hooks=clamp_hooks)
     exact = CPrinter(config, real=f"{P}_real", pow_hooks=pow_hooks,
                      helpers={k: v for k, v in helpers.items()
                               if k in ("fmin", "fmax", "sign", "floor")})

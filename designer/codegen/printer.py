@@ -21,6 +21,8 @@ and emits straight-line C99 in the precision of a :class:`~designer.codegen.conf
   it, the three operations are printed as they are;
 * likewise the angle wrap ``x - 2 pi floor((x + pi) / (2 pi))`` (:func:`designer.backend.wrap`)
   is offered to the ``wrap_hooks`` (e.g. a conditional +-2 pi helper);
+* and the symmetric clamp ``fmin(fmax(x, -m), m)`` (``-m`` the negation of the same value, or
+  constants ``-c`` and ``c``) to the ``clamp_hooks`` (e.g. one compare of ``|x|`` with ``m``);
 * outputs are stored after every input has been read, so outputs may alias inputs (unless
   ``body(inplace=...)`` asks for early stores, see there);
 * with ``schedule=True`` the locals are printed depth-first from the outputs, the larger operand
@@ -47,6 +49,8 @@ PowHook = Callable[["CPrinter", str, float], "str | None"]
 SigHook = Callable[["CPrinter", str, float], "str | None"]
 # (printer, x) -> C expression of x - 2 pi floor((x + pi) / (2 pi)), or None.
 WrapHook = Callable[["CPrinter", str], "str | None"]
+# (printer, x, m) -> C expression of fmin(fmax(x, -m), m), or None.
+ClampHook = Callable[["CPrinter", str, str], "str | None"]
 
 _BINARY_INFIX = {ca.OP_ADD: "+", ca.OP_SUB: "-", ca.OP_MUL: "*", ca.OP_DIV: "/"}
 _UNARY_CALL = {
@@ -111,17 +115,20 @@ class CPrinter:
         self, config: CConfig, real: str | None = None, pow_hooks: Sequence[PowHook] = (),
         helpers: Mapping[str, str] | None = None, sig_hooks: Sequence[SigHook] = (),
         wrap_hooks: Sequence[WrapHook] = (), schedule: bool = False,
+        clamp_hooks: Sequence[ClampHook] = (),
     ) -> None:
         """``real`` is the C type name used for locals (default ``config.ctype``);
         ``helpers`` maps math.h names (double spelling) to C helper functions to call;
         ``sig_hooks`` print ``copysign(pow(fabs(x), c), x)`` as one expression, ``wrap_hooks``
-        the angle wrap ``x - 2 pi floor((x + pi) / (2 pi))``; ``schedule`` prints the locals in
-        Sethi-Ullman order (see the module docstring)."""
+        the angle wrap ``x - 2 pi floor((x + pi) / (2 pi))``, ``clamp_hooks`` the symmetric
+        clamp ``fmin(fmax(x, -m), m)``; ``schedule`` prints the locals in Sethi-Ullman order (see
+        the module docstring)."""
         self.config = config
         self.real = real or config.ctype
         self.pow_hooks = tuple(pow_hooks)
         self.sig_hooks = tuple(sig_hooks)
         self.wrap_hooks = tuple(wrap_hooks)
+        self.clamp_hooks = tuple(clamp_hooks)
         self.schedule = schedule
         self.helpers = dict(helpers or {})
         self.used: set[str] = set()  # helper functions (C names) printed so far
@@ -241,7 +248,8 @@ class CPrinter:
         stmts: list[tuple[str, str]] = []  # (local name, expression)
         stores: dict[tuple[int, int], str] = {}
         # local name -> ("fabs", x) or ("pow", base, exponent): to find sig^c(x); or one of
-        # ("wrap+", x), ("wrap/", x), ("wrapfloor", x), ("wrap*", x): to find wrap(x)
+        # ("wrap+", x), ("wrap/", x), ("wrapfloor", x), ("wrap*", x): to find wrap(x); or
+        # ("neg", x), ("fmax-", x, m) (fmax(x, -m)): to find fmin(fmax(x, -m), m)
         origin: dict[str, tuple] = {}
 
         def operand(slot: int) -> str:
@@ -276,11 +284,17 @@ class CPrinter:
                 if text is None:
                     text = self._wrapped(op, ins, operand, origin)
                 if text is None:
+                    text = self._clamped(op, ins, operand, const, origin)
+                if text is None:
                     text = self._expression(f, k, op, ins, operand, const)
                 if op == ca.OP_FABS:
                     origin[name] = ("fabs", operand(ins[0]))
                 elif op in (ca.OP_POW, ca.OP_CONSTPOW) and ins[1] in const:
                     origin[name] = ("pow", operand(ins[0]), const[ins[1]])
+                elif self.clamp_hooks and op in (ca.OP_NEG, ca.OP_FMAX):
+                    step = _clamp_step(op, ins, operand, const, origin)
+                    if step is not None:
+                        origin[name] = step
                 elif self.wrap_hooks:
                     step = _wrap_step(op, ins, operand, const, origin)
                     if step is not None:
@@ -376,6 +390,30 @@ class CPrinter:
             text = hook(self, x)
             if text is not None:
                 return text
+        return None
+
+    def _clamped(self, op: int, ins: list[int], operand: Callable[[int], str],
+                 const: Mapping[int, float], origin: Mapping[str, tuple]) -> str | None:
+        """``fmin(a, m)`` with ``a = fmax(x, -m)`` (either operand order) printed by a clamp
+        hook (the locals of ``a`` and ``-m`` are then dropped as dead unless something else
+        reads them)."""
+        if op != ca.OP_FMIN or not self.clamp_hooks:
+            return None
+        for a, b in ((0, 1), (1, 0)):
+            o = origin.get(operand(ins[a]))
+            if o is None or o[0] != "fmax-":
+                continue
+            _, x, m = o
+            if ins[b] in const:
+                if not (isinstance(m, float) and const[ins[b]] == m):
+                    continue
+                m = operand(ins[b])
+            elif operand(ins[b]) != m:
+                continue
+            for hook in self.clamp_hooks:
+                text = hook(self, x, m)
+                if text is not None:
+                    return text
         return None
 
     def _expression(self, f: ca.Function, k: int, op: int, ins: list[int],
@@ -532,6 +570,26 @@ def _wrap_step(op: int, ins: list[int], operand: Callable[[int], str], const: Ma
             o = origin.get(operand(ins[a]))
             if const.get(ins[b]) == _TWO_PI and o is not None and o[0] == "wrapfloor":
                 return ("wrap*", o[1])
+    return None
+
+
+def _clamp_step(op: int, ins: list[int], operand: Callable[[int], str],
+                const: Mapping[int, float], origin: Mapping[str, tuple]) -> tuple | None:
+    """The origin of one link of ``fmin(fmax(x, -m), m)``: ``("neg", m)`` for ``-m``,
+    ``("fmax-", x, m)`` for ``fmax(x, -m)`` (m a name, or the float c of a constant ``-c``)."""
+    if op == ca.OP_NEG:
+        return ("neg", operand(ins[0])) if ins[0] not in const else None
+    for a, b in ((0, 1), (1, 0)):  # op == ca.OP_FMAX
+        if ins[a] in const:
+            continue
+        if ins[b] in const:
+            c = -const[ins[b]]
+            if c > 0.0:
+                return ("fmax-", operand(ins[a]), c)
+            continue
+        o = origin.get(operand(ins[b]))
+        if o is not None and o[0] == "neg":
+            return ("fmax-", operand(ins[a]), o[1])
     return None
 
 
