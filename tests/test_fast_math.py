@@ -15,6 +15,7 @@ import pytest
 
 from designer.build import (
     ENONFINITE,
+    ESTATE,
     OK,
     STRICT_CFLAGS,
     CController,
@@ -447,6 +448,33 @@ def test_cli_math_flag(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> No
     assert "/* maths: fast" in src and f"{P}_sig_0p7(" in src
     px4 = list(tmp_path.glob("px4/*/ctsm_f32.c"))
     assert px4 and px4[0].read_text() == src  # the PX4 module carries the fast core
+
+
+@pytest.mark.parametrize("math", ["exact", "fast"])
+def test_nonfinite_observer_state_is_enonfinite_not_estate(design: Design, math: str,
+                                                           tmp_path: Path) -> None:
+    """In flight the 9 observer states' finiteness is left to the ESTATE bound test: a NaN or
+    +-inf there still gives ENONFINITE, a finite state beyond its bound ESTATE; both reject."""
+    files = render_c(design, math=math)
+    for rel, text in files.items():
+        (tmp_path / Path(rel).name).write_text(text)
+    c = CController(compile_shared(tmp_path / "ctsm_f32.c", tmp_path / "lib.so"), "f32")
+    assert c.init() == OK
+    q0 = np.array([np.cos(0.1), np.sin(0.1), 0.0, 0.0])
+    om0, qsp0 = np.array([0.5, -0.2, 0.1]), np.array([1.0, 0.0, 0.0, 0.0])
+    for k in range(9):
+        for bad, want in ((np.nan, ENONFINITE), (np.inf, ENONFINITE), (-np.inf, ENONFINITE),
+                          (1e30, ESTATE), (-1e30, ESTATE)):
+            for _ in range(3):
+                c.step(q0, om0, qsp0, 0.0025)
+                assert c.last_status == OK
+            x = c.x
+            x[k] = bad
+            c.x = x
+            out = c.step(q0, om0, qsp0, 0.0025)
+            assert c.last_status == want, (k, bad)
+            assert all((v == 0).all() for v in out.values()), (k, bad)
+            assert not c.initialized and (c.x == 0).all(), (k, bad)
 
 
 @pytest.mark.parametrize("math", ["exact", "fast"])

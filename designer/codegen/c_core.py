@@ -78,6 +78,10 @@ PARAM_RULES: dict[str, ParamRule] = {
 }
 
 
+# The observer states gamma0, gamma1, gamma2 (3 axes each, contiguous from STATE gamma0) that
+# the ESTATE test bounds by DERIVED x_bound.
+ESTATE_REALS = 9
+
 # |q.q - 1| above which a quaternion input is refused (EQUAT): 1 % in the squared norm, 0.5 %
 # in the norm, far above float32 rounding of a normalised quaternion (~1e-7).
 QUAT_TOL = 0.01
@@ -358,8 +362,11 @@ def render_context(
     arrays = {"x_next": "x", "outputs": "y"}
     step_checks = [f"{arrays[graphs.step.name_out(oi)]}[{row}]"
                    for oi, row in CPrinter.nonfinite_cover(graphs.step)]
+    # in flight the observer states that ESTATE bounds are left to that test: above() flags an
+    # infinity or a NaN too, and its failing branch tells ENONFINITE from ESTATE
+    bounded = {f"x[{STATE.offset('gamma0') + i}]" for i in range(ESTATE_REALS)}
     step_checks = [c for c in step_checks if c.startswith("y")] + \
-        [c for c in step_checks if c.startswith("x")]
+        [c for c in step_checks if c.startswith("x") and c not in bounded]
     input_reals = [*(f"q[{i}]" for i in range(4)), *(f"omega[{i}]" for i in range(3)),
                    *(f"q_sp[{i}]" for i in range(4)), "dt"]
     values = params_vector(design)
@@ -414,6 +421,7 @@ def render_context(
         "derived_size": DERIVED.size,
         "output_size": OUTPUTS.size,
         "step_checks": step_checks,
+        "estate_reals": ESTATE_REALS,
         "one": config.literal(1.0),
         "quat_tol": f"{QUAT_TOL:g}",
         "quat_tol_lit": config.literal(QUAT_TOL),

@@ -137,12 +137,13 @@ static int ctsm_f64_step_finite(const ctsm_f64_real y[CTSM_F64_OUTPUT_SIZE], con
 #endif
 }
 
-/* 1 when the step's own results (x = its x_next) are finite, testing only the 27 reals that
- * no other output flows into: every other output reaches one of them through +, -, *, a dividend,
- * fabs, sqrt, a power or floor, which keep an infinity or a NaN non-finite, so the answer is
- * the same as testing all 48.  That argument needs IEEE evaluation (fma contraction is
- * fine); under reassociation or -ffinite-math-only, or with CTSM_F64_CHECK_ALL defined,
- * every real is tested. */
+/* 1 when the step's own results (x = its x_next) are finite, testing only the 18 reals that
+ * no other output flows into, except the 9 observer states that the ESTATE test bounds (it
+ * flags an infinity or a NaN too, and its failing branch tells ENONFINITE from ESTATE): every
+ * other output reaches one of them through +, -, *, a dividend, fabs, sqrt, a power or floor,
+ * which keep an infinity or a NaN non-finite, so the answer is the same as testing all 48.
+ * That argument needs IEEE evaluation (fma contraction is fine); under reassociation or
+ * -ffinite-math-only, or with CTSM_F64_CHECK_ALL defined, every real is tested. */
 static int ctsm_f64_graph_step_finite(const ctsm_f64_real y[CTSM_F64_OUTPUT_SIZE], const ctsm_f64_real x[CTSM_F64_STATE_SIZE])
 {
 #if (defined(__FINITE_MATH_ONLY__) && __FINITE_MATH_ONLY__) || defined(__ASSOCIATIVE_MATH__) \
@@ -159,15 +160,6 @@ static int ctsm_f64_graph_step_finite(const ctsm_f64_real y[CTSM_F64_OUTPUT_SIZE
     acc = CTSM_F64_MAC0(acc, y[9]);
     acc = CTSM_F64_MAC0(acc, y[10]);
     acc = CTSM_F64_MAC0(acc, y[11]);
-    acc = CTSM_F64_MAC0(acc, x[0]);
-    acc = CTSM_F64_MAC0(acc, x[1]);
-    acc = CTSM_F64_MAC0(acc, x[2]);
-    acc = CTSM_F64_MAC0(acc, x[3]);
-    acc = CTSM_F64_MAC0(acc, x[4]);
-    acc = CTSM_F64_MAC0(acc, x[5]);
-    acc = CTSM_F64_MAC0(acc, x[6]);
-    acc = CTSM_F64_MAC0(acc, x[7]);
-    acc = CTSM_F64_MAC0(acc, x[8]);
     acc = CTSM_F64_MAC0(acc, x[9]);
     acc = CTSM_F64_MAC0(acc, x[10]);
     acc = CTSM_F64_MAC0(acc, x[11]);
@@ -1279,7 +1271,8 @@ int ctsm_f64_step(ctsm_f64_ctx *c, const ctsm_f64_input *in, ctsm_f64_output *ou
     if (!finite) {
         return ctsm_f64_reject(c, out, CTSM_F64_ENONFINITE);
     }
-    /* |gamma0|, |gamma1|, |gamma2| > x_bound (the state is finite here) */
+    /* |gamma0|, |gamma1|, |gamma2| > x_bound; an infinite or NaN state sets over too (in flight
+     * its finiteness was left to this test): ENONFINITE then, as if it had been tested above */
     over = ctsm_f64_above(c->x[CTSM_F64_X_GAMMA0], c->derived[CTSM_F64_D_X_BOUND])
         | ctsm_f64_above(c->x[CTSM_F64_X_GAMMA0 + 1], c->derived[CTSM_F64_D_X_BOUND + 1])
         | ctsm_f64_above(c->x[CTSM_F64_X_GAMMA0 + 2], c->derived[CTSM_F64_D_X_BOUND + 2])
@@ -1290,7 +1283,8 @@ int ctsm_f64_step(ctsm_f64_ctx *c, const ctsm_f64_input *in, ctsm_f64_output *ou
         | ctsm_f64_above(c->x[CTSM_F64_X_GAMMA0 + 7], c->derived[CTSM_F64_D_X_BOUND + 7])
         | ctsm_f64_above(c->x[CTSM_F64_X_GAMMA0 + 8], c->derived[CTSM_F64_D_X_BOUND + 8]);
     if (over >> 63) {
-        return ctsm_f64_reject(c, out, CTSM_F64_ESTATE);
+        return ctsm_f64_reject(c, out, ctsm_f64_all_finite(c->x + CTSM_F64_X_GAMMA0, 9)
+                              ? CTSM_F64_ESTATE : CTSM_F64_ENONFINITE);
     }
     ctsm_f64_copy(out->torque, y + 0, 3);
     ctsm_f64_copy(out->torque_norm, y + 3, 3);

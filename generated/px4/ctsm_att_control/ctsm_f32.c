@@ -137,12 +137,13 @@ static int ctsm_f32_step_finite(const ctsm_f32_real y[CTSM_F32_OUTPUT_SIZE], con
 #endif
 }
 
-/* 1 when the step's own results (x = its x_next) are finite, testing only the 27 reals that
- * no other output flows into: every other output reaches one of them through +, -, *, a dividend,
- * fabs, sqrt, a power or floor, which keep an infinity or a NaN non-finite, so the answer is
- * the same as testing all 48.  That argument needs IEEE evaluation (fma contraction is
- * fine); under reassociation or -ffinite-math-only, or with CTSM_F32_CHECK_ALL defined,
- * every real is tested. */
+/* 1 when the step's own results (x = its x_next) are finite, testing only the 18 reals that
+ * no other output flows into, except the 9 observer states that the ESTATE test bounds (it
+ * flags an infinity or a NaN too, and its failing branch tells ENONFINITE from ESTATE): every
+ * other output reaches one of them through +, -, *, a dividend, fabs, sqrt, a power or floor,
+ * which keep an infinity or a NaN non-finite, so the answer is the same as testing all 48.
+ * That argument needs IEEE evaluation (fma contraction is fine); under reassociation or
+ * -ffinite-math-only, or with CTSM_F32_CHECK_ALL defined, every real is tested. */
 static int ctsm_f32_graph_step_finite(const ctsm_f32_real y[CTSM_F32_OUTPUT_SIZE], const ctsm_f32_real x[CTSM_F32_STATE_SIZE])
 {
 #if (defined(__FINITE_MATH_ONLY__) && __FINITE_MATH_ONLY__) || defined(__ASSOCIATIVE_MATH__) \
@@ -159,15 +160,6 @@ static int ctsm_f32_graph_step_finite(const ctsm_f32_real y[CTSM_F32_OUTPUT_SIZE
     acc = CTSM_F32_MAC0(acc, y[9]);
     acc = CTSM_F32_MAC0(acc, y[10]);
     acc = CTSM_F32_MAC0(acc, y[11]);
-    acc = CTSM_F32_MAC0(acc, x[0]);
-    acc = CTSM_F32_MAC0(acc, x[1]);
-    acc = CTSM_F32_MAC0(acc, x[2]);
-    acc = CTSM_F32_MAC0(acc, x[3]);
-    acc = CTSM_F32_MAC0(acc, x[4]);
-    acc = CTSM_F32_MAC0(acc, x[5]);
-    acc = CTSM_F32_MAC0(acc, x[6]);
-    acc = CTSM_F32_MAC0(acc, x[7]);
-    acc = CTSM_F32_MAC0(acc, x[8]);
     acc = CTSM_F32_MAC0(acc, x[9]);
     acc = CTSM_F32_MAC0(acc, x[10]);
     acc = CTSM_F32_MAC0(acc, x[11]);
@@ -1297,7 +1289,8 @@ int ctsm_f32_step(ctsm_f32_ctx *c, const ctsm_f32_input *in, ctsm_f32_output *ou
     if (!finite) {
         return ctsm_f32_reject(c, out, CTSM_F32_ENONFINITE);
     }
-    /* |gamma0|, |gamma1|, |gamma2| > x_bound (the state is finite here) */
+    /* |gamma0|, |gamma1|, |gamma2| > x_bound; an infinite or NaN state sets over too (in flight
+     * its finiteness was left to this test): ENONFINITE then, as if it had been tested above */
     over = ctsm_f32_above(c->x[CTSM_F32_X_GAMMA0], c->derived[CTSM_F32_D_X_BOUND])
         | ctsm_f32_above(c->x[CTSM_F32_X_GAMMA0 + 1], c->derived[CTSM_F32_D_X_BOUND + 1])
         | ctsm_f32_above(c->x[CTSM_F32_X_GAMMA0 + 2], c->derived[CTSM_F32_D_X_BOUND + 2])
@@ -1308,7 +1301,8 @@ int ctsm_f32_step(ctsm_f32_ctx *c, const ctsm_f32_input *in, ctsm_f32_output *ou
         | ctsm_f32_above(c->x[CTSM_F32_X_GAMMA0 + 7], c->derived[CTSM_F32_D_X_BOUND + 7])
         | ctsm_f32_above(c->x[CTSM_F32_X_GAMMA0 + 8], c->derived[CTSM_F32_D_X_BOUND + 8]);
     if (over >> 31) {
-        return ctsm_f32_reject(c, out, CTSM_F32_ESTATE);
+        return ctsm_f32_reject(c, out, ctsm_f32_all_finite(c->x + CTSM_F32_X_GAMMA0, 9)
+                              ? CTSM_F32_ESTATE : CTSM_F32_ENONFINITE);
     }
     ctsm_f32_copy(out->torque, y + 0, 3);
     ctsm_f32_copy(out->torque_norm, y + 3, 3);
