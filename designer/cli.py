@@ -342,13 +342,14 @@ def cmd_simulate(args: argparse.Namespace) -> int:
                     with dask_client(args.scheduler) as client:
                         run_montecarlo(design, args.montecarlo, args.seed, out,
                                        progress=progress, spec=spec, backend=args.backend,
-                                       client=client)
+                                       client=client, drop_diverged=args.drop_diverged)
                 except OSError as exc:  # no scheduler there, or it went away
                     _err(f"--scheduler {args.scheduler}: {exc}")
                     return EXIT_USAGE
             else:
                 run_montecarlo(design, args.montecarlo, args.seed, out, progress=progress,
-                               workers=args.workers, spec=spec, backend=args.backend)
+                               workers=args.workers, spec=spec, backend=args.backend,
+                               drop_diverged=args.drop_diverged)
     except Unstable as exc:
         _err(f"unstable: {exc}")
         return EXIT_FAIL
@@ -732,6 +733,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also run N randomised flights per controller of --controllers (load "
                    "scenario, randomised around the --plant preset: rigid motor lag 8-20 ms, "
                    "another preset's +-20 %%, noise 0-2x the preset's)")
+    s.add_argument("--drop-diverged", action="store_true",
+                   help="count the Monte-Carlo flights that diverge and leave them out of the "
+                   "statistics (default: a diverged flight fails the run)")
     s.add_argument("--workers", type=_bounded_int(1, MAX_WORKERS, "more threads than cores "
                                                   "only slow the run down"), default=1,
                    help="threads/processes for the Monte-Carlo (default 1)")

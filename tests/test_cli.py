@@ -112,6 +112,15 @@ def test_simulate_montecarlo_runs_the_chosen_controllers(tmp_path):
     assert "PX4" not in mc and "BSSMC" not in mc and "ANFTSMC" not in mc
 
 
+def test_simulate_montecarlo_drop_diverged_lists_them(tmp_path):
+    out = tmp_path / "sim"
+    assert main(["simulate", "--scenario", "stabilisation", "--controllers", "ctsmbaadc",
+                 "--plant", "ideal-rigid", "--no-plots", "-q", "--montecarlo", "2",
+                 "--drop-diverged", "--out", str(out)]) == 0
+    mc = json.loads((out / "montecarlo.json").read_text())
+    assert mc["diverged"] == {"ctsmbaadc": []} and mc["n"] == 2
+
+
 def test_simulate_backends_print_the_same_table(tmp_path):
     tables = []
     for backend in ("compiled", "numpy"):

@@ -89,6 +89,22 @@ def test_montecarlo_raises_on_an_unstable_configuration():
         run_montecarlo(D, 4, 0, spec=spec)
 
 
+def test_montecarlo_can_count_the_diverged_flights_and_leave_them_out(tmp_path):
+    # flights 0 and 2 mis-wired (roll torque reversed), 1 and 3 not
+    bad = np.array([[-1.0, 1.0, 1.0], [1.0, 1.0, 1.0]] * 2)
+    spec = MonteCarloSpec(scenario="stabilisation", controllers=("ctsmbaadc",),
+                          base=PlantConfig(inertia_scale=bad), duration=2.0)
+    s = run_montecarlo(D, 4, 0, spec=spec, drop_diverged=True, out_dir=tmp_path)
+    assert s["diverged"] == {"ctsmbaadc": [0, 2]}
+    good = run_montecarlo(D, 4, 0, spec=replace(spec, base=PlantConfig(
+        inertia_scale=np.abs(bad))))["controllers"]["ctsmbaadc"]["ise"]["roll"]
+    assert s["controllers"]["ctsmbaadc"]["ise"]["roll"]["max"] <= good["max"] * 1.01
+    assert "CTSMBAADC 2 of 4 (flights 0, 2)" in (tmp_path / "montecarlo.md").read_text()
+    every = replace(spec, base=PlantConfig(inertia_scale=(-1.0, 1.0, 1.0)))
+    assert run_montecarlo(D, 4, 0, spec=every, drop_diverged=True)["controllers"] == {
+        "ctsmbaadc": {}}
+
+
 def test_montecarlo_is_deterministic_and_worker_independent(tmp_path):
     spec = MonteCarloSpec(scenario="stabilisation", controllers=("ctsmbaadc", "px4"),
                           duration=1.0)

@@ -223,6 +223,7 @@ def run_montecarlo(
     workers: int = 1,
     backend: str = "compiled",
     client=None,  # noqa: ANN001 - a dask.distributed.Client
+    drop_diverged: bool = False,
 ) -> dict:
     """Simulate N randomised flights per controller; return (and write) the summary.
 
@@ -232,7 +233,9 @@ def run_montecarlo(
     result).
 
     The summary maps controller -> metric -> axis -> {p50, p95, max, worst_flight}; it also
-    holds the sampled parameters' ranges.  Raises Unstable if any flight diverged.
+    holds the sampled parameters' ranges.  Raises Unstable if any flight diverged, unless
+    ``drop_diverged``: then the summary's ``diverged`` lists each controller's diverged flights
+    and the statistics are over its other flights (none left: no statistics).
     Writes ``montecarlo.json``, ``montecarlo.csv`` and ``montecarlo.md`` when ``out_dir``.
     """
     spec = spec or MonteCarloSpec()
@@ -282,7 +285,11 @@ def run_montecarlo(
                   ("idx", "unstable")}
         bad[c] = np.concatenate([p["idx"][p["unstable"]] for p in part]).astype(int)
     failed = {c: b for c, b in bad.items() if b.size}
-    if failed:
+    if failed and drop_diverged:
+        for c, b in failed.items():
+            keep = np.setdiff1d(np.arange(n), b)
+            per[c] = {k: v[keep] for k, v in per[c].items()} if keep.size else {}
+    elif failed:
         msg = "; ".join(
             f"{c}: {b.size} of {n} flights diverged, e.g. flight {b[0]} with "
             + ", ".join(f"{k}={np.round(v[b[0]], 4).tolist()}" for k, v in params.items())
@@ -290,6 +297,8 @@ def run_montecarlo(
         )
         raise Unstable(f"Monte-Carlo ({spec.scenario}, seed {seed}): {msg}")
     summary = _summarise(per, params, spec, n, seed)
+    if drop_diverged:
+        summary["diverged"] = {c: bad[c].tolist() for c in spec.controllers}
     if out_dir is not None:
         _write(Path(out_dir), summary)
     return summary
@@ -345,4 +354,10 @@ def _write(out_dir: Path, summary: dict) -> None:
             cells = [" / ".join(f"{cm[k][ax][q]:.3g}" for q in ("p50", "p95", "max"))
                      for ax in AXES]
             lines.append(f"| {LABELS.get(c, c)} | {k} | " + " | ".join(cells) + " |")
+    gone = {c: b for c, b in summary.get("diverged", {}).items() if b}
+    if gone:
+        lines += ["", "Diverged (left out of the statistics): " + "; ".join(
+            f"{LABELS.get(c, c)} {len(b)} of {summary['n']} (flights "
+            f"{', '.join(map(str, b[:10]))}{', ...' if len(b) > 10 else ''})"
+            for c, b in gone.items()) + "."]
     (out_dir / "montecarlo.md").write_text("\n".join(lines) + "\n", encoding="utf-8")
