@@ -14,7 +14,10 @@ import numpy as np
 import pytest
 
 from designer.build import (
+    EDT,
+    EGYRO,
     ENONFINITE,
+    EQUAT,
     ESTATE,
     OK,
     STRICT_CFLAGS,
@@ -475,6 +478,48 @@ def test_nonfinite_observer_state_is_enonfinite_not_estate(design: Design, math:
             assert c.last_status == want, (k, bad)
             assert all((v == 0).all() for v in out.values()), (k, bad)
             assert not c.initialized and (c.x == 0).all(), (k, bad)
+
+
+@pytest.mark.parametrize("math", ["exact", "fast"])
+@pytest.mark.parametrize("extra", [(), ("-DCTSM_F32_CHECK_ALL",)])
+def test_input_statuses_keep_their_order(design: Design, math: str, extra: tuple[str, ...],
+                                         tmp_path: Path) -> None:
+    """ENONFINITE before EQUAT before EGYRO, EDT only when nothing rejects: every pairing of
+    a non-finite input real with a non-unit q or q_sp, an |omega| beyond gyro_max and a dt out
+    of range (the input tests themselves see the non-finite reals unless every real is tested
+    first, CTSM_F32_CHECK_ALL)."""
+    files = render_c(design, math=math)
+    for rel, text in files.items():
+        (tmp_path / Path(rel).name).write_text(text)
+    lib = compile_shared(tmp_path / "ctsm_f32.c", tmp_path / "lib.so", extra=extra)
+    c = CController(lib, "f32")
+    assert c.init() == OK
+    q0 = np.array([np.cos(0.1), np.sin(0.1), 0.0, 0.0])
+    om0, qsp0 = np.array([0.5, -0.2, 0.1]), np.array([1.0, 0.0, 0.0, 0.0])
+    faults = {"q": ("q", 0, 1.2), "q_sp": ("q_sp", 3, 0.3), "omega": ("omega", 1, -40.0),
+              "dt": ("dt", 0, 0.5)}
+    rank = {"q": EQUAT, "q_sp": EQUAT, "omega": EGYRO, "dt": EDT}
+    where = [("q", i) for i in range(4)] + [("omega", i) for i in range(3)] + \
+        [("q_sp", i) for i in range(4)] + [("dt", 0)]
+    cases = [((n, i, bad), f) for n, i in where for bad in (np.nan, np.inf, -np.inf)
+             for f in [None, *faults]]
+    cases += [(None, f) for f in faults] + [(None, (f, g)) for f in faults for g in faults]
+    for nonfinite, fault in cases:
+        for _ in range(2):
+            c.step(q0, om0, qsp0, 0.0025)
+            assert c.last_status == OK
+        args = {"q": q0.copy(), "omega": om0.copy(), "q_sp": qsp0.copy(),
+                "dt": np.array([0.0025])}
+        fs = () if fault is None else (fault,) if isinstance(fault, str) else fault
+        for f in fs:
+            n, i, v = faults[f]
+            args[n][i] = v
+        if nonfinite is not None:
+            args[nonfinite[0]][nonfinite[1]] = nonfinite[2]
+        c.step(args["q"], args["omega"], args["q_sp"], float(args["dt"][0]))
+        want = ENONFINITE if nonfinite is not None else \
+            min((rank[f] for f in fs), key=[EQUAT, EGYRO, EDT].index, default=OK)
+        assert c.last_status == want, (nonfinite, fault, c.last_status)
 
 
 @pytest.mark.parametrize("math", ["exact", "fast"])

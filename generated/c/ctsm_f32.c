@@ -183,12 +183,23 @@ static int ctsm_f32_all_within(const ctsm_f32_real *v, int n, ctsm_f32_real lo, 
     return ok;
 }
 
-/* 1 unless |q.q - 1| > 0.01; a NaN passes (it is reported as ENONFINITE). */
-static int ctsm_f32_unit_or_nan(const ctsm_f32_real q[4])
+/* 1 when |q.q - 1| <= 0.01; 0 also when a real of q is infinite or NaN (then so is q.q - 1). */
+static int ctsm_f32_unit(const ctsm_f32_real q[4])
 {
     ctsm_f32_real n = q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3] - 1.0f;
-    return !(fabsf(n) > 0.01f);
+    return fabsf(n) <= 0.01f;
 }
+
+/* Where a compiler may assume no NaN or reassociate, or with CTSM_F32_CHECK_ALL, every input real
+ * is tested for finiteness first; otherwise the dt range test, the unit test of q and q_sp and
+ * the |omega| bound test fail on a non-finite real too, and their failing branches return
+ * ENONFINITE then: the same statuses, in the same order (ENONFINITE before EQUAT and EGYRO). */
+#if (defined(__FINITE_MATH_ONLY__) && __FINITE_MATH_ONLY__) || defined(__ASSOCIATIVE_MATH__) \
+    || defined(CTSM_F32_CHECK_ALL)
+#define CTSM_F32_INPUTS_FIRST 1
+#else
+#define CTSM_F32_INPUTS_FIRST 0
+#endif
 
 /* The sign bit is set when |v| > bound, for a finite v and a finite bound >= +0 (an infinite
  * or NaN v also sets it): non-negative IEEE numbers are ordered as their bits are as unsigned
@@ -1224,18 +1235,31 @@ int ctsm_f32_step(ctsm_f32_ctx *c, const ctsm_f32_input *in, ctsm_f32_output *ou
         c->initialized = 0;
         return CTSM_F32_ENOPARAMS;
     }
+#if CTSM_F32_INPUTS_FIRST
     if (!ctsm_f32_input_finite(in)) {
         return ctsm_f32_reject(c, out, CTSM_F32_ENONFINITE);
     }
-    if (!(ctsm_f32_unit_or_nan(in->q) & ctsm_f32_unit_or_nan(in->q_sp))) {
-        return ctsm_f32_reject(c, out, CTSM_F32_EQUAT);
+#endif
+    /* dt outside [dt_min, dt_max] (or not finite: ENONFINITE): EDT, and the step runs with dt
+     * clamped from a fresh filter state */
+    if (!((in->dt >= c->derived[CTSM_F32_D_DT_MIN]) & (in->dt <= c->derived[CTSM_F32_D_DT_MAX]))) {
+        if (!ctsm_f32_isfinite(in->dt)) {
+            return ctsm_f32_reject(c, out, CTSM_F32_ENONFINITE);
+        }
+        status = CTSM_F32_EDT;
+        c->initialized = 0;
     }
-    /* |omega[i]| > gyro_max (omega is finite here) */
+    if (!(ctsm_f32_unit(in->q) & ctsm_f32_unit(in->q_sp))) {
+        return ctsm_f32_reject(c, out, ctsm_f32_input_finite(in) ? CTSM_F32_EQUAT : CTSM_F32_ENONFINITE);
+    }
+    /* |omega[i]| > gyro_max (an infinite or NaN omega[i] sets over too; q, q_sp, dt are finite
+     * here) */
     over = ctsm_f32_above(in->omega[0], c->derived[CTSM_F32_D_GYRO_MAX])
         | ctsm_f32_above(in->omega[1], c->derived[CTSM_F32_D_GYRO_MAX])
         | ctsm_f32_above(in->omega[2], c->derived[CTSM_F32_D_GYRO_MAX]);
     if (over >> 31) {
-        return ctsm_f32_reject(c, out, CTSM_F32_EGYRO);
+        return ctsm_f32_reject(c, out, ctsm_f32_all_finite(in->omega, 3) ? CTSM_F32_EGYRO
+                                                                    : CTSM_F32_ENONFINITE);
     }
     /* optional inputs: what is absent is passed as 0 (the graph's blends are then exact) and
      * not read */
@@ -1259,10 +1283,6 @@ int ctsm_f32_step(ctsm_f32_ctx *c, const ctsm_f32_input *in, ctsm_f32_output *ou
         ff_mask = ctsm_f32_masks[ff];
         rate_ff = ff_buf[0];
         acc_ff = ff_buf[1];
-    }
-    if ((in->dt < c->derived[CTSM_F32_D_DT_MIN]) | (in->dt > c->derived[CTSM_F32_D_DT_MAX])) {
-        status = CTSM_F32_EDT;
-        c->initialized = 0;
     }
     if (!c->initialized || in->landed) {
         ctsm_f32_graph_init(in->q, in->omega, c->x);
