@@ -85,7 +85,11 @@ def torque_authority(v: Vehicle) -> np.ndarray:
     """N m per axis produced by a normalised torque of 1 through PX4's allocator (no motor
     saturation): what the generated code divides by.  The SIH quad: 2.828, 2.828, 0.400."""
     rotors = quad_x(v)
-    return np.diag(effectiveness(rotors)[:3] @ px4_mix(rotors)[:, :3]).copy()
+    auth = np.diag(effectiveness(rotors)[:3] @ px4_mix(rotors)[:, :3])
+    # to 12 significant digits: the pseudo-inverse's last bits differ between LAPACK builds
+    # (3.6 on one machine, 3.599999999999999 on another), and the value is printed into the
+    # generated code, which must not depend on the machine that generated it
+    return np.array([float(f"{a:.12g}") for a in auth])
 
 
 def hover_torque(v: Vehicle, g: float = G) -> np.ndarray:
