@@ -66,6 +66,9 @@ class Controller:
     # [roll, pitch, yaw] Hz: first-order low-pass on the applied torque (PX4's
     # MC_YAW_TQ_CUTOFF is 2 Hz on yaw); 0 = none, the paper's law
     torque_cutoff: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    # [roll, pitch, yaw]: the rate in the manifold and the law (eqs. 8, 9, 11): "gyro" (the
+    # measured eta', the paper) or "observer" (the observer's estimate gamma0 of eta', eq. 5)
+    rate_source: tuple[str, str, str] = ("gyro", "gyro", "gyro")
 
 
 @dataclass(frozen=True)
@@ -147,6 +150,8 @@ SECTIONS: dict[str, type] = {
 # Value rules checked at load time (structure, not stability).
 _CHOICES = {("controller", "reaching_update"): ("implicit", "explicit"),
             ("observer", "torque_input"): ("applied", "motors")}
+# The same, per element of an array.
+_ELEMENT_CHOICES = {("controller", "rate_source"): ("gyro", "observer")}
 _NAME_RULES = {
     ("module", "name"): (r"[a-z][a-z0-9_]{0,39}", "lower-case C identifier, at most 40 chars"),
     ("module", "c_prefix"): (r"[a-z][a-z0-9_]{0,15}", "lower-case C identifier, at most 16 chars"),
@@ -155,7 +160,7 @@ _NAME_RULES = {
 # Keys that may be left out (files written before they existed); the default is then used.
 OPTIONAL_KEYS = {("loop", "gyro_max"), ("vehicle", "motor_time_constant"),
                  ("controller", "linear_zone"), ("controller", "torque_cutoff"),
-                 ("observer", "torque_input")}
+                 ("controller", "rate_source"), ("observer", "torque_input")}
 # Keys whose every element must be >= 0 (0 switches the feature off), and what 0 means.
 _NONNEGATIVE_AT_LOAD = {("controller", "linear_zone"): "no linear zone",
                         ("controller", "torque_cutoff"): "no output low-pass"}
@@ -206,7 +211,8 @@ def _coerce(where: str, key: str, value: Any, default: Any) -> Any:
     if isinstance(default, tuple):
         n = len(default)
         if not isinstance(value, list) or len(value) != n:
-            raise DesignError(f"{where}: {key} = {_fmt(value)}: must be an array of {n} numbers")
+            kind = "strings" if all(isinstance(x, str) for x in default) else "numbers"
+            raise DesignError(f"{where}: {key} = {_fmt(value)}: must be an array of {n} {kind}")
         return tuple(_coerce(where, f"{key}[{i}]", v, default[i]) for i, v in enumerate(value))
     if isinstance(default, str):
         if not isinstance(value, str):
@@ -261,6 +267,11 @@ def design_from_dict(data: dict[str, Any], source: str = "<dict>") -> Design:
             if (sname, name) in _CHOICES and v not in _CHOICES[(sname, name)]:
                 allowed = ", ".join(_fmt(c) for c in _CHOICES[(sname, name)])
                 raise DesignError(f"{source}: {full} = {_fmt(v)}: must be one of {allowed}")
+            if (sname, name) in _ELEMENT_CHOICES and not all(
+                    x in _ELEMENT_CHOICES[(sname, name)] for x in v):
+                allowed = ", ".join(_fmt(c) for c in _ELEMENT_CHOICES[(sname, name)])
+                raise DesignError(f"{source}: {full} = {_fmt(list(v))}: every element must be "
+                                  f"one of {allowed}")
             if (sname, name) in _NAME_RULES:
                 pattern, rule = _NAME_RULES[(sname, name)]
                 if not re.fullmatch(pattern, v):
@@ -346,6 +357,8 @@ _COMMENTS: dict[str, dict[str, str]] = {
         "0 = the paper's law",
         "torque_cutoff": "[roll, pitch, yaw] Hz, first-order low-pass on the applied torque "
         "(PX4 MC_YAW_TQ_CUTOFF: 2 on yaw); 0 = none",
+        "rate_source": '[roll, pitch, yaw] rate in the law: "gyro" (measured, the paper) or '
+        '"observer" (its estimate gamma0)',
     },
     "observer": {
         "_": "Finite-time disturbance observer (eq. 5, Table I).",

@@ -363,6 +363,7 @@ def core_step(
     zone: tuple[float, float] = (0.0, 0.0),
     tau_f: tuple[float, float, float] = (0.0, 0.0, 0.0),
     tau_m: float = 0.0,
+    rate_obs: tuple[bool, bool, bool] = (False, False, False),
 ) -> tuple[dict[str, list[Any]], dict[str, list[Any]]]:
     """One sample of observer + HCNTSMC + reaching law + output low-pass.  Returns (next core
     and output-filter state, outputs).
@@ -374,6 +375,9 @@ def core_step(
     observer is fed u_f, the torque that is applied.  ``tau_m`` > 0 (observer.torque_input
     "motors"): the observer is fed that torque through a first-order model of the motors,
     u_m+ = u_m + h / (h + tau_m) (u_in - u_m), so their lag is not learnt as a disturbance.
+    ``rate_obs[i]`` (controller.rate_source "observer"): the rate error of the law is
+    gamma0 - eta_d' instead of eta' - eta_d' (the observer's estimate of eta', this sample's
+    prediction; the observer itself, f and the rest still use the measured eta').
     """
     a1, a2 = alpha
     (nu,) = p["nu"]
@@ -385,7 +389,7 @@ def core_step(
     for i in range(3):
         g0, g1, g2, un = x["gamma0"][i], x["gamma1"][i], x["gamma2"][i], x["un"][i]
         e = wrap(B, eta[i] - eta_d[i])
-        r = eta_dot[i] - eta_d_dot[i]
+        r = (g0 if rate_obs[i] else eta_dot[i]) - eta_d_dot[i]
         c0, c1, sgn = observer_innovations(B, g0, eta_dot[i], p["lam"])
         lam0, lam1, lam2 = g1 - c0, g2 - c1, -p["lam"][2] * sgn  # eq. 5
         c = -c0  # Lambda0 - gamma1
@@ -542,6 +546,11 @@ def observer_motor_lag(design: Design) -> float:
             else 0.0)
 
 
+def rate_from_observer(design: Design) -> tuple[bool, bool, bool]:
+    """Per axis, whether the law's rate is the observer's gamma0 (controller.rate_source)."""
+    return tuple(r == "observer" for r in design.controller.rate_source)  # type: ignore[return-value]
+
+
 def build_graphs(design: Design) -> Graphs:
     """casadi graphs of the discrete law for a design (exponents fixed, gains run-time)."""
     B = CasadiOps
@@ -550,6 +559,7 @@ def build_graphs(design: Design) -> Graphs:
     zone = tuple(float(x) for x in design.controller.linear_zone)
     tau_f = output_time_constants(design)
     tau_m = observer_motor_lag(design)
+    rate_obs = rate_from_observer(design)
 
     pv = ca.SX.sym("params", PARAMS.size)
     der = derive(B, PARAMS.split(pv))
@@ -580,6 +590,7 @@ def build_graphs(design: Design) -> Graphs:
         zone=zone,
         tau_f=tau_f,
         tau_m=tau_m,
+        rate_obs=rate_obs,
     )
     f_core = ca.Function(
         "core",
@@ -618,7 +629,8 @@ def build_graphs(design: Design) -> Graphs:
     fnxt, sample = filter_step(B, xs, target, hh, p)
     fnxt, (ref, rate, acc) = feed_forward(fnxt, sample, target, sl(ffm), sl(rff), sl(aff))
     cnxt, cout = core_step(B, xs, e_m, r_m, ref, rate, acc, hh, p, alpha, implicit,
-                           applied=(sl(tap), use_app), zone=zone, tau_f=tau_f, tau_m=tau_m)
+                           applied=(sl(tap), use_app), zone=zone, tau_f=tau_f, tau_m=tau_m,
+                           rate_obs=rate_obs)
     outs = dict(cout)
     outs["torque_norm"] = [cout["torque"][i] / p["torque_authority"][i] for i in range(3)]
     outs["eta"] = e_m

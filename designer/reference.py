@@ -133,6 +133,8 @@ class Reference:
                                for f in c.torque_cutoff])
         # the observer's motor model (observer.torque_input "motors"), 0: none
         self.tau_m = v.motor_time_constant if o.torque_input == "motors" else 0.0
+        # per axis: the law's rate is the observer's gamma0 (controller.rate_source)
+        self.rate_obs = np.array([r == "observer" for r in c.rate_source])
 
     # ---- pieces
 
@@ -174,7 +176,7 @@ class Reference:
         """
         h = np.asarray(h, dtype=float)[..., None] if np.ndim(h) else float(h)
         e = wrap_angle(eta - eta_d)
-        r = eta_dot - eta_d_dot
+        r = np.where(self.rate_obs, st.gamma0, eta_dot) - eta_d_dot
         f = self.f(eta_dot)
         # observer (eq. 5) correction terms
         lam0 = -self.l0 * sig(st.gamma0 - eta_dot, 2.0 / 3.0) + st.gamma1

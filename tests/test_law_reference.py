@@ -11,6 +11,7 @@ from designer.geometry import torque_authority
 from designer.reference import Reference, State, quaternion_from_euler
 
 N = 4000
+GYRO = ("gyro", "gyro", "gyro")
 
 
 def random_cases(rng: np.random.Generator, n: int) -> dict[str, np.ndarray]:
@@ -42,10 +43,13 @@ def test_core_agrees_to_1e12(design):
     rng = np.random.default_rng(11)
     worst = 0.0
     core_x = np.r_[0:12, 18:24]  # CORE_STATE + OUTPUT_STATE
-    for update, cutoff, obs_in in (("implicit", (0.0, 0.0, 0.0), "applied"),
-                                   ("explicit", (0.0, 0.0, 0.0), "applied"),
-                                   ("implicit", (30.0, 8.0, 2.0), "motors")):
-        d = with_section(design, "controller", reaching_update=update, torque_cutoff=cutoff)
+    mixed = ("observer", "gyro", "observer")
+    for update, cutoff, obs_in, rate in (("implicit", (0.0, 0.0, 0.0), "applied", GYRO),
+                                         ("explicit", (0.0, 0.0, 0.0), "applied", GYRO),
+                                         ("implicit", (30.0, 8.0, 2.0), "motors", GYRO),
+                                         ("implicit", (0.0, 0.0, 2.0), "motors", mixed)):
+        d = with_section(design, "controller", reaching_update=update, torque_cutoff=cutoff,
+                         rate_source=rate)
         d = with_section(d, "observer", torque_input=obs_in)
         g = law.build_graphs(d)
         ref = Reference(d)
@@ -75,7 +79,7 @@ def test_core_agrees_to_1e12(design):
         )
         err = np.abs(got - want) / np.maximum(1.0, np.abs(want))
         worst = max(worst, float(np.max(err)))
-    print(f"core: max relative difference {worst:.3g} over {3 * N} states")
+    print(f"core: max relative difference {worst:.3g} over {4 * N} states")
     assert worst < 1e-12
 
 
@@ -143,11 +147,12 @@ def compare(design, rng, n=N) -> float:
     return worst
 
 
-@pytest.mark.parametrize("update", ["implicit", "explicit"])
-def test_px4_step_agrees(design, update):
+@pytest.mark.parametrize("update, rate", [("implicit", GYRO), ("explicit", GYRO),
+                                          ("implicit", ("observer",) * 3)])
+def test_px4_step_agrees(design, update, rate):
     """Whole step from quaternions: 1e-12 relative plus the sig^alpha amplification of
     angle rounding (about 8e-9 N m, 3.4e-8 normalized, for the paper's gains)."""
-    d = with_section(design, "controller", reaching_update=update)
+    d = with_section(design, "controller", reaching_update=update, rate_source=rate)
     excess = compare(d, np.random.default_rng(7))
     bound = 2.0 * sig_sensitivity(d)
     print(f"step ({update}): max |diff| beyond 1e-12 relative: {excess:.3g} (bound {bound:.3g})")

@@ -18,6 +18,16 @@ PM = atan2(kd w_c, kp) - atan(w_c tau) - atan(w_c tau_f) - atan(w_c tau_g) - 1.5
 (kp = 0 gives w_c = kd and the rate loop's 90 deg - ...; a large kp raises the crossover and
 takes the PD's lead away.)  WARN below PM_WARN_DEG: the actuators cannot follow that gain (the
 deployed closed-loop check shows what it does in a simulation).
+
+On an axis whose rate is the observer's estimate (``controller.rate_source = "observer"``) the
+rate the law sees is not the filtered, delayed gyro but gamma0 of eq. 5, which predicts eta'
+from the torque it is fed.  There the loop is computed with the observer in it
+(:func:`observer_loop`): eq. 5 linearised at the reference gyro noise (the slopes of
+lam0 sig^(2/3) at sigma and of lam1 sig^(1/2) at lam0 sigma^(2/3); the relay rho3 L sign(.)
+left out, its describing-function gain depending on an amplitude the row does not know), the
+law's -gamma1 included, gamma0 and gamma1 one sample old (the law reads the state before the
+update), and the phase margin the smallest over the crossovers of |L| = 1 on a grid up to the
+Nyquist frequency.
 """
 
 from __future__ import annotations
@@ -28,7 +38,7 @@ import numpy as np
 
 from designer.analysis.result import CheckResult, Verdict
 from designer.design import AXES, Design
-from designer.law import output_time_constants
+from designer.law import OBS_EXP, observer_motor_lag, output_time_constants, rate_from_observer
 
 NAME = "Small-signal gain"
 # reference noise levels when there is no zone: the default plant's (designer.sim.plants)
@@ -63,6 +73,61 @@ def phase_margin(kp: float, kd: float, lags: tuple[float, ...], delay: float
     return w, math.degrees(phase)
 
 
+def observer_gains(design: Design, noise: float = GYRO_NOISE_REF) -> tuple[float, float]:
+    """Small-signal gains (l0, l1) of eq. 5's innovations at the gyro noise ``noise``: the
+    slope of lam0 sig^(2/3) at noise and of lam1 sig^(1/2) at lam0 noise^(2/3)."""
+    o = design.observer
+    lam0, lam1 = o.rho[0] * o.L ** (1.0 / 3.0), o.rho[1] * math.sqrt(o.L)
+    a0, a1 = (float(a) for a in OBS_EXP[:2])
+    return (lam0 * a0 * noise ** (a0 - 1.0),
+            lam1 * a1 * (lam0 * noise ** a0) ** (a1 - 1.0))
+
+
+def observer_loop(design: Design, axis: int, kp: float, kd: float,
+                  w: np.ndarray) -> np.ndarray:
+    """L(jw) at the torque command of one axis whose law reads the observer's rate: plant
+    1/(J s^2) behind the motors and the output low-pass, attitude measured with 1.5 h of
+    delay, the gyro also through PX4's low-pass; eq. 5 linearised (:func:`observer_gains`),
+    fed the applied torque (through its motor model when torque_input is "motors"); the law
+    u = J (-kp e - kd gamma0 - gamma1) with gamma0, gamma1 one sample old."""
+    v, h = design.vehicle, design.dt
+    J = v.inertia[axis]
+    tau, tau_f = v.motor_time_constant, output_time_constants(design)[axis]
+    tau_g, tau_m = 1.0 / (2.0 * math.pi * GYRO_CUTOFF_HZ), observer_motor_lag(design)
+    l0, l1 = observer_gains(design)
+    s = 1j * np.asarray(w, dtype=float)
+    lag = lambda t: 1.0 / (1.0 + t * s)  # noqa: E731
+    delay, old = np.exp(-1.5 * h * s), np.exp(-h * s)
+    plant = lag(tau_f) * lag(tau) / (J * s * s)  # eta per unit torque command
+    e = delay * plant  # measured attitude
+    y = lag(tau_g) * delay * s * plant  # measured eta'
+    u_obs = lag(tau_m) * lag(tau_f)  # the torque the observer is fed (tau_m = 0: none)
+    # (s + l0) g0 - g1 = l0 y + u_obs / J;  l1 l0 g0 + s g1 = l1 l0 y
+    det = (s + l0) * s + l1 * l0
+    g0 = ((l0 * y + u_obs / J) * s + l1 * l0 * y) / det
+    g1 = ((s + l0) * l1 * l0 * y - l1 * l0 * (l0 * y + u_obs / J)) / det
+    return J * (kp * e + kd * old * g0 + old * g1)
+
+
+def loop_margin(resp: np.ndarray, w: np.ndarray) -> tuple[float, float]:
+    """(crossover rad/s, phase margin deg) of a loop response on a rising grid ``w``: the
+    smallest margin over the crossovers of |L| = 1, the phase unwrapped from -180 deg at the
+    low end (a double integrator's); (nan, 90) when |L| never crosses 1."""
+    mag = np.abs(resp)
+    ph = np.unwrap(np.angle(resp))
+    ph -= 2.0 * math.pi * round((ph[0] + math.pi) / (2.0 * math.pi))
+    k = np.flatnonzero((mag[:-1] >= 1.0) != (mag[1:] >= 1.0))
+    if k.size == 0:
+        return math.nan, 90.0
+    # interpolate each crossover in log|L| against log w
+    lw, lm = np.log(w), np.log(mag)
+    t = lm[k] / (lm[k] - lm[k + 1])
+    wc = np.exp(lw[k] + t * (lw[k + 1] - lw[k]))
+    pm = np.degrees(ph[k] + t * (ph[k + 1] - ph[k])) + 180.0
+    j = int(np.argmin(pm))
+    return float(wc[j]), float(pm[j])
+
+
 def small_signal(design: Design) -> list[dict[str, float]]:
     """Per axis: kp, kd, the PD's slowest pole rate (1/s), the loop's crossover (rad/s) and
     phase margin (deg)."""
@@ -70,13 +135,18 @@ def small_signal(design: Design) -> list[dict[str, float]]:
     eps_e, eps_r = c.linear_zone
     tau_g = 1.0 / (2.0 * math.pi * GYRO_CUTOFF_HZ)
     tau_f = output_time_constants(design)
+    from_obs = rate_from_observer(design)
+    grid = np.logspace(-2.0, math.log10(math.pi / h), 4000)
     rows = []
     for i in range(3):
         kp = _slope(c.k1[i], c.alpha1, eps_e, ATT_NOISE_REF)
         kd = _slope(c.k2[i], c.alpha2, eps_r, GYRO_NOISE_REF)
         roots = np.roots([1.0, kd, kp])
         lags = (tau, tau_f[i], tau_g)
-        wc, pm = phase_margin(kp, kd, lags, 1.5 * h)
+        if from_obs[i]:
+            wc, pm = loop_margin(observer_loop(design, i, kp, kd, grid), grid)
+        else:
+            wc, pm = phase_margin(kp, kd, lags, 1.5 * h)
         rows.append({"kp": kp, "kd": kd, "pole": float(-roots.real.max()), "wc": wc, "pm": pm})
     return rows
 
@@ -90,13 +160,17 @@ def check_small_signal(design: Design) -> CheckResult:
             f"low-pass and 1.5 samples of delay >= {PM_WARN_DEG:g} deg (WARN); kp, kd the "
             "small-signal gains "
             + ("in the linear zone" if zone else
-               f"at the gyro noise {GYRO_NOISE_REF:g} rad/s (no linear zone)"))
+               f"at the gyro noise {GYRO_NOISE_REF:g} rad/s (no linear zone)")
+            + "; an axis whose rate is the observer's (rate_source) with eq. 5 linearised at "
+            "that noise in the loop instead of the gyro, the smallest margin of its crossovers")
     if not (all(k > 0 for k in (*c.k1, *c.k2)) and 0 < c.alpha1 < 1 and 0 < c.alpha2 < 1):
         return CheckResult(NAME, Verdict.FAIL, "not run: gains or exponents out of range", rule,
                            "fix the failures above first")
     rows = small_signal(design)
-    parts = [f"{AXES[i]} kp {r['kp']:.3g} kd {r['kd']:.3g} PM {r['pm']:.0f} deg at "
-             f"{r['wc']:.3g} rad/s" for i, r in enumerate(rows)]
+    obs = rate_from_observer(design)
+    parts = [f"{AXES[i]}{' (rate: observer)' if obs[i] else ''} kp {r['kp']:.3g} kd "
+             f"{r['kd']:.3g} PM {r['pm']:.0f} deg at {r['wc']:.3g} rad/s"
+             for i, r in enumerate(rows)]
     if zone:
         value = (f"linear zone |e| < {eps_e:g} rad, |e'| < {eps_r:g} rad/s: finite time to it, "
                  "then exponential (slowest pole " + "/".join(f"{r['pole']:.3g}" for r in rows)
