@@ -433,6 +433,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
                     nu=not args.no_nu, torque_max=args.torque_max,
                     require_pass=args.require_pass, gains=args.gains,
                     torque_input=args.torque_input, cutoff_axes=tuple(args.torque_cutoff),
+                    rate_observer=tuple(args.rate_observer),
                     cutoff_range=tuple(args.cutoff_range) if args.cutoff_range else CUTOFF_RANGE,
                     L_range=tuple(args.L_range) if args.L_range else None,
                     kp_range=tuple(args.kp_range) if args.kp_range else KP_RANGE,
@@ -606,7 +607,8 @@ def _positive_float(text: str) -> float:
 
 
 def _axes_list(text: str) -> tuple[str, ...]:
-    """argparse type of tune --torque-cutoff: distinct axes among roll, pitch, yaw."""
+    """argparse type of tune --torque-cutoff and --rate-observer: distinct axes among roll,
+    pitch, yaw."""
     from designer.design import AXES
 
     names = tuple(a.strip() for a in text.split(","))
@@ -823,6 +825,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--torque-input", choices=("design", "applied", "motors"), default="design",
                    help="observer.torque_input of every candidate: the start design's "
                    "(default), or fixed ('motors': the observer models the motor lag)")
+    s.add_argument("--rate-observer", type=_axes_list, default=(), metavar="AXES",
+                   help="controller.rate_source = \"observer\" on these axes of every "
+                   "candidate (the law's rate from the observer's estimate), e.g. roll,pitch")
     s.add_argument("--torque-cutoff", type=_axes_list, default=(), metavar="AXES",
                    help="search controller.torque_cutoff (the output low-pass, Hz) on these "
                    "axes, e.g. yaw or roll,pitch,yaw (default: the start's, not searched)")

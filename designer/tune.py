@@ -13,7 +13,8 @@ Actuators row's PASS bound: a choice about the vehicle, so the user's to make). 
 eps_e^(1 - alpha1), k2 = kd eps_r^(1 - alpha2) (the Small-signal gain row's phase margin is a
 function of kp, kd: ~13 % of uniform draws pass it on every axis against ~0.3 % with k1, k2);
 ``cutoff_axes`` searches ``controller.torque_cutoff`` on those axes in ``cutoff_range``;
-``torque_input`` fixes ``observer.torque_input`` of every candidate; ``L_range`` makes L's
+``torque_input`` fixes ``observer.torque_input`` of every candidate, ``rate_observer`` sets
+``controller.rate_source`` to "observer" on those axes of every candidate; ``L_range`` makes L's
 range absolute.  ``torque_cutoff`` and ``torque_input`` are constants of the generated C,
 which every candidate has anyway (its design hash is in the source), so each candidate is
 compiled once (~0.5 s, :func:`designer.sim.cstep.library`, cached by the source's hash).
@@ -160,6 +161,7 @@ class TuneSpec:
     # the linear zone's gains, with k1, k2 from them and the zone
     gains: str = "k1k2"
     torque_input: str = "design"  # observer.torque_input: the start's, or fixed to a choice
+    rate_observer: tuple[str, ...] = ()  # axes whose controller.rate_source is "observer"
     cutoff_axes: tuple[str, ...] = ()  # axes whose controller.torque_cutoff is searched
     cutoff_range: tuple[float, float] = CUTOFF_RANGE  # Hz
     L_range: tuple[float, float] | None = None  # observer.L absolute; None: RANGES["L"]
@@ -310,7 +312,8 @@ def hover_torque_max(design: Design) -> tuple[float, float, float]:
 def candidate_base(start: Design, spec: TuneSpec) -> Design:
     """What every candidate is built on: the start, with ``torque_max`` the frame's hover
     torque when ``spec.torque_max == "hover"`` and ``observer.torque_input`` the spec's
-    unless it is ``"design"``."""
+    unless it is ``"design"``, and ``controller.rate_source`` "observer" on the spec's
+    ``rate_observer`` axes."""
     if spec.torque_max not in TORQUE_MAX_CHOICES:
         raise TuneError(f"--torque-max {spec.torque_max!r}: must be one of "
                         f"{', '.join(TORQUE_MAX_CHOICES)}")
@@ -322,6 +325,14 @@ def candidate_base(start: Design, spec: TuneSpec) -> Design:
         base = replace(base, vehicle=replace(base.vehicle, torque_max=hover_torque_max(start)))
     if spec.torque_input != "design" and spec.torque_input != base.observer.torque_input:
         base = replace(base, observer=replace(base.observer, torque_input=spec.torque_input))
+    bad = [a for a in spec.rate_observer if a not in AXES]
+    if bad or len(set(spec.rate_observer)) != len(spec.rate_observer):
+        raise TuneError(f"--rate-observer {','.join(spec.rate_observer)}: a list of distinct "
+                        f"axes among {', '.join(AXES)}")
+    if spec.rate_observer:
+        src = tuple("observer" if a in spec.rate_observer else r
+                    for a, r in zip(AXES, base.controller.rate_source, strict=True))
+        base = replace(base, controller=replace(base.controller, rate_source=src))
     return base
 
 
@@ -706,6 +717,9 @@ def _param_rows(result: TuneResult, b: Candidate) -> list[str]:
     if sd.observer.torque_input != bd.observer.torque_input:
         lines.append(f"| torque_input | {sd.observer.torque_input} | "
                      f"{bd.observer.torque_input} | --torque-input |")
+    if sd.controller.rate_source != bd.controller.rate_source:
+        lines.append(f"| rate_source | {', '.join(sd.controller.rate_source)} | "
+                     f"{', '.join(bd.controller.rate_source)} | --rate-observer |")
     return lines
 
 

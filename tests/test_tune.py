@@ -202,6 +202,23 @@ def test_torque_cutoff_torque_input_and_L_range() -> None:
         tune.candidate_base(s, replace(spec, torque_input="sensor"))
 
 
+def test_rate_observer_sets_the_rate_source_of_every_candidate() -> None:
+    """--rate-observer AXES: controller.rate_source "observer" on those axes of the base (the
+    others keep the start's), refused naming the option otherwise, shown in the report."""
+    s = _sih_start()
+    base = tune.candidate_base(s, TuneSpec(rate_observer=("roll", "pitch")))
+    assert base.controller.rate_source == ("observer", "observer", "gyro")
+    assert s.controller.rate_source == ("gyro",) * 3
+    assert replace(base, controller=s.controller) == s
+    for bad in (("up",), ("yaw", "yaw")):
+        with pytest.raises(TuneError, match="--rate-observer"):
+            tune.candidate_base(s, TuneSpec(rate_observer=bad))
+    spec = TuneSpec(rate_observer=("roll", "pitch"))
+    result = tune.TuneResult(tune.Candidate(-1, {}, s, {}), [], spec, tune.search_space(s, spec))
+    rows = tune._param_rows(result, tune.Candidate(0, {}, base, {}))
+    assert "| rate_source | gyro, gyro, gyro | observer, observer, gyro | --rate-observer |" in rows
+
+
 def test_worst_cycles_per_axis_over_the_seeds(monkeypatch: pytest.MonkeyPatch) -> None:
     a, b, c = [3.0, 0.02], [3.5, 0.06], [4.0, 0.01]
     assert tune.worst_cycles([[None, None, None]]) == [None, None, None]
