@@ -67,13 +67,16 @@ def helpers(design: Design, tmp_path_factory: pytest.TempPathFactory) -> ctypes.
     """The generated helpers (exactly as rendered) behind array wrappers, strict flags."""
     exps = _exponents(design)
     used = {f"{P}_{k}_{t}" for t in exps for k in ("pow", "sig")} | {
-        f"{P}_{n}" for n in ("atan2", "asin", "floor", "fmin", "fmax", "sign", "wrap", "clamp")}
+        f"{P}_{n}" for n in ("atan2", "asin", "floor", "fmin", "fmax", "sign", "wrap", "clamp",
+                                  "sig_sqrt")}
     src = ("#include <math.h>\n#include <stdint.h>\n#include <string.h>\n"
            f"typedef float {P}_real;\n" + render_helpers(CFG, used, exps))
     loops = {f"{k}_{t}": ("x", f"{P}_{k}_{t}(x[i])") for t in exps for k in ("pow", "sig")}
     loops |= {"asin": ("x", f"{P}_asin(x[i])"), "floor": ("x", f"{P}_floor(x[i])"),
               "wrap": ("x", f"{P}_wrap(x[i])"),
               "sign": ("x", f"{P}_sign(x[i])"),
+              "sig_sqrt": ("x", f"{P}_sig_sqrt(x[i])"),
+              "copysign_sqrt": ("x", "copysignf(sqrtf(fabsf(x[i])), x[i])"),
               "atan2": ("x, const float *y", f"{P}_atan2(y[i], x[i])"),
               "fmin": ("x, const float *y", f"{P}_fmin(x[i], y[i])"),
               "fmax": ("x, const float *y", f"{P}_fmax(x[i], y[i])"),
@@ -270,6 +273,18 @@ def test_floor_min_max_helpers_are_exact(helpers: ctypes.CDLL) -> None:
     assert np.array_equal(_call(helpers, "sign", s), want)
 
 
+def test_sig_sqrt_helper_is_copysign_sqrt_bit_for_bit(helpers: ctypes.CDLL) -> None:
+    """sig^(1/2) by the conditional negation has the bits of copysignf(sqrtf(fabsf(v)), v) on
+    every 4099th float of both signs (zeros, denormals, infinities, NaNs among them)."""
+    u = np.arange(0, 2**32, 4099, dtype=np.uint64).astype(np.uint32)
+    v = np.concatenate([u, np.array([0, 0x80000000, 1, 0x80000001, 0x7f800000, 0xff800000,
+                                     0x7fc00000, 0xffc00000], dtype=np.uint32)]).view(np.float32)
+    got, want = _call(helpers, "sig_sqrt", v), _call(helpers, "copysign_sqrt", v)
+    assert np.array_equal(got.view(np.uint32), want.view(np.uint32))
+    ok = ~np.isnan(v)
+    assert np.array_equal(got[ok], np.copysign(np.sqrt(np.abs(v[ok])), v[ok]))
+
+
 def test_clamp_helper_is_fmin_fmax_bit_for_bit(helpers: ctypes.CDLL) -> None:
     """clamp(x, m) has the bits of fmin(fmax(x, -m), m) for every x and m: inside, outside,
     at the bounds, signed zeros, infinities, NaN, a negative or NaN m."""
@@ -310,8 +325,9 @@ def test_default_is_exact_and_fast_replaces_libm(design: Design,
     # every power of the law is a sig^a: one signed helper, no fabsf/copysignf around it
     assert f"{P}_sig_0p5385(" in f_step and f"{P}_sig_0p7(" in f_step
     assert f"{P}_sig_0p666666667(" in f_step and f"{P}_pow_" not in f_step
-    assert f_step.count("copysignf(") == 3  # sig^(1/2) keeps copysignf(sqrtf(fabsf(x)), x)
-    assert "sqrtf(" in f_step  # exponent 1/2 keeps the correctly rounded sqrt
+    # sig^(1/2): one helper of copysignf(sqrtf(fabsf(x)), x)'s bits (the correctly rounded sqrt)
+    assert f_step.count(f"{P}_sig_sqrt(") == 3 and "copysignf(" not in f_step
+    assert e_step.count("copysignf(") == 12 and f"{P}_sig_sqrt(" not in e_step
     assert fast_files["c/ctsm_f64.c"] == exact["c/ctsm_f64.c"]  # f64 stays on libm
     with pytest.raises(ValueError):
         render_c(design, math="quick")  # type: ignore[arg-type]

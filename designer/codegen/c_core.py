@@ -263,6 +263,14 @@ def fast_wrap(printer: CPrinter, x: str) -> str:
     return printer.helper_call(f"{printer.config.symbol_prefix}_wrap", x)
 
 
+def fast_sig_sqrt(printer: CPrinter, x: str, exponent: float) -> str | None:
+    """``sig_hook`` printing ``sig^(1/2)(x) = copysign(sqrt(|x|), x)`` as one call of the
+    helper that takes the sign from the bits of ``x`` (the same bits)."""
+    if exponent != 0.5:
+        return None
+    return printer.helper_call(f"{printer.config.symbol_prefix}_sig_sqrt", x)
+
+
 def fast_clamp(printer: CPrinter, x: str, m: str) -> str:
     """``clamp_hook`` printing ``fmin(fmax(x, -m), m)`` as a call of the one-compare helper."""
     return printer.helper_call(f"{printer.config.symbol_prefix}_clamp", x, m)
@@ -283,7 +291,8 @@ def helpers_context(config: CConfig, used: set[str], exponents: dict[str, float]
     """Variables of templates/c/helpers.c.j2: which helpers to emit, constants as literals."""
     P, lit = config.symbol_prefix, config.literal
     flags = {k: f"{P}_{k}" in used
-             for k in ("fmin", "fmax", "sign", "floor", "atan2", "asin", "wrap", "clamp")}
+             for k in ("fmin", "fmax", "sign", "floor", "atan2", "asin", "wrap", "clamp",
+                       "sig_sqrt")}
     flags["fmin"] = flags["fmin"] or flags["clamp"]  # clamp's saturated case uses both
     flags["fmax"] = flags["fmax"] or flags["clamp"]
     flags["atan2_q"] = flags["atan2"] or flags["asin"]  # asin is written with atan2_q
@@ -344,7 +353,7 @@ def render_context(
     fast_pow = FastPow(P, exponents)
     hooks = [*pow_hooks, fast_pow] if config.fast else list(pow_hooks)
     # the signed helpers only when no caller hook may want the powers inside sig^a
-    sig_hooks = [fast_pow.sig] if config.fast and not pow_hooks else []
+    sig_hooks = [fast_pow.sig, fast_sig_sqrt] if config.fast and not pow_hooks else []
     wrap_hooks = [fast_wrap] if config.fast else []
     clamp_hooks = [fast_clamp] if config.fast else []
     printer = CPrinter(config, real=f"{P}_real", pow_hooks=hooks, helpers=helpers,

@@ -291,6 +291,8 @@ class CPrinter:
                     origin[name] = ("fabs", operand(ins[0]))
                 elif op in (ca.OP_POW, ca.OP_CONSTPOW) and ins[1] in const:
                     origin[name] = ("pow", operand(ins[0]), const[ins[1]])
+                elif op == ca.OP_SQRT:  # pow(x, 0.5) as casadi simplifies it
+                    origin[name] = ("pow", operand(ins[0]), 0.5)
                 elif self.clamp_hooks and op in (ca.OP_NEG, ca.OP_FMAX):
                     step = _clamp_step(op, ins, operand, const, origin)
                     if step is not None:
