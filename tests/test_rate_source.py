@@ -147,5 +147,25 @@ def test_the_small_signal_row_computes_observer_axes_with_the_observer():
     assert "roll (rate: observer)" in obs.value and "pitch (rate: observer)" not in obs.value
     assert "observer" in obs.rule and f"{GYRO_CUTOFF_HZ:g} Hz" in obs.rule
     # the gyro axes' figures are unchanged, the roll axis's is another loop's
-    assert gyro.value.split("; pitch")[1] == obs.value.split("; pitch")[1]
+    assert gyro.value.split("; pitch")[1] == obs.value.split("; pitch")[1].split(
+        "; the observer's rate")[0]
     assert gyro.value.split("; pitch")[0] != obs.value.split("; pitch")[0]
+
+
+def test_the_row_warns_of_the_observers_rate_error_under_a_load_step():
+    """On an observer axis the row reports how far gamma0 strays from eta' while eq. 5
+    learns the FTDO row's load step (rate_error_peak, the same discretised observer) and
+    WARNs above the rate zone: measured 6.5 rad/s on the smooth SIH variant (L 0.5) against
+    eps_r 0.5 (its SIH hover with the 117 g load diverges, where with the gyro the roll error
+    peaks at 15.7 deg).  A gyro-only design says nothing of it."""
+    from designer.analysis.linear_zone import rate_error_bound
+    from designer.analysis.observer import rate_error_peak
+
+    d = load_design(SMOOTH)
+    assert "observer's rate" not in check_small_signal(d).value
+    obs = _rate(d, ("observer", "observer", "gyro"))
+    row, peak = check_small_signal(obs), rate_error_peak(obs)
+    assert rate_error_bound(obs) == obs.controller.linear_zone[1] == 0.5
+    assert 5.0 < peak < 8.0 and f"up to {peak:.3g} rad/s" in row.value
+    assert row.verdict.name == "WARN" and "roll, pitch (rate_source" in row.fix
+    assert rate_error_bound(ZONED) == 0.2 and rate_error_bound(D) == pytest.approx(0.07)

@@ -36,6 +36,7 @@ import math
 
 import numpy as np
 
+from designer.analysis.observer import rate_error_peak
 from designer.analysis.result import CheckResult, Verdict
 from designer.design import AXES, Design
 from designer.law import OBS_EXP, observer_motor_lag, output_time_constants, rate_from_observer
@@ -162,7 +163,9 @@ def check_small_signal(design: Design) -> CheckResult:
             + ("in the linear zone" if zone else
                f"at the gyro noise {GYRO_NOISE_REF:g} rad/s (no linear zone)")
             + "; an axis whose rate is the observer's (rate_source) with eq. 5 linearised at "
-            "that noise in the loop instead of the gyro, the smallest margin of its crossovers")
+            "that noise in the loop instead of the gyro, the smallest margin of its crossovers, "
+            "and WARN when that rate errs by more than eps_r (10x the gyro noise without a "
+            "zone) while eq. 5 learns the FTDO row's load step")
     if not (all(k > 0 for k in (*c.k1, *c.k2)) and 0 < c.alpha1 < 1 and 0 < c.alpha2 < 1):
         return CheckResult(NAME, Verdict.FAIL, "not run: gains or exponents out of range", rule,
                            "fix the failures above first")
@@ -179,12 +182,34 @@ def check_small_signal(design: Design) -> CheckResult:
         value = f"linear zone on one exponent only ({eps_e:g}, {eps_r:g}); " + "; ".join(parts)
     else:
         value = "no linear zone (the paper's law): " + "; ".join(parts)
+    fixes = []
+    if any(obs):
+        peak, bound = rate_error_peak(design), rate_error_bound(design)
+        value += (f"; the observer's rate errs by up to {peak:.3g} rad/s while eq. 5 learns "
+                  "the FTDO row's load step")
+        if peak > bound:
+            on = ", ".join(a for a, o in zip(AXES, obs, strict=True) if o)
+            fixes.append(f"the rate the law reads on {on} (rate_source \"observer\") errs by "
+                         f"up to {peak:.3g} rad/s > "
+                         f"{bound:.3g} while the observer learns a load step: the law loses "
+                         "its rate damping until then; keep rate_source \"gyro\" there (a larger "
+                         "observer.L shrinks the error only down to eq. 5's discretisation "
+                         "chattering)")
     low = [f"{AXES[i]} {r['pm']:.0f} deg" for i, r in enumerate(rows) if r["pm"] < PM_WARN_DEG]
     if low:
         how = ("widen controller.linear_zone or lower k1 and k2 (kp = k1 eps_e^(alpha1 - 1), "
                "kd = k2 eps_r^(alpha2 - 1)): a crossover below 1 / (2 tau) keeps the motor lag "
                "under 27 deg" if zone else
                "set controller.linear_zone (e.g. [0.02, 0.2]) or lower k2")
-        fix = f"the motors cannot follow the small-signal gain ({', '.join(low)}): {how}"
-        return CheckResult(NAME, Verdict.WARN, value, rule, fix)
+        fixes.insert(0, f"the motors cannot follow the small-signal gain ({', '.join(low)}): "
+                     f"{how}")
+    if fixes:
+        return CheckResult(NAME, Verdict.WARN, value, rule, "; ".join(fixes))
     return CheckResult(NAME, Verdict.PASS, value, rule)
+
+
+def rate_error_bound(design: Design) -> float:
+    """Largest error of the law's rate (rad/s) the row accepts on an observer axis: the rate
+    zone eps_r (where the law is linear), or 10x the reference gyro noise without a zone."""
+    eps_r = design.controller.linear_zone[1]
+    return eps_r if eps_r > 0 else 10.0 * GYRO_NOISE_REF

@@ -45,8 +45,10 @@ def disturbances(design: Design, t: np.ndarray) -> np.ndarray:
     return np.array(rows)
 
 
-def simulate_observer(design: Design, h: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(t, d, gamma1) for the test signals; eta' integrates d exactly (trapezoid)."""
+def simulate_observer(design: Design, h: float
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(t, d, gamma1, gamma0 - eta') for the test signals; eta' integrates d exactly
+    (trapezoid)."""
     o = design.observer
     lam = [o.rho[0] * np.cbrt(o.L), o.rho[1] * np.sqrt(o.L), o.rho[2] * o.L]
     t = np.arange(0.0, HORIZON, h)
@@ -56,11 +58,21 @@ def simulate_observer(design: Design, h: float) -> tuple[np.ndarray, np.ndarray,
     )
     g0, g1, g2 = y[:, 0].copy(), np.zeros(d.shape[0]), np.zeros(d.shape[0])
     est = np.empty_like(d)
+    rate_err = np.empty_like(d)
     for k in range(t.size):
         est[:, k] = g1
+        rate_err[:, k] = g0 - y[:, k]
         l0, l1, l2 = law.observer_terms(NumpyOps, g0, g1, g2, y[:, k], lam)
         g0, g1, g2 = g0 + h * l0, g1 + h * l1, g2 + h * l2
-    return t, d, est
+    return t, d, est, rate_err
+
+
+def rate_error_peak(design: Design) -> float:
+    """Largest |gamma0 - eta'| (rad/s) of eq. 5 at the loop rate while it learns the test
+    disturbances (the 117 g load from t = 0, plus the |d''| <= L signals): the error of the
+    rate an axis with ``controller.rate_source = "observer"`` feeds the law."""
+    _, _, _, rate_err = simulate_observer(design, design.dt)
+    return float(np.max(np.abs(rate_err)))
 
 
 def convergence_time(t: np.ndarray, err: np.ndarray, tol: float) -> float:
@@ -98,7 +110,7 @@ def check_observer(design: Design) -> CheckResult:
             rule,
             "make every vehicle.inertia entry > 0 (see Positivity)",
         )
-    t, d, est = simulate_observer(design, design.dt)
+    t, d, est, _ = simulate_observer(design, design.dt)
     times = [convergence_time(t, est[i] - d[i], TOLERANCE) for i in range(d.shape[0])]
     worst = max(times)
     resid = float(np.max(np.abs(est - d)[:, t > HORIZON - 1.0]))
