@@ -36,6 +36,7 @@ from designer.codegen.c_core import (
     POW_TABLE_EXPONENTS,
     POW_TABLE_INTERVALS,
     FastPow,
+    nonnegative_derived,
     pow_tables,
     render_c,
     render_helpers,
@@ -68,7 +69,7 @@ def helpers(design: Design, tmp_path_factory: pytest.TempPathFactory) -> ctypes.
     exps = _exponents(design)
     used = {f"{P}_{k}_{t}" for t in exps for k in ("pow", "sig")} | {
         f"{P}_{n}" for n in ("atan2", "asin", "floor", "fmin", "fmax", "sign", "wrap", "clamp",
-                                  "sig_sqrt")}
+                                  "clamp_nonneg", "sig_sqrt")}
     src = ("#include <math.h>\n#include <stdint.h>\n#include <string.h>\n"
            f"typedef float {P}_real;\n" + render_helpers(CFG, used, exps))
     loops = {f"{k}_{t}": ("x", f"{P}_{k}_{t}(x[i])") for t in exps for k in ("pow", "sig")}
@@ -81,6 +82,7 @@ def helpers(design: Design, tmp_path_factory: pytest.TempPathFactory) -> ctypes.
               "fmin": ("x, const float *y", f"{P}_fmin(x[i], y[i])"),
               "fmax": ("x, const float *y", f"{P}_fmax(x[i], y[i])"),
               "clamp": ("x, const float *y", f"{P}_clamp(x[i], y[i])"),
+              "clamp_nonneg": ("x, const float *y", f"{P}_clamp_nonneg(x[i], y[i])"),
               "minmax": ("x, const float *y", f"{P}_fmin({P}_fmax(x[i], -y[i]), y[i])")}
     for name, (args, expr) in loops.items():
         sig = f"void ev_{name}(const float *{args}, float *r, long n)"
@@ -298,6 +300,10 @@ def test_clamp_helper_is_fmin_fmax_bit_for_bit(helpers: ctypes.CDLL) -> None:
     m[:1000] = np.abs(x[:1000])  # at the bounds
     got, want = _call(helpers, "clamp", x, m), _call(helpers, "minmax", x, m)
     assert np.array_equal(got.view(np.uint32), want.view(np.uint32))
+    # clamp_nonneg: the same for every m >= +0 or NaN (what the printer passes it)
+    keep = ~(m < 0) & ~((m == 0) & np.signbit(m))
+    got = _call(helpers, "clamp_nonneg", x[keep], m[keep])
+    assert np.array_equal(got.view(np.uint32), want[keep].view(np.uint32))
 
 
 # ----------------------------------------------------------------------------- generated code
@@ -361,19 +367,19 @@ def test_wrap_pattern_is_one_helper_call_in_fast_mode(design: Design,
 
 def test_symmetric_clamp_is_one_helper_call_in_fast_mode(design: Design,
                                                        fast_files: dict[str, str]) -> None:
-    """fmin(fmax(x, -m), m) (m a value and its negation, or constants -c and c) is one
-    ctsm_f32_clamp call in the fast step (the asin arguments, torque, applied torque, reaching
-    law and s_hat: 14); the dt clamp, whose bounds differ, keeps fmax and fmin; exact keeps
-    all."""
+    """fmin(fmax(x, -m), m) (m a value and its negation, or constants -c and c) is one clamp
+    call in the fast step (the asin arguments, torque, applied torque, reaching law and s_hat:
+    14, all with m >= +0 known: constants 1, torque_max and un_max, which the parameter rules
+    keep > 0); the dt clamp, whose bounds differ, keeps fmax and fmin; exact keeps all."""
     f_step = _step_body(fast_files["c/ctsm_f32.c"])
-    assert f_step.count(f"{P}_clamp(") == 14
+    assert f_step.count(f"{P}_clamp_nonneg(") == 14 and f"{P}_clamp(" not in f_step
     assert f_step.count(f"{P}_fmin(") == 1 and f_step.count(f"{P}_fmax(") == 3
     e_step = _step_body(render_c(design)["c/ctsm_f32.c"])
     assert f"{P}_clamp(" not in e_step
     x, m, lo = ca.SX.sym("x"), ca.SX.sym("m"), ca.SX.sym("lo")
 
-    def hook(pr: CPrinter, v: str, b: str) -> str:
-        return pr.helper_call("my_clamp", v, b)
+    def hook(pr: CPrinter, v: str, b: str, nonneg: bool) -> str:
+        return pr.helper_call("my_clamp_pos" if nonneg else "my_clamp", v, b)
 
     f = ca.Function("f", [x, m, lo], [ca.vertcat(ca.fmin(ca.fmax(x, -m), m),
                                                  ca.fmin(ca.fmax(x, -2.0), 2.0),
@@ -382,8 +388,24 @@ def test_symmetric_clamp_is_one_helper_call_in_fast_mode(design: Design,
                     ["x", "m", "lo"], ["r"])
     pr = CPrinter(CConfig("f32"), clamp_hooks=[hook])
     body = "\n".join(pr.body(f))
-    assert body.count("my_clamp(") == 2 and "my_clamp(w0, 2.0f)" in body
-    assert body.count("fminf(") == 2 and pr.used == {"my_clamp"}
+    assert "my_clamp(w0, w1)" in body and "my_clamp_pos(w0, 2.0f)" in body
+    assert body.count("fminf(") == 2 and pr.used == {"my_clamp", "my_clamp_pos"}
+    pr = CPrinter(CConfig("f32"), clamp_hooks=[hook], nonnegative={"m[0]"})
+    body = "\n".join(pr.body(f))
+    assert "my_clamp_pos(w0, w1)" in body and pr.used == {"my_clamp_pos"}
+
+
+def test_nonnegative_derived_are_the_copied_positive_parameters(design: Design) -> None:
+    """The derived entries the clamp may assume >= +0: copies of parameters whose rule keeps
+    them > 0 (torque_max, un_max, ...), not the gyroscopic coefficients or the state bounds."""
+    from designer.law import DERIVED
+
+    got = set(nonnegative_derived(build_graphs(design)))
+    off = DERIVED.offset
+    assert {f"derived[{off('torque_max') + i}]" for i in range(3)} <= got
+    assert f"derived[{off('un_max')}]" in got
+    assert not {f"derived[{off('a') + i}]" for i in range(3)} & got
+    assert f"derived[{off('x_bound')}]" not in got and f"derived[{off('lam')}]" not in got
 
 
 def test_scheduled_body_is_the_same_statements_in_a_valid_order(design: Design) -> None:

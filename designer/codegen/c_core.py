@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from pathlib import PurePath
 from typing import Any
 
+import casadi as ca
 import numpy as np
 
 from designer.codegen.config import MATH_MODES, CConfig, MathMode, Precision
@@ -271,9 +272,29 @@ def fast_sig_sqrt(printer: CPrinter, x: str, exponent: float) -> str | None:
     return printer.helper_call(f"{printer.config.symbol_prefix}_sig_sqrt", x)
 
 
-def fast_clamp(printer: CPrinter, x: str, m: str) -> str:
-    """``clamp_hook`` printing ``fmin(fmax(x, -m), m)`` as a call of the one-compare helper."""
-    return printer.helper_call(f"{printer.config.symbol_prefix}_clamp", x, m)
+def fast_clamp(printer: CPrinter, x: str, m: str, nonneg: bool) -> str:
+    """``clamp_hook`` printing ``fmin(fmax(x, -m), m)`` as a call of the one-compare helper
+    (``clamp_nonneg`` where m >= +0 is known: the saturated value is then +-m by x's sign)."""
+    kind = "clamp_nonneg" if nonneg else "clamp"
+    return printer.helper_call(f"{printer.config.symbol_prefix}_{kind}", x, m)
+
+
+def nonnegative_derived(graphs: Graphs) -> list[str]:
+    """The entries ``derived[k]`` that derive copies from a PARAMS entry whose rule keeps it
+    > 0 (ParamRule.lo >= 0; the step runs only with validated parameters): torque_max, un_max,
+    ... (found on the derive graph itself)."""
+    pv = ca.SX.sym("p", PARAMS.size)
+    dv = graphs.derive(pv)
+    out = []
+    for name, size, _ in DERIVED.blocks:
+        rule = PARAM_RULES.get(name)
+        if rule is None or rule.lo < 0.0 or name not in {n for n, _, _ in PARAMS.blocks}:
+            continue
+        for i in range(size):
+            k, j = DERIVED.offset(name) + i, PARAMS.offset(name) + i
+            if ca.is_equal(dv[k], pv[j]):
+                out.append(f"derived[{k}]")
+    return out
 
 
 def helper_names(config: CConfig) -> dict[str, str]:
@@ -292,7 +313,7 @@ def helpers_context(config: CConfig, used: set[str], exponents: dict[str, float]
     P, lit = config.symbol_prefix, config.literal
     flags = {k: f"{P}_{k}" in used
              for k in ("fmin", "fmax", "sign", "floor", "atan2", "asin", "wrap", "clamp",
-                       "sig_sqrt")}
+                       "clamp_nonneg", "sig_sqrt")}
     flags["fmin"] = flags["fmin"] or flags["clamp"]  # clamp's saturated case uses both
     flags["fmax"] = flags["fmax"] or flags["clamp"]
     flags["atan2_q"] = flags["atan2"] or flags["asin"]  # asin is written with atan2_q
@@ -358,7 +379,8 @@ def render_context(
     clamp_hooks = [fast_clamp] if config.fast else []
     printer = CPrinter(config, real=f"{P}_real", pow_hooks=hooks, helpers=helpers,
                        sig_hooks=sig_hooks, wrap_hooks=wrap_hooks, schedule=config.fast,
-                       clamp_hooks=clamp_hooks)
+                       clamp_hooks=clamp_hooks,
+                       nonnegative=nonnegative_derived(graphs) if config.fast else ())
     exact = CPrinter(config, real=f"{P}_real", pow_hooks=pow_hooks,
                      helpers={k: v for k, v in helpers.items()
                               if k in ("fmin", "fmax", "sign", "floor")})

@@ -36,7 +36,7 @@ Any opcode not listed in :data:`SUPPORTED_OPS` raises :class:`UnsupportedOperati
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Collection, Mapping, Sequence
 from dataclasses import dataclass
 
 import casadi as ca
@@ -49,8 +49,9 @@ PowHook = Callable[["CPrinter", str, float], "str | None"]
 SigHook = Callable[["CPrinter", str, float], "str | None"]
 # (printer, x) -> C expression of x - 2 pi floor((x + pi) / (2 pi)), or None.
 WrapHook = Callable[["CPrinter", str], "str | None"]
-# (printer, x, m) -> C expression of fmin(fmax(x, -m), m), or None.
-ClampHook = Callable[["CPrinter", str, str], "str | None"]
+# (printer, x, m, m_nonneg) -> C expression of fmin(fmax(x, -m), m), or None; m_nonneg: m is a
+# constant > 0 or an input entry listed in the printer's ``nonnegative``.
+ClampHook = Callable[["CPrinter", str, str, bool], "str | None"]
 
 _BINARY_INFIX = {ca.OP_ADD: "+", ca.OP_SUB: "-", ca.OP_MUL: "*", ca.OP_DIV: "/"}
 _UNARY_CALL = {
@@ -115,20 +116,22 @@ class CPrinter:
         self, config: CConfig, real: str | None = None, pow_hooks: Sequence[PowHook] = (),
         helpers: Mapping[str, str] | None = None, sig_hooks: Sequence[SigHook] = (),
         wrap_hooks: Sequence[WrapHook] = (), schedule: bool = False,
-        clamp_hooks: Sequence[ClampHook] = (),
+        clamp_hooks: Sequence[ClampHook] = (), nonnegative: Collection[str] = (),
     ) -> None:
         """``real`` is the C type name used for locals (default ``config.ctype``);
         ``helpers`` maps math.h names (double spelling) to C helper functions to call;
         ``sig_hooks`` print ``copysign(pow(fabs(x), c), x)`` as one expression, ``wrap_hooks``
         the angle wrap ``x - 2 pi floor((x + pi) / (2 pi))``, ``clamp_hooks`` the symmetric
-        clamp ``fmin(fmax(x, -m), m)``; ``schedule`` prints the locals in Sethi-Ullman order (see
-        the module docstring)."""
+        clamp ``fmin(fmax(x, -m), m)`` (told whether ``m`` is known >= +0: a constant > 0 or an
+        input entry such as ``"derived[20]"`` listed in ``nonnegative``); ``schedule`` prints
+        the locals in Sethi-Ullman order (see the module docstring)."""
         self.config = config
         self.real = real or config.ctype
         self.pow_hooks = tuple(pow_hooks)
         self.sig_hooks = tuple(sig_hooks)
         self.wrap_hooks = tuple(wrap_hooks)
         self.clamp_hooks = tuple(clamp_hooks)
+        self.nonnegative = frozenset(nonnegative)
         self.schedule = schedule
         self.helpers = dict(helpers or {})
         self.used: set[str] = set()  # helper functions (C names) printed so far
@@ -251,6 +254,7 @@ class CPrinter:
         # ("wrap+", x), ("wrap/", x), ("wrapfloor", x), ("wrap*", x): to find wrap(x); or
         # ("neg", x), ("fmax-", x, m) (fmax(x, -m)): to find fmin(fmax(x, -m), m)
         origin: dict[str, tuple] = {}
+        read: dict[str, str] = {}  # local name -> the input entry it reads ("derived[20]")
 
         def operand(slot: int) -> str:
             return expr[slot]
@@ -279,12 +283,13 @@ class CPrinter:
                 ii, nz = ins
                 used_in.add(ii)
                 text = f"{f.name_in(ii)}[{rows_in[ii][nz]}]"
+                read[name] = text
             else:
                 text = self._signed_power(op, ins, operand, origin)
                 if text is None:
                     text = self._wrapped(op, ins, operand, origin)
                 if text is None:
-                    text = self._clamped(op, ins, operand, const, origin)
+                    text = self._clamped(op, ins, operand, const, origin, read)
                 if text is None:
                     text = self._expression(f, k, op, ins, operand, const)
                 if op == ca.OP_FABS:
@@ -395,7 +400,8 @@ class CPrinter:
         return None
 
     def _clamped(self, op: int, ins: list[int], operand: Callable[[int], str],
-                 const: Mapping[int, float], origin: Mapping[str, tuple]) -> str | None:
+                 const: Mapping[int, float], origin: Mapping[str, tuple],
+                 read: Mapping[str, str]) -> str | None:
         """``fmin(a, m)`` with ``a = fmax(x, -m)`` (either operand order) printed by a clamp
         hook (the locals of ``a`` and ``-m`` are then dropped as dead unless something else
         reads them)."""
@@ -409,11 +415,13 @@ class CPrinter:
             if ins[b] in const:
                 if not (isinstance(m, float) and const[ins[b]] == m):
                     continue
-                m = operand(ins[b])
+                m, nonneg = operand(ins[b]), True  # c > 0 (see _clamp_step)
             elif operand(ins[b]) != m:
                 continue
+            else:
+                nonneg = read.get(m) in self.nonnegative
             for hook in self.clamp_hooks:
-                text = hook(self, x, m)
+                text = hook(self, x, m, nonneg)
                 if text is not None:
                     return text
         return None
