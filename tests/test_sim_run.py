@@ -62,3 +62,22 @@ def test_run_simulation_backends_agree(tmp_path):
     with pytest.raises(ValueError, match="backend"):
         run_simulation(D, [str(sc)], names, tmp_path / "c", backend="gpu")
     assert not (tmp_path / "c").exists()
+
+
+@pytest.mark.parametrize("plant", ["rigid", "euler", "ideal-rigid", "sih"])
+def test_the_reports_name_the_plant_preset_flown(tmp_path, plant):
+    """table2_*.md, tuning.md and report.md name the preset chosen (``--plant sih``: "sih plant
+    preset"), not the model type (PlantConfig.kind: "rigid" for rigid, ideal-rigid and sih)."""
+    sc = tmp_path / "short.toml"
+    sc.write_text('[scenario]\nname = "short"\nduration = 0.5\n'
+                  'initial_attitude = [5.0, 0.0, 0.0]\n')
+    out = tmp_path / "out"
+    res = run_simulation(D, [str(sc)], ["ctsmbaadc", "bssmc"], out, plant=plant, plots=False)
+    label = f"{plant} plant preset"
+    assert f"short ({label}, seed 0)" in (out / "table2_short.md").read_text()
+    assert f"the plant ({label}) and the whole metric window" in (out / "tuning.md").read_text()
+    assert res.plant_label == label
+    assert f"Plant: {label}, seed 0." in write_report(D, out, None).read_text()
+    over = run_simulation(D, [str(sc)], ["ctsmbaadc"], tmp_path / "over", plant=plant,
+                          plant_overrides={"att_delay": 2}, plots=False)
+    assert over.plant_label == f"{label} with att_delay overridden"

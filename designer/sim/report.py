@@ -60,9 +60,10 @@ def write_report(design: Design, out_dir: Path, check_rows: list[dict] | None = 
     res_path = out_dir / "results.json"
     if res_path.exists():
         data = json.loads(res_path.read_text(encoding="utf-8"))
-        plant = data.get("plant", {})
+        # the preset flown (results.json of an older run: only the model type, plant.kind)
+        plant = data.get("plant_label") or f"`{data.get('plant', {}).get('kind')}`"
         parts += ["## Simulation", "",
-                  f"Plant: `{plant.get('kind')}`, seed {data.get('seed')}.  Scenarios: "
+                  f"Plant: {plant}, seed {data.get('seed')}.  Scenarios: "
                   + "; ".join(f"**{md_cell(k)}**: {md_cell(v)}"
                             for k, v in data.get("scenarios", {}).items()),
                   ""]

@@ -55,6 +55,7 @@ class SimulationResults:
     tables: dict[str, list[dict]]  # scenario -> Table II-shaped rows
     tuning: dict[str, RivalGains]  # scenario -> the rivals' gains it was flown with
     files: list[Path] = field(default_factory=list)
+    plant_label: str = "rigid plant preset"  # the preset flown, as the reports name it
 
 
 # PX4's SIH quad (src/modules/simulation/simulator_sih, PX4 02e73e3b): first-order motors of
@@ -83,6 +84,16 @@ def plant_config(plant: str = "rigid", **overrides: object) -> PlantConfig:
     else:
         raise ValueError(f"plant = {plant!r}: must be one of {', '.join(PLANTS)}")
     return cfg.with_(**overrides) if overrides else cfg
+
+
+def preset_label(plant: str = "rigid", overrides: dict | None = None) -> str:
+    """How the report files name the plant: the preset the user chose (``"sih plant preset"``),
+    not its model type (``PlantConfig.kind``, "rigid" for three of the four presets), with the
+    fields ``overrides`` changed."""
+    label = f"{plant} plant preset"
+    if overrides:
+        label += f" with {', '.join(sorted(overrides))} overridden"
+    return label
 
 
 def flight_metrics(res: SimResult) -> dict[str, list[float]]:
@@ -305,6 +316,7 @@ def run_simulation(
                          f"{', '.join(RIVAL_TUNINGS)}")
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)  # only once every argument is known good
+    label = preset_label(plant, plant_overrides)
     tuned = any(c in RIVALS for c in controllers)
     bars = bool(progress) and wanted()  # a bar per scenario over its flights, on a terminal
     setups: dict[str, TuningSetup] = {
@@ -341,7 +353,7 @@ def run_simulation(
                                       for c, m in mets[name].items()},
                                      paper=name == PAPER_SCENARIO)
         md = out_dir / f"table2_{name}.md"
-        md.write_text(M.table2_markdown(tables[name], f"{name} ({cfg.kind} plant, seed {seed})"),
+        md.write_text(M.table2_markdown(tables[name], f"{name} ({label}, seed {seed})"),
                       encoding="utf-8")
         files += [md, M.write_csv(out_dir / f"table2_{name}.csv", tables[name])]
         if plots:
@@ -356,13 +368,13 @@ def run_simulation(
     osc.write_text(oscillation_markdown(runs) + "\n" + log_comparable_markdown(runs, design),
                    encoding="utf-8")
     files.append(osc)
-    files.append(_write_tuning(out_dir / "tuning.md", tuning))
-    res = SimulationResults(design, cfg, seed, scs, runs, mets, tables, tuning, files)
+    files.append(_write_tuning(out_dir / "tuning.md", tuning, label))
+    res = SimulationResults(design, cfg, seed, scs, runs, mets, tables, tuning, files, label)
     files.append(_write_json(out_dir / "results.json", res))
     return res
 
 
-def _write_tuning(path: Path, tunings: dict[str, RivalGains]) -> Path:
+def _write_tuning(path: Path, tunings: dict[str, RivalGains], label: str) -> Path:
     lines = ["# Rival tuning (equal-effort rule)", ""]
     if not tunings:
         lines.append("No tuned rival in this run.")
@@ -372,7 +384,7 @@ def _write_tuning(path: Path, tunings: dict[str, RivalGains]) -> Path:
                      "stabilisation with a constant 20 % torque_max disturbance, 4 s")
             settle = "2 % settling (s)"
         else:
-            where = (f"the plant ({tuning.plant}) and the whole metric window of scenario "
+            where = (f"the plant ({label}) and the whole metric window of scenario "
                      f"{tuning.scenario} it is judged on, the tuning seed's noise")
             settle = "last time outside 0.1° (s)"
         lines += [
@@ -416,6 +428,7 @@ def _write_json(path: Path, res: SimulationResults) -> Path:
     data = {
         "design_digest": res.design.digest(),
         "plant": {k: _jsonable(v) for k, v in asdict(res.plant).items()},
+        "plant_label": res.plant_label,
         "seed": res.seed,
         "scenarios": {k: s.description for k, s in res.scenarios.items()},
         "metrics": _jsonable(res.metrics),
