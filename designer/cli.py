@@ -296,8 +296,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     out = Path(args.out)
     progress = not args.quiet and sys.stderr.isatty()
     try:  # every argument before anything runs or is written
-        _, controllers, _ = resolve_arguments(design, args.scenario, args.controllers,
-                                              args.plant, args.backend)
+        scs, controllers, _ = resolve_arguments(design, args.scenario, args.controllers,
+                                                args.plant, args.backend)
     except KeyError as exc:
         _err(str(exc).strip("'\""))
         return EXIT_USAGE
@@ -333,23 +333,35 @@ def cmd_simulate(args: argparse.Namespace) -> int:
                              rival_tuning=args.rival_tuning)
         if args.montecarlo:
             chosen = {} if args.controllers is None else {"controllers": tuple(args.controllers)}
-            spec = preset_spec(args.plant, precision=args.precision,
-                               rival_tuning=args.rival_tuning, **chosen)
+            # the scenarios named (each a NAME|FILE and the name its files carry), else load
+            flown = (list(zip(args.scenario, scs, strict=True)) if args.scenario
+                     else [(MonteCarloSpec().scenario, MonteCarloSpec().scenario)])
+            runs = [(preset_spec(args.plant, scenario=source, precision=args.precision,
+                                 rival_tuning=args.rival_tuning, **chosen),
+                     "montecarlo" if len(flown) == 1 else f"montecarlo_{name}")
+                    for source, name in flown]
+
+            def fly(client=None) -> None:  # noqa: ANN001 - a dask.distributed.Client
+                for spec, stem in runs:
+                    run_montecarlo(design, args.montecarlo, args.seed, out, progress=progress,
+                                   workers=args.workers, spec=spec, backend=args.backend,
+                                   client=client, drop_diverged=args.drop_diverged, stem=stem)
+
             if args.scheduler:  # every chunk of flights a task of that Dask cluster
                 from designer.sim.montecarlo import dask_client
 
                 try:
                     with dask_client(args.scheduler) as client:
-                        run_montecarlo(design, args.montecarlo, args.seed, out,
-                                       progress=progress, spec=spec, backend=args.backend,
-                                       client=client, drop_diverged=args.drop_diverged)
+                        fly(client)
                 except OSError as exc:  # no scheduler there, or it went away
                     _err(f"--scheduler {args.scheduler}: {exc}")
                     return EXIT_USAGE
             else:
-                run_montecarlo(design, args.montecarlo, args.seed, out, progress=progress,
-                               workers=args.workers, spec=spec, backend=args.backend,
-                               drop_diverged=args.drop_diverged)
+                fly()
+            if len(flown) > 1:  # montecarlo.md: every scenario's table, in the order named
+                (out / "montecarlo.md").write_text("\n".join(
+                    (out / f"montecarlo_{name}.md").read_text(encoding="utf-8")
+                    for _, name in flown), encoding="utf-8")
     except Unstable as exc:
         _err(f"unstable: {exc}")
         return EXIT_FAIL
@@ -732,9 +744,13 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--seed", type=_bounded_int(0, MAX_SEED, "a 64-bit seed"), default=0,
                    help="random seed, a non-negative integer (default 0)")
     s.add_argument("--montecarlo", type=_positive_int, metavar="N",
-                   help="also run N randomised flights per controller of --controllers (load "
-                   "scenario, randomised around the --plant preset: rigid motor lag 8-20 ms, "
-                   "another preset's +-20 %%, noise 0-2x the preset's)")
+                   help="also run N randomised flights per controller of --controllers on each "
+                   "--scenario given, or on the load scenario without --scenario (the "
+                   "documented Monte-Carlo); any scenario can be flown, as every flight's plant "
+                   "carries the 117 g load at arm length in a random direction.  Randomised "
+                   "around the --plant preset: rigid motor lag 8-20 ms, another preset's "
+                   "+-20 %%, noise 0-2x the preset's.  Writes montecarlo.{md,csv,json}; with "
+                   "several scenarios montecarlo_<scenario>.* and montecarlo.md holding all")
     s.add_argument("--drop-diverged", action="store_true",
                    help="count the Monte-Carlo flights that diverge and leave them out of the "
                    "statistics (default: a diverged flight fails the run)")

@@ -121,6 +121,30 @@ def test_simulate_montecarlo_drop_diverged_lists_them(tmp_path):
     assert mc["diverged"] == {"ctsmbaadc": []} and mc["n"] == 2
 
 
+def test_simulate_montecarlo_flies_the_scenarios_named(tmp_path, capsys):
+    """--montecarlo flies each --scenario given (it flew the load scenario whatever --scenario
+    said), one file set per scenario when there are several; load when none is given."""
+    common = ["--controllers", "ctsmbaadc", "--plant", "ideal-rigid", "--no-plots", "-q",
+              "--montecarlo", "2"]
+    one = tmp_path / "one"
+    assert main(["simulate", "--scenario", "stabilisation", *common, "--out", str(one)]) == 0
+    assert json.loads((one / "montecarlo.json").read_text())["scenario"] == "stabilisation"
+    assert "scenario stabilisation, seed 0" in (one / "montecarlo.md").read_text()
+    two = tmp_path / "two"
+    assert main(["simulate", "--scenario", "tracking", "--scenario", "stabilisation", *common,
+                 "--out", str(two)]) == 0
+    for name in ("tracking", "stabilisation"):
+        assert json.loads((two / f"montecarlo_{name}.json").read_text())["scenario"] == name
+        assert (two / f"montecarlo_{name}.csv").is_file()
+    both = (two / "montecarlo.md").read_text()
+    assert 0 < both.index("scenario tracking,") < both.index("scenario stabilisation,")
+    assert not (two / "montecarlo.json").exists()
+    assert both in capsys.readouterr().out
+    default = tmp_path / "default"
+    assert main(["simulate", *common, "--out", str(default)]) == 0
+    assert json.loads((default / "montecarlo.json").read_text())["scenario"] == "load"
+
+
 def test_simulate_backends_print_the_same_table(tmp_path):
     tables = []
     for backend in ("compiled", "numpy"):

@@ -71,7 +71,9 @@ def test_simulate_montecarlo_on_the_sih_preset_flies_around_it(tmp_path):
     from designer.cli import main
 
     out = tmp_path / "mc"
-    rc = main(["simulate", str(SMOOTH), "--plant", "sih", "--scenario", "stabilisation",
+    # the load scenario, which the Monte-Carlo flew whatever --scenario said until it flew the
+    # scenarios named (on the stabilisation one, 1 of these 6 smooth-variant flights diverges)
+    rc = main(["simulate", str(SMOOTH), "--plant", "sih", "--scenario", "load",
                "--controllers", "ctsmbaadc", "--no-plots", "-q", "--montecarlo", "6",
                "--out", str(out)])
     assert rc == 0

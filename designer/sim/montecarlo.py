@@ -224,6 +224,7 @@ def run_montecarlo(
     backend: str = "compiled",
     client=None,  # noqa: ANN001 - a dask.distributed.Client
     drop_diverged: bool = False,
+    stem: str = "montecarlo",
 ) -> dict:
     """Simulate N randomised flights per controller; return (and write) the summary.
 
@@ -236,7 +237,8 @@ def run_montecarlo(
     holds the sampled parameters' ranges.  Raises Unstable if any flight diverged, unless
     ``drop_diverged``: then the summary's ``diverged`` lists each controller's diverged flights
     and the statistics are over its other flights (none left: no statistics).
-    Writes ``montecarlo.json``, ``montecarlo.csv`` and ``montecarlo.md`` when ``out_dir``.
+    Writes ``<stem>.json``, ``<stem>.csv`` and ``<stem>.md`` (``montecarlo.*``) when
+    ``out_dir``.
     """
     spec = spec or MonteCarloSpec()
     if n < 1:
@@ -300,7 +302,7 @@ def run_montecarlo(
     if drop_diverged:
         summary["diverged"] = {c: bad[c].tolist() for c in spec.controllers}
     if out_dir is not None:
-        _write(Path(out_dir), summary)
+        _write(Path(out_dir), summary, stem)
     return summary
 
 
@@ -329,15 +331,15 @@ def _summarise(per, params, spec, n, seed) -> dict:
     return out
 
 
-def _write(out_dir: Path, summary: dict) -> None:
+def _write(out_dir: Path, summary: dict, stem: str = "montecarlo") -> None:
     out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "montecarlo.json").write_text(json.dumps(summary, indent=1), encoding="utf-8")
+    (out_dir / f"{stem}.json").write_text(json.dumps(summary, indent=1), encoding="utf-8")
     rows = []
     for c, cm in summary["controllers"].items():
         for k, axes in cm.items():
             for ax, st in axes.items():
                 rows.append({"controller": c, "metric": k, "axis": ax, **st})
-    write_csv(out_dir / "montecarlo.csv", rows)
+    write_csv(out_dir / f"{stem}.csv", rows)
     lag = [round(1e3 * t, 6) for t in summary["spec"]["motor_tau_up"]]
     lines = [f"### Monte-Carlo: {summary['n']} flights, scenario {summary['scenario']}, "
              f"seed {summary['seed']}", "",
@@ -360,4 +362,4 @@ def _write(out_dir: Path, summary: dict) -> None:
             f"{LABELS.get(c, c)} {len(b)} of {summary['n']} (flights "
             f"{', '.join(map(str, b[:10]))}{', ...' if len(b) > 10 else ''})"
             for c, b in gone.items()) + "."]
-    (out_dir / "montecarlo.md").write_text("\n".join(lines) + "\n", encoding="utf-8")
+    (out_dir / f"{stem}.md").write_text("\n".join(lines) + "\n", encoding="utf-8")
