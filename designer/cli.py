@@ -448,6 +448,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
                     rate_observer=tuple(args.rate_observer),
                     cutoff_range=tuple(args.cutoff_range) if args.cutoff_range else CUTOFF_RANGE,
                     L_range=tuple(args.L_range) if args.L_range else None,
+                    L_per_axis=args.L_per_axis,
                     kp_range=tuple(args.kp_range) if args.kp_range else KP_RANGE,
                     kd_range=tuple(args.kd_range) if args.kd_range else KD_RANGE)
     try:  # a bad space, or a row no candidate can PASS under --require-pass: refused before
@@ -853,6 +854,9 @@ def build_parser() -> argparse.ArgumentParser:
                    metavar=("LO", "HI"),
                    help="range of observer.L, rad/s^4, log-uniform (default: 0.2-5x the "
                    "start's)")
+    s.add_argument("--L-per-axis", dest="L_per_axis", action="store_true",
+                   help="search observer.L per axis (roll, pitch, yaw), each in the L range; "
+                   "always so when the start design has L per axis")
     s.add_argument("-o", "--output", metavar="TUNED.toml",
                    help="the tuned design file (default DIR/tuned.toml)")
     s.add_argument("--out", default="tune", metavar="DIR",

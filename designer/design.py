@@ -76,11 +76,19 @@ class Observer:
     """Finite-time disturbance observer (eq. 5, Table I)."""
 
     rho: tuple[float, float, float] = (2.0, 4.5, 2.0)  # rho1, rho2, rho3
-    L: float = 1.2  # bound on |d''|, rad/s^4
+    # bound on |d''|, rad/s^4: one for every axis, or [roll, pitch, yaw]
+    L: float | tuple[float, float, float] = 1.2
     # torque the observer's model is fed: "applied" (the paper) or "motors" (the applied
     # torque through a first-order model of vehicle.motor_time_constant, so the motor lag is
     # not learnt as a disturbance)
     torque_input: str = "applied"
+
+    @property
+    def L_axes(self) -> tuple[float, float, float]:
+        """L per axis (roll, pitch, yaw): the one number three times, or the array."""
+        if isinstance(self.L, tuple):
+            return self.L
+        return (self.L, self.L, self.L)
 
 
 @dataclass(frozen=True)
@@ -150,6 +158,8 @@ SECTIONS: dict[str, type] = {
 # Value rules checked at load time (structure, not stability).
 _CHOICES = {("controller", "reaching_update"): ("implicit", "explicit"),
             ("observer", "torque_input"): ("applied", "motors")}
+# Keys that are one number for every axis, or an array of 3 (roll, pitch, yaw).
+_NUMBER_OR_AXES = {("observer", "L")}
 # The same, per element of an array.
 _ELEMENT_CHOICES = {("controller", "rate_source"): ("gyro", "observer")}
 _NAME_RULES = {
@@ -263,7 +273,15 @@ def design_from_dict(data: dict[str, Any], source: str = "<dict>") -> Design:
                 continue
             if name not in table:
                 raise DesignError(f"{source}: missing key {full}: it is required")
-            v = _coerce(source, full, table[name], getattr(defaults, name))
+            default = getattr(defaults, name)
+            if (sname, name) in _NUMBER_OR_AXES:  # a number, or one per axis
+                value = table[name]
+                if isinstance(value, list):
+                    default = (0.0, 0.0, 0.0)
+                elif isinstance(value, bool) or not isinstance(value, int | float):
+                    raise DesignError(f"{source}: {full} = {_fmt(value)}: must be a number or "
+                                      "an array of 3 numbers [roll, pitch, yaw]")
+            v = _coerce(source, full, table[name], default)
             if (sname, name) in _CHOICES and v not in _CHOICES[(sname, name)]:
                 allowed = ", ".join(_fmt(c) for c in _CHOICES[(sname, name)])
                 raise DesignError(f"{source}: {full} = {_fmt(v)}: must be one of {allowed}")
@@ -363,7 +381,8 @@ _COMMENTS: dict[str, dict[str, str]] = {
     "observer": {
         "_": "Finite-time disturbance observer (eq. 5, Table I).",
         "rho": "[rho1, rho2, rho3] differentiator gains",
-        "L": "rad/s^4, bound on |d''| (the Lipschitz constant of d')",
+        "L": "rad/s^4, bound on |d''| (the Lipschitz constant of d'); one number, or [roll, "
+        "pitch, yaw]",
         "torque_input": '"applied" (the paper) or "motors" (through a first-order model of '
         "vehicle.motor_time_constant)",
     },

@@ -103,7 +103,7 @@ PARAMS = Layout(
         ("nu", 1, "reaching gain (eq. 12)"),
         ("mu", 1, "reaching damping (eq. 12)"),
         ("rho", 3, "observer gains rho1..rho3 (eq. 5)"),
-        ("L", 1, "observer bound on |d''| (eq. 5)"),
+        ("L", 3, "observer bound on |d''| per axis (eq. 5)"),
         ("J", 3, "inertia Jxx, Jyy, Jzz (kg m^2)"),
         ("torque_max", 3, "torque saturation per axis (N m)"),
         ("torque_authority", 3, "N m per unit normalised torque (PX4 allocator, geometry)"),
@@ -122,7 +122,7 @@ DERIVED = Layout(
         ("k2", 3, ""),
         ("nu", 1, ""),
         ("mu", 1, ""),
-        ("lam", 3, "rho1 L^(1/3), rho2 L^(1/2), rho3 L"),
+        ("lam", 9, "rho1 L^(1/3), rho2 L^(1/2), rho3 L per axis (roll's three first)"),
         ("a", 3, "gyroscopic coefficients of f (eq. 4)"),
         ("J", 3, ""),
         ("Jinv", 3, "g (eq. 4)"),
@@ -154,7 +154,7 @@ def params_vector(design: Design) -> list[float]:
         "nu": (c.nu,),
         "mu": (c.mu,),
         "rho": o.rho,
-        "L": (o.L,),
+        "L": o.L_axes,
         "J": v.inertia,
         "torque_max": v.torque_max,
         "torque_authority": tuple(torque_authority(v)),
@@ -174,7 +174,7 @@ def params_vector(design: Design) -> list[float]:
 def derive(B: Any, p: dict[str, list[Any]]) -> dict[str, list[Any]]:
     """DERIVED from PARAMS."""
     J = p["J"]
-    (L,) = p["L"]
+    L = p["L"]
     rho = p["rho"]
     (w,) = p["sp_omega"]
     (z,) = p["sp_zeta"]
@@ -183,7 +183,8 @@ def derive(B: Any, p: dict[str, list[Any]]) -> dict[str, list[Any]]:
         "k2": p["k2"],
         "nu": p["nu"],
         "mu": p["mu"],
-        "lam": [rho[0] * L ** (1.0 / 3.0), rho[1] * B.sqrt(L), rho[2] * L],
+        "lam": [x for Li in L for x in (rho[0] * Li ** (1.0 / 3.0), rho[1] * B.sqrt(Li),
+                                         rho[2] * Li)],
         "a": [(J[1] - J[2]) / J[0], (J[2] - J[0]) / J[1], (J[0] - J[1]) / J[2]],
         "J": J,
         "Jinv": [1 / J[0], 1 / J[1], 1 / J[2]],
@@ -390,8 +391,9 @@ def core_step(
         g0, g1, g2, un = x["gamma0"][i], x["gamma1"][i], x["gamma2"][i], x["un"][i]
         e = wrap(B, eta[i] - eta_d[i])
         r = (g0 if rate_obs[i] else eta_dot[i]) - eta_d_dot[i]
-        c0, c1, sgn = observer_innovations(B, g0, eta_dot[i], p["lam"])
-        lam0, lam1, lam2 = g1 - c0, g2 - c1, -p["lam"][2] * sgn  # eq. 5
+        lam = p["lam"][3 * i:3 * i + 3]
+        c0, c1, sgn = observer_innovations(B, g0, eta_dot[i], lam)
+        lam0, lam1, lam2 = g1 - c0, g2 - c1, -lam[2] * sgn  # eq. 5
         c = -c0  # Lambda0 - gamma1
         acc = control_acceleration(B, f[i], e, r, p["k1"][i], p["k2"][i], a1, a2, g1, acc_d[i], un,
                                    zone)

@@ -117,7 +117,8 @@ class Reference:
         self.nu, self.mu = c.nu, c.mu
         rho = np.array(o.rho)
         # eq. 5 gains: rho1 L^(1/3), rho2 L^(1/2), rho3 L
-        self.l0, self.l1, self.l2 = rho[0] * np.cbrt(o.L), rho[1] * np.sqrt(o.L), rho[2] * o.L
+        L = np.array(o.L_axes)
+        self.l0, self.l1, self.l2 = rho[0] * np.cbrt(L), rho[1] * np.sqrt(L), rho[2] * L
         jx, jy, jz = (np.float64(j) for j in v.inertia)  # a zero gives inf, not an exception
         self.J = np.array(v.inertia)
         with np.errstate(divide="ignore", invalid="ignore"):

@@ -15,7 +15,9 @@ function of kp, kd: ~13 % of uniform draws pass it on every axis against ~0.3 % 
 ``cutoff_axes`` searches ``controller.torque_cutoff`` on those axes in ``cutoff_range``;
 ``torque_input`` fixes ``observer.torque_input`` of every candidate, ``rate_observer`` sets
 ``controller.rate_source`` to "observer" on those axes of every candidate; ``L_range`` makes L's
-range absolute.  ``torque_cutoff`` and ``torque_input`` are constants of the generated C,
+range absolute; ``L_per_axis`` searches observer.L per axis (``L_roll``, ``L_pitch``, ``L_yaw``,
+each in the L range around the start's axis value), as it always is when the start has L per
+axis.  ``torque_cutoff`` and ``torque_input`` are constants of the generated C,
 which every candidate has anyway (its design hash is in the source), so each candidate is
 compiled once (~0.5 s, :func:`designer.sim.cstep.library`, cached by the source's hash).
 
@@ -165,6 +167,7 @@ class TuneSpec:
     cutoff_axes: tuple[str, ...] = ()  # axes whose controller.torque_cutoff is searched
     cutoff_range: tuple[float, float] = CUTOFF_RANGE  # Hz
     L_range: tuple[float, float] | None = None  # observer.L absolute; None: RANGES["L"]
+    L_per_axis: bool = False  # search observer.L per axis (always when the start has that)
     kp_range: tuple[float, float] = KP_RANGE  # gains="kpkd": every axis's kp, 1/s^2
     kd_range: tuple[float, float] = KD_RANGE  # and kd, 1/s
 
@@ -173,6 +176,11 @@ class TuneSpec:
 
 
 # ----------------------------------------------------------------------------- candidates
+
+
+def _L_per_axis(start: Design, spec: TuneSpec) -> bool:
+    """Search observer.L per axis: asked for, or the start already has one per axis."""
+    return spec.L_per_axis or isinstance(start.observer.L, tuple)
 
 
 def has_linear_zone() -> bool:
@@ -214,7 +222,11 @@ def search_space(start: Design, spec: TuneSpec) -> dict[str, tuple[float, float]
     for i, v in enumerate(o.rho, start=1):
         space[f"rho{i}"] = (v * lo, v * hi)
     lo, hi = RANGES["L"]
-    space["L"] = spec.L_range or (o.L * lo, o.L * hi)
+    if _L_per_axis(start, spec):
+        for a, v in zip(AXES, o.L_axes, strict=True):
+            space[f"L_{a}"] = spec.L_range or (v * lo, v * hi)
+    else:
+        space["L"] = spec.L_range or (o.L * lo, o.L * hi)
     if not _zone_fixed(start, spec):
         space["eps_e"], space["eps_r"] = ZONE_RANGES
     if spec.nu:
@@ -255,7 +267,11 @@ def start_params(start: Design, space: dict,
     else:
         p |= {f"k1_{a}": v for a, v in zip(AXES, c.k1, strict=True)}
         p |= {f"k2_{a}": v for a, v in zip(AXES, c.k2, strict=True)}
-    p |= {f"rho{i}": v for i, v in enumerate(o.rho, start=1)} | {"L": _clip(o.L, space["L"])}
+    p |= {f"rho{i}": v for i, v in enumerate(o.rho, start=1)}
+    if "L" in space:
+        p["L"] = _clip(o.L, space["L"])
+    else:
+        p |= {f"L_{a}": _clip(v, space[f"L_{a}"]) for a, v in zip(AXES, o.L_axes, strict=True)}
     if "nu" in space:
         p["nu"] = _clip(c.nu, space["nu"])
     for a, f in zip(AXES, c.torque_cutoff, strict=True):
@@ -291,7 +307,8 @@ def apply_params(start: Design, params: dict[str, float]) -> Design:
     if any(f"cutoff_{a}" in r for a in AXES):
         c = replace(c, torque_cutoff=tuple(r.get(f"cutoff_{a}", f)
                                            for a, f in zip(AXES, c.torque_cutoff, strict=True)))
-    o = replace(start.observer, rho=(r["rho1"], r["rho2"], r["rho3"]), L=r["L"])
+    L = r["L"] if "L" in r else tuple(r[f"L_{a}"] for a in AXES)
+    o = replace(start.observer, rho=(r["rho1"], r["rho2"], r["rho3"]), L=L)
     return replace(start, controller=c, observer=o, source="<tune candidate>")
 
 
@@ -668,6 +685,12 @@ def _cycles_text(ev: dict) -> str:
     return text
 
 
+def _L_values(d: Design) -> tuple[float, ...]:
+    """observer.L as written: one number, or one per axis."""
+    L = d.observer.L
+    return L if isinstance(L, tuple) else (L,)
+
+
 def _zone_gains(d: Design) -> tuple[tuple[float, ...], tuple[float, ...]]:
     """kp, kd per axis of a design with a linear zone (k1 eps_e^(alpha1 - 1), k2
     eps_r^(alpha2 - 1))."""
@@ -689,8 +712,8 @@ def _param_rows(result: TuneResult, b: Candidate) -> list[str]:
     if kpkd:
         (kp0, kd0), (kp1, kd1) = _zone_gains(sd), _zone_gains(bd)
         pairs += [("kp", kp0, kp1), ("kd", kd0, kd1)]
-    pairs += [("rho", sd.observer.rho, bd.observer.rho), ("L", (sd.observer.L,),
-                                                          (bd.observer.L,))]
+    pairs += [("rho", sd.observer.rho, bd.observer.rho),
+              ("L", _L_values(sd), _L_values(bd))]
     if "eps_e" in sp:
         pairs.append(("linear_zone", sd.controller.linear_zone, bd.controller.linear_zone))
     if "nu" in sp:
@@ -705,9 +728,9 @@ def _param_rows(result: TuneResult, b: Candidate) -> list[str]:
     for name, a, c in pairs:
         keys = {"linear_zone": ["eps_e", "eps_r"],
                 "torque_cutoff": [f"cutoff_{x}" for x in AXES if f"cutoff_{x}" in sp],
-                "L": ["L"]}.get(name, [k for k in sp if k.startswith(name + "_")
-                                       or (name == "rho" and k.startswith("rho"))
-                                       or k == name])
+                "L": [k for k in sp if k == "L" or k.startswith("L_")]}.get(
+                    name, [k for k in sp if k.startswith(name + "_")
+                           or (name == "rho" and k.startswith("rho")) or k == name])
         rng = ("; ".join(f"{k.removeprefix('cutoff_') + ' ' if name == 'torque_cutoff' else ''}"
                          f"{sp[k][0]:.3g}–{sp[k][1]:.3g}" for k in keys)
                or (derived[name] if kpkd and name in derived
@@ -755,7 +778,8 @@ def pareto_markdown(result: TuneResult, feasible: bool = False) -> list[str]:
             f"{c.score['J']:.3f} | {'yes' if c.feasible else 'no'} | "
             f"{', '.join(f'{x:g}' for x in d.controller.k1)} | "
             f"{', '.join(f'{x:g}' for x in d.controller.k2)} | "
-            f"{', '.join(f'{x:g}' for x in d.observer.rho)} | {d.observer.L:g} |"
+            f"{', '.join(f'{x:g}' for x in d.observer.rho)} | "
+            f"{', '.join(f'{x:g}' for x in _L_values(d))} |"
             + (f" {', '.join(f'{x:g}' for x in d.controller.linear_zone)} |" if zone else "")
             + (f" {', '.join(f'{x:g}' for x in d.controller.torque_cutoff)} |" if cut else ""))
     return lines

@@ -311,7 +311,7 @@ def sign_flips(
     error is h lam3 or 2 h lam3 to 1e-3.
     """
     o2, o0 = STATE.offset("gamma2"), STATE.offset("gamma0")
-    lam3 = derived[DERIVED_LAM + 2]
+    lam3 = derived[[DERIVED_LAM + 3 * i + 2 for i in range(3)]]  # rho3 L per axis
     h = np.clip(cases.dt, dt_min, dt_max)[:, None]
     err = np.abs(c_x[:, o2:o2 + 3] - ref_x[:, o2:o2 + 3])
     step = h * lam3

@@ -74,11 +74,14 @@ def phase_margin(kp: float, kd: float, lags: tuple[float, ...], delay: float
     return w, math.degrees(phase)
 
 
-def observer_gains(design: Design, noise: float = GYRO_NOISE_REF) -> tuple[float, float]:
-    """Small-signal gains (l0, l1) of eq. 5's innovations at the gyro noise ``noise``: the
-    slope of lam0 sig^(2/3) at noise and of lam1 sig^(1/2) at lam0 noise^(2/3)."""
+def observer_gains(design: Design, axis: int = 0, noise: float = GYRO_NOISE_REF
+                   ) -> tuple[float, float]:
+    """Small-signal gains (l0, l1) of eq. 5's innovations on one axis at the gyro noise
+    ``noise``: the slope of lam0 sig^(2/3) at noise and of lam1 sig^(1/2) at lam0
+    noise^(2/3)."""
     o = design.observer
-    lam0, lam1 = o.rho[0] * o.L ** (1.0 / 3.0), o.rho[1] * math.sqrt(o.L)
+    L = o.L_axes[axis]
+    lam0, lam1 = o.rho[0] * L ** (1.0 / 3.0), o.rho[1] * math.sqrt(L)
     a0, a1 = (float(a) for a in OBS_EXP[:2])
     return (lam0 * a0 * noise ** (a0 - 1.0),
             lam1 * a1 * (lam0 * noise ** a0) ** (a1 - 1.0))
@@ -95,7 +98,7 @@ def observer_loop(design: Design, axis: int, kp: float, kd: float,
     J = v.inertia[axis]
     tau, tau_f = v.motor_time_constant, output_time_constants(design)[axis]
     tau_g, tau_m = 1.0 / (2.0 * math.pi * GYRO_CUTOFF_HZ), observer_motor_lag(design)
-    l0, l1 = observer_gains(design)
+    l0, l1 = observer_gains(design, axis)
     s = 1j * np.asarray(w, dtype=float)
     lag = lambda t: 1.0 / (1.0 + t * s)  # noqa: E731
     delay, old = np.exp(-1.5 * h * s), np.exp(-h * s)
@@ -184,7 +187,8 @@ def check_small_signal(design: Design) -> CheckResult:
         value = "no linear zone (the paper's law): " + "; ".join(parts)
     fixes = []
     if any(obs):
-        peak, bound = rate_error_peak(design), rate_error_bound(design)
+        peak = max(rate_error_peak(design, i) for i in range(3) if obs[i])
+        bound = rate_error_bound(design)
         value += (f"; the observer's rate errs by up to {peak:.3g} rad/s while eq. 5 learns "
                   "the FTDO row's load step")
         if peak > bound:

@@ -15,7 +15,7 @@ import numpy as np
 from designer import law
 from designer.analysis.result import CheckResult, Verdict
 from designer.backend import NumpyOps
-from designer.design import Design
+from designer.design import AXES, Design
 
 # Levant (2003), recursive form, n = 2: lambda_2, lambda_1, lambda_0 (top to bottom).
 LEVANT_2003 = (2.0, 1.5, 1.1)
@@ -30,9 +30,10 @@ def load_disturbance(design: Design) -> float:
     return 0.117 * G0 * v.arm_length / v.inertia[0]
 
 
-def disturbances(design: Design, t: np.ndarray) -> np.ndarray:
-    """Worst-case-shaped test signals d(t) (rad/s^2), each with |d''| <= L; shape (k, n)."""
-    L = design.observer.L
+def disturbances(design: Design, t: np.ndarray, axis: int = 0) -> np.ndarray:
+    """Worst-case-shaped test signals d(t) (rad/s^2), each with |d''| <= L of the axis (the
+    load's d0 on every axis); shape (k, n)."""
+    L = design.observer.L_axes[axis]
     d0 = load_disturbance(design)
     rows = []
     for w in (1.0, 3.0, 10.0):  # sinusoids at the bound: amplitude L / w^2
@@ -45,14 +46,15 @@ def disturbances(design: Design, t: np.ndarray) -> np.ndarray:
     return np.array(rows)
 
 
-def simulate_observer(design: Design, h: float
+def simulate_observer(design: Design, h: float, axis: int = 0
                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """(t, d, gamma1, gamma0 - eta') for the test signals; eta' integrates d exactly
-    (trapezoid)."""
+    """(t, d, gamma1, gamma0 - eta') for the test signals, with the observer gains of one axis
+    (its L); eta' integrates d exactly (trapezoid)."""
     o = design.observer
-    lam = [o.rho[0] * np.cbrt(o.L), o.rho[1] * np.sqrt(o.L), o.rho[2] * o.L]
+    L = o.L_axes[axis]
+    lam = [o.rho[0] * np.cbrt(L), o.rho[1] * np.sqrt(L), o.rho[2] * L]
     t = np.arange(0.0, HORIZON, h)
-    d = disturbances(design, t)
+    d = disturbances(design, t, axis)
     y = np.concatenate(
         [np.zeros((d.shape[0], 1)), np.cumsum(0.5 * (d[:, 1:] + d[:, :-1]) * h, 1)], 1
     )
@@ -67,12 +69,17 @@ def simulate_observer(design: Design, h: float
     return t, d, est, rate_err
 
 
-def rate_error_peak(design: Design) -> float:
-    """Largest |gamma0 - eta'| (rad/s) of eq. 5 at the loop rate while it learns the test
-    disturbances (the 117 g load from t = 0, plus the |d''| <= L signals): the error of the
-    rate an axis with ``controller.rate_source = "observer"`` feeds the law."""
-    _, _, _, rate_err = simulate_observer(design, design.dt)
+def rate_error_peak(design: Design, axis: int = 0) -> float:
+    """Largest |gamma0 - eta'| (rad/s) of eq. 5 at the loop rate, with one axis's gains, while
+    it learns the test disturbances (the 117 g load from t = 0, plus the |d''| <= L signals):
+    the error of the rate an axis with ``controller.rate_source = "observer"`` feeds the law."""
+    _, _, _, rate_err = simulate_observer(design, design.dt, axis)
     return float(np.max(np.abs(rate_err)))
+
+
+def _fmt_L(design: Design) -> str:
+    L = design.observer.L
+    return "[" + ", ".join(f"{x:g}" for x in L) + "]" if isinstance(L, tuple) else f"{L:g}"
 
 
 def convergence_time(t: np.ndarray, err: np.ndarray, tol: float) -> float:
@@ -93,11 +100,12 @@ def check_observer(design: Design) -> CheckResult:
         f"observer at the loop rate from gamma1 = 0, d = d0 + signals with |d''| <= L "
         f"(d0 = the 117 g load)"
     )
-    if not all(r > 0 for r in rho) or design.observer.L <= 0:
+    L = design.observer.L_axes
+    if not all(r > 0 for r in rho) or not all(x > 0 for x in L):
         return CheckResult(
             name,
             Verdict.FAIL,
-            f"rho = {rho}, L = {design.observer.L:g}",
+            f"rho = {rho}, L = {_fmt_L(design)}",
             rule,
             "rho_i and L must be > 0",
         )
@@ -110,10 +118,15 @@ def check_observer(design: Design) -> CheckResult:
             rule,
             "make every vehicle.inertia entry > 0 (see Positivity)",
         )
-    t, d, est, _ = simulate_observer(design, design.dt)
-    times = [convergence_time(t, est[i] - d[i], TOLERANCE) for i in range(d.shape[0])]
-    worst = max(times)
-    resid = float(np.max(np.abs(est - d)[:, t > HORIZON - 1.0]))
+    axes = {x: i for i, x in reversed(list(enumerate(L)))}  # each distinct L, first axis
+    results, resid = [], 0.0
+    for i in sorted(axes.values()):
+        t, d, est, _ = simulate_observer(design, design.dt, i)
+        results.append((max(convergence_time(t, est[k] - d[k], TOLERANCE)
+                            for k in range(d.shape[0])), i))
+        resid = max(resid, float(np.max(np.abs(est - d)[:, t > HORIZON - 1.0])))
+    worst, at = max(results, key=lambda r: r[0])  # the first axis on a tie
+    where = f" ({AXES[at]}, L {L[at]:g})" if len(axes) > 1 else ""
     family = (
         "= Levant 2003"
         if np.allclose(rho, LEVANT_2003)
@@ -121,7 +134,7 @@ def check_observer(design: Design) -> CheckResult:
     )
     value = (
         f"rho = ({rho[0]:g}, {rho[1]:g}, {rho[2]:g}) {family}; worst convergence "
-        f"{worst:.3g} s, residual {resid:.2g} rad/s^2"
+        f"{worst:.3g} s{where}, residual {resid:.2g} rad/s^2"
     )
     if not np.isfinite(worst):
         return CheckResult(

@@ -29,7 +29,8 @@ def _positive_fields(design: Design) -> list[tuple[str, float]]:
     rows += [("controller.nu", c.nu), ("controller.mu", c.mu), ("controller.un_max", c.un_max)]
     rows += [("controller.alpha1", c.alpha1), ("controller.alpha2", c.alpha2)]
     rows += [(f"observer.rho[{i}]", x) for i, x in enumerate(o.rho)]
-    rows += [("observer.L", o.L)]
+    rows += ([(f"observer.L[{i}]", x) for i, x in enumerate(o.L)] if isinstance(o.L, tuple)
+             else [("observer.L", o.L)])
     return rows
 
 
@@ -59,7 +60,7 @@ def negative_powers(design: Design) -> list[tuple[sp.Expr, sp.Expr]]:
         "k2": list(sp.symbols("k2_0:3", **pos)),
         "nu": [sp.Symbol("nu", **pos)],
         "mu": [sp.Symbol("mu", **pos)],
-        "lam": list(sp.symbols("lam0:3", **pos)),
+        "lam": list(sp.symbols("lam0:9", **pos)),
         "a": list(sp.symbols("a0:3", real=True)),
         "J": list(sp.symbols("J0:3", **pos)),
         "Jinv": list(sp.symbols("Jinv0:3", **pos)),

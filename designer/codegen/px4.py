@@ -106,8 +106,9 @@ _META: dict[str, _Meta] = {
         None, 0.001, 1000.0, 3,
     ),
     "L": _Meta(
-        "OBS_L", ("",), "Observer bound L on |d''|",
-        "Lipschitz bound L of the disturbance derivative used by the observer (eq. 5), rad/s^4.",
+        "OBS_L", _AXIS_SUFFIXES, "Observer bound L on |d''|, {i}",
+        "Lipschitz bound L of the disturbance derivative used by the observer on this axis "
+        "(eq. 5), rad/s^4.",
         None, 0.0001, 1000000.0, 4,
     ),
     "J": _Meta(

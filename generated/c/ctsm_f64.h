@@ -58,9 +58,9 @@ extern "C" {
 #define CTSM_F64_EPARAM_LAST 30
 
 /* Sizes and offsets of the flat layouts of designer/law.py. */
-#define CTSM_F64_PARAMS_SIZE 27
+#define CTSM_F64_PARAMS_SIZE 29
 #define CTSM_F64_STATE_SIZE 24
-#define CTSM_F64_DERIVED_SIZE 41
+#define CTSM_F64_DERIVED_SIZE 47
 #define CTSM_F64_OUTPUT_SIZE 24
 #define CTSM_F64_X_GAMMA0 0  /* x[0..2]: observer estimate of eta' (rad/s) */
 #define CTSM_F64_X_GAMMA1 3  /* x[3..5]: observer estimate of d (rad/s^2) */
@@ -74,19 +74,19 @@ extern "C" {
 #define CTSM_F64_D_K2 3
 #define CTSM_F64_D_NU 6
 #define CTSM_F64_D_MU 7
-#define CTSM_F64_D_LAM 8  /* rho1 L^(1/3), rho2 L^(1/2), rho3 L */
-#define CTSM_F64_D_A 11  /* gyroscopic coefficients of f (eq. 4) */
-#define CTSM_F64_D_J 14
-#define CTSM_F64_D_JINV 17  /* g (eq. 4) */
-#define CTSM_F64_D_TORQUE_MAX 20
-#define CTSM_F64_D_TORQUE_AUTHORITY 23
-#define CTSM_F64_D_GYRO_MAX 26
-#define CTSM_F64_D_X_BOUND 27  /* bounds on |gamma0|, |gamma1|, |gamma2| per axis (ESTATE) */
-#define CTSM_F64_D_UN_MAX 36
-#define CTSM_F64_D_SP_W2 37  /* omega^2 */
-#define CTSM_F64_D_SP_2ZW 38  /* 2 zeta omega */
-#define CTSM_F64_D_DT_MIN 39
-#define CTSM_F64_D_DT_MAX 40
+#define CTSM_F64_D_LAM 8  /* rho1 L^(1/3), rho2 L^(1/2), rho3 L per axis (roll's three first) */
+#define CTSM_F64_D_A 17  /* gyroscopic coefficients of f (eq. 4) */
+#define CTSM_F64_D_J 20
+#define CTSM_F64_D_JINV 23  /* g (eq. 4) */
+#define CTSM_F64_D_TORQUE_MAX 26
+#define CTSM_F64_D_TORQUE_AUTHORITY 29
+#define CTSM_F64_D_GYRO_MAX 32
+#define CTSM_F64_D_X_BOUND 33  /* bounds on |gamma0|, |gamma1|, |gamma2| per axis (ESTATE) */
+#define CTSM_F64_D_UN_MAX 42
+#define CTSM_F64_D_SP_W2 43  /* omega^2 */
+#define CTSM_F64_D_SP_2ZW 44  /* 2 zeta omega */
+#define CTSM_F64_D_DT_MIN 45
+#define CTSM_F64_D_DT_MAX 46
 
 typedef double ctsm_f64_real;
 
@@ -98,7 +98,7 @@ typedef struct {
     ctsm_f64_real nu;                   /* reaching gain (eq. 12) */
     ctsm_f64_real mu;                   /* reaching damping (eq. 12) */
     ctsm_f64_real rho[3];               /* observer gains rho1..rho3 (eq. 5) */
-    ctsm_f64_real L;                    /* observer bound on |d''| (eq. 5) */
+    ctsm_f64_real L[3];                 /* observer bound on |d''| per axis (eq. 5) */
     ctsm_f64_real J[3];                 /* inertia Jxx, Jyy, Jzz (kg m^2) */
     ctsm_f64_real torque_max[3];        /* torque saturation per axis (N m) */
     ctsm_f64_real torque_authority[3];  /* N m per unit normalised torque (PX4 allocator, geometry) */

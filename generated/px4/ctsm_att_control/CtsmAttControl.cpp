@@ -108,7 +108,9 @@ void CtsmAttControl::parameters_update()
 	in_range = param_in_range("CTSM_RHO1", _param_ctsm_rho1.get(), 0.001f, 1000.0f) && in_range;
 	in_range = param_in_range("CTSM_RHO2", _param_ctsm_rho2.get(), 0.001f, 1000.0f) && in_range;
 	in_range = param_in_range("CTSM_RHO3", _param_ctsm_rho3.get(), 0.001f, 1000.0f) && in_range;
-	in_range = param_in_range("CTSM_OBS_L", _param_ctsm_obs_l.get(), 0.0001f, 1000000.0f) && in_range;
+	in_range = param_in_range("CTSM_OBS_L_R", _param_ctsm_obs_l_r.get(), 0.0001f, 1000000.0f) && in_range;
+	in_range = param_in_range("CTSM_OBS_L_P", _param_ctsm_obs_l_p.get(), 0.0001f, 1000000.0f) && in_range;
+	in_range = param_in_range("CTSM_OBS_L_Y", _param_ctsm_obs_l_y.get(), 0.0001f, 1000000.0f) && in_range;
 	in_range = param_in_range("CTSM_JXX", _param_ctsm_jxx.get(), 1e-05f, 10.0f) && in_range;
 	in_range = param_in_range("CTSM_JYY", _param_ctsm_jyy.get(), 1e-05f, 10.0f) && in_range;
 	in_range = param_in_range("CTSM_JZZ", _param_ctsm_jzz.get(), 1e-05f, 10.0f) && in_range;
@@ -144,7 +146,9 @@ void CtsmAttControl::parameters_update()
 	p.rho[0] = _param_ctsm_rho1.get();
 	p.rho[1] = _param_ctsm_rho2.get();
 	p.rho[2] = _param_ctsm_rho3.get();
-	p.L = _param_ctsm_obs_l.get();
+	p.L[0] = _param_ctsm_obs_l_r.get();
+	p.L[1] = _param_ctsm_obs_l_p.get();
+	p.L[2] = _param_ctsm_obs_l_y.get();
 	p.J[0] = _param_ctsm_jxx.get();
 	p.J[1] = _param_ctsm_jyy.get();
 	p.J[2] = _param_ctsm_jzz.get();

@@ -120,10 +120,30 @@ parameters:
         max: 1000.0
         decimal: 3
         volatile: false
-      CTSM_OBS_L:
+      CTSM_OBS_L_R:
         description:
-          short: "Observer bound L on |d''|"
-          long: "Lipschitz bound L of the disturbance derivative used by the observer (eq. 5), rad/s^4."
+          short: "Observer bound L on |d''|, roll"
+          long: "Lipschitz bound L of the disturbance derivative used by the observer on this axis (eq. 5), rad/s^4."
+        type: float
+        default: 1.2
+        min: 0.0001
+        max: 1000000.0
+        decimal: 4
+        volatile: false
+      CTSM_OBS_L_P:
+        description:
+          short: "Observer bound L on |d''|, pitch"
+          long: "Lipschitz bound L of the disturbance derivative used by the observer on this axis (eq. 5), rad/s^4."
+        type: float
+        default: 1.2
+        min: 0.0001
+        max: 1000000.0
+        decimal: 4
+        volatile: false
+      CTSM_OBS_L_Y:
+        description:
+          short: "Observer bound L on |d''|, yaw"
+          long: "Lipschitz bound L of the disturbance derivative used by the observer on this axis (eq. 5), rad/s^4."
         type: float
         default: 1.2
         min: 0.0001
