@@ -526,3 +526,19 @@ def test_tune_on_the_sih_preset_removes_the_limit_cycle(tmp_path: Path) -> None:
     assert max(b.score["ise_by_scenario"].values()) <= 1.0
     rows = run_checks(b.design)
     assert all(x.verdict == "PASS" for x in rows), [(x.check, x.verdict) for x in rows]
+
+
+def test_L_per_axis_is_searched_per_axis() -> None:
+    """--L-per-axis (or a start with L per axis) searches L_roll, L_pitch, L_yaw, each around
+    the start's axis value (or in --L-range); the candidates carry the tuple."""
+    s = _sih_start()
+    space = tune.search_space(s, TuneSpec(L_per_axis=True))
+    assert "L" not in space and all(space[f"L_{a}"] == (0.2 * 1.2, 5.0 * 1.2) for a in AXES)
+    p = tune.start_params(s, space)
+    d = tune.apply_params(s, p | {"L_roll": 3.0, "L_pitch": 2.5, "L_yaw": 0.51234})
+    assert d.observer.L == (3.0, 2.5, 0.5123)
+    start = replace(s, observer=replace(s.observer, L=(3.0, 3.0, 0.5)))
+    auto = tune.search_space(start, TuneSpec(L_range=(0.3, 4.0)))
+    assert [auto[f"L_{a}"] for a in AXES] == [(0.3, 4.0)] * 3 and "L" not in auto
+    assert tune.start_params(start, auto)["L_yaw"] == 0.5
+    assert tune._L_values(d) == (3.0, 2.5, 0.5123) and tune._L_values(s) == (1.2,)
