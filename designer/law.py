@@ -548,6 +548,13 @@ def observer_motor_lag(design: Design) -> float:
             else 0.0)
 
 
+def observer_lambdas(design: Design, axis: int) -> tuple[float, float, float]:
+    """Eq. 5's gains of one axis, (rho1 L^(1/3), rho2 L^(1/2), rho3 L) with that axis's L, as
+    numbers (the graphs derive the same from PARAMS: DERIVED lam)."""
+    rho, L = design.observer.rho, design.observer.L_axes[axis]
+    return (rho[0] * L ** (1.0 / 3.0), rho[1] * math.sqrt(L), rho[2] * L)
+
+
 def rate_from_observer(design: Design) -> tuple[bool, bool, bool]:
     """Per axis, whether the law's rate is the observer's gamma0 (controller.rate_source)."""
     return tuple(r == "observer" for r in design.controller.rate_source)  # type: ignore[return-value]

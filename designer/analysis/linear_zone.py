@@ -39,7 +39,13 @@ import numpy as np
 from designer.analysis.observer import rate_error_peak
 from designer.analysis.result import CheckResult, Verdict
 from designer.design import AXES, Design
-from designer.law import OBS_EXP, observer_motor_lag, output_time_constants, rate_from_observer
+from designer.law import (
+    OBS_EXP,
+    observer_lambdas,
+    observer_motor_lag,
+    output_time_constants,
+    rate_from_observer,
+)
 
 NAME = "Small-signal gain"
 # reference noise levels when there is no zone: the default plant's (designer.sim.plants)
@@ -79,9 +85,7 @@ def observer_gains(design: Design, axis: int = 0, noise: float = GYRO_NOISE_REF
     """Small-signal gains (l0, l1) of eq. 5's innovations on one axis at the gyro noise
     ``noise``: the slope of lam0 sig^(2/3) at noise and of lam1 sig^(1/2) at lam0
     noise^(2/3)."""
-    o = design.observer
-    L = o.L_axes[axis]
-    lam0, lam1 = o.rho[0] * L ** (1.0 / 3.0), o.rho[1] * math.sqrt(L)
+    lam0, lam1, _ = observer_lambdas(design, axis)
     a0, a1 = (float(a) for a in OBS_EXP[:2])
     return (lam0 * a0 * noise ** (a0 - 1.0),
             lam1 * a1 * (lam0 * noise ** a0) ** (a1 - 1.0))

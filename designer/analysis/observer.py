@@ -50,9 +50,7 @@ def simulate_observer(design: Design, h: float, axis: int = 0
                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(t, d, gamma1, gamma0 - eta') for the test signals, with the observer gains of one axis
     (its L); eta' integrates d exactly (trapezoid)."""
-    o = design.observer
-    L = o.L_axes[axis]
-    lam = [o.rho[0] * np.cbrt(L), o.rho[1] * np.sqrt(L), o.rho[2] * L]
+    lam = list(law.observer_lambdas(design, axis))
     t = np.arange(0.0, HORIZON, h)
     d = disturbances(design, t, axis)
     y = np.concatenate(
