@@ -57,7 +57,8 @@ def test_batch_equals_single_flights():
 
 @pytest.mark.parametrize("name", [n for n in NAMES if n != "ctsmbaadc"])
 def test_each_rival_stabilises_the_nominal_plant(name):
-    # stock PX4 yaw is slow on this vehicle (settles in about 9.7 s): give it 15 s
+    # stock PX4 yaw is slow on this vehicle (within 0.1 deg after 13.4 s with its 2 Hz yaw
+    # torque filter, 9.6 s without): give it 15 s
     duration = 15.0 if name == "px4" else 6.0
     res = simulate(D, replace(stabilisation(), duration=duration), make_controller(name, D, 1),
                    ideal_config("euler"), record=False)
