@@ -145,6 +145,24 @@ def test_simulate_montecarlo_flies_the_scenarios_named(tmp_path, capsys):
     assert json.loads((default / "montecarlo.json").read_text())["scenario"] == "load"
 
 
+def test_simulate_montecarlo_names_the_plant_preset(tmp_path):
+    """montecarlo.md says around which preset the noise is drawn ("the sih plant preset's"), not
+    "the base plant's"; a spec built by hand, with no preset, still says the base plant."""
+    from designer.sim.montecarlo import MonteCarloSpec, run_montecarlo
+
+    sc = tmp_path / "short.toml"
+    sc.write_text('[scenario]\nname = "short"\nduration = 0.5\n')
+    out = tmp_path / "sim"
+    assert main(["simulate", "--scenario", str(sc), "--controllers", "ctsmbaadc", "--plant",
+                 "sih", "--no-plots", "-q", "--montecarlo", "2", "--out", str(out)]) == 0
+    mc = (out / "montecarlo.md").read_text()
+    assert "gyro and attitude noise 0–2× the sih plant preset's," in mc
+    assert json.loads((out / "montecarlo.json").read_text())["spec"]["preset"] == "sih"
+    spec = MonteCarloSpec(scenario=str(sc), controllers=("ctsmbaadc",))
+    run_montecarlo(default_design(), 2, 0, tmp_path / "own", spec=spec)
+    assert "0–2× the base plant's," in (tmp_path / "own" / "montecarlo.md").read_text()
+
+
 def test_simulate_backends_print_the_same_table(tmp_path):
     tables = []
     for backend in ("compiled", "numpy"):

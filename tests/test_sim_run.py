@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import json
 
 import numpy as np
 import pytest
@@ -78,6 +79,9 @@ def test_the_reports_name_the_plant_preset_flown(tmp_path, plant):
     assert f"the plant ({label}) and the whole metric window" in (out / "tuning.md").read_text()
     assert res.plant_label == label
     assert f"Plant: {label}, seed 0." in write_report(D, out, None).read_text()
+    # the rivals' tuning record names the preset tuned on too, not PlantConfig.kind
+    assert res.tuning["short"].plant == label
+    assert json.loads((out / "results.json").read_text())["tuning"]["short"]["plant"] == label
     over = run_simulation(D, [str(sc)], ["ctsmbaadc"], tmp_path / "over", plant=plant,
                           plant_overrides={"att_delay": 2}, plots=False)
     assert over.plant_label == f"{label} with att_delay overridden"

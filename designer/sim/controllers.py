@@ -526,7 +526,7 @@ class RivalGains:
     achieved_settling: dict[str, tuple[float, float, float]]
     setup: str = "judged"  # which rule: "judged" (the run's plant and scenario) or "ideal"
     scenario: str = "load"
-    plant: str = "rigid"
+    plant: str = "rigid"  # PlantConfig.kind here; run_simulation records the preset's label
 
 
 def build_rival(name: str, design: Design, n: int, omega: np.ndarray) -> Controller:

@@ -83,6 +83,7 @@ class MonteCarloSpec:
     duration: float | None = None  # s, override the scenario's duration
     precision: str = "f32"  # of the generated C core CTSMBAADC flies (compiled backend)
     rival_tuning: str = "judged"  # the rivals' tuning flight: "judged" (base plant) or "ideal"
+    preset: str | None = None  # the plant preset base is (preset_spec); None: a plant of its own
 
 
 PRESET_LAG_SPREAD = 0.20  # a preset's motor lag is randomised +-20 % around its value
@@ -94,6 +95,7 @@ def preset_spec(plant: str = "rigid", **fields: object) -> MonteCarloSpec:
     from designer.sim.run import plant_config
 
     base = plant_config(plant)
+    fields = {"preset": plant, **fields}
     if plant == "rigid":  # base == PlantConfig(): the spec's own motor range
         return MonteCarloSpec(**fields)
     up = float(np.mean(base.motor_tau_up))
@@ -341,11 +343,13 @@ def _write(out_dir: Path, summary: dict, stem: str = "montecarlo") -> None:
                 rows.append({"controller": c, "metric": k, "axis": ax, **st})
     write_csv(out_dir / f"{stem}.csv", rows)
     lag = [round(1e3 * t, 6) for t in summary["spec"]["motor_tau_up"]]
+    preset = summary["spec"].get("preset")
+    around = f"the {preset} plant preset's" if preset else "the base plant's"
     lines = [f"### Monte-Carlo: {summary['n']} flights, scenario {summary['scenario']}, "
              f"seed {summary['seed']}", "",
              "Per flight: inertia ×(1 ± 30 %) per axis, motor lag up "
              f"{lag[0]:g}–{lag[1]:g} ms (down {summary['spec']['motor_down_ratio']:g}×), gyro "
-             "and attitude noise 0–2× the base plant's, 117 g load at arm length in a random "
+             f"and attitude noise 0–2× {around}, 117 g load at arm length in a random "
              "direction.",
              "", "| controller | metric | roll p50 / p95 / max | pitch p50 / p95 / max | "
              "yaw p50 / p95 / max |", "|---|---|---|---|---|"]

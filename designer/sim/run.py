@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -326,8 +326,9 @@ def run_simulation(
     with Steps(len(scs), "simulate", bars and tuned) as bar:  # the tuning takes seconds
         for name in scs:
             bar.start(f"tuning the rivals (equal-effort rule, {name})")
-            if tuned:
-                tuning[name] = tune_rivals(design, setups[name])
+            if tuned:  # recorded with the preset tuned on, not its model type (gains.plant)
+                where = label if rival_tuning == "judged" else preset_label("euler")
+                tuning[name] = replace(tune_rivals(design, setups[name]), plant=where)
     runs: dict[str, dict[str, SimResult]] = {}
     mets: dict[str, dict[str, dict[str, list[float]]]] = {}
     tables: dict[str, list[dict]] = {}
