@@ -101,7 +101,8 @@ def test_the_montecarlo_of_each_preset_is_one_rule():
     assert tune.mc_spec("sih", "hover", 1.0) == sih
     assert sih.base == SIH_PLANT and sih.motor_tau_up == pytest.approx((0.04, 0.06))
     assert sih.motor_down_ratio == 1.0
-    assert preset_spec("rigid") == MonteCarloSpec()
+    # the default spec, named after its preset (the label montecarlo.md prints)
+    assert preset_spec("rigid") == MonteCarloSpec(preset="rigid")
     assert preset_spec("euler").motor_tau_up == (0.0, 0.0)
     d = default_design()
     got = sample_parameters(d, preset_spec("rigid"), 50, 7)
