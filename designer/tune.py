@@ -178,6 +178,13 @@ class TuneSpec:
 # ----------------------------------------------------------------------------- candidates
 
 
+def _check_axes(option: str, axes: tuple[str, ...]) -> None:
+    """Refuse an option's axis list unless it names distinct axes among AXES."""
+    if any(a not in AXES for a in axes) or len(set(axes)) != len(axes):
+        raise TuneError(f"{option} {','.join(axes)}: a list of distinct axes among "
+                        f"{', '.join(AXES)}")
+
+
 def _L_per_axis(start: Design, spec: TuneSpec) -> bool:
     """Search observer.L per axis: asked for, or the start already has one per axis."""
     return spec.L_per_axis or isinstance(start.observer.L, tuple)
@@ -200,10 +207,7 @@ def search_space(start: Design, spec: TuneSpec) -> dict[str, tuple[float, float]
     if spec.torque_input not in TORQUE_INPUT_CHOICES:
         raise TuneError(f"--torque-input {spec.torque_input!r}: must be one of "
                         f"{', '.join(TORQUE_INPUT_CHOICES)}")
-    bad = [a for a in spec.cutoff_axes if a not in AXES]
-    if bad or len(set(spec.cutoff_axes)) != len(spec.cutoff_axes):
-        raise TuneError(f"--torque-cutoff {','.join(spec.cutoff_axes)}: a list of distinct axes "
-                        f"among {', '.join(AXES)}")
+    _check_axes("--torque-cutoff", spec.cutoff_axes)
     space: dict[str, tuple[float, float]] = {}
     if spec.gains == "kpkd":
         if _zone_fixed(start, spec) and not all(e > 0 for e in c.linear_zone):
@@ -342,10 +346,7 @@ def candidate_base(start: Design, spec: TuneSpec) -> Design:
         base = replace(base, vehicle=replace(base.vehicle, torque_max=hover_torque_max(start)))
     if spec.torque_input != "design" and spec.torque_input != base.observer.torque_input:
         base = replace(base, observer=replace(base.observer, torque_input=spec.torque_input))
-    bad = [a for a in spec.rate_observer if a not in AXES]
-    if bad or len(set(spec.rate_observer)) != len(spec.rate_observer):
-        raise TuneError(f"--rate-observer {','.join(spec.rate_observer)}: a list of distinct "
-                        f"axes among {', '.join(AXES)}")
+    _check_axes("--rate-observer", spec.rate_observer)
     if spec.rate_observer:
         src = tuple("observer" if a in spec.rate_observer else r
                     for a, r in zip(AXES, base.controller.rate_source, strict=True))

@@ -116,9 +116,9 @@ def check_observer(design: Design) -> CheckResult:
             rule,
             "make every vehicle.inertia entry > 0 (see Positivity)",
         )
-    axes = {x: i for i, x in reversed(list(enumerate(L)))}  # each distinct L, first axis
+    axes = sorted({L.index(x) for x in L})  # the first axis of each distinct L
     results, resid = [], 0.0
-    for i in sorted(axes.values()):
+    for i in axes:
         t, d, est, _ = simulate_observer(design, design.dt, i)
         results.append((max(convergence_time(t, est[k] - d[k], TOLERANCE)
                             for k in range(d.shape[0])), i))
