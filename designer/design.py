@@ -69,6 +69,11 @@ class Controller:
     # [roll, pitch, yaw]: the rate in the manifold and the law (eqs. 8, 9, 11): "gyro" (the
     # measured eta', the paper) or "observer" (the observer's estimate gamma0 of eta', eq. 5)
     rate_source: tuple[str, str, str] = ("gyro", "gyro", "gyro")
+    # [roll, pitch, yaw]: feedback of the low-passed rate-error derivative (PX4's rate D):
+    # u gets -J rate_d r' (r' = d/dt of the rate error through a first-order low-pass at
+    # rate_d_cutoff); dimensionless, 0 = none, the paper's law
+    rate_d: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    rate_d_cutoff: float = 30.0  # Hz, the D term's low-pass (PX4 IMU_DGYRO_CUTOFF: 30)
 
 
 @dataclass(frozen=True)
@@ -170,10 +175,12 @@ _NAME_RULES = {
 # Keys that may be left out (files written before they existed); the default is then used.
 OPTIONAL_KEYS = {("loop", "gyro_max"), ("vehicle", "motor_time_constant"),
                  ("controller", "linear_zone"), ("controller", "torque_cutoff"),
-                 ("controller", "rate_source"), ("observer", "torque_input")}
+                 ("controller", "rate_source"), ("controller", "rate_d"),
+                 ("controller", "rate_d_cutoff"), ("observer", "torque_input")}
 # Keys whose every element must be >= 0 (0 switches the feature off), and what 0 means.
 _NONNEGATIVE_AT_LOAD = {("controller", "linear_zone"): "no linear zone",
-                        ("controller", "torque_cutoff"): "no output low-pass"}
+                        ("controller", "torque_cutoff"): "no output low-pass",
+                        ("controller", "rate_d"): "no D term"}
 # Resource bounds on the loop rate: every check simulates at most CHECK_HORIZON_S seconds at
 # the loop rate (designer.analysis.observer.HORIZON) and measures over the last second.
 MIN_RATE_HZ = 10.0
@@ -188,6 +195,7 @@ _POSITIVE_AT_LOAD = {
     ("loop", "stale_timeout"),
     ("setpoint", "omega"),
     ("setpoint", "zeta"),
+    ("controller", "rate_d_cutoff"),
 }
 
 
@@ -321,6 +329,12 @@ def design_from_dict(data: dict[str, Any], source: str = "<dict>") -> Design:
             f"{source}: controller.torque_cutoff = {_fmt(list(cut))}: every element must be "
             f"<= loop.rate_hz / 2 = {loop.rate_hz / 2.0:g} Hz (Nyquist; 0: no output low-pass)"
         )
+    fd = parts["controller"].rate_d_cutoff
+    if not fd <= loop.rate_hz / 2.0:
+        raise DesignError(
+            f"{source}: controller.rate_d_cutoff = {_fmt(fd)}: must be "
+            f"<= loop.rate_hz / 2 = {loop.rate_hz / 2.0:g} Hz (Nyquist)"
+        )
     return Design(**parts, source=source)
 
 
@@ -377,6 +391,9 @@ _COMMENTS: dict[str, dict[str, str]] = {
         "(PX4 MC_YAW_TQ_CUTOFF: 2 on yaw); 0 = none",
         "rate_source": '[roll, pitch, yaw] rate in the law: "gyro" (measured, the paper) or '
         '"observer" (its estimate gamma0)',
+        "rate_d": "[roll, pitch, yaw] dimensionless, rate-error derivative feedback (phase lead "
+        "like PX4's MC_*RATE_D); 0 = none",
+        "rate_d_cutoff": "Hz, low-pass of that derivative (PX4 IMU_DGYRO_CUTOFF: 30)",
     },
     "observer": {
         "_": "Finite-time disturbance observer (eq. 5, Table I).",

@@ -14,7 +14,9 @@ Per axis i (roll, pitch, yaw), with e = wrap(eta - eta_d), r = eta' - eta_d' (eq
 * manifold (eq. 8): s = r' + k1 sig^a1(e) + k2 sig^a2(r), estimated without the unmeasured
   acceleration as s_hat = u_n + (Lambda0 - gamma1);
 * control (eqs. 9, 11): u = J (-f - k1 sig^a1(e) - k2 sig^a2(r) - gamma1 + eta_d'' + u_n);
-* reaching law (eq. 12): u_n' = -mu u_n - (nu + mu |u_n|) sign(s).
+* reaching law (eq. 12): u_n' = -mu u_n - (nu + mu |u_n|) sign(s);
+* optional D term (``controller.rate_d``, not in the paper): u gets -J k_d r'_f, r'_f the
+  low-passed derivative of r, phase lead against the motor lag like PX4's rate D.
 
 Discrete step at sample interval h (one call per gyro sample):
 
@@ -28,7 +30,8 @@ Discrete step at sample interval h (one call per gyro sample):
 5. observer explicit-Euler update fed the *applied* torque u_f (or, with
    ``observer.torque_input = "motors"``, u_f through a first-order model of the motors);
 6. initialisation (first call, reset, and every call while landed): gamma0 = eta',
-   gamma1 = gamma2 = u_n = u_f = u_m = 0, reference filter at the measured attitude at rest.
+   gamma1 = gamma2 = u_n = u_f = u_m = 0, r_f = eta', reference filter at the measured attitude
+   at rest.
 """
 
 from __future__ import annotations
@@ -90,9 +93,11 @@ FILTER_STATE = Layout(
         ("ref_rate", 3, "filtered reference rate eta_d' (rad/s)"),
     )
 )
-# Output low-pass state (controller.torque_cutoff; the applied torque when it is off).
+# Output low-pass state (controller.torque_cutoff; the applied torque when it is off), the
+# observer's motor model, and the D term's low-pass (controller.rate_d).
 OUTPUT_STATE = Layout((("torque_f", 3, "low-passed applied torque (N m)"),
-                       ("torque_m", 3, "motor-model torque the observer is fed (N m)")))
+                       ("torque_m", 3, "motor-model torque the observer is fed (N m)"),
+                       ("rate_f", 3, "low-passed rate error of the D term (rad/s)")))
 STATE = Layout(CORE_STATE.blocks + FILTER_STATE.blocks + OUTPUT_STATE.blocks)
 
 # Run-time parameters, as the user sets them (PX4 parameters map onto these).
@@ -249,6 +254,12 @@ def alpha_filter(y: Any, u: Any, h: Any, tau: float) -> Any:
     return y + h / (h + tau) * (u - y)
 
 
+def rate_derivative(r: Any, r_f: Any, h: Any, tau_d: float) -> Any:
+    """r'_f of the D term: the derivative of alpha_filter(r_f, r, h, tau_d), (r - r_f) / (h +
+    tau_d) (a first-order low-passed derivative, PX4's D term with IMU_DGYRO_CUTOFF)."""
+    return (r - r_f) / (h + tau_d)
+
+
 def sig_zone(B: Any, x: Any, a: Any, eps: float = 0.0) -> Any:
     """sig^a(x) with a linear zone |x| < eps: eps^(a-1) x there, |x|^a sign(x) outside
     (continuous, slope bounded by eps^(a-1) instead of unbounded at 0); eps = 0 is sig^a.
@@ -365,6 +376,7 @@ def core_step(
     tau_f: tuple[float, float, float] = (0.0, 0.0, 0.0),
     tau_m: float = 0.0,
     rate_obs: tuple[bool, bool, bool] = (False, False, False),
+    rate_d: tuple[tuple[float, float], ...] = ((0.0, 0.0),) * 3,
 ) -> tuple[dict[str, list[Any]], dict[str, list[Any]]]:
     """One sample of observer + HCNTSMC + reaching law + output low-pass.  Returns (next core
     and output-filter state, outputs).
@@ -379,6 +391,10 @@ def core_step(
     ``rate_obs[i]`` (controller.rate_source "observer"): the rate error of the law is
     gamma0 - eta_d' instead of eta' - eta_d' (the observer's estimate of eta', this sample's
     prediction; the observer itself, f and the rest still use the measured eta').
+    ``rate_d[i]`` = (k_d, tau_d) (controller.rate_d, 1/(2 pi rate_d_cutoff)): the law's
+    acceleration gets -k_d r'_f, r'_f = (r - r_f) / (h + tau_d) the derivative of the rate error
+    through the first-order low-pass r_f+ = r_f + h / (h + tau_d) (r - r_f) (k_d = 0: none,
+    r_f follows r).
     """
     a1, a2 = alpha
     (nu,) = p["nu"]
@@ -397,6 +413,12 @@ def core_step(
         c = -c0  # Lambda0 - gamma1
         acc = control_acceleration(B, f[i], e, r, p["k1"][i], p["k2"][i], a1, a2, g1, acc_d[i], un,
                                    zone)
+        kdd, tau_d = rate_d[i]
+        if kdd > 0.0:
+            acc = acc - kdd * rate_derivative(r, x["rate_f"][i], h, tau_d)
+            nxt["rate_f"].append(alpha_filter(x["rate_f"][i], r, h, tau_d))
+        else:
+            nxt["rate_f"].append(r)
         u = p["J"][i] * acc
         tmax = p["torque_max"][i]
         u_sat = clamp(B, u, -tmax, tmax)
@@ -490,6 +512,7 @@ def init_state(B: Any, eta: list[Any], eta_dot: list[Any]) -> dict[str, list[Any
         "ref_rate": list(zero),
         "torque_f": list(zero),
         "torque_m": list(zero),
+        "rate_f": list(eta_dot),  # the rate error at rest reference: the D term starts at 0
     }
 
 
@@ -555,6 +578,13 @@ def observer_lambdas(design: Design, axis: int) -> tuple[float, float, float]:
     return (rho[0] * L ** (1.0 / 3.0), rho[1] * math.sqrt(L), rho[2] * L)
 
 
+def rate_d_terms(design: Design) -> tuple[tuple[float, float], ...]:
+    """Per axis (k_d, tau_d) of the D term: controller.rate_d and 1/(2 pi rate_d_cutoff)."""
+    c = design.controller
+    tau_d = 1.0 / (2.0 * math.pi * c.rate_d_cutoff)
+    return tuple((float(k), tau_d) for k in c.rate_d)
+
+
 def rate_from_observer(design: Design) -> tuple[bool, bool, bool]:
     """Per axis, whether the law's rate is the observer's gamma0 (controller.rate_source)."""
     return tuple(r == "observer" for r in design.controller.rate_source)  # type: ignore[return-value]
@@ -569,6 +599,7 @@ def build_graphs(design: Design) -> Graphs:
     tau_f = output_time_constants(design)
     tau_m = observer_motor_lag(design)
     rate_obs = rate_from_observer(design)
+    rate_d = rate_d_terms(design)
 
     pv = ca.SX.sym("params", PARAMS.size)
     der = derive(B, PARAMS.split(pv))
@@ -600,6 +631,7 @@ def build_graphs(design: Design) -> Graphs:
         tau_f=tau_f,
         tau_m=tau_m,
         rate_obs=rate_obs,
+        rate_d=rate_d,
     )
     f_core = ca.Function(
         "core",
@@ -639,7 +671,7 @@ def build_graphs(design: Design) -> Graphs:
     fnxt, (ref, rate, acc) = feed_forward(fnxt, sample, target, sl(ffm), sl(rff), sl(aff))
     cnxt, cout = core_step(B, xs, e_m, r_m, ref, rate, acc, hh, p, alpha, implicit,
                            applied=(sl(tap), use_app), zone=zone, tau_f=tau_f, tau_m=tau_m,
-                           rate_obs=rate_obs)
+                           rate_obs=rate_obs, rate_d=rate_d)
     outs = dict(cout)
     outs["torque_norm"] = [cout["torque"][i] / p["torque_authority"][i] for i in range(3)]
     outs["eta"] = e_m

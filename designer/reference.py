@@ -89,18 +89,19 @@ class State:
     ref_rate: np.ndarray
     torque_f: np.ndarray
     torque_m: np.ndarray
+    rate_f: np.ndarray
 
     def as_vector(self) -> np.ndarray:
-        """(..., 24) in the order of designer.law.STATE."""
+        """(..., 27) in the order of designer.law.STATE."""
         return np.concatenate(
             [self.gamma0, self.gamma1, self.gamma2, self.un, self.ref, self.ref_rate,
-             self.torque_f, self.torque_m], axis=-1
+             self.torque_f, self.torque_m, self.rate_f], axis=-1
         )
 
     @classmethod
     def from_vector(cls, v: np.ndarray) -> State:
         v = np.asarray(v, dtype=float)
-        return cls(*(v[..., 3 * i : 3 * i + 3].copy() for i in range(8)))
+        return cls(*(v[..., 3 * i : 3 * i + 3].copy() for i in range(9)))
 
     def copy(self) -> State:
         return State(*(np.array(a, copy=True) for a in vars(self).values()))
@@ -136,6 +137,9 @@ class Reference:
         self.tau_m = v.motor_time_constant if o.torque_input == "motors" else 0.0
         # per axis: the law's rate is the observer's gamma0 (controller.rate_source)
         self.rate_obs = np.array([r == "observer" for r in c.rate_source])
+        # D term (controller.rate_d): gain per axis, its low-pass time constant
+        self.kdd = np.array(c.rate_d, dtype=float)
+        self.tau_d = 1.0 / (2.0 * np.pi * c.rate_d_cutoff)
 
     # ---- pieces
 
@@ -156,6 +160,7 @@ class Reference:
             z.copy(),
             z.copy(),
             z.copy(),
+            np.array(eta_dot, dtype=float),
         )
 
     def core(
@@ -194,6 +199,10 @@ class Reference:
             + eta_d_ddot
             + st.un
         )
+        # D term: -J k_d (r - r_f) / (h + tau_d), r_f the rate error's first-order low-pass
+        u = u - self.J * self.kdd * (r - st.rate_f) / (h + self.tau_d)
+        rate_f = np.where(self.kdd > 0.0,
+                          st.rate_f + h / (h + self.tau_d) * (r - st.rate_f), r)
         u_sat = np.clip(u, -self.torque_max, self.torque_max)
         # eq. 12
         gain = self.nu + self.mu * np.abs(st.un)
@@ -223,6 +232,7 @@ class Reference:
             st.ref_rate,
             u_app,
             u_obs,
+            rate_f,
         )
         out = {"torque": u_app, "torque_cmd": u, "s_hat": s_hat, "d_hat": st.gamma1, "e": e}
         return new, out

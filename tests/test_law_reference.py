@@ -29,7 +29,8 @@ def random_cases(rng: np.random.Generator, n: int) -> dict[str, np.ndarray]:
     x[:, :12] = rng.normal(size=(n, 12)) * scale
     x[:, 12:15] = eta_sp - rng.normal(size=(n, 3)) * 0.2 * scale
     x[:, 15:18] = rng.normal(size=(n, 3)) * scale
-    x[:, 18:24] = rng.uniform(-1.0, 1.0, size=(n, 6)) * scale  # output low-pass, motor model
+    # output low-pass, motor model, D-term low-pass
+    x[:, 18:27] = rng.uniform(-1.0, 1.0, size=(n, 9)) * scale
     x[: n // 10, 12:15] = eta_sp[: n // 10]  # zero reference error
     dt = rng.choice([1e-4, 0.0025, 0.004, 0.05], size=n)  # inside and outside the dt clamp
     return {"x": x, "q": q, "omega": omega, "q_sp": q_sp, "dt": dt, "eta": eta, "eta_sp": eta_sp}
@@ -42,14 +43,17 @@ def test_core_agrees_to_1e12(design):
     der = np.array(g.derive(law.params_vector(design))).ravel()
     rng = np.random.default_rng(11)
     worst = 0.0
-    core_x = np.r_[0:12, 18:24]  # CORE_STATE + OUTPUT_STATE
+    core_x = np.r_[0:12, 18:27]  # CORE_STATE + OUTPUT_STATE
     mixed = ("observer", "gyro", "observer")
-    for update, cutoff, obs_in, rate in (("implicit", (0.0, 0.0, 0.0), "applied", GYRO),
-                                         ("explicit", (0.0, 0.0, 0.0), "applied", GYRO),
-                                         ("implicit", (30.0, 8.0, 2.0), "motors", GYRO),
-                                         ("implicit", (0.0, 0.0, 2.0), "motors", mixed)):
+    no_d, with_d = (0.0, 0.0, 0.0), (0.3, 0.0, 0.8)
+    for update, cutoff, obs_in, rate, kdd in (
+            ("implicit", (0.0, 0.0, 0.0), "applied", GYRO, no_d),
+            ("explicit", (0.0, 0.0, 0.0), "applied", GYRO, no_d),
+            ("implicit", (30.0, 8.0, 2.0), "motors", GYRO, no_d),
+            ("implicit", (0.0, 0.0, 2.0), "motors", mixed, no_d),
+            ("implicit", (0.0, 8.0, 0.0), "applied", mixed, with_d)):
         d = with_section(design, "controller", reaching_update=update, torque_cutoff=cutoff,
-                         rate_source=rate)
+                         rate_source=rate, rate_d=kdd, rate_d_cutoff=25.0)
         d = with_section(d, "observer", torque_input=obs_in)
         g = law.build_graphs(d)
         ref = Reference(d)
