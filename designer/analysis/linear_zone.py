@@ -44,6 +44,7 @@ from designer.law import (
     observer_lambdas,
     observer_motor_lag,
     output_time_constants,
+    rate_d_terms,
     rate_from_observer,
 )
 
@@ -91,13 +92,28 @@ def observer_gains(design: Design, axis: int = 0, noise: float = GYRO_NOISE_REF
             lam1 * a1 * (lam0 * noise ** a0) ** (a1 - 1.0))
 
 
+def gyro_loop(design: Design, axis: int, kp: float, kd: float, w: np.ndarray) -> np.ndarray:
+    """L(jw) of one axis whose law reads the gyro, with the D term (controller.rate_d k_dd
+    through its first-order low-pass tau_d): (kp + kd s + k_dd s^2 / (1 + tau_d s)) / s^2 x
+    the motors, the output low-pass, PX4's gyro low-pass and 1.5 samples of delay (the loop
+    :func:`phase_margin` bisects, with the D term's second zero)."""
+    tau, tau_f = design.vehicle.motor_time_constant, output_time_constants(design)[axis]
+    kdd, tau_d = rate_d_terms(design)[axis]
+    tau_g = 1.0 / (2.0 * math.pi * GYRO_CUTOFF_HZ)
+    s = 1j * np.asarray(w, dtype=float)
+    lead = kp + kd * s + kdd * s * s / (1.0 + tau_d * s)
+    lags = 1.0 / ((1.0 + tau * s) * (1.0 + tau_f * s) * (1.0 + tau_g * s))
+    return lead / (s * s) * lags * np.exp(-1.5 * design.dt * s)
+
+
 def observer_loop(design: Design, axis: int, kp: float, kd: float,
                   w: np.ndarray) -> np.ndarray:
     """L(jw) at the torque command of one axis whose law reads the observer's rate: plant
     1/(J s^2) behind the motors and the output low-pass, attitude measured with 1.5 h of
     delay, the gyro also through PX4's low-pass; eq. 5 linearised (:func:`observer_gains`),
     fed the applied torque (through its motor model when torque_input is "motors"); the law
-    u = J (-kp e - kd gamma0 - gamma1) with gamma0, gamma1 one sample old."""
+    u = J (-kp e - kd gamma0 - gamma1) with gamma0, gamma1 one sample old (and the D term's
+    -k_dd s / (1 + tau_d s) gamma0 when controller.rate_d asks for one)."""
     v, h = design.vehicle, design.dt
     J = v.inertia[axis]
     tau, tau_f = v.motor_time_constant, output_time_constants(design)[axis]
@@ -114,7 +130,9 @@ def observer_loop(design: Design, axis: int, kp: float, kd: float,
     det = (s + l0) * s + l1 * l0
     g0 = ((l0 * y + u_obs / J) * s + l1 * l0 * y) / det
     g1 = ((s + l0) * l1 * l0 * y - l1 * l0 * (l0 * y + u_obs / J)) / det
-    return J * (kp * e + kd * old * g0 + old * g1)
+    kdd, tau_d = rate_d_terms(design)[axis]
+    rate_gain = kd + kdd * s / (1.0 + tau_d * s)
+    return J * (kp * e + rate_gain * old * g0 + old * g1)
 
 
 def loop_margin(resp: np.ndarray, w: np.ndarray) -> tuple[float, float]:
@@ -149,10 +167,13 @@ def small_signal(design: Design) -> list[dict[str, float]]:
     for i in range(3):
         kp = _slope(c.k1[i], c.alpha1, eps_e, ATT_NOISE_REF)
         kd = _slope(c.k2[i], c.alpha2, eps_r, GYRO_NOISE_REF)
-        roots = np.roots([1.0, kd, kp])
+        kdd = c.rate_d[i]
+        roots = np.roots([1.0 + kdd, kd, kp])
         lags = (tau, tau_f[i], tau_g)
         if from_obs[i]:
             wc, pm = loop_margin(observer_loop(design, i, kp, kd, grid), grid)
+        elif kdd > 0.0:
+            wc, pm = loop_margin(gyro_loop(design, i, kp, kd, grid), grid)
         else:
             wc, pm = phase_margin(kp, kd, lags, 1.5 * h)
         rows.append({"kp": kp, "kd": kd, "pole": float(-roots.real.max()), "wc": wc, "pm": pm})
@@ -163,7 +184,9 @@ def check_small_signal(design: Design) -> CheckResult:
     c = design.controller
     eps_e, eps_r = c.linear_zone
     zone = eps_e > 0 and eps_r > 0
-    rule = (f"phase margin of (kp + kd s)/s^2 with the motors (tau = motor_time_constant), the "
+    rule = (f"phase margin of (kp + kd s + k_dd s^2 / (1 + tau_d s))/s^2 (k_dd, tau_d the D "
+            f"term of controller.rate_d, rate_d_cutoff; 0 without) with the motors (tau = "
+            f"motor_time_constant), the "
             f"output low-pass (controller.torque_cutoff), PX4's {GYRO_CUTOFF_HZ:g} Hz gyro "
             f"low-pass and 1.5 samples of delay >= {PM_WARN_DEG:g} deg (WARN); kp, kd the "
             "small-signal gains "
@@ -179,7 +202,8 @@ def check_small_signal(design: Design) -> CheckResult:
     rows = small_signal(design)
     obs = rate_from_observer(design)
     parts = [f"{AXES[i]}{' (rate: observer)' if obs[i] else ''} kp {r['kp']:.3g} kd "
-             f"{r['kd']:.3g} PM {r['pm']:.0f} deg at {r['wc']:.3g} rad/s"
+             f"{r['kd']:.3g}{f' D {c.rate_d[i]:.3g}' if c.rate_d[i] > 0 else ''} "
+             f"PM {r['pm']:.0f} deg at {r['wc']:.3g} rad/s"
              for i, r in enumerate(rows)]
     if zone:
         value = (f"linear zone |e| < {eps_e:g} rad, |e'| < {eps_r:g} rad/s: finite time to it, "
@@ -207,7 +231,7 @@ def check_small_signal(design: Design) -> CheckResult:
     if low:
         how = ("widen controller.linear_zone or lower k1 and k2 (kp = k1 eps_e^(alpha1 - 1), "
                "kd = k2 eps_r^(alpha2 - 1)): a crossover below 1 / (2 tau) keeps the motor lag "
-               "under 27 deg" if zone else
+               "under 27 deg; or add phase lead with controller.rate_d" if zone else
                "set controller.linear_zone (e.g. [0.02, 0.2]) or lower k2")
         fixes.insert(0, f"the motors cannot follow the small-signal gain ({', '.join(low)}): "
                      f"{how}")
