@@ -406,6 +406,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
         CUTOFF_RANGE,
         KD_RANGE,
         KP_RANGE,
+        RATE_D_RANGE,
         SCENARIO_SETS,
         Objective,
         TuneError,
@@ -447,6 +448,8 @@ def cmd_tune(args: argparse.Namespace) -> int:
                     torque_input=args.torque_input, cutoff_axes=tuple(args.torque_cutoff),
                     rate_observer=tuple(args.rate_observer),
                     cutoff_range=tuple(args.cutoff_range) if args.cutoff_range else CUTOFF_RANGE,
+                    rate_d_axes=tuple(args.rate_d),
+                    rate_d_range=tuple(args.rate_d_range) if args.rate_d_range else RATE_D_RANGE,
                     L_range=tuple(args.L_range) if args.L_range else None,
                     L_per_axis=args.L_per_axis,
                     kp_range=tuple(args.kp_range) if args.kp_range else KP_RANGE,
@@ -850,6 +853,12 @@ def build_parser() -> argparse.ArgumentParser:
                    "axes, e.g. yaw or roll,pitch,yaw (default: the start's, not searched)")
     s.add_argument("--cutoff-range", type=_positive_float, nargs=2, metavar=("LO", "HI"),
                    help="range of the searched torque_cutoff, Hz, log-uniform (default 0.5 5)")
+    s.add_argument("--rate-d", type=_axes_list, default=(), metavar="AXES",
+                   help="search controller.rate_d (the D term: phase lead against the motor "
+                   "lag) on these axes, e.g. roll,pitch (default: the start's, not searched)")
+    s.add_argument("--rate-d-range", type=_positive_float, nargs=2, metavar=("LO", "HI"),
+                   help="range of the searched rate_d, dimensionless, log-uniform "
+                   "(default 0.01 1.5)")
     s.add_argument("--L-range", dest="L_range", type=_positive_float, nargs=2,
                    metavar=("LO", "HI"),
                    help="range of observer.L, rad/s^4, log-uniform (default: 0.2-5x the "

@@ -12,12 +12,13 @@ Actuators row's PASS bound: a choice about the vehicle, so the user's to make). 
 (:data:`KP_RANGE`, :data:`KD_RANGE`) instead of k1, k2, which follow as k1 = kp
 eps_e^(1 - alpha1), k2 = kd eps_r^(1 - alpha2) (the Small-signal gain row's phase margin is a
 function of kp, kd: ~13 % of uniform draws pass it on every axis against ~0.3 % with k1, k2);
-``cutoff_axes`` searches ``controller.torque_cutoff`` on those axes in ``cutoff_range``;
+``cutoff_axes`` searches ``controller.torque_cutoff`` on those axes in ``cutoff_range``,
+``rate_d_axes`` ``controller.rate_d`` (the D term, ``rated_roll``, ...) in ``rate_d_range``;
 ``torque_input`` fixes ``observer.torque_input`` of every candidate, ``rate_observer`` sets
 ``controller.rate_source`` to "observer" on those axes of every candidate; ``L_range`` makes L's
 range absolute; ``L_per_axis`` searches observer.L per axis (``L_roll``, ``L_pitch``, ``L_yaw``,
 each in the L range around the start's axis value), as it always is when the start has L per
-axis.  ``torque_cutoff`` and ``torque_input`` are constants of the generated C,
+axis.  ``torque_cutoff``, ``rate_d`` and ``torque_input`` are constants of the generated C,
 which every candidate has anyway (its design hash is in the source), so each candidate is
 compiled once (~0.5 s, :func:`designer.sim.cstep.library`, cached by the source's hash).
 
@@ -95,6 +96,9 @@ GAINS_CHOICES = ("k1k2", "kpkd")
 # controller.torque_cutoff of the searched axes, Hz (log-uniform); a start without a low-pass
 # (0) enters at the top of the range, the least filtering
 CUTOFF_RANGE = (0.5, 5.0)
+# controller.rate_d (the D term) of the searched axes, dimensionless (log-uniform); a start
+# without one (0) enters at the bottom of the range, the least lead
+RATE_D_RANGE = (0.01, 1.5)
 TORQUE_INPUT_CHOICES = ("design", "applied", "motors")
 ZONE_RANGES = ((1e-3, 0.05), (1e-2, 1.0))  # eps_e rad, eps_r rad/s
 # nu, rad/s^3, absolute: from where the Reaching time row passes (|s0|/nu <= MAX_REACHING) to
@@ -166,6 +170,8 @@ class TuneSpec:
     rate_observer: tuple[str, ...] = ()  # axes whose controller.rate_source is "observer"
     cutoff_axes: tuple[str, ...] = ()  # axes whose controller.torque_cutoff is searched
     cutoff_range: tuple[float, float] = CUTOFF_RANGE  # Hz
+    rate_d_axes: tuple[str, ...] = ()  # axes whose controller.rate_d (D term) is searched
+    rate_d_range: tuple[float, float] = RATE_D_RANGE
     L_range: tuple[float, float] | None = None  # observer.L absolute; None: RANGES["L"]
     L_per_axis: bool = False  # search observer.L per axis (always when the start has that)
     kp_range: tuple[float, float] = KP_RANGE  # gains="kpkd": every axis's kp, 1/s^2
@@ -208,6 +214,7 @@ def search_space(start: Design, spec: TuneSpec) -> dict[str, tuple[float, float]
         raise TuneError(f"--torque-input {spec.torque_input!r}: must be one of "
                         f"{', '.join(TORQUE_INPUT_CHOICES)}")
     _check_axes("--torque-cutoff", spec.cutoff_axes)
+    _check_axes("--rate-d", spec.rate_d_axes)
     space: dict[str, tuple[float, float]] = {}
     if spec.gains == "kpkd":
         if _zone_fixed(start, spec) and not all(e > 0 for e in c.linear_zone):
@@ -238,6 +245,9 @@ def search_space(start: Design, spec: TuneSpec) -> dict[str, tuple[float, float]
     for a in AXES:
         if a in spec.cutoff_axes:
             space[f"cutoff_{a}"] = spec.cutoff_range
+    for a in AXES:
+        if a in spec.rate_d_axes:
+            space[f"rated_{a}"] = spec.rate_d_range
     for name, (lo, hi) in space.items():
         if not (0 < lo < hi and math.isfinite(hi)):
             raise TuneError(f"{start.source}: cannot search {name}: the start value gives the "
@@ -282,6 +292,9 @@ def start_params(start: Design, space: dict,
         if f"cutoff_{a}" in space:
             rng = space[f"cutoff_{a}"]
             p[f"cutoff_{a}"] = _clip(f, rng) if f > 0 else rng[1]
+    for a, k in zip(AXES, c.rate_d, strict=True):
+        if f"rated_{a}" in space:
+            p[f"rated_{a}"] = _clip(k, space[f"rated_{a}"])
     order = list(space)
     return {k: float(p[k]) for k in sorted(p, key=order.index)}
 
@@ -311,6 +324,9 @@ def apply_params(start: Design, params: dict[str, float]) -> Design:
     if any(f"cutoff_{a}" in r for a in AXES):
         c = replace(c, torque_cutoff=tuple(r.get(f"cutoff_{a}", f)
                                            for a, f in zip(AXES, c.torque_cutoff, strict=True)))
+    if any(f"rated_{a}" in r for a in AXES):
+        c = replace(c, rate_d=tuple(r.get(f"rated_{a}", k)
+                                    for a, k in zip(AXES, c.rate_d, strict=True)))
     L = r["L"] if "L" in r else tuple(r[f"L_{a}"] for a in AXES)
     o = replace(start.observer, rho=(r["rho1"], r["rho2"], r["rho3"]), L=L)
     return replace(start, controller=c, observer=o, source="<tune candidate>")
@@ -722,6 +738,8 @@ def _param_rows(result: TuneResult, b: Candidate) -> list[str]:
     if any(k.startswith("cutoff_") for k in sp):
         pairs.append(("torque_cutoff", sd.controller.torque_cutoff,
                       bd.controller.torque_cutoff))
+    if any(k.startswith("rated_") for k in sp):
+        pairs.append(("rate_d", sd.controller.rate_d, bd.controller.rate_d))
     if sd.vehicle.torque_max != bd.vehicle.torque_max:
         pairs.append(("torque_max", sd.vehicle.torque_max, bd.vehicle.torque_max))
     derived = {"k1": "kp eps_e^(1 - alpha1) (--gains kpkd)",
@@ -729,10 +747,11 @@ def _param_rows(result: TuneResult, b: Candidate) -> list[str]:
     for name, a, c in pairs:
         keys = {"linear_zone": ["eps_e", "eps_r"],
                 "torque_cutoff": [f"cutoff_{x}" for x in AXES if f"cutoff_{x}" in sp],
+                "rate_d": [f"rated_{x}" for x in AXES if f"rated_{x}" in sp],
                 "L": [k for k in sp if k == "L" or k.startswith("L_")]}.get(
                     name, [k for k in sp if k.startswith(name + "_")
                            or (name == "rho" and k.startswith("rho")) or k == name])
-        rng = ("; ".join(f"{k.removeprefix('cutoff_') + ' ' if name == 'torque_cutoff' else ''}"
+        rng = ("; ".join(f"{k.split('_')[1] + ' ' if name in ('torque_cutoff', 'rate_d') else ''}"
                          f"{sp[k][0]:.3g}–{sp[k][1]:.3g}" for k in keys)
                or (derived[name] if kpkd and name in derived
                    else "the frame's hover torque (--torque-max hover)"))
@@ -765,10 +784,12 @@ def pareto_markdown(result: TuneResult, feasible: bool = False) -> list[str]:
     b = result.best
     zone = "eps_e" in result.space
     cut = any(k.startswith("cutoff_") for k in result.space)
+    rd = any(k.startswith("rated_") for k in result.space)
     lines = ["| candidate | ISE ratio | motor IADU ratio | J | constraints met | k1 | k2 | rho | "
-             "L |" + (" linear_zone |" if zone else "") + (" torque_cutoff |" if cut else ""),
+             "L |" + (" linear_zone |" if zone else "") + (" torque_cutoff |" if cut else "")
+             + (" rate_d |" if rd else ""),
              "|---|---|---|---|---|---|---|---|---|" + ("---|" if zone else "")
-             + ("---|" if cut else "")]
+             + ("---|" if cut else "") + ("---|" if rd else "")]
     for c in result.pareto(feasible):
         d = c.design
         name = "start" if c.number < 0 else str(c.number)
@@ -782,7 +803,8 @@ def pareto_markdown(result: TuneResult, feasible: bool = False) -> list[str]:
             f"{', '.join(f'{x:g}' for x in d.observer.rho)} | "
             f"{', '.join(f'{x:g}' for x in _L_values(d))} |"
             + (f" {', '.join(f'{x:g}' for x in d.controller.linear_zone)} |" if zone else "")
-            + (f" {', '.join(f'{x:g}' for x in d.controller.torque_cutoff)} |" if cut else ""))
+            + (f" {', '.join(f'{x:g}' for x in d.controller.torque_cutoff)} |" if cut else "")
+            + (f" {', '.join(f'{x:g}' for x in d.controller.rate_d)} |" if rd else ""))
     return lines
 
 
