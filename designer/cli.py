@@ -451,6 +451,9 @@ def cmd_tune(args: argparse.Namespace) -> int:
                     rate_d_axes=tuple(args.rate_d),
                     rate_d_range=tuple(args.rate_d_range) if args.rate_d_range else RATE_D_RANGE,
                     L_range=tuple(args.L_range) if args.L_range else None,
+                    zone_range=((args.zone_range[0], args.zone_range[1]),
+                                (args.zone_range[2], args.zone_range[3]))
+                    if args.zone_range else None,
                     L_per_axis=args.L_per_axis,
                     kp_range=tuple(args.kp_range) if args.kp_range else KP_RANGE,
                     kd_range=tuple(args.kd_range) if args.kd_range else KD_RANGE)
@@ -863,6 +866,11 @@ def build_parser() -> argparse.ArgumentParser:
                    metavar=("LO", "HI"),
                    help="range of observer.L, rad/s^4, log-uniform (default: 0.2-5x the "
                    "start's)")
+    s.add_argument("--zone-range", type=_positive_float, nargs=4,
+                   metavar=("E_LO", "E_HI", "R_LO", "R_HI"),
+                   help="ranges of the searched controller.linear_zone, eps_e rad and eps_r "
+                   "rad/s, log-uniform (default 0.001 0.05 0.01 1; e.g. eps_r above the gyro "
+                   "noise so that the law is linear at it)")
     s.add_argument("--L-per-axis", dest="L_per_axis", action="store_true",
                    help="search observer.L per axis (roll, pitch, yaw), each in the L range; "
                    "always so when the start design has L per axis")

@@ -14,6 +14,7 @@ eps_e^(1 - alpha1), k2 = kd eps_r^(1 - alpha2) (the Small-signal gain row's phas
 function of kp, kd: ~13 % of uniform draws pass it on every axis against ~0.3 % with k1, k2);
 ``cutoff_axes`` searches ``controller.torque_cutoff`` on those axes in ``cutoff_range``,
 ``rate_d_axes`` ``controller.rate_d`` (the D term, ``rated_roll``, ...) in ``rate_d_range``;
+``zone_range`` replaces the linear zone's ranges (e.g. to keep the zone above the gyro noise);
 ``torque_input`` fixes ``observer.torque_input`` of every candidate, ``rate_observer`` sets
 ``controller.rate_source`` to "observer" on those axes of every candidate; ``L_range`` makes L's
 range absolute; ``L_per_axis`` searches observer.L per axis (``L_roll``, ``L_pitch``, ``L_yaw``,
@@ -173,6 +174,8 @@ class TuneSpec:
     rate_d_axes: tuple[str, ...] = ()  # axes whose controller.rate_d (D term) is searched
     rate_d_range: tuple[float, float] = RATE_D_RANGE
     L_range: tuple[float, float] | None = None  # observer.L absolute; None: RANGES["L"]
+    # controller.linear_zone's (eps_e rad, eps_r rad/s) ranges; None: ZONE_RANGES
+    zone_range: tuple[tuple[float, float], tuple[float, float]] | None = None
     L_per_axis: bool = False  # search observer.L per axis (always when the start has that)
     kp_range: tuple[float, float] = KP_RANGE  # gains="kpkd": every axis's kp, 1/s^2
     kd_range: tuple[float, float] = KD_RANGE  # and kd, 1/s
@@ -239,7 +242,9 @@ def search_space(start: Design, spec: TuneSpec) -> dict[str, tuple[float, float]
     else:
         space["L"] = spec.L_range or (o.L * lo, o.L * hi)
     if not _zone_fixed(start, spec):
-        space["eps_e"], space["eps_r"] = ZONE_RANGES
+        space["eps_e"], space["eps_r"] = spec.zone_range or ZONE_RANGES
+    elif spec.zone_range:
+        raise TuneError("--zone-range: the linear zone is not searched (--no-linear-zone)")
     if spec.nu:
         space["nu"] = NU_RANGE
     for a in AXES:

@@ -128,7 +128,7 @@ def test_kpkd_gains_are_the_linear_zones() -> None:
     assert (p0["eps_e"], p0["eps_r"]) == (1e-3, 1e-2) and p0["kp_roll"] == tune.KP_RANGE[1]
     # a fixed zone: the start's, which must be > 0
     with pytest.raises(TuneError, match="--gains kpkd.*linear_zone"):
-        tune.search_space(s, replace(spec, linear_zone=False))
+        tune.search_space(s, replace(spec, gains="k1k2", linear_zone=False))
     fixed = tune.search_space(smooth, replace(spec, linear_zone=False))
     assert "eps_e" not in fixed
     again = tune.apply_params(smooth, tune.start_params(smooth, fixed))
@@ -542,3 +542,20 @@ def test_L_per_axis_is_searched_per_axis() -> None:
     assert [auto[f"L_{a}"] for a in AXES] == [(0.3, 4.0)] * 3 and "L" not in auto
     assert tune.start_params(start, auto)["L_yaw"] == 0.5
     assert tune._L_values(d) == (3.0, 2.5, 0.5123) and tune._L_values(s) == (1.2,)
+
+
+def test_zone_range_replaces_the_linear_zone_ranges() -> None:
+    """--zone-range E_LO E_HI R_LO R_HI: the zone's ranges (the start's zone clipped into
+    them); refused with --no-linear-zone or an empty range."""
+    s = _sih_start()
+    assert tune.search_space(s, TuneSpec())["eps_r"] == tune.ZONE_RANGES[1]
+    spec = TuneSpec(gains="kpkd", zone_range=((0.02, 0.1), (0.2, 1.0)))
+    space = tune.search_space(s, spec)
+    assert space["eps_e"] == (0.02, 0.1) and space["eps_r"] == (0.2, 1.0)
+    p = tune.start_params(s, space)
+    assert 0.02 <= p["eps_e"] <= 0.1 and 0.2 <= p["eps_r"] <= 1.0
+    with pytest.raises(TuneError, match="--zone-range"):
+        tune.search_space(s, replace(spec, gains="k1k2", linear_zone=False))
+    with pytest.raises(TuneError, match="eps_r"):
+        tune.search_space(s, replace(spec, zone_range=((0.02, 0.1), (1.0, 0.2))))
+    assert main(["tune", "--zone-range", "0.02", "0.1", "0.2"]) == 2
