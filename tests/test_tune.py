@@ -128,7 +128,7 @@ def test_kpkd_gains_are_the_linear_zones() -> None:
     assert (p0["eps_e"], p0["eps_r"]) == (1e-3, 1e-2) and p0["kp_roll"] == tune.KP_RANGE[1]
     # a fixed zone: the start's, which must be > 0
     with pytest.raises(TuneError, match="--gains kpkd.*linear_zone"):
-        tune.search_space(s, replace(spec, gains="k1k2", linear_zone=False))
+        tune.search_space(s, replace(spec, linear_zone=False))
     fixed = tune.search_space(smooth, replace(spec, linear_zone=False))
     assert "eps_e" not in fixed
     again = tune.apply_params(smooth, tune.start_params(smooth, fixed))
