@@ -511,7 +511,10 @@ def test_tune_on_the_sih_preset_removes_the_limit_cycle(tmp_path: Path) -> None:
     preset or the law makes the conjunction reachable.  With the smooth variant's keys
     searched (--gains kpkd --kp-range 1 60 --kd-range 1 20 --torque-input motors
     --torque-cutoff yaw, budget 400, docs/tune_sih_pass/) 52 candidates had every check PASS
-    and ISE no worse than the start, none was free of a ~2 Hz yaw hover peak."""
+    and ISE no worse than the start, none was free of a ~2 Hz yaw hover peak; with the D term
+    searched too (--rate-d roll,pitch,yaw, three runs of 300-400, docs/tune_sih_lead/) every
+    accepted candidate but one held a yaw peak, although a hand-placed design with the D term
+    meets every constraint (the next test)."""
     from designer.analysis import run_checks
     from designer.sim.montecarlo import dask_client
 
@@ -527,6 +530,29 @@ def test_tune_on_the_sih_preset_removes_the_limit_cycle(tmp_path: Path) -> None:
     rows = run_checks(b.design)
     assert all(x.verdict == "PASS" for x in rows), [(x.check, x.verdict) for x in rows]
 
+
+
+@pytest.mark.slow
+def test_hand_placed_lead_design_meets_every_constraint() -> None:
+    """docs/tune_sih_lead/by_hand.toml (candidate 322 with rate_d 0.5 and the gains the lead
+    allows), judged by tune's own evaluation against the SIH start: every check PASS, no hover
+    cycle at noise seeds 0-2, ISE no worse than the start in both scenarios (measured: p95 ISE
+    x0.817 / x0.583, motor IADU x1.44 / x1.41).  About a minute of one core."""
+    from designer.design import load_design
+    start = _sih_start()
+    spec = TuneSpec(plant="sih", hover_seeds=3, require_pass=True, torque_max="hover",
+                    gains="kpkd", torque_input="motors")
+    d = load_design(Path(__file__).resolve().parents[1] / "docs" / "tune_sih_lead"
+                    / "by_hand.toml")
+    assert d.controller.rate_d == (0.5, 0.5, 0.5)
+    ref, ev = tune.evaluate(start, spec), tune.evaluate(d, spec)
+    assert ev["rejected"] is None
+    sc = tune.score(ev, ref, tune.Objective.parse("ise+0.2*iadu"), d.vehicle.torque_max)
+    assert all(r["verdict"] == "PASS" for r in ev["checks"]), sc["warns"]
+    assert ev["cycles_by_seed"] == [[None, None, None]] * 3
+    assert max(sc["ise_by_scenario"].values()) <= 1.0, sc["ise_by_scenario"]
+    assert sc["constraints"] == [pytest.approx(max(sc["ise_by_scenario"].values()) - 1.0),
+                                 0.0, 0.0]
 
 def test_L_per_axis_is_searched_per_axis() -> None:
     """--L-per-axis (or a start with L per axis) searches L_roll, L_pitch, L_yaw, each around
