@@ -512,9 +512,10 @@ def test_tune_on_the_sih_preset_removes_the_limit_cycle(tmp_path: Path) -> None:
     searched (--gains kpkd --kp-range 1 60 --kd-range 1 20 --torque-input motors
     --torque-cutoff yaw, budget 400, docs/tune_sih_pass/) 52 candidates had every check PASS
     and ISE no worse than the start, none was free of a ~2 Hz yaw hover peak; with the D term
-    searched too (--rate-d roll,pitch,yaw, three runs of 300-400, docs/tune_sih_lead/) every
-    accepted candidate but one held a yaw peak, although a hand-placed design with the D term
-    meets every constraint (the next test)."""
+    searched too (--rate-d roll,pitch,yaw, four runs of 200-400, docs/simulation.md section 9)
+    none met every constraint (the closest: no cycle, ISE within the start's, a Small-signal
+    WARN 1.8 deg short), although a hand-placed design with the D term meets every constraint
+    (the next test)."""
     from designer.analysis import run_checks
     from designer.sim.montecarlo import dask_client
 
