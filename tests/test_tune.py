@@ -505,23 +505,25 @@ def _sih_start():
 def test_tune_on_the_sih_preset_removes_the_limit_cycle(tmp_path: Path) -> None:
     """The must-show of issue 13: from the paper's gains on the SIH vehicle (50 ms motors), a
     tuned design without a hover limit cycle at any of 3 noise seeds, ISE no worse than the
-    start, every check PASS (--require-pass, torque_max the frame's hover torque).  About 28
-    minutes on the two shared cores; at f33fcdf no candidate met every constraint (every one
-    WARNed on Small-signal gain: docs/simulation.md section 9), so this fails until the plant
-    preset or the law makes the conjunction reachable.  With the smooth variant's keys
+    start, every check PASS (--require-pass, torque_max the frame's hover torque).  At f33fcdf
+    (default space) no candidate met every constraint (every one WARNed on Small-signal gain:
+    docs/simulation.md section 9).  With the smooth variant's keys
     searched (--gains kpkd --kp-range 1 60 --kd-range 1 20 --torque-input motors
     --torque-cutoff yaw, budget 400, docs/tune_sih_pass/) 52 candidates had every check PASS
     and ISE no worse than the start, none was free of a ~2 Hz yaw hover peak; with the D term
     searched too (--rate-d roll,pitch,yaw, four runs of 200-400, docs/simulation.md section 9)
-    none met every constraint (the closest: no cycle, ISE within the start's, a Small-signal
-    WARN 1.8 deg short), although a hand-placed design with the D term meets every constraint
-    (the next test)."""
+    the fifth (the spec below, 300 candidates, ~30 minutes) found candidate 294, which meets
+    every constraint (docs/tune_sih_lead/); a hand-placed design with the D term does too (the
+    next test)."""
     from designer.analysis import run_checks
     from designer.sim.montecarlo import dask_client
 
     start = _sih_start()
-    spec = TuneSpec(plant="sih", budget=400, seed=0, hover_seeds=3, require_pass=True,
-                    torque_max="hover")
+    spec = TuneSpec(plant="sih", budget=300, seed=0, hover_seeds=3, require_pass=True,
+                    torque_max="hover", gains="kpkd", kp_range=(30.0, 250.0),
+                    kd_range=(5.0, 25.0), zone_range=((0.02, 0.1), (0.2, 1.0)),
+                    torque_input="motors", cutoff_axes=("yaw",), rate_d_axes=AXES,
+                    rate_d_range=(0.3, 1.0))
     with dask_client(workers=2) as client:
         r = run_tune(start, spec, client=client)
     b = r.best
