@@ -100,6 +100,8 @@ CUTOFF_RANGE = (0.5, 5.0)
 # controller.rate_d (the D term) of the searched axes, dimensionless (log-uniform); a start
 # without one (0) enters at the bottom of the range, the least lead
 RATE_D_RANGE = (0.01, 1.5)
+# per-axis searched controller keys: parameter prefix -> key (``cutoff_yaw``, ``rated_roll``)
+PER_AXIS_KEYS = {"cutoff": "torque_cutoff", "rated": "rate_d"}
 TORQUE_INPUT_CHOICES = ("design", "applied", "motors")
 ZONE_RANGES = ((1e-3, 0.05), (1e-2, 1.0))  # eps_e rad, eps_r rad/s
 # nu, rad/s^3, absolute: from where the Reaching time row passes (|s0|/nu <= MAX_REACHING) to
@@ -247,12 +249,9 @@ def search_space(start: Design, spec: TuneSpec) -> dict[str, tuple[float, float]
         raise TuneError("--zone-range: the linear zone is not searched (--no-linear-zone)")
     if spec.nu:
         space["nu"] = NU_RANGE
-    for a in AXES:
-        if a in spec.cutoff_axes:
-            space[f"cutoff_{a}"] = spec.cutoff_range
-    for a in AXES:
-        if a in spec.rate_d_axes:
-            space[f"rated_{a}"] = spec.rate_d_range
+    for prefix, axes, rng in (("cutoff", spec.cutoff_axes, spec.cutoff_range),
+                              ("rated", spec.rate_d_axes, spec.rate_d_range)):
+        space |= {f"{prefix}_{a}": rng for a in AXES if a in axes}
     for name, (lo, hi) in space.items():
         if not (0 < lo < hi and math.isfinite(hi)):
             raise TuneError(f"{start.source}: cannot search {name}: the start value gives the "
@@ -326,12 +325,10 @@ def apply_params(start: Design, params: dict[str, float]) -> Design:
     c = replace(c, k1=k1, k2=k2)
     if "nu" in r:
         c = replace(c, nu=r["nu"])
-    if any(f"cutoff_{a}" in r for a in AXES):
-        c = replace(c, torque_cutoff=tuple(r.get(f"cutoff_{a}", f)
-                                           for a, f in zip(AXES, c.torque_cutoff, strict=True)))
-    if any(f"rated_{a}" in r for a in AXES):
-        c = replace(c, rate_d=tuple(r.get(f"rated_{a}", k)
-                                    for a, k in zip(AXES, c.rate_d, strict=True)))
+    for prefix, key in PER_AXIS_KEYS.items():  # the searched axes; the others the start's
+        if any(f"{prefix}_{a}" in r for a in AXES):
+            c = replace(c, **{key: tuple(r.get(f"{prefix}_{a}", v) for a, v in
+                                         zip(AXES, getattr(c, key), strict=True))})
     L = r["L"] if "L" in r else tuple(r[f"L_{a}"] for a in AXES)
     o = replace(start.observer, rho=(r["rho1"], r["rho2"], r["rho3"]), L=L)
     return replace(start, controller=c, observer=o, source="<tune candidate>")
