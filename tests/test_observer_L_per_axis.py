@@ -102,8 +102,13 @@ def test_each_axis_runs_its_own_gains_in_the_c_and_the_reference():
 def test_the_ftdo_row_checks_every_distinct_L_and_names_the_worst():
     one = check_observer(D)
     assert "(roll" not in one.value and one.verdict.name == "PASS"
-    slow = check_observer(_L(D, (1.2, 1.2, 0.05)))
-    assert slow.verdict.name == "FAIL" and "(yaw, L 0.05)" in slow.value
+    slow = check_observer(_L(D, (0.05, 1.2, 1.2)))
+    assert slow.verdict.name == "FAIL" and "(roll, L 0.05)" in slow.value
+    # yaw's step is the load's share of the yaw authority (1.57 rad/s^2 here, not 11.1):
+    # L 0.05 learns it within 10 s, L 0.02 does not
+    assert check_observer(_L(D, (1.2, 1.2, 0.05))).verdict.name == "PASS"
+    slow_yaw = check_observer(_L(D, (1.2, 1.2, 0.02)))
+    assert slow_yaw.verdict.name == "FAIL" and "(yaw, L 0.02)" in slow_yaw.value
     same = check_observer(_L(D, (1.2, 1.2, 1.2)))
     assert same.value == one.value  # one distinct L: the scalar design's row
 
@@ -129,3 +134,19 @@ def test_on_the_sih_preset_a_larger_roll_pitch_L_learns_the_load_faster():
             assert limit_cycles(hover) == [None, None, None]
     print(f"roll ISE {ise['scalar'][0]:.4g} -> {ise['axes'][0]:.4g}")
     assert ise["axes"][0] < ise["scalar"][0] / 3.0
+
+
+def test_the_load_step_is_m_g_arm_over_j_and_on_yaw_its_share_of_the_authority():
+    """Roll and pitch: the 117 g load's torque over Jxx, Jyy.  Yaw, where a hanging load has
+    no torque: the load's fraction of the roll authority times the yaw authority, so within
+    what yaw can oppose (m g arm / Jzz is 1.5x the default frame's yaw authority)."""
+    from designer.analysis.observer import load_disturbance
+
+    v = D.vehicle
+    torque = 0.117 * 9.80665 * v.arm_length
+    assert load_disturbance(D, 0) == pytest.approx(torque / v.inertia[0], rel=1e-12)
+    assert load_disturbance(D, 1) == pytest.approx(torque / v.inertia[1], rel=1e-12)
+    yaw = load_disturbance(D, 2)
+    share = torque / v.torque_max[0]
+    assert yaw == pytest.approx(share * v.torque_max[2] / v.inertia[2], rel=1e-12)
+    assert yaw < v.torque_max[2] / v.inertia[2] < torque / v.inertia[2]

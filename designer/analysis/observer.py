@@ -24,17 +24,28 @@ HORIZON = 10.0  # s
 G0 = 9.80665
 
 
-def load_disturbance(design: Design) -> float:
-    """Roll acceleration of the paper's 117 g load at the arm's edge (Section IV.D)."""
+def load_disturbance(design: Design, axis: int = 0) -> float:
+    """The test step d0 of one axis (rad/s^2): the acceleration the paper's 117 g load at the
+    arm's edge gives (Section IV.D), its torque m g arm over J of roll or pitch (on the roll
+    arm, or on the pitch arm).  A hanging load has no yaw torque (its weight is parallel to
+    the yaw axis), so on yaw the step is the load's share of the roll authority applied to the
+    yaw authority, (m g arm / torque_max_roll) torque_max_yaw / J_zz: a step as large,
+    against what the axis can oppose, as the load is on roll (m g arm / J_zz would exceed the
+    yaw authority of a usual quad, e.g. twice on the SIH frame, a step no controller rejects)."""
     v = design.vehicle
-    return 0.117 * G0 * v.arm_length / v.inertia[0]
+    torque = 0.117 * G0 * v.arm_length
+    if axis < 2:
+        return torque / v.inertia[axis]
+    if not v.torque_max[0] > 0.0:
+        return torque / v.inertia[2]  # Positivity fails this design; keep the row finite
+    return torque / v.torque_max[0] * v.torque_max[2] / v.inertia[2]
 
 
 def disturbances(design: Design, t: np.ndarray, axis: int = 0) -> np.ndarray:
-    """Worst-case-shaped test signals d(t) (rad/s^2), each with |d''| <= L of the axis (the
-    load's d0 on every axis); shape (k, n)."""
+    """Worst-case-shaped test signals d(t) (rad/s^2), each with |d''| <= L of the axis, on
+    the axis's load step d0 (:func:`load_disturbance`); shape (k, n)."""
     L = design.observer.L_axes[axis]
-    d0 = load_disturbance(design)
+    d0 = load_disturbance(design, axis)
     rows = []
     for w in (1.0, 3.0, 10.0):  # sinusoids at the bound: amplitude L / w^2
         rows.append(d0 + L / w**2 * np.sin(w * t))
@@ -96,7 +107,8 @@ def check_observer(design: Design) -> CheckResult:
     rule = (
         f"gamma1 -> d: |gamma1 - d| <= {TOLERANCE:g} rad/s^2 within {HORIZON:g} s, "
         f"observer at the loop rate from gamma1 = 0, d = d0 + signals with |d''| <= L "
-        f"(d0 = the 117 g load)"
+        f"(d0 = the 117 g load's step: m g arm / J on roll and pitch, its share of the roll "
+        f"authority on yaw)"
     )
     L = design.observer.L_axes
     if not all(r > 0 for r in rho) or not all(x > 0 for x in L):
@@ -108,7 +120,7 @@ def check_observer(design: Design) -> CheckResult:
             "rho_i and L must be > 0",
         )
     if not all(j > 0 for j in design.vehicle.inertia):
-        # the test disturbance is the load's torque over Jxx: meaningless without inertia
+        # the test disturbance is the load's torque over J: meaningless without inertia
         return CheckResult(
             name,
             Verdict.FAIL,
@@ -116,7 +128,9 @@ def check_observer(design: Design) -> CheckResult:
             rule,
             "make every vehicle.inertia entry > 0 (see Positivity)",
         )
-    axes = sorted({L.index(x) for x in L})  # the first axis of each distinct L
+    d0 = [load_disturbance(design, i) for i in range(3)]
+    pairs = list(zip(L, d0, strict=True))
+    axes = sorted({pairs.index(x) for x in pairs})  # the first axis of each distinct (L, d0)
     results, resid = [], 0.0
     for i in axes:
         t, d, est, _ = simulate_observer(design, design.dt, i)
@@ -124,7 +138,7 @@ def check_observer(design: Design) -> CheckResult:
                             for k in range(d.shape[0])), i))
         resid = max(resid, float(np.max(np.abs(est - d)[:, t > HORIZON - 1.0])))
     worst, at = max(results, key=lambda r: r[0])  # the first axis on a tie
-    where = f" ({AXES[at]}, L {L[at]:g})" if len(axes) > 1 else ""
+    where = f" ({AXES[at]}, L {L[at]:g})" if len(set(L)) > 1 else ""
     family = (
         "= Levant 2003"
         if np.allclose(rho, LEVANT_2003)
@@ -132,7 +146,8 @@ def check_observer(design: Design) -> CheckResult:
     )
     value = (
         f"rho = ({rho[0]:g}, {rho[1]:g}, {rho[2]:g}) {family}; worst convergence "
-        f"{worst:.3g} s{where}, residual {resid:.2g} rad/s^2"
+        f"{worst:.3g} s{where}, residual {resid:.2g} rad/s^2; steps d0 "
+        f"{' / '.join(f'{x:.3g}' for x in d0)} rad/s^2"
     )
     if not np.isfinite(worst):
         return CheckResult(
