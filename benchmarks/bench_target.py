@@ -7,7 +7,7 @@ host counts by valgrind callgrind, as in bench_codegen.py), the same cross build
 own C flags (target.px4_options: GNU C11 with fused multiply-add, -freciprocal-math,
 -fno-math-errno, ...), also with the optional inputs as PX4 feeds them (the allocator's achieved
 torque, a yaw-rate feed-forward), an estimate of M4F cycles from an instruction trace
-(target.profile_step: divides and square roots counted, 14 cycles each) with where the
+(target_cost.profile_step: divides and square roots counted, 14 cycles each) with where the
 instructions go (by inlined function), and newlib's cost per libm call with the number of calls
 in the generated step.
 
@@ -24,7 +24,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from designer import target
+from designer import target, target_cost
 from designer.codegen.c_core import render_c
 from designer.codegen.output import write_tree
 from designer.design import default_design
@@ -52,7 +52,7 @@ def main(argv: list[str] | None = None) -> int:
 
         print("calibration (-icount shift=0, 25 MHz FPGA counter: 40 instructions per tick)")
         for name, cpu in target.CPUS.items():
-            cal = target.calibrate(cpu, work / f"cal_{name}")
+            cal = target_cost.calibrate(cpu, work / f"cal_{name}")
             cells = ", ".join(f"{k}: {cal.expected[k]} -> {cal.measured[k]:.0f}"
                               for k in cal.expected)
             print(f"  {name:4s} {cells}")
@@ -68,10 +68,10 @@ def main(argv: list[str] | None = None) -> int:
             for opt in OPTS:
                 opts = target.BuildOptions(cpu=cpu, opt=opt)
                 tag = f"{name}{opt}"
-                b = target.measure_baseline(design, opts, work / f"casadi_{tag}", args.steps,
+                b = target_cost.measure_baseline(design, opts, work / f"casadi_{tag}", args.steps,
                                             args.repeats)
                 for m in MATHS:
-                    c = target.measure_step(design, srcs[m], opts, work / f"ctsm_{tag}_{m}",
+                    c = target_cost.measure_step(design, srcs[m], opts, work / f"ctsm_{tag}_{m}",
                                             args.steps, args.repeats)
                     print(f"{name:4s} {opt:4s} {m:5s} {c.instructions:10.1f} {c.core.text:6d} "
                           f"{c.linked_text:6d} {b.instructions:11.1f} "
@@ -87,10 +87,10 @@ def main(argv: list[str] | None = None) -> int:
                 opts = target.px4_options(cpu, opt)
                 for m in MATHS:
                     w = work / f"px4_{name}{opt}_{m}"
-                    c = target.measure_step(design, srcs[m], opts, w, args.steps, args.repeats)
-                    a = target.measure_step(design, srcs[m], opts, w, args.steps, args.repeats,
+                    c = target_cost.measure_step(design, srcs[m], opts, w, args.steps, args.repeats)
+                    a = target_cost.measure_step(design, srcs[m], opts, w, args.steps, args.repeats,
                                             use_applied=True)
-                    f = target.measure_step(design, srcs[m], opts, w, args.steps, args.repeats,
+                    f = target_cost.measure_step(design, srcs[m], opts, w, args.steps, args.repeats,
                                             ff_mask=4, use_applied=True)
                     print(f"{name:4s} {opt:4s} {m:5s} {c.instructions:10.1f} {c.core.text:6d} "
                           f"{c.linked_text:6d} {a.instructions:8.1f} {f.instructions:8.1f}")
@@ -104,7 +104,7 @@ def main(argv: list[str] | None = None) -> int:
         print("-" * len(head))
         profiles = {}
         for m in MATHS:
-            pr = target.profile_step(design, srcs[m], target.px4_options(target.CPUS["m4f"]),
+            pr = target_cost.profile_step(design, srcs[m], target.px4_options(target.CPUS["m4f"]),
                                      work / f"trace_{m}", n_steps=args.steps)
             profiles[m] = pr
             print(f"{m:5s} {pr.instructions:7.1f} {pr.divides:5.1f} {pr.square_roots:5.1f} "
@@ -142,9 +142,9 @@ def main(argv: list[str] | None = None) -> int:
               "host: x86-64 gcc, callgrind Ir per P_step of bench_codegen's driver)")
 
         f32 = target.f32_sources(sources)["ctsm_f32.c"]
-        calls = target.libm_calls(f32, "ctsm_f32_graph_step")
+        calls = target_cost.libm_calls(f32, "ctsm_f32_graph_step")
         print("\nnewlib cost per call (instructions), calls per generated step")
-        costs = {n: target.measure_libm(target.BuildOptions(cpu=cpu), work / f"libm_{n}")
+        costs = {n: target_cost.measure_libm(target.BuildOptions(cpu=cpu), work / f"libm_{n}")
                  for n, cpu in target.CPUS.items()}
         print(f"{'function':8s} {'calls':>5s} " + " ".join(f"{n:>7s}" for n in costs))
         for fn, _ in target.LIBM_FUNCTIONS:

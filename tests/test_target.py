@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from designer import target
+from designer import target, target_cost
 from designer.design import Design, default_design
 
 NEEDS_TOOLS = pytest.mark.skipif(
@@ -137,7 +137,7 @@ def test_fault_is_reported(tmp_path):
 @pytest.mark.parametrize("cpu", CPU_NAMES)
 def test_instruction_count_calibration(cpu, tmp_path):
     c = target.CPUS[cpu]
-    cal = target.calibrate(c, tmp_path)
+    cal = target_cost.calibrate(c, tmp_path)
     print(cpu, {k: (cal.expected[k], cal.measured[k]) for k in cal.expected})
     assert cal.max_error() <= c.instructions_per_tick
 
@@ -167,8 +167,8 @@ def test_f32_core_matches_double_references_on_target(design, sources, cpu, opt,
 @pytest.mark.parametrize("cpu", CPU_NAMES)
 def test_step_instruction_count(design, sources, cpu, tmp_path):
     opts = target.BuildOptions(cpu=target.CPUS[cpu], opt="-O2")
-    a = target.measure_step(design, sources, opts, tmp_path / "a", n_steps=100, repeats=2)
-    b = target.measure_step(design, sources, opts, tmp_path / "b", n_steps=100, repeats=2)
+    a = target_cost.measure_step(design, sources, opts, tmp_path / "a", n_steps=100, repeats=2)
+    b = target_cost.measure_step(design, sources, opts, tmp_path / "b", n_steps=100, repeats=2)
     print(f"{opts.label}: {a.instructions:.1f} instructions/step, core {a.core}")
     assert a.instructions == b.instructions  # icount is deterministic
     assert 300 < a.instructions < 20_000
@@ -177,7 +177,7 @@ def test_step_instruction_count(design, sources, cpu, tmp_path):
 @NEEDS_QEMU
 def test_casadi_baseline_runs(design, tmp_path):
     opts = target.BuildOptions(cpu=target.CPUS["m4f"])
-    b = target.measure_baseline(design, opts, tmp_path, n_steps=50, repeats=1)
+    b = target_cost.measure_baseline(design, opts, tmp_path, n_steps=50, repeats=1)
     print(f"casadi float baseline {opts.label}: {b.instructions:.1f} instructions/step")
     assert b.instructions > 300
 
@@ -243,8 +243,8 @@ def test_trace_counts_what_icount_counts_and_the_long_operations(design, fast_so
     finds the divides and square roots the fast step executes; the cycle estimate adds their
     14 cycles and the multi-cycle instructions."""
     opts = target.px4_options(target.CPUS["m4f"])
-    pr = target.profile_step(design, fast_sources, opts, tmp_path / "t", n_steps=20)
-    c = target.measure_step(design, fast_sources, opts, tmp_path / "c", n_steps=20, repeats=1)
+    pr = target_cost.profile_step(design, fast_sources, opts, tmp_path / "t", n_steps=20)
+    c = target_cost.measure_step(design, fast_sources, opts, tmp_path / "c", n_steps=20, repeats=1)
     print(f"trace {pr.instructions:.1f}, icount {c.instructions:.1f}; vdiv {pr.divides:.1f} "
           f"vsqrt {pr.square_roots:.1f} (static {pr.static_divides}/{pr.static_square_roots}); "
           f"cycles {pr.simple_cycles:.0f} simple, {pr.cycles:.0f} model")
@@ -267,8 +267,8 @@ def test_step_cost_with_the_optional_inputs(design, fast_sources, tmp_path):
     """The harness also feeds the applied torque and a yaw feed-forward (as the PX4 module
     does): every timed step still returns OK, at a cost near the plain step's."""
     opts = target.px4_options(target.CPUS["m4f"])
-    plain = target.measure_step(design, fast_sources, opts, tmp_path / "p", 100, 1)
-    full = target.measure_step(design, fast_sources, opts, tmp_path / "f", 100, 1, ff_mask=4,
+    plain = target_cost.measure_step(design, fast_sources, opts, tmp_path / "p", 100, 1)
+    full = target_cost.measure_step(design, fast_sources, opts, tmp_path / "f", 100, 1, ff_mask=4,
                                use_applied=True)
     print(f"plain {plain.instructions:.1f}, applied + yaw feed-forward {full.instructions:.1f}")
     assert plain.instructions < full.instructions < plain.instructions + 200
