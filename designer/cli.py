@@ -415,8 +415,8 @@ def cmd_tune(args: argparse.Namespace) -> int:
         exempt_warns,
         run_tune,
         search_space,
-        write_outputs,
     )
+    from designer.tune_report import write_outputs
 
     design = load_design(args.design)
     out = Path(args.out)

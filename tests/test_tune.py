@@ -16,13 +16,15 @@ from pathlib import Path
 import pytest
 
 import designer.tune as tune
+import designer.tune_report as tune_report
 from designer.analysis.actuators import check_actuators
 from designer.analysis.reaching import check_reaching
 from designer.analysis.result import Verdict
 from designer.cli import main
 from designer.design import AXES, default_design, design_to_toml, load_design
 from designer.geometry import hover_torque
-from designer.tune import Objective, TuneError, TuneSpec, run_tune, write_outputs
+from designer.tune import Objective, TuneError, TuneSpec, run_tune
+from designer.tune_report import write_outputs
 
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "data" / "ulog"
 
@@ -215,7 +217,7 @@ def test_rate_observer_sets_the_rate_source_of_every_candidate() -> None:
             tune.candidate_base(s, TuneSpec(rate_observer=bad))
     spec = TuneSpec(rate_observer=("roll", "pitch"))
     result = tune.TuneResult(tune.Candidate(-1, {}, s, {}), [], spec, tune.search_space(s, spec))
-    rows = tune._param_rows(result, tune.Candidate(0, {}, base, {}))
+    rows = tune_report._param_rows(result, tune.Candidate(0, {}, base, {}))
     assert "| rate_source | gyro, gyro, gyro | observer, observer, gyro | --rate-observer |" in rows
 
 
@@ -369,7 +371,7 @@ def test_require_pass_gives_every_check_pass(fast) -> None:
     # without --require-pass the Actuators WARN is left out, and reported
     r = run_tune(s, TuneSpec(budget=16, batch=4, seed=3))
     assert r.exempt == ("Actuators",) and r.best.feasible and not r.best.score["all_pass"]
-    assert "but Actuators" in tune.constraints_text(r)
+    assert "but Actuators" in tune_report.constraints_text(r)
     with pytest.raises(TuneError, match="--require-pass"):
         run_tune(s, TuneSpec(budget=4, require_pass=True))
 
@@ -389,7 +391,7 @@ def test_search_with_the_new_options_is_seeded(fast, tmp_path: Path) -> None:
         assert d.observer.torque_input == "motors" and 0.3 <= d.observer.L <= 2.0
         assert d.controller.torque_cutoff[:2] == (0.0, 0.0)
         assert 0.5 <= d.controller.torque_cutoff[2] <= 5.0
-        kp, kd = tune._zone_gains(d)
+        kp, kd = tune_report._zone_gains(d)
         assert kp == pytest.approx([c.params[f"kp_{a}"] for a in AXES], rel=2e-3)
         assert kd == pytest.approx([c.params[f"kd_{a}"] for a in AXES], rel=2e-3)
     assert r1.start.design is s
@@ -570,7 +572,7 @@ def test_L_per_axis_is_searched_per_axis() -> None:
     auto = tune.search_space(start, TuneSpec(L_range=(0.3, 4.0)))
     assert [auto[f"L_{a}"] for a in AXES] == [(0.3, 4.0)] * 3 and "L" not in auto
     assert tune.start_params(start, auto)["L_yaw"] == 0.5
-    assert tune._L_values(d) == (3.0, 2.5, 0.5123) and tune._L_values(s) == (1.2,)
+    assert tune_report._L_values(d) == (3.0, 2.5, 0.5123) and tune_report._L_values(s) == (1.2,)
 
 
 def test_zone_range_replaces_the_linear_zone_ranges() -> None:
