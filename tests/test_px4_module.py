@@ -883,3 +883,16 @@ def test_px4_range_refusal_names_the_design_key() -> None:
     bad = replace(d, controller=replace(d.controller, k1=(40.0, 2e4, 30.0)))
     with pytest.raises(ValueError, match=r"controller\.k1\[1\] = 20000\.0: outside .* CTSM_K1_P"):
         px4_params(bad)
+
+
+def test_status_names_the_motor_model_the_observer_is_fed_through():
+    """observer.torque_input = "motors": ``status`` says the torque goes through the motor
+    model (and its time constant); with "applied" (the paper) it adds nothing."""
+    d = default_design()
+    plain = render_px4(d, "main", include_core=False)[f"px4/{d.module.name}/CtsmAttControl.cpp"]
+    assert 'PX4_INFO("observer fed: %s", _applied_fed' in plain
+    m = dataclasses.replace(
+        d, vehicle=dataclasses.replace(d.vehicle, motor_time_constant=0.05),
+        observer=dataclasses.replace(d.observer, torque_input="motors"))
+    cpp = render_px4(m, "main", include_core=False)[f"px4/{d.module.name}/CtsmAttControl.cpp"]
+    assert 'PX4_INFO("observer fed: %s, through the motor model (50 ms)", _applied_fed' in cpp

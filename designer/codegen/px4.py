@@ -458,6 +458,15 @@ def board_config(design: Design) -> str:
 # ----------------------------------------------------------------------------- render
 
 
+
+def _observer_motor_text(design: Design) -> str:
+    """What ``status`` adds after the observer's torque source: the motor model it goes through
+    (observer.torque_input = "motors"), or nothing."""
+    from designer.law import observer_motor_lag
+
+    tau = observer_motor_lag(design)
+    return f", through the motor model ({tau * 1000.0:g} ms)" if tau > 0.0 else ""
+
 def render_px4(
     design: Design,
     api: str = DEFAULT_API,
@@ -504,6 +513,7 @@ def render_px4(
         "rotors": _rotor_shape(design),
         "nominal_dt": _c_float(design.dt),
         "rate_hz": design.loop.rate_hz,
+        "observer_motor": _observer_motor_text(design),
         "external": external,
         "generator_version": GENERATOR_VERSION,
         "digest": digest,

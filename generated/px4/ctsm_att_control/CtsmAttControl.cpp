@@ -696,8 +696,8 @@ int CtsmAttControl::print_status()
 	PX4_INFO("stale timeout %.3f s, dt accepted in [%.5f, %.5f] s, outside it %" PRIu32 " times",
 		 static_cast<double>(_stale_timeout_us) * 1e-6,
 		 static_cast<double>(_params.dt_min), static_cast<double>(_params.dt_max), _dt_anomaly_count);
-	PX4_INFO("observer fed: %s", _applied_fed ? "the achieved torque (control_allocator_status)"
-		 : "the commanded torque");
+	PX4_INFO("observer fed: %s", _applied_fed
+		 ? "the achieved torque (control_allocator_status)" : "the commanded torque");
 	PX4_INFO("allocator geometry: %s", geometry_name(_geometry));
 
 	if (_rate_control_running) {
