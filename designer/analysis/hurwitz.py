@@ -34,11 +34,16 @@ def hurwitz_conditions(n: int) -> tuple[tuple[sp.Symbol, ...], tuple[sp.Expr, ..
 
 def is_hurwitz(coeffs_b: list[float]) -> tuple[bool, list[float]]:
     """(Hurwitz?, minors) for b = [b_1, ..., b_n]."""
-    n = len(coeffs_b)
-    b, minors = hurwitz_conditions(n)
-    subs = dict(zip(b, coeffs_b, strict=True))
-    values = [float(m.subs(subs)) for m in minors]
+    values = [float(v) for v in _minors_function(len(coeffs_b))(*coeffs_b)]
     return all(v > 0.0 for v in values), values
+
+
+@lru_cache(maxsize=16)
+def _minors_function(n: int):  # noqa: ANN202 - a lambdified sympy function
+    """The minors of :func:`hurwitz_conditions` as one numeric function of b_1..b_n (built
+    once per n: expanding the determinants is what costs, ~1 s at n = 6)."""
+    b, minors = hurwitz_conditions(n)
+    return sp.lambdify(b, minors, "math")
 
 
 def check_hurwitz(design: Design) -> CheckResult:
