@@ -38,7 +38,7 @@ from typing import Any
 from designer.codegen.render import GENERATOR_VERSION, environment, preamble
 from designer.design import Design
 from designer.geometry import quad_x
-from designer.law import PARAMS, params_vector
+from designer.law import PARAMS, observer_motor_lag, params_vector
 
 APIS = ("main", "v1.16")
 DEFAULT_API = "main"  # the ModuleBase of current PX4 main
@@ -458,14 +458,12 @@ def board_config(design: Design) -> str:
 # ----------------------------------------------------------------------------- render
 
 
-
 def _observer_motor_text(design: Design) -> str:
     """What ``status`` adds after the observer's torque source: the motor model it goes through
     (observer.torque_input = "motors"), or nothing."""
-    from designer.law import observer_motor_lag
-
     tau = observer_motor_lag(design)
     return f", through the motor model ({tau * 1000.0:g} ms)" if tau > 0.0 else ""
+
 
 def render_px4(
     design: Design,
