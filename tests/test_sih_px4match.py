@@ -62,9 +62,7 @@ def test_the_load_scenario_ise_is_below_the_cascades_on_every_axis(tmp_path):
 
 @pytest.mark.parametrize("name, at_most", [("yaw_step", 0.5), ("yaw_step_large", 1.05)])
 def test_a_yaw_torque_step_is_rejected_as_well_as_by_the_cascade(tmp_path, name, at_most):
-    res = run_simulation(DESIGN, [str(HERE / f"{name}.toml")], CTL, tmp_path, seed=0,
-                         plant="sih", plots=False)
-    m = res.metrics[name]
+    m = _fly(str(HERE / f"{name}.toml"), tmp_path).metrics[name]
     ratio = m["ctsmbaadc"]["ise"][2] / m["px4"]["ise"][2]
     print(f"{name}: yaw ISE ratio {ratio:.3f}")
     assert ratio <= at_most
