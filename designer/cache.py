@@ -21,6 +21,11 @@ A change of any of them is a different key, so a stale entry is never read (old 
 until the cache folder is removed).  A missing, unreadable or malformed entry is recomputed
 and rewritten (atomically: a temporary file renamed into place), and a cache folder that
 cannot be written only costs the time.  ``use_cache=False`` (``--no-cache``) bypasses it.
+
+The equal-effort rule's rival gains (:func:`designer.sim.controllers.tune_rivals`, tens of
+seconds of simulated flights per design and tuning setup) are kept the same way in
+``<cache dir>/rivals/``, keyed by :func:`rival_key` (the design, the tuning setup, the
+sources and the versions).
 """
 
 from __future__ import annotations
@@ -100,15 +105,7 @@ def _read(path: Path) -> list | None:
 
 
 def _write(path: Path, design: Design, rows: list) -> None:
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=".json")
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            json.dump({"design_digest": design.digest(), "checks": [r.to_dict() for r in rows]},
-                      fh, indent=1)
-        os.replace(tmp, path)
-    except OSError:  # an unwritable cache only costs the time
-        pass
+    write_json(path, {"design_digest": design.digest(), "checks": [r.to_dict() for r in rows]})
 
 
 def cached_checks(design: Design, use_cache: bool = True, progress: bool = False,
@@ -126,3 +123,46 @@ def cached_checks(design: Design, use_cache: bool = True, progress: bool = False
     rows = run_checks(design, progress)
     _write(path, design, rows)
     return rows, False
+
+
+# ----------------------------------------------------------------------------- rival tunings
+
+
+def rival_key(design: Design, setup_key: str) -> str:
+    """The cache key of the equal-effort rule's result for ``design`` on a tuning setup
+    (``setup_key``: its label, seed, plant and scenario), with the package's sources and the
+    library versions as for the checks."""
+    from designer import __version__
+
+    blob = json.dumps({"format": FORMAT, "kind": "rivals", "design": design.to_dict(),
+                       "setup": setup_key, "package": __version__, "source": source_hash(),
+                       "versions": _versions()}, sort_keys=True, default=str)
+    return hashlib.sha256(blob.encode()).hexdigest()[:32]
+
+
+def rivals_dir() -> Path:
+    from designer.sim.cstep import cache_dir
+
+    return cache_dir() / "rivals"
+
+
+def read_json(path: Path) -> dict | None:
+    """A cache entry's document, None when it is missing, unreadable or not an object."""
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    return doc if isinstance(doc, dict) else None
+
+
+def write_json(path: Path, doc: dict) -> None:
+    """Write a cache entry atomically (a temporary file renamed into place); an unwritable
+    cache only costs the time."""
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=".json")
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            json.dump(doc, fh, indent=1)
+        os.replace(tmp, path)
+    except OSError:
+        pass

@@ -36,7 +36,7 @@ Gains of the rivals (not PX4, which keeps its stock defaults) follow one rule, s
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 from numba import njit
@@ -617,7 +617,10 @@ def _setup_key(design: Design, setup: TuningSetup) -> tuple:
 def tune_rivals(design: Design, setup: TuningSetup | None = None) -> RivalGains:
     """The equal-effort rule: match CTSMBAADC's ISE, axis by axis, on the setup's plant and
     scenario (default :func:`judged_setup`: the plant and the full window a rival is judged
-    on; :func:`ideal_setup`: the former 4 s ideal-plant rule).  Cached per design and setup.
+    on; :func:`ideal_setup`: the former 4 s ideal-plant rule).  Cached per design and setup,
+    in this process and on disk (:func:`designer.cache.rival_key`: the design, the setup, the
+    package's sources and the library versions), so a second ``designer simulate`` of the
+    same design skips the grid.
 
     Each rival is a one-parameter family in a bandwidth omega (rad/s) per axis -- BSSMC
     c1 = c2 = omega; TC L = omega^3; ANFTSMC a2 = omega^-1.5, ks = omega^2 -- with its robust
@@ -633,6 +636,33 @@ def tune_rivals(design: Design, setup: TuningSetup | None = None) -> RivalGains:
     key = _setup_key(design, setup)
     if key in _TUNED:
         return _TUNED[key]
+    from designer.cache import read_json, rival_key, rivals_dir, write_json
+
+    path = rivals_dir() / f"{rival_key(design, repr(key[1:]))}.json"
+    res = _gains_from_json(read_json(path)) if path.is_file() else None
+    if res is None:
+        res = _tune_rivals(design, setup)
+        write_json(path, asdict(res))
+    _TUNED[key] = res
+    return res
+
+
+def _gains_from_json(doc: dict | None) -> RivalGains | None:
+    """A RivalGains from its cache entry (``asdict``), None when the entry is malformed."""
+    try:
+        three = lambda v: tuple(float(x) for x in v)  # noqa: E731
+        per = lambda d: {str(k): three(v) for k, v in d.items()}  # noqa: E731
+        out = RivalGains(per(doc["omega"]), three(doc["target_ise"]), per(doc["achieved_ise"]),
+                         three(doc["target_settling"]), per(doc["achieved_settling"]),
+                         setup=str(doc["setup"]), scenario=str(doc["scenario"]),
+                         plant=str(doc["plant"]))
+    except (KeyError, TypeError, ValueError, AttributeError):
+        return None
+    return out if set(out.omega) == set(RIVALS) else None
+
+
+def _tune_rivals(design: Design, setup: TuningSetup) -> RivalGains:
+    """:func:`tune_rivals` without its caches: the grid search itself."""
     target, target_ts = tuning_scores(design, "ctsmbaadc_ff", setup)
     target, target_ts = target[0], target_ts[0]
     out, achieved, achieved_ts = {}, {}, {}
@@ -651,8 +681,6 @@ def tune_rivals(design: Design, setup: TuningSetup | None = None) -> RivalGains:
         out[name] = tuple(float(x) for x in best)
         achieved[name] = tuple(float(x) for x in ise[0])
         achieved_ts[name] = tuple(float(x) for x in ts[0])
-    res = RivalGains(out, tuple(float(x) for x in target), achieved,
-                     tuple(float(x) for x in target_ts), achieved_ts, setup=setup.label,
-                     scenario=setup.scenario.name, plant=setup.plant.kind)
-    _TUNED[key] = res
-    return res
+    return RivalGains(out, tuple(float(x) for x in target), achieved,
+                      tuple(float(x) for x in target_ts), achieved_ts, setup=setup.label,
+                      scenario=setup.scenario.name, plant=setup.plant.kind)
