@@ -103,13 +103,16 @@ def test_simulate_and_report(tmp_path):
 
 def test_simulate_montecarlo_runs_the_chosen_controllers(tmp_path):
     out = tmp_path / "sim"
-    r = run("simulate", "--scenario", "stabilisation", "--controllers", "ctsmbaadc,tc",
-            "--plant", "euler", "--rival-tuning", "ideal", "--no-plots", "-q", "--montecarlo", "3",
+    # PX4's cascade, the one rival without a tuning flight, on the compiled rigid plant: the
+    # selection is under test, not the rivals' tuning (tests/test_sim_kernel.py flies every
+    # rival on randomised Monte-Carlo flights)
+    r = run("simulate", "--scenario", "stabilisation", "--controllers", "ctsmbaadc,px4",
+            "--plant", "ideal-rigid", "--no-plots", "-q", "--montecarlo", "3",
             "--out", str(out))
     assert r.returncode == 0, r.stderr
     mc = (out / "montecarlo.md").read_text()
-    assert "| CTSMBAADC | ise |" in mc and "| TC (implicit) | ise |" in mc
-    assert "PX4" not in mc and "BSSMC" not in mc and "ANFTSMC" not in mc
+    assert "| CTSMBAADC | ise |" in mc and "| PX4 cascade | ise |" in mc
+    assert "TC" not in mc and "BSSMC" not in mc and "ANFTSMC" not in mc
 
 
 def test_simulate_montecarlo_drop_diverged_lists_them(tmp_path):
