@@ -76,31 +76,41 @@ def _versions() -> dict[str, str]:
     return out
 
 
-def check_key(design: Design) -> str:
-    """The cache key of ``design``'s check results (see the module docstring)."""
+def _key(fields: dict) -> str:
+    """sha256 (32 hex digits) of ``fields`` with the entry format, the package version, the
+    sources' hash and the library versions: what every cache key depends on."""
     from designer import __version__
-    from designer.codegen.render import GENERATOR_VERSION
 
-    blob = json.dumps({"format": FORMAT, "design": design.to_dict(), "package": __version__,
-                       "generator": GENERATOR_VERSION, "source": source_hash(),
-                       "versions": _versions()}, sort_keys=True, default=str)
+    blob = json.dumps({"format": FORMAT, "package": __version__, "source": source_hash(),
+                       "versions": _versions(), **fields}, sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:32]
 
 
-def checks_dir() -> Path:
+def _folder(name: str) -> Path:
     from designer.sim.cstep import cache_dir
 
-    return cache_dir() / "checks"
+    return cache_dir() / name
+
+
+def check_key(design: Design) -> str:
+    """The cache key of ``design``'s check results (see the module docstring)."""
+    from designer.codegen.render import GENERATOR_VERSION
+
+    return _key({"design": design.to_dict(), "generator": GENERATOR_VERSION})
+
+
+def checks_dir() -> Path:
+    return _folder("checks")
 
 
 def _read(path: Path) -> list | None:
     from designer.analysis.result import CheckResult, Verdict
 
+    doc = read_json(path)
     try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
         return [CheckResult(r["check"], Verdict(r["verdict"]), r["value"], r["rule"], r["fix"])
                 for r in doc["checks"]]
-    except (OSError, ValueError, KeyError, TypeError):
+    except (ValueError, KeyError, TypeError):
         return None
 
 
@@ -132,18 +142,11 @@ def rival_key(design: Design, setup_key: str) -> str:
     """The cache key of the equal-effort rule's result for ``design`` on a tuning setup
     (``setup_key``: its label, seed, plant and scenario), with the package's sources and the
     library versions as for the checks."""
-    from designer import __version__
-
-    blob = json.dumps({"format": FORMAT, "kind": "rivals", "design": design.to_dict(),
-                       "setup": setup_key, "package": __version__, "source": source_hash(),
-                       "versions": _versions()}, sort_keys=True, default=str)
-    return hashlib.sha256(blob.encode()).hexdigest()[:32]
+    return _key({"kind": "rivals", "design": design.to_dict(), "setup": setup_key})
 
 
 def rivals_dir() -> Path:
-    from designer.sim.cstep import cache_dir
-
-    return cache_dir() / "rivals"
+    return _folder("rivals")
 
 
 def read_json(path: Path) -> dict | None:
