@@ -9,7 +9,7 @@ cascade of the same run (same noise draws):
 * 20 s hover, seed 0: attitude-error RMS at or below the cascade's on every axis, yaw torque
   total variation within 2x, motor-command variation within 1.3x, no oscillation above 1 Hz
   (issue 11's SIH targets; at seed 0 only: over seeds 0-4 roll and pitch stay below the
-  cascade's at every seed, yaw is below it at seeds 0-1 and 1.2-1.8x it at seeds 2-4);
+  cascade's at every seed, yaw is below it at seeds 0-1 and 1.25-1.8x it at seeds 2-4);
 * the paper's 117 g load scenario: ISE below the cascade's on every axis;
 * a yaw torque step of 15 % of the yaw authority: yaw ISE below half the cascade's; of 50 %:
   the same as the cascade's within 5 % (the slow yaw observer, L 0.01, learns a large step as
