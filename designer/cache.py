@@ -127,7 +127,7 @@ def cached_checks(design: Design, use_cache: bool = True, progress: bool = False
     if not use_cache:
         return run_checks(design, progress), False
     path = checks_dir() / f"{check_key(design)}.json"
-    rows = _read(path) if path.is_file() else None
+    rows = _read(path)  # None when missing or malformed
     if rows is not None:
         return rows, True
     rows = run_checks(design, progress)

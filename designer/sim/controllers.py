@@ -41,6 +41,7 @@ from dataclasses import asdict, dataclass, replace
 import numpy as np
 from numba import njit
 
+from designer.cache import read_json, rival_key, rivals_dir, write_json
 from designer.design import Design
 from designer.reference import Reference, quaternion_from_euler, sig, wrap_angle
 from designer.sim.plants import (
@@ -636,10 +637,8 @@ def tune_rivals(design: Design, setup: TuningSetup | None = None) -> RivalGains:
     key = _setup_key(design, setup)
     if key in _TUNED:
         return _TUNED[key]
-    from designer.cache import read_json, rival_key, rivals_dir, write_json
-
     path = rivals_dir() / f"{rival_key(design, repr(key[1:]))}.json"
-    res = _gains_from_json(read_json(path)) if path.is_file() else None
+    res = _gains_from_json(read_json(path))  # None when missing or malformed
     if res is None:
         res = _tune_rivals(design, setup)
         write_json(path, asdict(res))
