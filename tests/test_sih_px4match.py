@@ -38,7 +38,8 @@ def _fly(scenario: str, tmp_path: Path):
 
 def test_the_design_has_no_failing_check():
     results = run_checks(DESIGN)
-    assert not has_failure(results), [r.name for r in results if r.verdict.name == "FAIL"]
+    failed = [(r.check, r.value) for r in results if r.verdict.name == "FAIL"]
+    assert not has_failure(results), failed
 
 
 def test_sih_hover_meets_the_smoothness_targets_at_the_cascades_accuracy(tmp_path):

@@ -35,7 +35,7 @@ def design():
 
 def test_every_check_passes(design):
     rows = run_checks(design)
-    bad = [(r.name, r.verdict.name) for r in rows if r.verdict is not Verdict.PASS]
+    bad = [(r.check, r.verdict.name, r.value) for r in rows if r.verdict is not Verdict.PASS]
     assert not bad, bad
 
 
