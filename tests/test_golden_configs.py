@@ -1,0 +1,101 @@
+"""Golden output for every generator configuration a user can pick besides the default.
+
+generated/ is the built-in design's output in the default configuration (PX4 API main,
+external layout, exact maths; tests/test_generated_in_sync.py).  Each tree under
+tests/golden/<config>/ is the output, manifest included, with one choice of
+`designer generate` changed from the default:
+
+* ``px4-v1.16``: ``--px4-api v1.16`` (the module class on ``ModuleBase<T>``);
+* ``in-tree``: ``--px4-layout in-tree`` (no ``EXTERNAL`` in CMakeLists.txt, the .px4board line);
+* ``fast``: ``--math fast`` (the float32 core with the polynomial helpers, and its PX4 copy).
+
+The three choices reach disjoint code: the API only the module's .hpp/.cpp templates, the
+layout only CMakeLists.txt and the .px4board file, the maths only the float32 core (the f64
+core and the module's own sources never read it), so no combination has output of its own.
+
+After an intentional change to the generator, the templates or the default design, refresh
+them with `python -m pytest tests/test_golden_configs.py --update-generated` (and generated/
+with tests/test_generated_in_sync.py the same way).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from designer.codegen import generate_files
+from designer.codegen.config import MATH_MODES
+from designer.codegen.output import MANIFEST, manifest_text, write_tree
+from designer.codegen.px4 import APIS, DEFAULT_API, LAYOUTS
+from designer.design import default_design
+
+GOLDEN = Path(__file__).resolve().parent / "golden"
+REFRESH = "python -m pytest tests/test_golden_configs.py --update-generated"
+
+# config name -> the generate_files options it changes from the default
+CONFIGS: dict[str, dict[str, Any]] = {
+    "px4-v1.16": {"px4_api": "v1.16"},
+    "in-tree": {"px4_layout": "in-tree"},
+    "fast": {"math": "fast"},
+}
+DEFAULTS: dict[str, Any] = {"px4_api": DEFAULT_API, "px4_layout": LAYOUTS[0],
+                            "math": MATH_MODES[0]}
+
+
+@pytest.fixture(scope="module")
+def design():
+    return default_design()
+
+
+def _tree(root: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*"))
+            if p.is_file()}
+
+
+def _differences(expected: dict[str, bytes], on_disk: dict[str, bytes]) -> list[str]:
+    """One line per file that is missing, extra or different on disk."""
+    lines = [f"missing: {rel}" for rel in sorted(set(expected) - set(on_disk))]
+    lines += [f"extra:   {rel}" for rel in sorted(set(on_disk) - set(expected))]
+    lines += [f"differs: {rel}" for rel in sorted(set(expected) & set(on_disk))
+              if expected[rel] != on_disk[rel]]
+    return lines
+
+
+@pytest.mark.parametrize("config", sorted(CONFIGS))
+def test_golden_tree_matches_the_generator(config, design, request):
+    files = generate_files(design, **CONFIGS[config])
+    root = GOLDEN / config
+    if request.config.getoption("--update-generated"):
+        write_tree(files, root, force=True)
+    assert root.is_dir(), f"no golden tree {root}; create it with `{REFRESH}`"
+    data = {rel: text.encode("utf-8") for rel, text in files.items()}
+    expected = {**data, MANIFEST: manifest_text(data).encode("utf-8")}
+    diff = _differences(expected, _tree(root))
+    flags = " ".join(f"--{k.replace('_', '-')} {v}" for k, v in CONFIGS[config].items())
+    assert not diff, (f"tests/golden/{config} (designer generate {flags}) is out of date:\n  "
+                      + "\n  ".join(diff) + f"\nrefresh with `{REFRESH}`")
+
+
+def test_every_choice_has_a_golden_tree():
+    """Each non-default value of each `designer generate` choice has a config of its own
+    (a new PX4 API version, layout or maths mode needs its golden tree here)."""
+    choices = {"px4_api": APIS, "px4_layout": LAYOUTS, "math": MATH_MODES}
+    assert set(DEFAULTS) == set(choices)
+    covered = {(k, v) for opts in CONFIGS.values() for k, v in opts.items()}
+    wanted = {(k, v) for k, values in choices.items() for v in values if v != DEFAULTS[k]}
+    assert covered == wanted
+    assert all(len(opts) == 1 for opts in CONFIGS.values()), "one axis changed per config"
+
+
+@pytest.mark.parametrize("config", sorted(CONFIGS))
+def test_each_config_changes_the_output(config, design):
+    """A golden tree that equalled generated/ would diff nothing the default does not."""
+    default = generate_files(design, **DEFAULTS)
+    files = generate_files(design, **CONFIGS[config])
+    assert [rel for rel in files if default.get(rel) != files[rel]]
+
+
+if __name__ == "__main__":  # pragma: no cover
+    pytest.main([__file__])
