@@ -29,6 +29,8 @@ def _axes(values: list[float]) -> str:
 
 
 def check_actuators(design: Design) -> CheckResult:
+    """Actuators: thrust/weight > 1 (WARN < 1.5); `torque_max` <= the frame's torque authority
+    through PX4's allocator (FAIL) and <= what the motors make at hover (WARN)."""
     v = design.vehicle
     numbers = (v.mass, v.arm_length, v.max_motor_thrust, v.yaw_moment_coefficient)
     if not all(math.isfinite(x) and x > 0 for x in numbers):

@@ -65,6 +65,8 @@ def settling_time(t: np.ndarray, err: np.ndarray, tol: float) -> float:
 
 
 def check_discrete(design: Design) -> CheckResult:
+    """Discrete closed loop: the discrete law on the nominal model from `[20, -20, 15]` deg:
+    settling time to 0.1 deg, chattering, peak torque vs limits, saturation."""
     name = "Discrete closed loop"
     tmax = np.array(design.vehicle.torque_max)
     rule = (

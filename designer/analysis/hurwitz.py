@@ -47,6 +47,8 @@ def _minors_function(n: int):  # noqa: ANN202 - a lambdified sympy function
 
 
 def check_hurwitz(design: Design) -> CheckResult:
+    """Hurwitz (manifold): `p^2 + k2 p + k1` Hurwitz per axis; Routh-Hurwitz minors derived with
+    sympy for any order."""
     c = design.controller
     rule = "p^2 + k2 p + k1 Hurwitz: Delta1 = k2 > 0, Delta2 = k1 k2 > 0"
     parts, failed = [], []

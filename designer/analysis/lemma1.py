@@ -31,6 +31,9 @@ def exponent_chain(alpha: float | Fraction, n: int) -> list[float | Fraction]:
 
 
 def check_lemma1(design: Design) -> CheckResult:
+    """Lemma 1 exponents: `0 < alpha2 < 1`, `alpha1 = alpha2/(2 - alpha2)` within 5e-4 (Table I's
+    0.5385 for 7/13); the general recursion for any chain order is
+    `designer.analysis.lemma1.exponent_chain`."""
     a1, a2 = design.controller.alpha1, design.controller.alpha2
     rule = "0 < alpha2 < 1 and alpha1 = alpha2/(2 - alpha2) (Lemma 1, n = 2)"
     name = "Lemma 1 exponents"

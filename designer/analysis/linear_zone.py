@@ -181,6 +181,12 @@ def small_signal(design: Design) -> list[dict[str, float]]:
 
 
 def check_small_signal(design: Design) -> CheckResult:
+    """Small-signal gain: kp, kd of the law at the noise level (or in its linear zone) and the
+    phase margin of `(kp + kd s)/s^2` (plus the D term's `k_dd s^2/(1 + tau_d s)` when `rate_d`
+    is set) with `motor_time_constant`, the output low-pass, PX4's 40 Hz gyro filter and 1.5
+    samples of delay at its crossover: WARN below 30 deg; on an axis with `rate_source =
+    "observer"` the loop with eq. 5 linearised in it, and a WARN when the observer's rate errs
+    by more than the rate zone while it learns the load."""
     c = design.controller
     eps_e, eps_r = c.linear_zone
     zone = eps_e > 0 and eps_r > 0

@@ -23,6 +23,8 @@ STALE_PERIODS = 2.0
 
 
 def check_loop_timing(design: Design) -> CheckResult:
+    """Loop timing: `stale_timeout >= 2/rate_hz`; `dt_min`, `dt_max` within the C core's `P_init`
+    ranges; WARN when `dt_max > stale_timeout`."""
     from designer.codegen.c_core import PARAM_RULES
 
     lp = design.loop

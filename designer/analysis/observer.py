@@ -102,6 +102,10 @@ def convergence_time(t: np.ndarray, err: np.ndarray, tol: float) -> float:
 
 
 def check_observer(design: Design) -> CheckResult:
+    """FTDO convergence: the observer at the loop rate converges on worst-case disturbances with
+    `|d''| <= L` (from the 117 g load's step: its torque over J on roll and pitch, its share of
+    the roll authority on yaw, which a hanging load does not torque; every axis with a distinct
+    `L` and step); convergence time reported."""
     rho = design.observer.rho
     name = "FTDO convergence"
     rule = (

@@ -35,6 +35,8 @@ def _positive_fields(design: Design) -> list[tuple[str, float]]:
 
 
 def check_positivity(design: Design) -> CheckResult:
+    """Positivity: inertia, mass, torque limits, `nu`, `mu`, `un_max`, exponents, `rho_i`, `L` >
+    0."""
     bad = [(k, x) for k, x in _positive_fields(design) if not x > 0.0]
     rule = "J, mass, arm, thrust, torque_max, nu, mu, un_max, alpha1, alpha2, rho_i, L > 0"
     if bad:
@@ -89,6 +91,7 @@ def negative_powers(design: Design) -> list[tuple[sp.Expr, sp.Expr]]:
 
 
 def check_nonsingular(design: Design) -> CheckResult:
+    """Nonsingularity: every negative power in the symbolic step has a provably positive base."""
     rule = "no negative power of a quantity that can be zero (symbolic scan of the step)"
     name = "Nonsingularity"
     exps = [design.controller.alpha1, design.controller.alpha2]

@@ -116,7 +116,8 @@ def _param_clashes(ours: list[str], theirs: frozenset[str]) -> list[str]:
 
 
 def check_px4_names(design: Design, names: Px4Names | None = None) -> CheckResult:
-    """FAIL when module.name, its class or a parameter name is already one of PX4's."""
+    """PX4 names: `module.name`, its class and every parameter name differ from PX4's own (a
+    snapshot read from a PX4-Autopilot tree: `python -m designer.analysis.px4_names GIT_DIR`)."""
     from designer.codegen.px4 import class_name, px4_params
 
     px4 = names or snapshot()

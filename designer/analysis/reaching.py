@@ -16,6 +16,8 @@ MAX_REACHING = 1.0  # s
 
 
 def check_reaching(design: Design) -> CheckResult:
+    """Reaching time: bound `|s0|/nu`; with Table I's `nu = 0.001` it is 1000 s, reported as a
+    WARN (the `u_n` channel is inert)."""
     c = design.controller
     name = "Reaching time"
     rule = f"t_r <= |s0|/nu <= {MAX_REACHING:g} s for |s0| = {S0:g} rad/s^2 (eq. 18)"
