@@ -11,7 +11,9 @@ torque, a yaw-rate feed-forward), an estimate of M4F cycles from an instruction 
 instructions go (by inlined function), and newlib's cost per libm call with the number of calls
 in the generated step.
 
-    python benchmarks/bench_target.py [--steps 400] [--repeats 5] [--workdir DIR]
+    python benchmarks/bench_target.py [--steps 400] [--repeats 5] [--workdir DIR] [--quick]
+
+``--quick`` (CI): every section on the M4F at -O2 only, 50 samples, one pass.
 
 Counts are TCG-executed guest instructions; the cycles are an estimate (docs/target.md).
 """
@@ -41,7 +43,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--steps", type=int, default=400, help="in-flight samples per pass")
     ap.add_argument("--repeats", type=int, default=5, help="passes over the samples")
     ap.add_argument("--workdir", type=Path, default=None, help="keep the builds here")
+    ap.add_argument("--quick", action="store_true",
+                    help="every section, M4F at -O2 only, 50 samples, one pass (CI)")
     args = ap.parse_args(argv)
+    cpus, opts_list = dict(target.CPUS), OPTS
+    if args.quick:
+        args.steps, args.repeats = 50, 1
+        cpus, opts_list = {"m4f": target.CPUS["m4f"]}, ("-O2",)
+    host_steps = 200 if args.quick else 2000
     if (why := target.missing_tools()) is not None:
         print(f"bench_target: skipped: {why}")
         return 0
@@ -51,7 +60,7 @@ def main(argv: list[str] | None = None) -> int:
         work = args.workdir or Path(tmp)
 
         print("calibration (-icount shift=0, 25 MHz FPGA counter: 40 instructions per tick)")
-        for name, cpu in target.CPUS.items():
+        for name, cpu in cpus.items():
             cal = target_cost.calibrate(cpu, work / f"cal_{name}")
             cells = ", ".join(f"{k}: {cal.expected[k]} -> {cal.measured[k]:.0f}"
                               for k in cal.expected)
@@ -64,8 +73,8 @@ def main(argv: list[str] | None = None) -> int:
         print(head)
         print("-" * len(head))
         srcs = {m: target.core_sources(design, math=m) for m in MATHS}
-        for name, cpu in target.CPUS.items():
-            for opt in OPTS:
+        for name, cpu in cpus.items():
+            for opt in opts_list:
                 opts = target.BuildOptions(cpu=cpu, opt=opt)
                 tag = f"{name}{opt}"
                 b = target_cost.measure_baseline(design, opts, work / f"casadi_{tag}", args.steps,
@@ -82,8 +91,8 @@ def main(argv: list[str] | None = None) -> int:
                 f"{'applied':>8s} {'+yaw ff':>8s}")
         print(head)
         print("-" * len(head))
-        for name, cpu in target.CPUS.items():
-            for opt in OPTS:
+        for name, cpu in cpus.items():
+            for opt in opts_list:
                 opts = target.px4_options(cpu, opt)
                 for m in MATHS:
                     w = work / f"px4_{name}{opt}_{m}"
@@ -97,7 +106,7 @@ def main(argv: list[str] | None = None) -> int:
         print("(applied: use_applied with the allocator's torque; +yaw ff: and ff_mask = 4)")
 
         print("\nM4F cycles per step, estimated from an instruction trace (PX4 flags, -O2; "
-              f"{target.M4_BRANCH_REFILL}-cycle branch refill, no wait states)")
+              f"{target_cost.M4_BRANCH_REFILL}-cycle branch refill, no wait states)")
         head = (f"{'math':5s} {'insn':>7s} {'vdiv':>5s} {'vsqrt':>5s} {'static':>7s} "
                 f"{'simple':>7s} {'model':>7s} {'us@168MHz':>9s}")
         print(head)
@@ -112,7 +121,7 @@ def main(argv: list[str] | None = None) -> int:
                   f"{pr.simple_cycles:7.0f} {pr.cycles:7.0f} {pr.cycles / 168:9.2f}")
         print("(vdiv, vsqrt: executed per step; static: in the disassembly of ctsm_f32_step, every "
               "path; simple: 1 cycle per instruction, 14 per divide and square root; model: "
-              "target.M4_CYCLES, e.g. vfma 3, vldr 2)")
+              "target_cost.M4_CYCLES, e.g. vfma 3, vldr 2)")
         print("\nwhere the M4F step's instructions go (PX4 flags, -O2; by the innermost inlined "
               "function of each executed instruction, per step)")
         for m, pr in profiles.items():
@@ -131,8 +140,8 @@ def main(argv: list[str] | None = None) -> int:
             for m in MATHS:
                 gen = work / f"host_{m}"
                 write_tree(render_c(design, math=m), gen, force=True)
-                for opt in OPTS:
-                    ips = instructions_per_step(gen, "f32", opt, 2000, gen)
+                for opt in opts_list:
+                    ips = instructions_per_step(gen, "f32", opt, host_steps, gen)
                     print(f"{'host':4s} {opt:4s} {m:5s} {ips:10.1f} {'':>6s} {'':>6s} "
                           f"{'':>11s} {'':>6s}")
         else:
@@ -145,9 +154,9 @@ def main(argv: list[str] | None = None) -> int:
         calls = target_cost.libm_calls(f32, "ctsm_f32_graph_step")
         print("\nnewlib cost per call (instructions), calls per generated step")
         costs = {n: target_cost.measure_libm(target.BuildOptions(cpu=cpu), work / f"libm_{n}")
-                 for n, cpu in target.CPUS.items()}
+                 for n, cpu in cpus.items()}
         print(f"{'function':8s} {'calls':>5s} " + " ".join(f"{n:>7s}" for n in costs))
-        for fn, _ in target.LIBM_FUNCTIONS:
+        for fn, _ in target_cost.LIBM_FUNCTIONS:
             row = " ".join(f"{costs[n][fn]:7.1f}" for n in costs)
             print(f"{fn:8s} {calls.get(fn, 0):5d} {row}")
         for n, cost in costs.items():
