@@ -108,11 +108,16 @@ def test_both_bssmc_and_tc_rows_in_the_default_table():
     assert rows["bssmc"]["label"] != rows["bssmc_sign"]["label"]
 
 
-def test_tuning_on_the_judged_plant_changes_the_gains_deterministically():
+def test_tuning_on_the_judged_plant_changes_the_gains_deterministically(tmp_path, monkeypatch):
     sc = replace(load_steps(), duration=2.0, steps=())
+    monkeypatch.setenv("DESIGNER_CACHE", str(tmp_path / "first"))
+    ctl._TUNED.clear()  # from nothing: neither the memo nor the disk cache holds this setup
     a = tune_rivals(D, judged_setup(PlantConfig(), sc))
-    ctl._TUNED.clear()  # tune again from nothing: the same gains
+    assert list((tmp_path / "first").rglob("*.json")), "the tuning was not computed here"
+    monkeypatch.setenv("DESIGNER_CACHE", str(tmp_path / "second"))
+    ctl._TUNED.clear()  # tune again from nothing (an empty cache): the same gains
     b = tune_rivals(D, judged_setup(PlantConfig(), sc))
+    assert list((tmp_path / "second").rglob("*.json"))
     assert a == b
     # another judged plant, or a noise-free one, gives other gains
     sih = tune_rivals(D, judged_setup(SIH_PLANT, sc))
