@@ -2,7 +2,8 @@
 
 Written directly from the paper's equations (see ``docs/derivation.md``), *not* evaluated from
 the symbolic graph of :mod:`designer.law`, so that agreement between the two, and with the
-generated C, means something.  It shares only the order of the state vector with the law.
+generated C, means something.  It shares only the order of the state vector with the law;
+its attitude maths (Euler angles, quaternions) is :mod:`designer.attitude`'s.
 
 Everything is vectorised: every array has a trailing axis of 3 (roll, pitch, yaw) and any
 leading batch shape, so one call advances many independent flights (Monte-Carlo).
@@ -14,10 +15,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from designer.attitude import euler_from_quaternion, euler_rates_from_body, wrap_angle
 from designer.design import Design
 from designer.geometry import torque_authority
-
-TWO_PI = 2.0 * np.pi
 
 
 def sig(x: np.ndarray, a: float) -> np.ndarray:
@@ -31,50 +31,6 @@ def sig_linear(x: np.ndarray, a: float, eps: float) -> np.ndarray:
         return sig(x, a)
     ax = np.abs(x)
     return np.where(ax < eps, eps ** (a - 1.0) * x, sig(x, a))
-
-
-def wrap_angle(x: np.ndarray) -> np.ndarray:
-    """Angle in [-pi, pi)."""
-    return x - TWO_PI * np.floor((x + np.pi) / TWO_PI)
-
-
-def euler_from_quaternion(q: np.ndarray) -> np.ndarray:
-    """ZYX Euler angles (..., 3) of unit quaternions (..., 4) ordered w, x, y, z."""
-    w, x, y, z = np.moveaxis(np.asarray(q, dtype=float), -1, 0)
-    roll = np.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
-    pitch = np.arcsin(np.clip(2.0 * (w * y - z * x), -1.0, 1.0))
-    yaw = np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-    return np.stack([roll, pitch, yaw], axis=-1)
-
-
-def quaternion_from_euler(eta: np.ndarray) -> np.ndarray:
-    """Unit quaternion w, x, y, z of ZYX Euler angles."""
-    eta = np.asarray(eta, dtype=float)
-    cr, sr = np.cos(eta[..., 0] / 2), np.sin(eta[..., 0] / 2)
-    cp, sp = np.cos(eta[..., 1] / 2), np.sin(eta[..., 1] / 2)
-    cy, sy = np.cos(eta[..., 2] / 2), np.sin(eta[..., 2] / 2)
-    return np.stack(
-        [
-            cr * cp * cy + sr * sp * sy,
-            sr * cp * cy - cr * sp * sy,
-            cr * sp * cy + sr * cp * sy,
-            cr * cp * sy - sr * sp * cy,
-        ],
-        axis=-1,
-    )
-
-
-COS_PITCH_MIN = 0.05
-
-
-def euler_rates_from_body(eta: np.ndarray, omega: np.ndarray) -> np.ndarray:
-    """eta' = W(eta) omega (ZYX), with cos(pitch) floored at COS_PITCH_MIN."""
-    sr, cr = np.sin(eta[..., 0]), np.cos(eta[..., 0])
-    cp = np.maximum(np.cos(eta[..., 1]), COS_PITCH_MIN)
-    sp = np.sin(eta[..., 1])
-    p, q, r = omega[..., 0], omega[..., 1], omega[..., 2]
-    t = sr * q + cr * r
-    return np.stack([p + t * sp / cp, cr * q - sr * r, t / cp], axis=-1)
 
 
 @dataclass

@@ -27,11 +27,12 @@ from pathlib import Path
 import numpy as np
 
 from designer import law
+from designer.attitude import quaternion_from_euler
 from designer.codegen.c_core import render_c
 from designer.codegen.config import MathMode
 from designer.codegen.render import environment
 from designer.design import Design
-from designer.reference import Reference, State, quaternion_from_euler
+from designer.reference import Reference, State
 
 TOOLS = ("arm-none-eabi-gcc", "arm-none-eabi-nm", "arm-none-eabi-size", "arm-none-eabi-objdump",
          "arm-none-eabi-addr2line")

@@ -37,6 +37,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from designer.attitude import euler_from_quaternion, quaternion_from_euler, wrap_angle
 from designer.build import EDT, OK, BuildError, CController, compile_shared
 from designer.codegen.c_core import PRECISIONS
 from designer.codegen.config import CConfig, Precision
@@ -53,13 +54,7 @@ from designer.law import (
     build_graphs,
     params_vector,
 )
-from designer.reference import (
-    Reference,
-    State,
-    euler_from_quaternion,
-    quaternion_from_euler,
-    wrap_angle,
-)
+from designer.reference import Reference, State
 
 DERIVED_LAM = DERIVED.offset("lam")
 

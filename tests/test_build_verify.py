@@ -46,7 +46,7 @@ def _ctrl(libs: dict[str, Path], p: str) -> CController:
 
 
 def _q(roll: float, pitch: float, yaw: float) -> np.ndarray:
-    from designer.reference import quaternion_from_euler
+    from designer.attitude import quaternion_from_euler
 
     return quaternion_from_euler(np.array([roll, pitch, yaw]))
 
@@ -278,7 +278,7 @@ def test_failsafe_survives_fast_math(gen_dir: Path, tmp_path: Path) -> None:
     script = f"""
 import numpy as np
 from designer.build import ENONFINITE, OK, CController
-from designer.reference import quaternion_from_euler as q
+from designer.attitude import quaternion_from_euler as q
 c = CController({str(lib)!r}, "f32")
 assert c.init() == OK
 c.step(q(np.array([0.1, 0, 0])), [0, 0, 0], q(np.zeros(3)), 0.0025)

@@ -14,10 +14,10 @@ import math
 import numpy as np
 import pytest
 
+from designer.attitude import euler_from_quaternion, quaternion_from_euler
 from designer.build import EDT, ESTATE, REJECTING, CController
 from designer.design import default_design
 from designer.law import params_vector
-from designer.reference import euler_from_quaternion, quaternion_from_euler
 from designer.sim.cstep import library
 
 D = default_design()

@@ -20,13 +20,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from designer.attitude import body_from_euler_rates, quaternion_from_euler
 from designer.build import OK, CController, compile_shared
 from designer.codegen.c_core import render_c
 from designer.codegen.output import write_tree
 from designer.design import default_design
 from designer.model import rk4_euler_model
-from designer.reference import Reference, quaternion_from_euler
-from designer.sim.plants import body_from_euler_rates
+from designer.reference import Reference
 
 DURATION = 10.0
 

@@ -6,9 +6,9 @@ import numpy as np
 import sympy as sp
 
 from designer import law
+from designer.attitude import euler_from_quaternion, quaternion_from_euler
 from designer.backend import NumpyOps, SympyOps
 from designer.model import symbolic_model
-from designer.reference import euler_from_quaternion, quaternion_from_euler
 
 B = SympyOps
 

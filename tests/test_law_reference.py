@@ -7,8 +7,9 @@ import pytest
 from conftest import with_section
 
 from designer import law
+from designer.attitude import quaternion_from_euler
 from designer.geometry import torque_authority
-from designer.reference import Reference, State, quaternion_from_euler
+from designer.reference import Reference, State
 
 N = 4000
 GYRO = ("gyro", "gyro", "gyro")
@@ -89,8 +90,8 @@ def test_core_agrees_to_1e12(design):
 
 def test_conversions_agree(design):
     """Quaternion -> ZYX Euler, body -> Euler rates, against the reference to 1e-13."""
+    from designer.attitude import euler_from_quaternion, euler_rates_from_body
     from designer.backend import NumpyOps
-    from designer.reference import euler_from_quaternion, euler_rates_from_body
 
     c = random_cases(np.random.default_rng(5), N)
     eta = np.stack(law.quat_to_euler(NumpyOps, list(c["q"].T)), axis=-1)

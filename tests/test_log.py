@@ -9,12 +9,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from designer.attitude import attitude_error, quaternion_from_euler
 from designer.cli import main
 from designer.flightlog import compute_metrics, read_ulog
 from designer.flightlog.metrics import (
     AttitudeSeries,
     Spectrum,
-    attitude_error,
     detect_phases,
     dominant_peak,
     in_intervals,
@@ -24,7 +24,6 @@ from designer.flightlog.metrics import (
     welch,
 )
 from designer.flightlog.reading import FlightLog
-from designer.reference import quaternion_from_euler
 
 ULOG = Path(__file__).resolve().parents[2] / "shared" / "data" / "ulog"
 STOCK, CTSM = ULOG / "sih_stock.ulg.xz", ULOG / "sih_ctsm_sihdesign.ulg.xz"

@@ -20,6 +20,7 @@ import pytest
 
 from designer import law
 from designer.analysis.observer import check_observer
+from designer.attitude import quaternion_from_euler
 from designer.build import CController
 from designer.design import (
     DesignError,
@@ -28,7 +29,7 @@ from designer.design import (
     design_to_toml,
     load_design,
 )
-from designer.reference import Reference, quaternion_from_euler
+from designer.reference import Reference
 from designer.sim.cstep import library
 
 D = default_design()

@@ -23,9 +23,9 @@ import pytest
 
 from designer import law
 from designer.analysis.linear_zone import phase_margin, small_signal
+from designer.attitude import quaternion_from_euler
 from designer.build import CController
 from designer.design import DesignError, default_design, design_from_dict, design_to_toml
-from designer.reference import quaternion_from_euler
 from designer.sim.cstep import library
 
 D = default_design()

@@ -162,8 +162,8 @@ def test_numba_normal_draws_equal_numpy():
 def test_series_quaternion_exponential_is_libm_to_rounding():
     # the kernel's _qexp_series replaces sin/cos below 0.5 rad: compare with the numpy plant's
     # quat_exp (libm sin/cos) over the whole range, in ulp of each component
+    from designer.attitude import quat_exp
     from designer.sim.kernel import _QEXP_SERIES, _qexp_series
-    from designer.sim.plants import quat_exp
 
     rng = np.random.default_rng(3)
     ang = np.concatenate([np.geomspace(1e-12, _QEXP_SERIES * (1 - 1e-12), 4000),

@@ -48,6 +48,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from designer.attitude import attitude_error, quat_mul
 from designer.flightlog.reading import WARNING, FlightLog, Message
 
 Interval = tuple[float, float]
@@ -261,25 +262,6 @@ def flight_phases(log: FlightLog) -> Phases:
 
 
 # ---------------------------------------------------------------- attitude
-
-def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Hamilton product of quaternion arrays (..., 4) ordered w, x, y, z."""
-    w1, x1, y1, z1 = np.moveaxis(a, -1, 0)
-    w2, x2, y2, z2 = np.moveaxis(b, -1, 0)
-    return np.stack([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
-                     w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-                     w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2], axis=-1)
-
-
-def attitude_error(q: np.ndarray, q_d: np.ndarray) -> np.ndarray:
-    """ZYX Euler angles (..., 3) of the error quaternion conj(q_d) * q, rad."""
-    from designer.reference import euler_from_quaternion
-
-    qe = quat_mul(np.asarray(q_d) * np.array([1.0, -1.0, -1.0, -1.0]), np.asarray(q))
-    qe /= np.linalg.norm(qe, axis=-1, keepdims=True)
-    return euler_from_quaternion(qe)
-
 
 def _columns(topic: dict[str, np.ndarray], name: str, n: int) -> np.ndarray:
     return np.stack([np.asarray(topic[f"{name}[{i}]"], dtype=float) for i in range(n)], axis=-1)

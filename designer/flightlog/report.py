@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from designer.attitude import euler_from_quaternion
 from designer.flightlog.metrics import (
     Interval,
     LogMetrics,
@@ -215,8 +216,6 @@ def _write_csv(path: Path, header: list[str], cols: list[np.ndarray]) -> None:
 
 
 def _write_log_files(m: LogMetrics, d: Path, authority: np.ndarray | None) -> None:
-    from designer.reference import euler_from_quaternion
-
     d.mkdir(parents=True)
     ph = m.phases
     rows = [(k, lo, hi) for k in ("armed", "airborne", "takeoff", "hover", "landing")
@@ -266,8 +265,6 @@ def _plots(m: LogMetrics, d: Path) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
-    from designer.reference import euler_from_quaternion
 
     title = f"{m.log.name} (grey: airborne, blue: hover)"
     fig, axs = plt.subplots(3, 1, sharex=True, figsize=(9, 7))

@@ -41,16 +41,15 @@ from dataclasses import asdict, dataclass, replace
 import numpy as np
 from numba import njit
 
+from designer.attitude import body_from_euler_rates, quat_mul, quaternion_from_euler, wrap_angle
 from designer.cache import read_json, rival_key, rivals_dir, write_json
 from designer.design import Design
-from designer.reference import Reference, quaternion_from_euler, sig, wrap_angle
+from designer.reference import Reference, sig
 from designer.sim.plants import (
     Allocation,
     Measurement,
     PlantConfig,
-    body_from_euler_rates,
     gyro_coefficients,
-    quat_mul,
     rate_products,
 )
 from designer.sim.scenarios import Scenario

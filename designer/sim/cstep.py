@@ -27,6 +27,7 @@ from llvmlite import ir
 from numba import types
 from numba.extending import intrinsic
 
+from designer.attitude import quaternion_from_euler
 from designer.build import OK, CController, compile_shared, structures
 from designer.codegen.c_core import render_c
 from designer.codegen.config import CConfig, Precision
@@ -156,8 +157,6 @@ class CCoreController:
 
     def __init__(self, design: Design, n: int, ff_mask: int = 0,
                  precision: Precision = "f32") -> None:
-        from designer.reference import quaternion_from_euler
-
         self.name = "ctsmbaadc_ff" if ff_mask else "ctsmbaadc"
         self.design, self.n, self.ff_mask = design, n, ff_mask
         self._q = quaternion_from_euler

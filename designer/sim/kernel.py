@@ -55,13 +55,14 @@ from dataclasses import replace
 import numpy as np
 from numba import njit
 
-from designer.codegen.config import Precision
-from designer.design import Design
-from designer.reference import (
+from designer.attitude import (
+    body_from_euler_rates,
     euler_from_quaternion,
     euler_rates_from_body,
     quaternion_from_euler,
 )
+from designer.codegen.config import Precision
+from designer.design import Design
 from designer.sim import controllers as ctl
 from designer.sim.controllers import PX4Cascade, TuningSetup, tc_implicit
 from designer.sim.cstep import LAYOUT_KEYS, CStep, call_step
@@ -71,7 +72,6 @@ from designer.sim.plants import (
     PlantConfig,
     _col,
     _load_inertia,
-    body_from_euler_rates,
     gyro_coefficients,
     make_plant,
 )

@@ -21,12 +21,18 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from designer.design import Design
-from designer.reference import (
+from designer.attitude import (
+    body_from_euler_rates,
+    cross,
+    down_in_body,
     euler_from_quaternion,
     euler_rates_from_body,
+    quat_exp,
+    quat_mul,
     quaternion_from_euler,
+    rotate_to_world,
 )
+from designer.design import Design
 
 G = 9.81  # m/s^2
 
@@ -90,66 +96,6 @@ class Measurement:
     eta_dot: np.ndarray  # Euler-angle rates (rad/s)
     q: np.ndarray  # attitude quaternion w, x, y, z
     omega: np.ndarray  # body rates (rad/s)
-
-
-def body_from_euler_rates(eta: np.ndarray, eta_dot: np.ndarray) -> np.ndarray:
-    """omega = W(eta)^-1 eta' for ZYX Euler angles."""
-    sr, cr = np.sin(eta[..., 0]), np.cos(eta[..., 0])
-    sp, cp = np.sin(eta[..., 1]), np.cos(eta[..., 1])
-    dr, dp, dy = eta_dot[..., 0], eta_dot[..., 1], eta_dot[..., 2]
-    return np.stack([dr - sp * dy, cr * dp + sr * cp * dy, -sr * dp + cr * cp * dy], axis=-1)
-
-
-def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Hamilton product a * b of (..., 4) quaternions."""
-    aw, ax, ay, az = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
-    bw, bx, by, bz = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
-    out[..., 0] = aw * bw - ax * bx - ay * by - az * bz
-    out[..., 1] = aw * bx + ax * bw + ay * bz - az * by
-    out[..., 2] = aw * by - ax * bz + ay * bw + az * bx
-    out[..., 3] = aw * bz + ax * by - ay * bx + az * bw
-    return out
-
-
-def quat_exp(v: np.ndarray) -> np.ndarray:
-    """Unit quaternion of the rotation vector v (..., 3)."""
-    vx, vy, vz = v[..., 0], v[..., 1], v[..., 2]
-    ang = np.sqrt(vx * vx + vy * vy + vz * vz)
-    half = 0.5 * ang
-    # sin(half)/ang, with its limit 1/2 (series to 4th order for tiny angles)
-    small = ang < 1e-4
-    k = np.where(small, 0.5 - ang * ang / 48.0, np.sin(half) / np.where(small, 1.0, ang))
-    out = np.empty(v.shape[:-1] + (4,))
-    out[..., 0] = np.cos(half)
-    out[..., 1], out[..., 2], out[..., 3] = k * vx, k * vy, k * vz
-    return out
-
-
-def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a x b over the last axis (3), broadcasting; faster than numpy.cross for small batches."""
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
-    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
-    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
-    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
-    return out
-
-
-def down_in_body(q: np.ndarray) -> np.ndarray:
-    """World z (down) expressed in the body frame: R(q)^T e_z."""
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    out = np.empty(q.shape[:-1] + (3,))
-    out[..., 0] = 2 * (x * z - w * y)
-    out[..., 1] = 2 * (y * z + w * x)
-    out[..., 2] = 1 - 2 * (x * x + y * y)
-    return out
-
-
-def rotate_to_world(q: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """R(q) v for body vectors v."""
-    qv = np.concatenate([np.zeros(v.shape[:-1] + (1,)), v], axis=-1)
-    conj = q * np.array([1.0, -1.0, -1.0, -1.0])
-    return quat_mul(quat_mul(q, qv), conj)[..., 1:]
 
 
 _I0, _I1 = [1, 0, 0], [2, 2, 1]

@@ -53,8 +53,8 @@ from typing import Any
 
 import numpy as np
 
+from designer.attitude import wrap_angle
 from designer.design import AXES, Design
-from designer.reference import wrap_angle
 
 DEG = math.pi / 180.0
 

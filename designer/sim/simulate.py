@@ -14,8 +14,8 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from tqdm import tqdm
 
+from designer.attitude import quaternion_from_euler, wrap_angle
 from designer.design import Design
-from designer.reference import quaternion_from_euler, wrap_angle
 from designer.sim.controllers import Controller, RefSample
 from designer.sim.plants import PlantConfig, gyro_coefficients, make_plant, rate_products
 from designer.sim.scenarios import Scenario
