@@ -1,31 +1,27 @@
-"""Cache of the check results, keyed by what they depend on.
+"""The cache folder and its entries: keys, folders, json documents read and written.
 
-``designer generate`` runs every check before it writes anything, and the closed-loop checks
-(the discrete law on the Euler model, the deployed C in the kernel, the observer) take about
-two seconds.  :func:`cached_checks` keeps the rows of :func:`designer.analysis.run_checks` in
-``<cache dir>/checks/<key>.json`` (the cache dir of :func:`designer.sim.cstep.cache_dir`:
-``$DESIGNER_CACHE``, else ``~/.cache/designer``), where the key is the sha256 of
+Storage only; what is cached is decided by its users: the check rows
+(:func:`designer.analysis.runner.cached_checks`, in ``checks/``), the rivals' equal-effort
+gains (:func:`designer.sim.rival_tuning.tune_rivals`, in ``rivals/``), the simulation's
+compiled C cores (:func:`designer.sim.cstep.library`, in ``cstep/``).  The folder is
+:func:`cache_dir`: ``$DESIGNER_CACHE``, else ``$XDG_CACHE_HOME/designer``
+(``~/.cache/designer``).
 
-* the design's content (``Design.to_dict()``, the fields its digest hashes: its file's
-  formatting and comments do not matter),
-* the generator version (:data:`designer.codegen.render.GENERATOR_VERSION`) and the package
-  version,
-* the **checks' source**: every ``.py`` file of the ``designer`` package and every template of
-  ``designer.templates`` (the deployed check flies the generated C through the simulation
-  kernel, so nearly the whole package is a dependency; hashing all of it is ~5 ms and never
-  misses a change),
-* the versions of Python and of the numerical libraries the checks call (numpy, scipy, sympy,
-  casadi, numba).
+An entry's key (:func:`entry_key`) is the sha256 of its user's fields (the design's content,
+the tuning setup, ...) and of
+
+* the package version and the entry format,
+* the **package's source**: every ``.py`` file of the ``designer`` package and every template
+  of ``designer.templates`` (the deployed check flies the generated C through the simulation
+  kernel, so nearly the whole package is a dependency of a check row; hashing all of it is
+  ~5 ms and never misses a change),
+* the versions of Python and of the numerical libraries (numpy, scipy, sympy, casadi, numba).
 
 A change of any of them is a different key, so a stale entry is never read (old entries stay
-until the cache folder is removed).  A missing, unreadable or malformed entry is recomputed
-and rewritten (atomically: a temporary file renamed into place), and a cache folder that
-cannot be written only costs the time.  ``use_cache=False`` (``--no-cache``) bypasses it.
-
-The equal-effort rule's rival gains (:func:`designer.sim.controllers.tune_rivals`, tens of
-seconds of simulated flights per design and tuning setup) are kept the same way in
-``<cache dir>/rivals/``, keyed by :func:`rival_key` (the design, the tuning setup, the
-sources and the versions).
+until the cache folder is removed).  :func:`read_json` gives None for a missing, unreadable or
+malformed entry (its user recomputes and rewrites it); :func:`write_json` writes atomically (a
+temporary file renamed into place), and a cache folder that cannot be written only costs the
+time.
 """
 
 from __future__ import annotations
@@ -40,16 +36,28 @@ from functools import cache
 from importlib import metadata
 from pathlib import Path
 
-from designer.design import Design
+import designer
+import designer.templates
 
 LIBRARIES = ("numpy", "scipy", "sympy", "casadi", "numba")
 FORMAT = 1  # of the cache entries
 
 
-def _package_roots() -> list[Path]:
-    import designer
-    import designer.templates
+def cache_dir() -> Path:
+    """``$DESIGNER_CACHE`` or ``$XDG_CACHE_HOME/designer`` (``~/.cache/designer``)."""
+    root = os.environ.get("DESIGNER_CACHE")
+    if root:
+        return Path(root)
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "designer"
 
+
+def folder(name: str) -> Path:
+    """The cache folder of one kind of entry (``checks``, ``rivals``, ``cstep``)."""
+    return cache_dir() / name
+
+
+def _package_roots() -> list[Path]:
     return [Path(designer.__file__).parent, Path(designer.templates.__file__).parent]
 
 
@@ -76,77 +84,13 @@ def _versions() -> dict[str, str]:
     return out
 
 
-def _key(fields: dict) -> str:
+def entry_key(fields: dict) -> str:
     """sha256 (32 hex digits) of ``fields`` with the entry format, the package version, the
     sources' hash and the library versions: what every cache key depends on."""
-    from designer import __version__
-
-    blob = json.dumps({"format": FORMAT, "package": __version__, "source": source_hash(),
-                       "versions": _versions(), **fields}, sort_keys=True, default=str)
+    blob = json.dumps({"format": FORMAT, "package": designer.__version__,
+                       "source": source_hash(), "versions": _versions(), **fields},
+                      sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:32]
-
-
-def _folder(name: str) -> Path:
-    from designer.sim.cstep import cache_dir
-
-    return cache_dir() / name
-
-
-def check_key(design: Design) -> str:
-    """The cache key of ``design``'s check results (see the module docstring)."""
-    from designer.codegen.render import GENERATOR_VERSION
-
-    return _key({"design": design.to_dict(), "generator": GENERATOR_VERSION})
-
-
-def checks_dir() -> Path:
-    return _folder("checks")
-
-
-def _read(path: Path) -> list | None:
-    from designer.analysis.result import CheckResult, Verdict
-
-    doc = read_json(path)
-    try:
-        return [CheckResult(r["check"], Verdict(r["verdict"]), r["value"], r["rule"], r["fix"])
-                for r in doc["checks"]]
-    except (ValueError, KeyError, TypeError):
-        return None
-
-
-def _write(path: Path, design: Design, rows: list) -> None:
-    write_json(path, {"design_digest": design.digest(), "checks": [r.to_dict() for r in rows]})
-
-
-def cached_checks(design: Design, use_cache: bool = True, progress: bool = False,
-                  ) -> tuple[list, bool]:
-    """(the rows of ``run_checks(design)``, whether they came from the cache); ``progress``:
-    a bar on stderr while the checks run (see :mod:`designer.progress`)."""
-    from designer.progress import run_checks
-
-    if not use_cache:
-        return run_checks(design, progress), False
-    path = checks_dir() / f"{check_key(design)}.json"
-    rows = _read(path)  # None when missing or malformed
-    if rows is not None:
-        return rows, True
-    rows = run_checks(design, progress)
-    _write(path, design, rows)
-    return rows, False
-
-
-# ----------------------------------------------------------------------------- rival tunings
-
-
-def rival_key(design: Design, setup_key: str) -> str:
-    """The cache key of the equal-effort rule's result for ``design`` on a tuning setup
-    (``setup_key``: its label, seed, plant and scenario), with the package's sources and the
-    library versions as for the checks."""
-    return _key({"kind": "rivals", "design": design.to_dict(), "setup": setup_key})
-
-
-def rivals_dir() -> Path:
-    return _folder("rivals")
 
 
 def read_json(path: Path) -> dict | None:

@@ -60,7 +60,8 @@ def _output_dir_problem(path: Path, option: str) -> str | None:
 def _failed_rows(design, ignore: bool, what: str, results: list | None = None) -> bool:
     """Run the checks (or take their ``results``); report FAIL rows on stderr.  True when
     ``what`` must not go on."""
-    from designer.progress import run_checks, wanted
+    from designer.analysis.runner import run_checks
+    from designer.progress import wanted
 
     results = run_checks(design, wanted()) if results is None else results
     failed = [r for r in results if r.verdict == "FAIL"]
@@ -160,7 +161,8 @@ def cmd_init(args: argparse.Namespace) -> int:
 
 def cmd_check(args: argparse.Namespace) -> int:
     from designer.analysis import has_failure
-    from designer.progress import run_checks, wanted
+    from designer.analysis.runner import run_checks
+    from designer.progress import wanted
 
     design = load_design(args.design)
     results = run_checks(design, wanted())  # a bar on stderr while they run, on a terminal
@@ -184,10 +186,10 @@ def cmd_check(args: argparse.Namespace) -> int:
 
 
 def _refuse_on_failure(design, force: bool, use_cache: bool = True) -> bool:
-    """Run the checks (or read them from the check cache, designer.cache) before generating;
-    True when generation must stop."""
+    """Run the checks (or read them from the check cache, designer.analysis.runner) before
+    generating; True when generation must stop."""
     from designer.analysis import has_failure
-    from designer.cache import cached_checks
+    from designer.analysis.runner import cached_checks
     from designer.progress import wanted
 
     results, _ = cached_checks(design, use_cache, wanted())
@@ -286,7 +288,7 @@ def cmd_verify(args: argparse.Namespace) -> int:
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     from designer.analysis.positivity import check_positivity
-    from designer.progress import run_checks
+    from designer.analysis.runner import run_checks
     from designer.sim import MonteCarloSpec, Unstable, run_montecarlo, run_simulation
     from designer.sim.montecarlo import preset_spec
     from designer.sim.run import max_montecarlo, resolve_arguments
@@ -508,7 +510,8 @@ def cmd_tune(args: argparse.Namespace) -> int:
 
 
 def cmd_report(args: argparse.Namespace) -> int:
-    from designer.progress import run_checks, wanted
+    from designer.analysis.runner import run_checks
+    from designer.progress import wanted
     from designer.sim import write_report
 
     design = load_design(args.design)

@@ -4,6 +4,8 @@ steps, drawn only when stderr is a terminal (never into a pipe, a file or a test
 A step can take minutes (the closed-loop checks at a high loop rate simulate at that rate in
 Python), so a ticker thread redraws the bar every half second: the elapsed time and the name
 of the running step stay current between two steps.
+
+Bars only: the checks' bar is :func:`designer.analysis.runner.run_checks`.
 """
 
 from __future__ import annotations
@@ -73,19 +75,3 @@ def steps(items: Iterable[T], total: int, desc: str, enabled: bool,
         for item in items:
             bar.start(name(item))
             yield item
-
-
-def run_checks(design, enabled: bool) -> list:
-    """:func:`designer.analysis.run_checks` with a bar over the checks when ``enabled``."""
-    from designer.analysis import CHECKS
-    from designer.analysis import run_checks as run
-
-    if not enabled:
-        return run(design)
-    with Steps(len(CHECKS), "checks", enabled) as bar:
-        return run(design, on_check=lambda check: bar.start(check_label(check)))
-
-
-def check_label(check: Callable) -> str:
-    """``check_deployed`` -> ``deployed``."""
-    return check.__name__.removeprefix("check_").replace("_", " ")

@@ -1,6 +1,7 @@
-"""The check cache (designer.cache): a hit gives the rows run_checks gives; any change of the
-design, the generator version or the checks' source is a miss; a damaged entry is recomputed;
---no-cache (use_cache=False) always runs the checks; `designer generate` reads the cache."""
+"""The check cache (designer.analysis.runner, on designer.cache): a hit gives the rows
+run_checks gives; any change of the design, the generator version or the checks' source is a
+miss; a damaged entry is recomputed; --no-cache (use_cache=False) always runs the checks;
+`designer generate` reads the cache."""
 
 from __future__ import annotations
 
@@ -12,6 +13,7 @@ import pytest
 from conftest import with_section
 
 import designer.analysis
+import designer.analysis.runner as runner
 import designer.cache as cache
 from designer.analysis.result import CheckResult, Verdict
 from designer.cli import main
@@ -36,39 +38,39 @@ def counted(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> list:
 def test_real_rows_round_trip(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
     monkeypatch.setenv("DESIGNER_CACHE", str(tmp_path))
     d = default_design()
-    rows, hit = cache.cached_checks(d)
+    rows, hit = runner.cached_checks(d)
     assert not hit
-    again, hit = cache.cached_checks(d)
+    again, hit = runner.cached_checks(d)
     assert hit and again == rows == designer.analysis.run_checks(d)
     assert len(again) == len(designer.analysis.CHECKS)
 
 
 def test_hit_miss_and_bypass(counted: list) -> None:
     d = default_design()
-    assert cache.cached_checks(d)[1] is False and len(counted) == 1
-    rows, hit = cache.cached_checks(d)
+    assert runner.cached_checks(d)[1] is False and len(counted) == 1
+    rows, hit = runner.cached_checks(d)
     assert hit and len(counted) == 1 and rows[0].value == "k1 40"
     other = with_section(d, "controller", k1=(41.0, 30.0, 30.0))
-    rows, hit = cache.cached_checks(other)
+    rows, hit = runner.cached_checks(other)
     assert not hit and rows[0].value == "k1 41" and len(counted) == 2
-    assert cache.cached_checks(d, use_cache=False)[1] is False and len(counted) == 3
+    assert runner.cached_checks(d, use_cache=False)[1] is False and len(counted) == 3
     # a different source file name (same content) of a design is the same design
-    assert cache.cached_checks(dataclasses.replace(d, source="elsewhere.toml"))[1] is True
+    assert runner.cached_checks(dataclasses.replace(d, source="elsewhere.toml"))[1] is True
 
 
 def test_generator_version_and_source_change_are_misses(counted: list,
                                                          monkeypatch: pytest.MonkeyPatch) -> None:
     d = default_design()
-    cache.cached_checks(d)
-    key = cache.check_key(d)
+    runner.cached_checks(d)
+    key = runner.check_key(d)
     import designer.codegen.render as render
 
     monkeypatch.setattr(render, "GENERATOR_VERSION", render.GENERATOR_VERSION + ".1")
-    assert cache.check_key(d) != key
-    assert cache.cached_checks(d)[1] is False and len(counted) == 2
+    assert runner.check_key(d) != key
+    assert runner.cached_checks(d)[1] is False and len(counted) == 2
     monkeypatch.undo()
     monkeypatch.setattr(cache, "source_hash", lambda: "0" * 64)
-    assert cache.check_key(d) != key
+    assert runner.check_key(d) != key
 
 
 def test_source_hash_sees_a_changed_check(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -89,15 +91,15 @@ def test_source_hash_sees_a_changed_check(tmp_path: Path, monkeypatch: pytest.Mo
 
 def test_damaged_entry_is_recomputed(counted: list) -> None:
     d = default_design()
-    cache.cached_checks(d)
-    path = cache.checks_dir() / f"{cache.check_key(d)}.json"
+    runner.cached_checks(d)
+    path = runner.checks_dir() / f"{runner.check_key(d)}.json"
     for text in ("", "{not json", json.dumps({"checks": [{"check": "x"}]}),
                  json.dumps({"checks": [{"check": "x", "verdict": "MAYBE", "value": "",
                                          "rule": "", "fix": ""}]})):
         path.write_text(text)
-        rows, hit = cache.cached_checks(d)
+        rows, hit = runner.cached_checks(d)
         assert not hit and rows[0].check == "Fake"
-    assert cache.cached_checks(d)[1] is True
+    assert runner.cached_checks(d)[1] is True
 
 
 def test_generate_reads_the_cache_and_no_cache_bypasses_it(counted: list, tmp_path: Path,

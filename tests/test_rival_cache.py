@@ -1,4 +1,4 @@
-"""The rival-gain cache (designer.cache.rival_key, used by tune_rivals): a second process (here:
+"""The rival-gain cache (rival_key, used by tune_rivals, on designer.cache): a second process (here:
 the in-process memo cleared) reads the gains the first computed, equal field by field; another
 design or tuning setup is a miss; a damaged entry is recomputed and rewritten; inf (a diverged
 grid point) survives the round trip."""

@@ -41,8 +41,8 @@ from dataclasses import asdict, dataclass, replace
 import numpy as np
 from numba import njit
 
+from designer import cache
 from designer.attitude import body_from_euler_rates, quat_mul, quaternion_from_euler, wrap_angle
-from designer.cache import read_json, rival_key, rivals_dir, write_json
 from designer.design import Design
 from designer.reference import Reference, sig
 from designer.sim.plants import (
@@ -610,6 +610,13 @@ def tuning_scores(design: Design, name: str, setup: TuningSetup,
 _TUNED: dict[tuple, RivalGains] = {}
 
 
+def rival_key(design: Design, setup_key: str) -> str:
+    """The cache key of the equal-effort rule's result for ``design`` on a tuning setup
+    (``setup_key``: its label, seed, plant and scenario); the package's sources and the library
+    versions are in every key (:func:`designer.cache.entry_key`)."""
+    return cache.entry_key({"kind": "rivals", "design": design.to_dict(), "setup": setup_key})
+
+
 def _setup_key(design: Design, setup: TuningSetup) -> tuple:
     return (design.digest(), setup.label, setup.seed, repr(setup.plant), repr(setup.scenario))
 
@@ -618,7 +625,7 @@ def tune_rivals(design: Design, setup: TuningSetup | None = None) -> RivalGains:
     """The equal-effort rule: match CTSMBAADC's ISE, axis by axis, on the setup's plant and
     scenario (default :func:`judged_setup`: the plant and the full window a rival is judged
     on; :func:`ideal_setup`: the former 4 s ideal-plant rule).  Cached per design and setup,
-    in this process and on disk (:func:`designer.cache.rival_key`: the design, the setup, the
+    in this process and on disk (:func:`rival_key`: the design, the setup, the
     package's sources and the library versions), so a second ``designer simulate`` of the
     same design skips the grid.
 
@@ -636,11 +643,11 @@ def tune_rivals(design: Design, setup: TuningSetup | None = None) -> RivalGains:
     key = _setup_key(design, setup)
     if key in _TUNED:
         return _TUNED[key]
-    path = rivals_dir() / f"{rival_key(design, repr(key[1:]))}.json"
-    res = _gains_from_json(read_json(path))  # None when missing or malformed
+    path = cache.folder("rivals") / f"{rival_key(design, repr(key[1:]))}.json"
+    res = _gains_from_json(cache.read_json(path))  # None when missing or malformed
     if res is None:
         res = _tune_rivals(design, setup)
-        write_json(path, asdict(res))
+        cache.write_json(path, asdict(res))
     _TUNED[key] = res
     return res
 

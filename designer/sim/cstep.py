@@ -29,21 +29,13 @@ from numba.extending import intrinsic
 
 from designer.attitude import quaternion_from_euler
 from designer.build import OK, CController, compile_shared, structures
+from designer.cache import folder
 from designer.codegen.c_core import render_c
 from designer.codegen.config import CConfig, Precision
 from designer.design import Design
 from designer.law import params_vector
 
 SIM_OPT = "-O2"  # the library is built with the project's strict flags and this level
-
-
-def cache_dir() -> Path:
-    """``$DESIGNER_CACHE`` or ``$XDG_CACHE_HOME/designer`` (``~/.cache/designer``)."""
-    root = os.environ.get("DESIGNER_CACHE")
-    if root:
-        return Path(root)
-    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return Path(base) / "designer"
 
 
 @cache
@@ -54,7 +46,7 @@ def library(design: Design, precision: Precision = "f32") -> Path:
     base = CConfig(precision, design.module.c_prefix).basename
     header, source = files[f"c/{base}.h"], files[f"c/{base}.c"]
     key = hashlib.sha256((header + source + SIM_OPT).encode()).hexdigest()[:20]
-    out = cache_dir() / "cstep" / key / f"lib{base}.so"
+    out = folder("cstep") / key / f"lib{base}.so"
     if out.exists():
         return out
     out.parent.mkdir(parents=True, exist_ok=True)
