@@ -3,6 +3,8 @@
 * :data:`STRICT_CFLAGS`: the warning set the generated C must pass (with ``-Werror``);
 * :func:`compile_object`, :func:`compile_shared`: gcc wrappers raising :class:`BuildError`
   with the compiler's message;
+* :func:`cached_shared`: :func:`compile_shared` once per content (the source, the headers it
+  includes, the compiler and the flags), the library kept in a cache folder;
 * :func:`undefined_symbols`, :func:`defined_symbols`: ``nm`` of an object file;
 * :func:`structures`: ctypes ``Structure`` classes of ``P_params``, ``P_ctx``, ``P_input``,
   ``P_output`` built from the layouts of :mod:`designer.law` (so they follow the law);
@@ -12,9 +14,13 @@
 from __future__ import annotations
 
 import ctypes
+import hashlib
+import json
 import os
+import re
 import shutil
 import subprocess
+import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cache
@@ -63,14 +69,18 @@ def compile_object(
     return out
 
 
+def _shared_command(c_file: Path, out: Path, opt: str, extra: Sequence[str]) -> list[str]:
+    return [CC, *STRICT_CFLAGS, opt, *extra, "-fPIC", "-shared", "-I", str(c_file.parent),
+            str(c_file), "-o", str(out), "-lm"]
+
+
 def compile_shared(
     c_file: str | Path, out: str | Path, opt: str = "-O2", extra: Sequence[str] = ()
 ) -> Path:
     """A shared library of one translation unit (strict flags, ``-fPIC -shared -lm``)."""
     c_file, out = Path(c_file), Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    _run([CC, *STRICT_CFLAGS, opt, *extra, "-fPIC", "-shared", "-I", str(c_file.parent),
-          str(c_file), "-o", str(out), "-lm"])
+    _run(_shared_command(c_file, out, opt, extra))
     return out
 
 
@@ -88,6 +98,146 @@ def defined_symbols(obj: str | Path) -> list[tuple[str, str]]:
         if len(parts) >= 3:
             out.append((parts[-2], parts[-1]))
     return out
+
+
+# ----------------------------------------------------------------------------- compile cache
+
+CACHE_FORMAT = 1  # of a cache entry (bump when what a key covers changes)
+_QUOTED_INCLUDE = re.compile(rb'^[ \t]*#[ \t]*include[ \t]*"([^"/\\]+)"', re.M)
+
+
+@cache
+def compiler_identity(cc: str = CC) -> str:
+    """What names the compiler ``cc``: its resolved path, size, mtime and ``--version``."""
+    path = shutil.which(cc)
+    if path is None:
+        raise BuildError(f"{cc}: not found on PATH")
+    real = os.path.realpath(path)
+    st = os.stat(real)
+    return f"{real} {st.st_size} {st.st_mtime_ns}\n{_run([cc, '--version'])}"
+
+
+def translation_unit(c_file: str | Path) -> dict[str, bytes]:
+    """The bytes of ``c_file`` and of every header it includes with quotes from its own folder
+    (transitively), by file name: everything of the project a compile of it reads."""
+    c_file = Path(c_file)
+    files: dict[str, bytes] = {}
+    todo = [c_file.name]
+    while todo:
+        name = todo.pop()
+        if name in files:
+            continue
+        path = c_file.parent / name
+        if name != c_file.name and not path.is_file():
+            continue  # the compiler says it is missing
+        files[name] = path.read_bytes()
+        todo += [m.decode("utf-8", "replace") for m in _QUOTED_INCLUDE.findall(files[name])]
+    return files
+
+
+def shared_key(files: dict[str, bytes], main: str, opt: str = "-O2",
+               extra: Sequence[str] = ()) -> str:
+    """sha256 of a shared build: the files (names and bytes), the compiler and the flags."""
+    doc = {"format": CACHE_FORMAT, "compiler": [CC, compiler_identity(CC)],
+           "command": _shared_command(Path(main), Path("lib.so"), opt, extra)[1:],
+           "files": {n: hashlib.sha256(b).hexdigest() for n, b in sorted(files.items())}}
+    return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()
+
+
+@dataclass(frozen=True)
+class CachedLibrary:
+    """A shared library from :func:`cached_shared`."""
+
+    path: Path
+    key: str  # :func:`shared_key` of its build
+    hit: bool  # taken from the cache (no compiler run)
+    stored: bool  # in the cache (False: built in the fallback folder, the cache not writable)
+
+
+def _entry(folder: Path, key: str) -> tuple[Path | None, Path | None]:
+    """(library, None) of a sound cache entry of ``key``; (None, the file to remove) when the
+    library it names is damaged; (None, None) when absent or foreign."""
+    try:
+        doc = json.loads((folder / f"{key}.json").read_text(encoding="utf-8"))
+        if not (isinstance(doc, dict) and doc.get("format") == CACHE_FORMAT
+                and doc.get("key") == key and isinstance(doc.get("library"), str)
+                and doc["library"].startswith(key[:32])):
+            return None, None
+        lib = folder / Path(doc["library"]).name
+        with open(lib, "rb") as fh:
+            digest = hashlib.file_digest(fh, "sha256").hexdigest()
+    except (OSError, ValueError):
+        return None, None
+    return (lib, None) if digest == doc.get("sha256") else (None, lib)
+
+
+def _build(files: dict[str, bytes], main: str, work: Path, opt: str,
+           extra: Sequence[str], shown: Path) -> Path:
+    """Compile the files, written into the new folder ``work``, to ``work/lib.so``; compiler
+    messages name ``shown`` (the sources' own folder) instead of ``work``."""
+    for name, data in files.items():
+        (work / name).write_bytes(data)
+    try:
+        return compile_shared(work / main, work / "lib.so", opt, extra)
+    except BuildError as exc:
+        raise BuildError(str(exc).replace(str(work), str(shown))) from None
+
+
+def _store(files: dict[str, bytes], c_file: Path, folder: Path, key: str, opt: str,
+           extra: Sequence[str]) -> Path:
+    """Build into the cache: the library under a new name, then its entry (both renamed into
+    place, so a reader sees the old entry or the new one, never a part)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    work = Path(tempfile.mkdtemp(prefix=f".{key[:16]}-", dir=folder))
+    try:
+        built = _build(files, c_file.name, work, opt, extra, c_file.parent)
+        with open(built, "rb") as fh:
+            digest = hashlib.file_digest(fh, "sha256").hexdigest()
+        name = f"{key[:32]}-{work.name.rsplit('-', 1)[-1]}.so"
+        doc = {"format": CACHE_FORMAT, "key": key, "library": name, "sha256": digest,
+               "source": str(c_file)}
+        (work / "entry.json").write_text(json.dumps(doc, indent=1), encoding="utf-8")
+        os.replace(built, folder / name)
+        os.replace(work / "entry.json", folder / f"{key}.json")
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+    return folder / name
+
+
+def cached_shared(
+    c_file: str | Path, folder: str | Path, opt: str = "-O2", extra: Sequence[str] = (),
+    fallback: str | Path | None = None,
+) -> CachedLibrary:
+    """:func:`compile_shared` of ``c_file`` through the cache ``folder``.
+
+    The key (:func:`shared_key`) covers every byte of the file and of the headers it includes
+    (:func:`translation_unit`; compiled from a private copy of them, so nothing else is read),
+    the compiler and the flags: any change is a miss.  An entry is ``<key>.json`` naming the
+    library and its sha256; a damaged or foreign one is rebuilt.  Writes are atomic (temporary
+    files renamed) and every build gets a new library name, so a process that loaded an older
+    one never sees it change.  When ``folder`` cannot be written the library is built in
+    ``fallback`` (a new temporary folder if None): only time is lost."""
+    c_file, folder = Path(c_file), Path(folder)
+    files = translation_unit(c_file)
+    key = shared_key(files, c_file.name, opt, extra)
+    lib, damaged = _entry(folder, key)
+    if lib is not None:
+        return CachedLibrary(lib, key, hit=True, stored=True)
+    if damaged is not None:
+        try:
+            damaged.unlink()  # its name is never reused: no reader can be handed it again
+        except OSError:
+            pass
+    try:
+        return CachedLibrary(_store(files, c_file, folder, key, opt, extra), key, hit=False,
+                             stored=True)
+    except OSError:  # not writable (permissions, read-only, full): build it elsewhere
+        pass
+    base = Path(fallback) if fallback is not None else Path(tempfile.mkdtemp())
+    base.mkdir(parents=True, exist_ok=True)
+    work = Path(tempfile.mkdtemp(prefix=f"{key[:16]}-", dir=base))
+    return CachedLibrary(_build(files, c_file.name, work, opt, extra, c_file.parent), key,
+                         hit=False, stored=False)
 
 
 # ----------------------------------------------------------------------------- ctypes

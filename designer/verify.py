@@ -3,7 +3,9 @@
 Every file listed in ``.designer-manifest`` must still have its sha256 (a one-byte edit of any
 generated file fails, naming it), and every copy of the C core of the design's ``c_prefix``
 (``c/<prefix>_{f32,f64}.c`` and the PX4 module's ``px4/<module>/<prefix>_f32.c``: the copy
-that flies) is compiled and compared.
+that flies) is compiled and compared.  Each distinct core is compiled once per content and
+kept in the cache folder (:func:`designer.build.cached_shared`); a copy whose bytes (and its
+headers') are those of one already compared is said to be so and shares its results.
 
 Both precisions are compiled with the strict flags (:mod:`designer.build`) and driven through
 ctypes on :func:`random_cases` (generic states, first call, landed, zero and tiny errors, yaw
@@ -26,19 +28,29 @@ observer sign steps lost to cancellation are counted and excused (:func:`sign_fl
 
 from __future__ import annotations
 
+import ctypes
 import hashlib
 import re
 import tempfile
 import textwrap
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
+from designer import cache
 from designer.attitude import euler_from_quaternion, quaternion_from_euler, wrap_angle
-from designer.build import EDT, OK, BuildError, CController, compile_shared
+from designer.build import (
+    EDT,
+    OK,
+    BuildError,
+    CController,
+    cached_shared,
+    shared_key,
+    translation_unit,
+)
 from designer.codegen.c_core import PRECISIONS
 from designer.codegen.config import CConfig, Precision
 from designer.codegen.output import MANIFEST, read_manifest
@@ -187,20 +199,46 @@ def _zero_torques(y: np.ndarray, landed: np.ndarray) -> np.ndarray:
     return y
 
 
+_MAPPED: dict[tuple[int, int], tuple[ca.Function, ca.Function]] = {}
+
+
+def evaluate(fn: ca.Function, args: list[np.ndarray]) -> list[np.ndarray]:
+    """``fn`` on n cases at once: each argument (n, rows of that input), each result
+    (n, rows of that output).  casadi's numerical evaluation of the graph, fed and read through
+    its buffer interface (no conversion to DM and back)."""
+    n = len(args[0])
+    hit = _MAPPED.get((id(fn), n))
+    if hit is None or hit[0] is not fn:
+        hit = _MAPPED[(id(fn), n)] = (fn, fn.map(n))
+    mapped = hit[1]
+    if len(args) != fn.n_in():
+        raise ValueError(f"{fn.name()}: {fn.n_in()} inputs, got {len(args)}")
+    # an (n, rows) C-ordered array is the (rows, n) column-major matrix casadi reads
+    ins = [np.ascontiguousarray(np.broadcast_to(a.reshape(n, -1), (n, fn.nnz_in(i))),
+                                dtype=float) for i, a in enumerate(args)]
+    outs = [np.zeros((n, fn.nnz_out(i))) for i in range(fn.n_out())]
+    buf, trigger = mapped.buffer()
+    for i, a in enumerate(ins):
+        buf.set_arg(i, memoryview(a))
+    for i, a in enumerate(outs):
+        buf.set_res(i, memoryview(a))
+    trigger()
+    return outs
+
+
 def graph_reference(
     graphs: Graphs, params: list[float], cases: Cases
 ) -> tuple[np.ndarray, np.ndarray]:
-    """(x_next, outputs), (n, 18) and (n, 24), of P_step semantics on the casadi graphs."""
+    """(x_next, outputs), (n, STATE.size) and (n, OUTPUTS.size), of P_step semantics on the
+    casadi graphs."""
     n = cases.n
     derived = np.array(graphs.derive(ca.DM(params))).ravel()
-    x_init = np.array(graphs.init.map(n)(cases.q.T, cases.omega.T)).T
+    (x_init,) = evaluate(graphs.init, [cases.q, cases.omega])
     use_init = (~cases.initialized) | cases.landed | dt_outside(cases, params)
     x = np.where(use_init[:, None], x_init, cases.x)
-    z3 = np.zeros((3, n))
-    xn, y = graphs.step.map(n)(x.T, cases.q.T, cases.omega.T, cases.q_sp.T, cases.dt[None, :],
-                               z3, z3, z3, z3, np.zeros((1, n)),
-                               np.repeat(derived[:, None], n, axis=1))
-    xn, y = np.array(xn).T, np.array(y).T
+    z3 = np.zeros((n, 3))
+    xn, y = evaluate(graphs.step, [x, cases.q, cases.omega, cases.q_sp, cases.dt, z3, z3, z3,
+                                   z3, np.zeros(n), np.broadcast_to(derived, (n, derived.size))])
     xn = np.where(cases.landed[:, None], x_init, xn)
     return xn, _zero_torques(y, cases.landed)
 
@@ -228,23 +266,39 @@ def numpy_reference(design: Design, cases: Cases) -> tuple[np.ndarray, np.ndarra
 def run_c(
     ctrl: CController, params: list[float], cases: Cases
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(status, x_next, outputs) of one ``P_step`` per case on a compiled controller."""
+    """(status, x_next, outputs) of one ``P_step`` per case on a compiled controller.
+
+    One context, initialised with ``params``; before each case its state and ``initialized``
+    flag are set from the case (the rest of the context carries over).  The inputs and outputs
+    are numpy arrays laid out as ``P_input`` and ``P_output``, passed by address."""
     n = cases.n
-    status = np.zeros(n, dtype=int)
-    xn = np.zeros((n, STATE.size))
-    y = np.zeros((n, OUTPUTS.size))
     code = ctrl.init(params)
     if code != OK:
         raise RuntimeError(f"P_init rejected the parameters: {ctrl.status_name(code)}")
-    for k in range(n):
-        ctrl.x = cases.x[k]
-        ctrl.initialized = bool(cases.initialized[k])
-        ctrl.step(cases.q[k], cases.omega[k], cases.q_sp[k], float(cases.dt[k]),
-                  bool(cases.landed[k]))
-        status[k] = ctrl.last_status
-        xn[k] = ctrl.x
-        y[k] = ctrl.output_vector()
-    return status, xn, y
+    s = ctrl.structs
+    inp = np.zeros(n, dtype=np.dtype(s.Input))  # every optional input absent (zero)
+    inp["q"], inp["omega"], inp["q_sp"] = cases.q, cases.omega, cases.q_sp
+    inp["dt"], inp["landed"] = cases.dt, cases.landed
+    out = np.zeros(n, dtype=np.dtype(s.Output))
+    x = np.ascontiguousarray(cases.x, dtype=np.dtype(s.real))
+    if x.shape[1:] != (STATE.size,):
+        raise ValueError(f"cases.x: {x.shape[1:]} state entries, expected {STATE.size}")
+    xn = np.empty_like(x)
+    status = np.zeros(n, dtype=int)
+    step = ctrl.lib[f"{ctrl.config.symbol_prefix}_step"]  # a new handle: argtypes of its own
+    step.restype, step.argtypes = ctypes.c_int, [ctypes.c_void_p] * 3
+    ctx = ctrl.ctx
+    at, size = ctypes.addressof(ctx), x.strides[0]
+    at_x = at + type(ctx).x.offset
+    x_at, xn_at, in_at, out_at = (a.ctypes.data for a in (x, xn, inp, out))
+    move = ctypes.memmove
+    for k, init in enumerate(cases.initialized.tolist()):
+        move(at_x, x_at + k * size, size)
+        ctx.initialized = int(init)
+        status[k] = step(at, in_at + k * inp.strides[0], out_at + k * out.strides[0])
+        move(xn_at + k * size, at_x, size)
+    y = np.concatenate([out[name].reshape(n, -1) for name, _, _ in OUTPUTS.blocks], axis=1)
+    return status, xn.astype(float), y.astype(float)
 
 
 # ----------------------------------------------------------------------------- comparison
@@ -257,9 +311,34 @@ SPREAD_FACTOR = 2.0
 EPS: dict[Precision, float] = {"f32": 2.0**-24, "f64": 2.0**-53}
 
 
+RefFn = Callable[[list[float], Cases], tuple[np.ndarray, np.ndarray]]
+
+
+def sensitivities(
+    refs: dict[str, RefFn], bases: dict[str, tuple[np.ndarray, np.ndarray]],
+    params: list[float], cases: Cases, precision: Precision, seed: int = 1,
+) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """:func:`sensitivity` of several references on the same perturbed inputs; ``bases`` are
+    their answers on the unperturbed ones."""
+    rng = np.random.default_rng(seed)
+    out = {name: (np.zeros_like(bases[name][0]), np.zeros_like(bases[name][1]))
+           for name in refs}
+    rel = PERTURB_ULPS * EPS[precision]
+    for _ in range(PERTURB_SAMPLES):
+        p = lambda a: a * (1.0 + rel * rng.uniform(-1.0, 1.0, np.shape(a)))  # noqa: E731
+        pc = Cases(p(cases.x), cases.initialized, p(cases.q), p(cases.omega), p(cases.q_sp),
+                   p(cases.dt), cases.landed, cases.category)
+        pp = list(p(np.array(params)))
+        for name, ref in refs.items():
+            a, b = ref(pp, pc)
+            (sx, sy), (xr, yr) = out[name], bases[name]
+            out[name] = np.maximum(sx, np.abs(a - xr)), np.maximum(sy, np.abs(b - yr))
+    return out
+
+
 def sensitivity(
     graphs: Graphs, params: list[float], cases: Cases, precision: Precision, seed: int = 1,
-    reference: Callable[[list[float], Cases], tuple[np.ndarray, np.ndarray]] | None = None,
+    reference: RefFn | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Per-entry spread (x_next, outputs) of the double law under input rounding noise.
 
@@ -268,17 +347,8 @@ def sensitivity(
     +-90 deg) and small elsewhere.
     """
     ref = reference or (lambda prm, c: graph_reference(graphs, prm, c))
-    rng = np.random.default_rng(seed)
-    xr, yr = ref(params, cases)
-    sx, sy = np.zeros_like(xr), np.zeros_like(yr)
-    rel = PERTURB_ULPS * EPS[precision]
-    for _ in range(PERTURB_SAMPLES):
-        p = lambda a: a * (1.0 + rel * rng.uniform(-1.0, 1.0, np.shape(a)))  # noqa: E731
-        pc = Cases(p(cases.x), cases.initialized, p(cases.q), p(cases.omega), p(cases.q_sp),
-                   p(cases.dt), cases.landed, cases.category)
-        a, b = ref(list(p(np.array(params))), pc)
-        sx, sy = np.maximum(sx, np.abs(a - xr)), np.maximum(sy, np.abs(b - yr))
-    return sx, sy
+    return sensitivities({"": ref}, {"": ref(params, cases)}, params, cases, precision,
+                         seed)[""]
 
 
 @dataclass(frozen=True)
@@ -350,6 +420,7 @@ class Comparison:
     blocks: list[BlockError]
     bad_status: int  # cases where P_step's status is not the expected one (OK, or EDT)
     source: str = ""  # the compiled file, relative to the output directory
+    same_as: str = ""  # a copy byte-identical to this earlier one: its library, its results
 
     @property
     def max_err(self) -> float:
@@ -391,9 +462,14 @@ class VerifyReport:
                 f"{'verdict':<8} worst case")
         for cmp_ in self.comparisons:
             what = f"{cmp_.source} ({cmp_.precision})" if cmp_.source else cmp_.precision
-            lines += [f"{what} against the {cmp_.reference} reference (tol {cmp_.tolerance:.0e})",
-                      head, "-" * len(head)]
-            for b in cmp_.blocks:
+            lines.append(f"{what} against the {cmp_.reference} reference (tol "
+                         f"{cmp_.tolerance:.0e})")
+            if cmp_.same_as:
+                lines.append(f"  byte-identical to {cmp_.same_as} (with the headers it "
+                             "includes): the same compiled library, so the results above")
+            else:
+                lines += [head, "-" * len(head)]
+            for b in ([] if cmp_.same_as else cmp_.blocks):
                 words = "within" if b.max_ratio <= 1.0 else "EXCEEDS"
                 lines.append(f"{b.block:<16} {b.max_abs:11.2e} {b.max_err:9.2e} "
                              f"{b.max_ratio:7.3f} {b.sign_flips:5d}  {words:<8} "
@@ -425,43 +501,63 @@ def _design_hash_of(path: Path) -> str | None:
     return None
 
 
-def compare_precision(
-    design: Design, graphs: Graphs, lib: Path, precision: Precision, cases: Cases,
-    tolerance: float | None = None,
-) -> list[Comparison]:
-    """Compare one compiled library with every available reference."""
-    tol = TOLERANCE[precision] if tolerance is None else tolerance
-    ctrl = CController(lib, precision, design.module.c_prefix)
+@dataclass
+class References:
+    """What every compiled copy of one precision is compared with (computed once)."""
+
+    precision: Precision
+    params: list[float]  # the design's parameters rounded to the precision
+    cases: Cases  # rounded to the precision
+    derived: np.ndarray
+    x_init: np.ndarray  # (n, STATE.size) the state the measurement initialises to
+    answers: dict[str, tuple[np.ndarray, np.ndarray]]  # reference -> (x_next, outputs)
+    spreads: dict[str, tuple[np.ndarray, np.ndarray]]  # reference -> allowance's spread
+
+
+def references(design: Design, graphs: Graphs, precision: Precision,
+               cases: Cases) -> References:
+    """Both references' answers on ``cases`` rounded to ``precision``, and their spreads."""
     cfg = CConfig(precision, design.module.c_prefix)
     params = [cfg.rounded(v) for v in params_vector(design)]
     rc = cases.rounded(precision)
-    status, xn, y = run_c(ctrl, params, rc)
-    sx, sy = sensitivity(graphs, params, rc, precision)
-    derived = np.array(graphs.derive(ca.DM(params))).ravel()
-    x_init = np.array(graphs.init.map(rc.n)(rc.q.T, rc.omega.T)).T
-    refs: dict[str, Callable[[], tuple[np.ndarray, np.ndarray]]] = {
-        "casadi": lambda: graph_reference(graphs, params, rc),
-        "numpy": lambda: numpy_reference(design, rc),
+    fns: dict[str, RefFn] = {
+        "casadi": lambda prm, c: graph_reference(graphs, prm, c),
+        # the numpy reference reads the design's parameters: only its inputs are perturbed
+        "numpy": lambda _prm, c: numpy_reference(design, c),
     }
+    answers = {name: fn(params, rc) for name, fn in fns.items()}
+    spread = sensitivities(fns, answers, params, rc, precision)
+    # two double computations round differently where the law is ill-conditioned: the
+    # allowance against the numpy reference is the larger of the two spreads
+    spread["numpy"] = tuple(np.maximum(a, b) for a, b in  # type: ignore[assignment]
+                            zip(spread["casadi"], spread["numpy"], strict=True))
+    derived = np.array(graphs.derive(ca.DM(params))).ravel()
+    (x_init,) = evaluate(graphs.init, [rc.q, rc.omega])
+    return References(precision, params, rc, derived, x_init, answers, spread)
+
+
+def compare_precision(
+    design: Design, graphs: Graphs, lib: Path, precision: Precision, cases: Cases,
+    tolerance: float | None = None, refs: References | None = None,
+) -> list[Comparison]:
+    """Compare one compiled library with every available reference (``refs``: those of
+    :func:`references` for this precision and these cases, computed here if None)."""
+    tol = TOLERANCE[precision] if tolerance is None else tolerance
+    ctrl = CController(lib, precision, design.module.c_prefix)
+    refs = refs if refs is not None else references(design, graphs, precision, cases)
+    rc, params = refs.cases, refs.params
+    status, xn, y = run_c(ctrl, params, rc)
+    bad = int((status != expected_status(rc, params)).sum())
     out = []
-    for name, fn in refs.items():
-        xr, yr = fn()
+    for name, (xr, yr) in refs.answers.items():
         excused = None
         if precision == "f32":
-            excused = {"gamma2": sign_flips(xn, xr, rc, x_init, derived, design.loop.dt_min,
-                                            design.loop.dt_max)}
-        spread_x, spread_y = sx, sy
-        if name != "casadi":
-            # two double computations round differently where the law is ill-conditioned:
-            # the allowance is the larger of the two spreads (the numpy reference reads the
-            # design's parameters, so only its inputs are perturbed)
-            nx, ny = sensitivity(graphs, params, rc, precision,
-                                 reference=lambda _p, c: numpy_reference(design, c))
-            spread_x, spread_y = np.maximum(sx, nx), np.maximum(sy, ny)
+            excused = {"gamma2": sign_flips(xn, xr, rc, refs.x_init, refs.derived,
+                                            design.loop.dt_min, design.loop.dt_max)}
+        spread_x, spread_y = refs.spreads[name]
         blocks = block_errors(y, yr, spread_y, tol, OUTPUTS, rc, "") + \
             block_errors(xn, xr, spread_x, tol, STATE, rc, "x.", excused)
-        out.append(Comparison(precision, name, tol, blocks,
-                              int((status != expected_status(rc, params)).sum())))
+        out.append(Comparison(precision, name, tol, blocks, bad))
     return out
 
 
@@ -545,6 +641,12 @@ def check_manifest(gen_dir: str | Path, manifest: dict[str, str] | None) -> tupl
     return problems, notes
 
 
+def core_cache() -> Path:
+    """Where verify keeps compiled cores (:func:`designer.build.cached_shared`): the cache
+    folder's ``verify/``."""
+    return cache.folder("verify")
+
+
 def verify(
     design: Design, gen_dir: str | Path, n: int = 10000, seed: int = 0,
     build_dir: str | Path | None = None, on_step: Callable[[str], None] | None = None,
@@ -552,7 +654,11 @@ def verify(
     """Check ``gen_dir`` against its manifest, then compile every copy of the core of the
     design's c_prefix (``c/<prefix>_{f32,f64}.c`` and the PX4 module's ``<prefix>_f32.c``)
     and compare one step on ``n`` cases.  ``on_step(name)`` is called before the references
-    are built and before each copy is compiled (1 + the number of copies: a progress bar)."""
+    are built and before each copy is compiled (1 + the number of copies: a progress bar).
+
+    Each distinct core is compiled once per content (:func:`designer.build.cached_shared`, in
+    :func:`core_cache`; ``build_dir``, else a temporary folder, when that cannot be written); a
+    copy byte-identical to one already compared is said to be so and shares its results."""
     step = on_step or (lambda _name: None)
     gen = Path(gen_dir)
     report = VerifyReport(n)
@@ -567,9 +673,13 @@ def verify(
     step("references")
     graphs = build_graphs(design)
     cases = random_cases(design, n, seed, graphs)
+    refs: dict[Precision, References] = {}
+    checked: dict[str, tuple[str, list[Comparison]]] = {}  # build key -> first copy, results
+    folder = core_cache()
+    hits = built = unstored = 0
     with tempfile.TemporaryDirectory(prefix="designer-verify-") as tmp:
-        bdir = Path(build_dir) if build_dir is not None else Path(tmp)
-        for k, (rel, precision) in enumerate(cores):
+        fallback = Path(build_dir) if build_dir is not None else Path(tmp)
+        for rel, precision in cores:
             step(rel)
             src = gen / rel
             if not src.is_file():
@@ -580,14 +690,31 @@ def verify(
                     f"{rel}: generated from design hash {h}, not this design's "
                     f"{design.digest()}; regenerate")
             try:
-                lib = compile_shared(src, bdir / f"{k}" / f"lib{src.stem}.so")
-                comparisons = compare_precision(design, graphs, lib, precision, cases)
+                key = shared_key(translation_unit(src), src.name)
+                if key in checked:  # the same bytes: the same library, the same results
+                    first, done = checked[key]
+                    report.comparisons += [replace(c, source=rel, same_as=first) for c in done]
+                    report.notes.append(f"{rel}: byte-identical to {first} (sha256 of it and "
+                                        "its headers): compiled and compared once")
+                    continue
+                lib = cached_shared(src, folder, fallback=fallback)
+                hits, built = hits + lib.hit, built + (not lib.hit)
+                unstored += not lib.stored
+                if precision not in refs:
+                    refs[precision] = references(design, graphs, precision, cases)
+                comparisons = compare_precision(design, graphs, lib.path, precision, cases,
+                                                refs=refs[precision])
             except (BuildError, RuntimeError, OSError) as exc:
                 report.problems.append(f"{rel}: {exc}")
                 continue
             for c in comparisons:
                 c.source = rel
+            checked[lib.key] = (rel, comparisons)
             report.comparisons += comparisons
+    if hits or built:
+        where = f"{folder} cannot be written: built in a temporary folder" if unstored else \
+            str(folder)
+        report.notes.append(f"compiled cores: {hits} from the cache, {built} built ({where})")
     return report
 
 
