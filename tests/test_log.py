@@ -14,16 +14,12 @@ from designer.cli import main
 from designer.flightlog import compute_metrics, read_ulog
 from designer.flightlog.metrics import (
     AttitudeSeries,
-    Spectrum,
     detect_phases,
-    dominant_peak,
-    in_intervals,
     intersect,
-    spectrum,
     state_intervals,
-    welch,
 )
 from designer.flightlog.reading import FlightLog
+from designer.signals import Spectrum, dominant_peak, in_intervals, spectrum, welch
 
 ULOG = Path(__file__).resolve().parents[2] / "shared" / "data" / "ulog"
 STOCK, CTSM = ULOG / "sih_stock.ulg.xz", ULOG / "sih_ctsm_sihdesign.ulg.xz"

@@ -157,7 +157,7 @@ def test_the_motor_model_removes_the_observer_limit_cycle():
 
 def test_log_comparable_measures_as_designer_log_does():
     """simulate's log-style table: torque / authority and PX4's mix, total variation per
-    second after the skipped start (designer.flightlog.metrics' own airborne_tv; recomputed
+    second after the skipped start (designer.signals' own total_variation; recomputed
     here by hand)."""
     from designer.geometry import px4_mix, quad_x, torque_authority
     from designer.sim.kernel import simulate_compiled

@@ -49,7 +49,7 @@ def check_deployed(design: Design) -> CheckResult:
     the design's `motor_time_constant`, one-sample delay, loop rate: must settle; WARN on a
     hover limit cycle above 5 % of `torque_max` or 0.1 deg (the paper design WARNs: yaw 9.2 Hz
     at 20 ms motors; the SIH design with 50 ms motors: yaw 4.36 Hz, as its SIH flight)."""
-    from designer.flightlog.metrics import spectrum
+    from designer.signals import spectrum
     from designer.sim.kernel import simulate_compiled
     from designer.sim.plants import PlantConfig
     from designer.sim.run import SPECTRUM_SKIP, limit_cycles

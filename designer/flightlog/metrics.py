@@ -50,8 +50,15 @@ import numpy as np
 
 from designer.attitude import attitude_error, quat_mul
 from designer.flightlog.reading import WARNING, FlightLog, Message
-
-Interval = tuple[float, float]
+from designer.signals import (
+    MIN_WINDOWS,
+    WELCH_WINDOW,
+    Interval,
+    Spectrum,
+    in_intervals,
+    spectrum,
+    total_variation,
+)
 
 ARMED = 2
 H_MIN = 0.5  # m, least height for a takeoff and a landing
@@ -62,11 +69,6 @@ HOVER_MIN = 2.0  # s, shortest hover run
 GRID_HZ, SMOOTH_S = 10.0, 1.0
 SAT_MARGIN = 1e-3
 SETPOINT_MAX_AGE = 1.0  # s: older held setpoints (e.g. acro, rate offboard) are not compared
-WELCH_WINDOW = 2.0  # s
-MIN_WINDOWS = 3
-F_MIN, NYQ_FRACTION = 1.0, 0.8
-PROMINENCE = 10.0  # peak PSD over broadband level
-LOBE, NEIGHBOURS = 2, 10  # bins: main lobe half-width, broadband neighbourhood
 SHORT_HOVER = f"hover < {(MIN_WINDOWS + 1) * WELCH_WINDOW / 2:g} s"
 NAV_STATES = {
     0: "manual", 1: "altitude", 2: "position", 3: "mission", 4: "hold", 5: "rtl",
@@ -120,14 +122,6 @@ def complement(a: list[Interval], t0: float, t1: float) -> list[Interval]:
     if t1 > cur:
         out.append((cur, t1))
     return out
-
-
-def in_intervals(t: np.ndarray, intervals: list[Interval]) -> np.ndarray:
-    """Boolean mask of the samples inside any interval (closed at the start, open at the end)."""
-    m = np.zeros(np.shape(t), dtype=bool)
-    for lo, hi in intervals:
-        m |= (t >= lo) & (t < hi)
-    return m
 
 
 def total(intervals: list[Interval]) -> float:
@@ -295,89 +289,6 @@ def attitude_series(log: FlightLog) -> AttitudeSeries | str:
     return AttitudeSeries(t[ok], q[ok], q_d[ok], attitude_error(q[ok], q_d[ok]))
 
 
-# ---------------------------------------------------------------- spectrum
-
-@dataclass
-class Oscillation:
-    freq: float  # Hz
-    amp: float  # amplitude of the equivalent sinusoid, units of the signal
-    ratio: float  # peak PSD over the broadband level
-
-
-@dataclass
-class Spectrum:
-    f: np.ndarray
-    psd: np.ndarray  # (nf, n_signals), units^2 / Hz
-    windows: int
-    peaks: list[Oscillation | None]
-
-
-def welch(t: np.ndarray, x: np.ndarray, segments: list[Interval], window: float = WELCH_WINDOW
-          ) -> tuple[np.ndarray, np.ndarray, int] | None:
-    """Welch PSD of the columns of x (samples at t) averaged over the segments, weighted by
-    their number of windows; None when fewer than MIN_WINDOWS windows fit."""
-    from scipy import signal
-
-    x = np.asarray(x, dtype=float).reshape(len(t), -1)
-    if len(t) < 8 or not np.median(np.diff(t)) > 0:
-        return None
-    fs = 1.0 / float(np.median(np.diff(t)))
-    n = int(round(window * fs))
-    step = n - n // 2
-    acc, count, f = None, 0, None
-    for a, b in segments:
-        grid = np.arange(max(a, t[0]), min(b, t[-1]), 1.0 / fs)
-        if grid.size < n:
-            continue
-        xi = np.stack([np.interp(grid, t, c) for c in x.T], axis=-1)
-        f, p = signal.welch(xi, fs=fs, window="hann", nperseg=n, noverlap=n // 2,
-                            detrend="linear", axis=0)
-        k = 1 + (grid.size - n) // step
-        acc = p * k if acc is None else acc + p * k
-        count += k
-    if count < MIN_WINDOWS or f is None:
-        return None
-    return f, acc / count, count
-
-
-def dominant_peak(f: np.ndarray, p: np.ndarray, f_min: float = F_MIN,
-                  f_max: float | None = None, prominence: float = PROMINENCE
-                  ) -> Oscillation | None:
-    """The significant spectral peak of largest amplitude (rule in the module docstring)."""
-    f, p = np.asarray(f, dtype=float), np.asarray(p, dtype=float)
-    f_max = NYQ_FRACTION * f[-1] if f_max is None else f_max
-    df = float(f[1] - f[0])
-    best: Oscillation | None = None
-    for k in range(1, f.size - 1):
-        if not (f_min <= f[k] <= f_max and p[k] > p[k - 1] and p[k] >= p[k + 1]):
-            continue
-        j = np.arange(max(1, k - NEIGHBOURS), min(f.size, k + NEIGHBOURS + 1))
-        j = j[np.abs(j - k) > LOBE]
-        if j.size < 4:
-            continue
-        level = float(np.median(p[j]))
-        ratio = p[k] / level if level > 0 else np.inf
-        if ratio < prominence:
-            continue
-        amp = float(np.sqrt(2.0 * p[max(0, k - LOBE):k + LOBE + 1].sum() * df))
-        a, b, c = np.log(np.maximum(p[k - 1:k + 2], 1e-300))
-        den = a - 2 * b + c
-        shift = 0.5 * (a - c) / den if den != 0 else 0.0
-        osc = Oscillation(float(f[k] + np.clip(shift, -0.5, 0.5) * df), amp, float(ratio))
-        if best is None or osc.amp > best.amp:
-            best = osc
-    return best
-
-
-def spectrum(t: np.ndarray, x: np.ndarray, segments: list[Interval]) -> Spectrum | None:
-    """Welch PSD over the segments and the dominant peak of each column."""
-    w = welch(t, x, segments)
-    if w is None:
-        return None
-    f, p, n = w
-    return Spectrum(f, p, n, [dominant_peak(f, p[:, i]) for i in range(p.shape[1])])
-
-
 # ---------------------------------------------------------------- per log
 
 @dataclass
@@ -405,16 +316,6 @@ class LogMetrics:
     failsafe: list[Interval] | str = "n/a"
     failure_flags: list[str] | str = "n/a"
     warnings: list[Message] = field(default_factory=list)
-
-
-def airborne_tv(t: np.ndarray, x: np.ndarray, airborne: list[Interval]) -> np.ndarray:
-    """Sum of |delta| over consecutive samples inside the same airborne interval."""
-    tv = np.zeros(x.shape[1:])
-    for lo, hi in airborne:
-        m = (t >= lo) & (t < hi)
-        if m.sum() > 1:
-            tv += np.nansum(np.abs(np.diff(x[m], axis=0)), axis=0)
-    return tv
 
 
 def compute_metrics(log: FlightLog) -> LogMetrics:
@@ -465,7 +366,7 @@ def compute_metrics(log: FlightLog) -> LogMetrics:
         if no_air:
             lm.iadu = lm.torque_tv = lm.spectra["torque"] = no_air
         else:
-            lm.iadu = airborne_tv(lm.torque_t, lm.torque, air)
+            lm.iadu = total_variation(lm.torque_t, lm.torque, air)
             lm.torque_tv = lm.iadu / air_s
             s = spectrum(lm.torque_t, lm.torque, hover) if spec_missing is None else None
             lm.spectra["torque"] = spec_missing or s or SHORT_HOVER
@@ -483,7 +384,7 @@ def compute_metrics(log: FlightLog) -> LogMetrics:
         elif no_air:
             lm.motor_tv = lm.motor_sat = no_air
         else:
-            lm.motor_tv = float(airborne_tv(lm.motors_t, lm.motors, air).sum()
+            lm.motor_tv = float(total_variation(lm.motors_t, lm.motors, air).sum()
                                 / (used.sum() * air_s))
             rev = np.asarray(am.get("reversible_flags", np.zeros(len(am["t"]))), dtype=np.int64)
             bits = np.flatnonzero(used)

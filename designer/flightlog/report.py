@@ -12,13 +12,8 @@ from pathlib import Path
 import numpy as np
 
 from designer.attitude import euler_from_quaternion
-from designer.flightlog.metrics import (
-    Interval,
-    LogMetrics,
-    Oscillation,
-    Spectrum,
-    in_intervals,
-)
+from designer.flightlog.metrics import LogMetrics
+from designer.signals import Interval, Oscillation, Spectrum, in_intervals
 
 AXES = ("roll", "pitch", "yaw")
 WIDTH = 100

@@ -15,7 +15,9 @@ from pathlib import Path
 import numpy as np
 
 from designer.design import AXES, Design
+from designer.geometry import px4_mix, quad_x, torque_authority
 from designer.progress import Steps, steps, wanted
+from designer.signals import spectrum, total_variation
 from designer.sim import kernel
 from designer.sim import metrics as M
 from designer.sim.controllers import (
@@ -121,10 +123,8 @@ SPECTRUM_SKIP = 2.0  # s: the start of a flight (its transient) is left out of t
 
 def limit_cycles(res: SimResult) -> list | None:
     """Dominant torque oscillation per axis of flight 0 (``Oscillation`` or None each), by the
-    detector ``designer log`` applies to flight logs (designer.flightlog.metrics.spectrum),
+    detector ``designer log`` applies to flight logs (:func:`designer.signals.spectrum`),
     after SPECTRUM_SKIP s; None when the flight is too short for its windows."""
-    from designer.flightlog.metrics import spectrum
-
     tr = res.traj
     if tr is None:
         return None
@@ -154,9 +154,6 @@ def log_comparable(res: SimResult, design: Design) -> dict[str, np.ndarray | flo
     axis (torque / the frame's torque_authority, PX4's vehicle_torque_setpoint) and the motor
     commands' mean total variation per second (PX4's allocator on the design's frame, thrust
     held: actuator_motors).  None without a recorded trajectory."""
-    from designer.flightlog.metrics import airborne_tv
-    from designer.geometry import px4_mix, quad_x, torque_authority
-
     tr = res.traj
     if tr is None or tr.t.size < 3:
         return None
@@ -170,8 +167,8 @@ def log_comparable(res: SimResult, design: Design) -> dict[str, np.ndarray | flo
     motors = tn @ px4_mix(quad_x(design.vehicle))[:, :3].T
     return {
         "err_rms_deg": np.degrees(np.sqrt(np.mean(tr.error[m, 0, :] ** 2, axis=0))),
-        "torque_tv": airborne_tv(t, tn, window) / span,
-        "motor_tv": float(airborne_tv(t, motors, window).mean() / span),
+        "torque_tv": total_variation(t, tn, window) / span,
+        "motor_tv": float(total_variation(t, motors, window).mean() / span),
     }
 
 
