@@ -1,6 +1,6 @@
 """C-in-the-loop closed-loop throughput: the generated float32/float64 step + a rigid body in C.
 
-    python benchmarks/bench_c_loop.py [--flights 1000] [--duration 2] [--rate 1000]
+    python benchmarks/bench_c_loop.py [--flights 1000] [--duration 2] [--rate 1000] [--quick]
 
 A C driver (written here, compiled with gcc -O2) flies N flights of the paper's stabilisation
 experiment ([20, -20, 15] deg -> 0, each flight with its own initial-attitude offset of up to
@@ -8,7 +8,8 @@ experiment ([20, -20, 15] deg -> 0, each flight with its own initial-attitude of
 (omega x J omega, RK4, 4 sub-steps per period, torque held).  No motors, noise or delay: this
 measures the cost of the generated controller in a compiled loop, next to the numpy and numba
 paths of ``bench_sim.py``.  One core, and two processes on half the flights each.  Prints
-figures and the worst final attitude error (a sanity check), asserts nothing.
+figures and the worst final attitude error (a sanity check), asserts nothing.  ``--quick``
+(CI): 20 flights x 0.5 s.
 """
 
 from __future__ import annotations
@@ -124,12 +125,15 @@ def main() -> None:
     ap.add_argument("--flights", type=int, default=1000)
     ap.add_argument("--duration", type=float, default=2.0, help="s of flight")
     ap.add_argument("--rate", type=float, default=1000.0, help="controller rate, Hz")
+    ap.add_argument("--quick", action="store_true", help="20 flights x 0.5 s (CI)")
     a = ap.parse_args()
+    if a.quick:
+        a.flights, a.duration = 20, 0.5
     h = 1.0 / a.rate
     steps = int(round(a.duration * a.rate))
     total = a.flights * steps
     print(f"C in the loop: generated step + rigid body (RK4, 4 sub-steps), {a.flights} flights x "
-          f"{a.duration:g} s at {a.rate:g} Hz = {total / 1e6:.1f} M steps")
+          f"{a.duration:g} s at {a.rate:g} Hz = {total / 1e6:.3g} M steps")
     print(f"{'mode':24s} {'time (s)':>9s} {'M steps/s':>10s} {'final |e| max (deg)':>20s}")
     with tempfile.TemporaryDirectory() as tmp:
         for prec in ("f32", "f64"):

@@ -3,6 +3,7 @@
     python benchmarks/bench_sim.py                 # 1000 flights x 2 s at 1 kHz
     python benchmarks/bench_sim.py --duration 20   # the Monte-Carlo target size (20 M steps)
     python benchmarks/bench_sim.py --dask          # Dask LocalCluster, 1 vs 2 workers
+    python benchmarks/bench_sim.py --quick         # CI: every section at small sizes
 
 Ways of running the same closed loop (CTSMBAADC + rigid-body plant with motors, sensors and
 noise, 4 integration sub-steps per period):
@@ -11,7 +12,8 @@ noise, 4 integration sub-steps per period):
   (:func:`scalar_flight`: the rigid-plant model written out with floats and tuples, the law
   being designer.law's own definition evaluated with Python floats, ``ScalarOps``); checked
   against the numpy path on a noise-free flight (ISE and IADU agree to 1.6e-14) and reported
-  per flight-step: the honest naive baseline;
+  per flight-step: the honest naive baseline (the law's options from designer.law's own
+  translation, :func:`law_options`; also checked on a design with every option on);
 * naive numpy: one flight at a time (batch of 1) through the vectorised numpy code, i.e. numpy's
   per-call overhead on (1, 3) arrays; measured on a few flights;
 * vectorised (numpy), 1 core: all N flights in one batch;
@@ -38,6 +40,7 @@ import random
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import replace
+from typing import Any
 
 from designer.design import default_design
 from designer.sim.controllers import CTSMBAADC
@@ -101,6 +104,30 @@ class ScalarOps:
         return 1.0 if a > b else 0.0
 
 
+def law_options(design) -> tuple[tuple[float, float], bool, dict[str, Any]]:
+    """(alpha, implicit, core_step's keyword options) of a design, from designer.law's own
+    translations of the design (those build_graphs generates the C from): the linear zone, the
+    output low-pass, the observer's motor model, the observer as rate source, the D term."""
+    from designer import law
+
+    c = design.controller
+    return ((c.alpha1, c.alpha2), c.reaching_update == "implicit",
+            {"zone": tuple(float(x) for x in c.linear_zone),
+             "tau_f": law.output_time_constants(design), "tau_m": law.observer_motor_lag(design),
+             "rate_obs": law.rate_from_observer(design), "rate_d": law.rate_d_terms(design)})
+
+
+def every_option(design):
+    """``design`` with every option of the law switched on (a linear zone, output low-passes,
+    the observer's motor model, the observer's rate on roll, a D term on roll and pitch): the
+    plain Python flight must follow the numpy path there too."""
+    c, o = design.controller, design.observer
+    return replace(design, observer=replace(o, torque_input="motors"),
+                   controller=replace(c, linear_zone=(0.02, 0.2), torque_cutoff=(40.0, 40.0, 8.0),
+                                      rate_source=("observer", "gyro", "gyro"),
+                                      rate_d=(0.02, 0.02, 0.0)))
+
+
 def scalar_flight(design, duration: float, substeps: int, seed: int, noise: bool = True,
                   eta0=(20.0, -20.0, 15.0)) -> tuple[float, list[float], list[float]]:
     """One flight of the closed loop in plain scalar Python: no numpy in the loop.
@@ -144,9 +171,7 @@ def scalar_flight(design, duration: float, substeps: int, seed: int, noise: bool
         raw[name] = pv[i0:i0 + n]
         i0 += n
     p = law.derive(B, raw)
-    alpha = (design.controller.alpha1, design.controller.alpha2)
-    implicit = design.controller.reaching_update == "implicit"
-    zone = tuple(getattr(design.controller, "linear_zone", (0.0, 0.0)))
+    alpha, implicit, options = law_options(design)
     rng = random.Random(seed)
     gauss = rng.gauss
 
@@ -205,7 +230,7 @@ def scalar_flight(design, duration: float, substeps: int, seed: int, noise: bool
             x = law.init_state(B, eta, eta_dot)
         fx, (ref, rate, acc) = law.filter_step(B, x, list(target), h, p)
         nxt, out = law.core_step(B, x, eta, eta_dot, ref, rate, acc, h, p, alpha, implicit,
-                                 zone=zone)
+                                 **options)
         nxt.update(fx)
         x = nxt
         u = out["torque"]
@@ -239,12 +264,14 @@ def scalar_flight(design, duration: float, substeps: int, seed: int, noise: bool
     return time.perf_counter() - t0, ise, iadu
 
 
-def scalar_agreement(rate: float, substeps: int, duration: float = 2.0) -> float:
+def scalar_agreement(rate: float, substeps: int, duration: float = 2.0,
+                     options: bool = False) -> float:
     """Largest relative difference of ISE and IADU between :func:`scalar_flight` and the
-    numpy path (simulate + the numpy oracle) on one noise-free flight."""
+    numpy path (simulate + the numpy oracle) on one noise-free flight (``options``: of
+    :func:`every_option`'s design)."""
     import numpy as np
 
-    d = _design(rate)
+    d = every_option(_design(rate)) if options else _design(rate)
     _, ise, iadu = scalar_flight(d, duration, substeps, 0, noise=False)
     sc = replace(stabilisation(), duration=duration)
     res = simulate(d, sc, CTSMBAADC(d, 1), PlantConfig(substeps=substeps, gyro_noise=0.0,
@@ -253,23 +280,36 @@ def scalar_agreement(rate: float, substeps: int, duration: float = 2.0) -> float
     return float(np.max(np.abs(a - b) / np.abs(b)))
 
 
-def dask_scaling(flights: int, candidates: int) -> None:
+def _import_tune() -> None:
+    import designer.analysis  # noqa: F401
+    import designer.tune  # noqa: F401
+
+
+def dask_scaling(flights: int, candidates: int, quick: bool = False) -> None:
     """Wall time on a LocalCluster of 1 and of 2 worker processes (cluster start and the
     workers' first use excluded: one warm-up task each): a Monte-Carlo (load scenario,
     CTSMBAADC on the rigid plant, chunks of 250 flights) and a `designer tune` search of
-    ``candidates`` candidates (SIH preset, batches of 4); results must be equal."""
+    ``candidates`` candidates (SIH preset, batches of 4); results must be equal.
+    ``quick``: 0.5 s flights (hovers 8 s), 2 flights per scenario and one hover seed per
+    candidate, no warm-up search (only the imports: the tune times then include each worker's
+    first evaluation)."""
     from designer.sim.montecarlo import MonteCarloSpec, dask_client, run_montecarlo
     from designer.tune import TuneSpec, run_tune
 
     d = default_design()
-    spec = MonteCarloSpec(scenario="load", controllers=("ctsmbaadc",))
-    tspec = TuneSpec(plant="sih", budget=candidates, batch=4, flights=32, seed=0)
+    duration = 0.5 if quick else None
+    spec = MonteCarloSpec(scenario="load", controllers=("ctsmbaadc",), duration=duration)
+    tspec = TuneSpec(plant="sih", budget=candidates, batch=4, flights=2 if quick else 32,
+                     seed=0, duration=duration, hover_seeds=1 if quick else 3)
     times: dict[int, tuple[float, float]] = {}
     results = {}
     for k in (1, 2):
         with dask_client(workers=k) as client:
             run_montecarlo(d, 8, 0, spec=replace(spec, duration=0.5), client=client)
-            run_tune(d, replace(tspec, budget=k, batch=k), client=client)  # warm every worker
+            if quick:  # every worker imports what a search needs
+                client.run(_import_tune)
+            else:  # warm every worker
+                run_tune(d, replace(tspec, budget=k, batch=k), client=client)
             t0 = time.perf_counter()
             mc = run_montecarlo(d, flights, 0, spec=spec, client=client)
             t1 = time.perf_counter()
@@ -278,8 +318,9 @@ def dask_scaling(flights: int, candidates: int) -> None:
         times[k] = (t1 - t0, t2 - t1)
         results[k] = (mc, [c.params for c in tr.candidates], [c.score for c in tr.candidates])
     assert results[1] == results[2], "the result depends on the number of workers"
-    for i, what in enumerate((f"Monte-Carlo, {flights} flights x 35 s (load)",
-                              f"tune, {candidates} candidates (SIH preset)")):
+    plural = "s" if candidates > 1 else ""
+    for i, what in enumerate((f"Monte-Carlo, {flights} flights x {duration or 35:g} s (load)",
+                              f"tune, {candidates} candidate{plural} (SIH preset)")):
         t1, t2 = times[1][i], times[2][i]
         print(f"Dask LocalCluster, {what}: 1 worker {t1:.1f} s, 2 workers {t2:.1f} s, "
               f"speed-up {t1 / t2:.2f}x (same result)")
@@ -296,9 +337,14 @@ def main() -> None:
                     help="only the Dask scaling: LocalCluster of 1 vs 2 workers")
     ap.add_argument("--dask-flights", type=int, default=2000)
     ap.add_argument("--dask-candidates", type=int, default=16)
+    ap.add_argument("--quick", action="store_true",
+                    help="CI: every section at small sizes (16 flights x 0.2 s, one naive flight), "
+                    "then the Dask scaling (16 flights x 0.5 s, one candidate, no warm-up search)")
     a = ap.parse_args()
+    if a.quick:
+        a.flights, a.duration, a.naive_flights = 16, 0.2, 1
     if a.dask:
-        dask_scaling(a.dask_flights, a.dask_candidates)
+        dask_scaling(a.dask_flights, a.dask_candidates, quick=a.quick)
         return
     steps = int(round(a.duration * a.rate))
     total = a.flights * steps
@@ -308,13 +354,14 @@ def main() -> None:
     d = _design(a.rate)
     t_py = sum(scalar_flight(d, a.duration, a.substeps, i)[0] for i in range(a.naive_flights))
     python = a.naive_flights * steps / t_py
-    agree = scalar_agreement(a.rate, a.substeps)
+    agree = scalar_agreement(a.rate, a.substeps, min(a.duration, 2.0))
+    agree_opts = scalar_agreement(a.rate, a.substeps, min(a.duration, 2.0), options=True)
     t_naive = sum(_run((1, a.duration, a.rate, a.substeps, i)) for i in range(a.naive_flights))
     naive = a.naive_flights * steps / t_naive
     print(f"plain Python, one flight: {1e6 / python:.1f} us per flight-step; naive numpy (one "
           f"flight per batch): {1e6 / naive:.1f} us, {python / naive:.1f}x slower than plain "
           f"Python; plain Python vs the numpy path, noise-free flight: ISE/IADU within "
-          f"{agree:.1e} relative")
+          f"{agree:.1e} relative ({agree_opts:.1e} with every option of the law on)")
     t1 = _run((a.flights, a.duration, a.rate, a.substeps, 0))
     one = total / t1
     half = a.flights // 2
@@ -360,6 +407,8 @@ def main() -> None:
     print(f"target 5 M steps/s: {'met' if best >= target else 'NOT met'} "
           f"(best {best / 1e6:.2f} M steps/s = {best / target:.0%} of target; "
           f"1000 x 20 s x 1 kHz would take {20e6 / best:.1f} s)")
+    if a.quick:
+        dask_scaling(16, 1, quick=True)
 
 
 if __name__ == "__main__":

@@ -1,7 +1,7 @@
 """Search for the smooth CTSMBAADC variant of issue 11's first must-show, and its trade-off.
 
     python benchmarks/load_variant_search.py [--budget 240] [--local 240] [--seed 0]
-        [--out DIR] [--design-out FILE]
+        [--out DIR] [--design-out FILE] [--quick]
 
 The must-show, on the Table II load scenario, realistic rigid plant, noise seed 0: a variant
 with, on every axis, IADU <= 1/3 of the paper's law, ISE <= 1.1x the paper's law and motor
@@ -28,7 +28,8 @@ yaw torque at most V (a convex problem, with a dual certificate).
 
 Outputs in ``--out`` (default ``out/load_variant``, git-ignored): ``candidates.csv``,
 ``pareto.md`` (per axis, motor IADU against ISE ratio), ``pareto.png``; the best variant's
-design to ``--design-out`` (default ``DIR/load_variant.toml``).
+design to ``--design-out`` (default ``DIR/load_variant.toml``).  ``--quick`` (CI): every stage
+at a few candidates (``--budget 4 --local 2 --finalists 2 --yaw 3``, two yaw-bound budgets).
 """
 
 from __future__ import annotations
@@ -380,7 +381,13 @@ def main() -> int:
     ap.add_argument("--yaw", type=int, default=160, help="candidates of the yaw trade-off")
     ap.add_argument("--out", default="out/load_variant")
     ap.add_argument("--design-out", default=None)
+    ap.add_argument("--quick", action="store_true",
+                    help="every stage at a few candidates, two yaw-bound budgets (CI)")
     args = ap.parse_args()
+    factors = (0.5, 1.0, 1.5, 2.0, 3.0, 4.0, 6.0)
+    if args.quick:
+        args.budget, args.local, args.finalists, args.yaw = 4, 2, 2, 3
+        factors = (1.0, 2.0)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     base = default_design()
@@ -391,7 +398,7 @@ def main() -> int:
     print(f"PX4 cascade: ISE {_fmt3(px4['ise'], '.4g')}, IADU {_fmt3(px4['iadu'], '.4g')}, "
           f"motors {_fmt3(px4['mot'], '.4g')}")
     # the yaw bound, at PX4's yaw motor IADU and along a range of budgets
-    budgets = sorted({float(px4["mot"][2]) * f for f in (0.5, 1.0, 1.5, 2.0, 3.0, 4.0, 6.0)})
+    budgets = sorted({float(px4["mot"][2]) * f for f in factors})
     bound = []
     for tv in budgets:
         pr, du = yaw_bound(tv)

@@ -1,17 +1,19 @@
 """Sensitivity of TC to its gain coefficients (k1..k4) = (c1 L^(2/3), c2 L^(1/2), c3 L, c4 L).
 
-    python benchmarks/sweep_tc_gains.py [--plant rigid|sih] [--design FILE] [--seed 0]
+    python benchmarks/sweep_tc_gains.py [--plant rigid|sih] [--design FILE] [--seed 0] [--quick]
 
 The coefficients c = (25, 15, 2.3, 1.1) (designer.sim.controllers.TC_COEF) have no primary
 source at hand (docs/simulation.md, "TC gains").  This flies the Table II load scenario with
 TC at the bandwidths the equal-effort rule tunes on that plant (held fixed), each coefficient
 x0.5 and x2 in turn, both discretisations, and prints ISE, IADU and motor IADU per axis as a
-markdown table.  Each flight alone with the same seed (the same noise).
+markdown table.  Each flight alone with the same seed (the same noise).  ``--quick`` (CI):
+the scenario's first 6 s only (the roll step at 5 s), for the tuning and every flight.
 """
 
 from __future__ import annotations
 
 import argparse
+from dataclasses import replace
 
 import numpy as np
 
@@ -27,10 +29,14 @@ def main() -> None:
     ap.add_argument("--plant", choices=("rigid", "sih"), default="rigid")
     ap.add_argument("--design", help="design TOML (default: the paper's)")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--quick", action="store_true",
+                    help="the scenario's first 6 s only, tuning included (CI)")
     args = ap.parse_args()
     design = load_design(args.design) if args.design else default_design()
     cfg = plant_config(args.plant)
     sc = load_steps()
+    if args.quick:
+        sc = replace(sc, duration=6.0)
     nominal = ctl.TC_COEF
     rows = []
     for c in ("tc", "tc_explicit"):
@@ -53,7 +59,8 @@ def main() -> None:
             a = r.acc
             bad = r.extra["unstable"].size > 0
             rows.append((c, label, omega[0], a.ise[0], a.iadu[0], a.iadu_applied[0], bad))
-    print(f"TC gain sensitivity, load scenario, {args.plant} plant, seed {args.seed}\n")
+    print(f"TC gain sensitivity, load scenario ({sc.duration:g} s), {args.plant} plant, "
+          f"seed {args.seed}\n")
     print("| TC | coefficients | omega (rad/s) | ISE roll / pitch / yaw (rad² s) | "
           "IADU (N m) | IADU motors (N m) |")
     print("|---|---|---|---|---|---|")
