@@ -2,6 +2,8 @@
 
 After an intentional change to the generator or the default design, refresh it with
 `python -m pytest tests/test_generated_in_sync.py --update-generated` (or `designer generate`).
+The other configurations a user can pick (--px4-api v1.16, --px4-layout in-tree, --math fast)
+have golden trees under tests/golden/, refreshed the same way by tests/test_golden_configs.py.
 """
 
 from __future__ import annotations
