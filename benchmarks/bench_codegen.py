@@ -1,17 +1,30 @@
-"""Benchmark of the C back-end: instructions per ``P_step`` and the generate/verify wall time.
+"""Benchmark of the C back-end: the generate/verify wall time and instructions per ``P_step``.
 
-    python benchmarks/bench_codegen.py [--steps N] [--cases N] [--opt -O2]
+    python benchmarks/bench_codegen.py [--quick] [--runs N] [--steps N] [--cases N] [--opt -O2]
 
-Instructions per step come from valgrind callgrind on the host: a small C driver runs
-``P_step`` N times and 0 times on the same pre-computed inputs; (Ir(N) - Ir(0)) / N is the
-cost of one step including libm (powf, atan2f, ...).  Prints figures only, asserts nothing.
+Wall time of the commands as a user runs them (``python -m designer.cli``, a new process each,
+on the built-in design, in a private cache folder):
+
+* ``designer generate`` cold (nothing cached: the checks run) and from the check cache;
+* ``designer verify`` cold (an empty cache: every distinct core compiled) and warm (the
+  compiled cores from the cache), medians of ``--runs`` runs, with the warm/cold ratio.
+
+Then the back-end's parts in this process (render, write, compile, verify) and the
+instructions per step from valgrind callgrind on the host: a small C driver runs ``P_step`` N
+times and 0 times on the same pre-computed inputs; (Ir(N) - Ir(0)) / N is the cost of one step
+including libm (powf, atan2f, ...).  ``--quick``: one run of each command, ``generate`` once
+with the checks of the cache folder in use (``$DESIGNER_CACHE``: CI's is warm), no
+in-process part and no callgrind (seconds in all).  Prints figures; exits 1 only if a
+command fails.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import re
 import shutil
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -19,6 +32,7 @@ import time
 from pathlib import Path
 
 from designer.build import STRICT_CFLAGS, compile_shared
+from designer.cache import cache_dir
 from designer.codegen.c_core import PRECISIONS, render_c
 from designer.codegen.config import CConfig
 from designer.codegen.output import write_tree
@@ -100,8 +114,66 @@ def instructions_per_step(gen: Path, precision: str, opt: str, steps: int, work:
     return (callgrind_ir(exe, steps, work) - callgrind_ir(exe, 0, work)) / steps
 
 
+VERIFY_TARGET_S = 3.0  # issue 20: `designer verify` warm on the built-in design
+
+
+def run_cli(args: list[str], cache: Path) -> float:
+    """Wall time (s) of ``designer ARGS`` in a new process with ``DESIGNER_CACHE=cache``."""
+    env = {**os.environ, "DESIGNER_CACHE": str(cache)}
+    t0 = time.perf_counter()
+    proc = subprocess.run([sys.executable, "-m", "designer.cli", *args], env=env,
+                          capture_output=True, text=True)
+    wall = time.perf_counter() - t0
+    if proc.returncode != 0:
+        raise RuntimeError(f"designer {' '.join(args)} exited {proc.returncode}:\n"
+                           f"{proc.stdout[-2000:]}{proc.stderr[-2000:]}")
+    return wall
+
+
+def _entries(folder: Path) -> set[str]:
+    return {p.name for p in folder.glob("*.json")} if folder.is_dir() else set()
+
+
+def command_times(work: Path, runs: int, cases: int, check_cache: Path | None) -> None:
+    """Print generate (cold, from the check cache) and verify (cold, warm) wall times.
+
+    ``check_cache``: the cache folder ``generate`` reads (its checks there are used as they
+    are: one generate only); None: a private one, measured empty first."""
+    gen = work / "cli"
+    cache = check_cache or work / "cache"
+    med = statistics.median
+    before = _entries(cache / "checks")
+    t_first = run_cli(["generate", "-o", str(gen / "0")], cache)
+    cached = not (_entries(cache / "checks") - before)  # no new entry: the checks were read
+    where = "" if check_cache is None else f"  ({cache})"
+    _line(f"designer generate, {'from the check cache' if cached else 'nothing cached'}",
+          [t_first], where)
+    t_gen = [run_cli(["generate", "-o", str(gen / f"{k + 1}")], cache)
+             for k in range(runs if check_cache is None else 0)]
+    if t_gen:
+        _line("designer generate, from the check cache", t_gen)
+    verify_args = ["verify", str(gen / "0"), "-n", str(cases)]
+    # a new empty cache for each cold run (verify reads no check), the last one then warm
+    cold = [run_cli(verify_args, work / f"verify-cache{k}") for k in range(runs)]
+    warm = [run_cli(verify_args, work / f"verify-cache{runs - 1}") for _ in range(runs)]
+    _line(f"designer verify -n {cases}, cold (empty cache)", cold)
+    met = "met" if med(warm) <= VERIFY_TARGET_S else "NOT met"
+    _line(f"designer verify -n {cases}, warm", warm,
+          f"  (target <= {VERIFY_TARGET_S:g} s: {met})")
+    print(f"verify warm / cold: {med(warm) / med(cold):.2f}; median of {runs} run(s) each, "
+          "one process per run (Python start and imports included)")
+
+
+def _line(label: str, times: list[float], tail: str = "") -> None:
+    each = "" if len(times) == 1 else "  (" + ", ".join(f"{t:.2f}" for t in times) + ")"
+    print(f"{label:<44} {statistics.median(times):7.2f} s{each}{tail}")
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true",
+                    help="one run of each command; no in-process part, no callgrind")
+    ap.add_argument("--runs", type=int, default=5, help="runs per command (median)")
     ap.add_argument("--steps", type=int, default=2000)
     ap.add_argument("--cases", type=int, default=10000)
     ap.add_argument("--opt", default="-O2")
@@ -109,6 +181,16 @@ def main(argv: list[str] | None = None) -> int:
     design = default_design()
     with tempfile.TemporaryDirectory(prefix="designer-bench-") as tmp:
         work = Path(tmp)
+        check_cache = cache_dir() if args.quick else None  # quick: the checks as cached
+        os.environ["DESIGNER_CACHE"] = str(work / "cache-in-process")
+        try:
+            command_times(work, 1 if args.quick else max(1, args.runs), args.cases,
+                          check_cache)
+        except RuntimeError as exc:
+            print(exc, file=sys.stderr)
+            return 1
+        if args.quick:
+            return 0
         t0 = time.perf_counter()
         files = render_c(design)
         t1 = time.perf_counter()
@@ -119,12 +201,16 @@ def main(argv: list[str] | None = None) -> int:
         t3 = time.perf_counter()
         report = verify(design, work / "gen", n=args.cases)
         t4 = time.perf_counter()
+        verify(design, work / "gen", n=args.cases)
+        t5 = time.perf_counter()
+        print("in this process:")
         print(f"render C (both precisions)   {t1 - t0:8.3f} s")
         print(f"write tree                   {t2 - t1:8.3f} s")
         print(f"compile f32 + f64 ({args.opt})     {t3 - t2:8.3f} s")
-        print(f"verify ({args.cases} cases, incl. compile) {t4 - t3:8.3f} s  "
+        print(f"verify ({args.cases} cases, compiling) {t4 - t3:8.3f} s  "
               f"({'PASSED' if report.ok else 'FAILED'})")
-        print(f"total                        {t4 - t0:8.3f} s")
+        print(f"verify again (cores cached)  {t5 - t4:8.3f} s")
+        print(f"total                        {t5 - t0:8.3f} s")
         for c in report.comparisons:
             print(f"  {c.precision} vs {c.reference:<6}: max err {c.max_err:.3g}, "
                   f"max ratio {c.max_ratio:.3g}")
