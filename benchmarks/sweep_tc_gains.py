@@ -20,6 +20,7 @@ import numpy as np
 from designer.design import default_design, load_design
 from designer.sim import controllers as ctl
 from designer.sim.kernel import simulate_compiled
+from designer.sim.rival_tuning import judged_setup, tune_rivals
 from designer.sim.run import plant_config
 from designer.sim.scenarios import load_steps
 
@@ -40,7 +41,7 @@ def main() -> None:
     nominal = ctl.TC_COEF
     rows = []
     for c in ("tc", "tc_explicit"):
-        gains = ctl.tune_rivals(design, ctl.judged_setup(cfg, sc))
+        gains = tune_rivals(design, judged_setup(cfg, sc))
         omega = np.array([gains.omega[c]])
         variants = [("nominal", nominal)]
         if c == "tc":

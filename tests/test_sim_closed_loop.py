@@ -8,15 +8,10 @@ import numpy as np
 import pytest
 
 from designer.design import default_design
-from designer.sim.controllers import (
-    CTSMBAADC,
-    NAMES,
-    ideal_setup,
-    make_controller,
-    tune_rivals,
-)
+from designer.sim.controllers import CTSMBAADC, NAMES
 from designer.sim.montecarlo import MonteCarloSpec, run_montecarlo
 from designer.sim.plants import PlantConfig, ideal_config
+from designer.sim.rival_tuning import ideal_setup, make_controller, tune_rivals
 from designer.sim.scenarios import load_steps, stabilisation
 from designer.sim.simulate import Unstable, simulate
 

@@ -12,11 +12,11 @@ import pytest
 from designer.build import CController
 from designer.design import default_design
 from designer.law import params_vector
-from designer.sim.controllers import make_controller
 from designer.sim.cstep import CStep, library
 from designer.sim.kernel import simulate_compiled
 from designer.sim.montecarlo import MonteCarloSpec, sample_parameters
 from designer.sim.plants import PlantConfig
+from designer.sim.rival_tuning import make_controller
 from designer.sim.scenarios import Step, load_steps, tracking
 from designer.sim.simulate import simulate
 

@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 from designer.design import default_design
-from designer.sim.controllers import ideal_setup, make_controller
 from designer.sim.kernel import REC_FIELDS, simulate_compiled
 from designer.sim.montecarlo import MonteCarloSpec, run_montecarlo, sample_parameters
 from designer.sim.plants import PlantConfig
+from designer.sim.rival_tuning import ideal_setup, make_controller, tuned_omega
 from designer.sim.scenarios import Disturbance, Step, load_steps, stabilisation
 from designer.sim.simulate import Accumulated, Unstable, simulate
 
@@ -31,7 +31,8 @@ def _max_diffs(design, sc, cfg, n, seed, controller="ctsmbaadc", threads=1,
     rounding of the two paths to 1.1e-9 in 2 s, a conditioning effect, not a transcription
     one; both paths get the same gains either way."""
     rc = simulate_compiled(design, sc, cfg, n=n, seed=seed, record=True, controller=controller,
-                           threads=threads, precision=precision, tuning=RIVAL_SETUP)
+                           threads=threads, precision=precision,
+                           rival_omega=tuned_omega(design, controller, RIVAL_SETUP))
     ctrl = make_controller(controller, design, n, RIVAL_SETUP)
     rn = simulate(design, sc, ctrl, cfg, n=n, seed=seed, record=True)
     numpy_rec = {"eta": rn.traj.eta, "torque": rn.traj.torque, "torque_cmd": rn.traj.torque_cmd,

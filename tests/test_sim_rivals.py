@@ -9,15 +9,12 @@ import pytest
 
 from designer.design import default_design
 from designer.sim import controllers as ctl
-from designer.sim.controllers import (
-    ideal_setup,
-    judged_setup,
-    tc_implicit,
-    tune_rivals,
-)
+from designer.sim import rival_tuning as rt
+from designer.sim.controllers import tc_implicit
 from designer.sim.kernel import simulate_compiled
 from designer.sim.metrics import table2_rows
 from designer.sim.plants import PlantConfig, ideal_config
+from designer.sim.rival_tuning import ideal_setup, judged_setup, tune_rivals
 from designer.sim.run import DEFAULT_CONTROLLERS, SIH_PLANT
 from designer.sim.scenarios import load_steps, stabilisation
 
@@ -111,11 +108,11 @@ def test_both_bssmc_and_tc_rows_in_the_default_table():
 def test_tuning_on_the_judged_plant_changes_the_gains_deterministically(tmp_path, monkeypatch):
     sc = replace(load_steps(), duration=2.0, steps=())
     monkeypatch.setenv("DESIGNER_CACHE", str(tmp_path / "first"))
-    ctl._TUNED.clear()  # from nothing: neither the memo nor the disk cache holds this setup
+    rt._TUNED.clear()  # from nothing: neither the memo nor the disk cache holds this setup
     a = tune_rivals(D, judged_setup(PlantConfig(), sc))
     assert list((tmp_path / "first").rglob("*.json")), "the tuning was not computed here"
     monkeypatch.setenv("DESIGNER_CACHE", str(tmp_path / "second"))
-    ctl._TUNED.clear()  # tune again from nothing (an empty cache): the same gains
+    rt._TUNED.clear()  # tune again from nothing (an empty cache): the same gains
     b = tune_rivals(D, judged_setup(PlantConfig(), sc))
     assert list((tmp_path / "second").rglob("*.json"))
     assert a == b
@@ -137,3 +134,10 @@ def test_run_simulation_rejects_an_unknown_rival_tuning(tmp_path):
     with pytest.raises(ValueError, match="rival_tuning"):
         run_simulation(D, ["stabilisation"], ["tc"], tmp_path / "out", rival_tuning="fair")
     assert not (tmp_path / "out").exists()  # nothing written
+
+
+def test_the_kernel_flies_a_rival_only_with_the_gains_it_is_given():
+    sc = replace(load_steps(), duration=0.1)
+    with pytest.raises(ValueError, match="rival_omega"):
+        simulate_compiled(D, sc, PlantConfig(), controller="bssmc")
+    assert rt.tuned_omega(D, "px4") is None and rt.tuned_omega(D, "ctsmbaadc") is None

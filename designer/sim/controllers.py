@@ -30,29 +30,26 @@ u = J (a - f + eta_d'').
   the X allocation's full-differential torque; plus the reference's body-rate feed-forward.
 
 Gains of the rivals (not PX4, which keeps its stock defaults) follow one rule, see
-:func:`tune_rivals`, tuned on the plant and scenario they are judged on.
+:func:`designer.sim.rival_tuning.tune_rivals`, tuned on the plant and scenario they are judged on.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
 
-from designer import cache
 from designer.attitude import body_from_euler_rates, quat_mul, quaternion_from_euler, wrap_angle
 from designer.design import Design
 from designer.reference import Reference, sig
 from designer.sim.plants import (
     Allocation,
     Measurement,
-    PlantConfig,
     gyro_coefficients,
     rate_products,
 )
-from designer.sim.scenarios import Scenario
 
 DEG = math.pi / 180.0
 
@@ -467,66 +464,13 @@ class PX4Cascade(Controller):
         return u_sat
 
 
-# ----------------------------------------------------------------------------- tuning
+# ----------------------------------------------------------------------------- rival families
 
 NAMES = ("ctsmbaadc", "ctsmbaadc_ff", "bssmc", "bssmc_sign", "tc", "tc_explicit", "anftsmc",
          "px4")
 RIVALS = ("bssmc", "bssmc_sign", "tc", "tc_explicit", "anftsmc")  # tuned by the rule
 DISTURBANCE_FRACTION = 0.25  # robust terms sized for |tau_d| <= 25 % of torque_max per axis
-TUNE_DISTURBANCE = 0.2  # ideal rule: constant torque of 20 % of torque_max per axis
 SWITCH_BANDWIDTH = 40.0  # rad/s: small-signal bandwidth of a smoothed switching term
-SETTLE_BAND = 0.02  # ideal rule: settling band, fraction of the initial error
-TUNE_DURATION = 4.0  # s, the ideal rule's window
-OMEGA_RANGE = (0.2, 60.0)  # rad/s, searched bandwidths
-TUNE_SEED = 0  # noise of the tuning flights (the same for every rival)
-
-
-@dataclass(frozen=True)
-class TuningSetup:
-    """Where the equal-effort rule tunes: a plant and a scenario, over the scenario's full
-    metric window, with the noise of ``seed``.  ``judged_setup`` is a run's own plant and
-    scenario; ``ideal_setup`` the former rule (ideal Euler plant, 4 s disturbed
-    stabilisation)."""
-
-    plant: PlantConfig
-    scenario: Scenario
-    seed: int = TUNE_SEED
-    label: str = ""
-
-
-def ideal_setup() -> TuningSetup:
-    """The former rule's tuning flight: the [20, -20, 15] deg stabilisation on the ideal
-    Euler plant with a constant TUNE_DISTURBANCE * torque_max on every axis, 4 s (the
-    disturbance is set per design in :func:`tuning_scores`)."""
-    from designer.sim.plants import ideal_config
-    from designer.sim.scenarios import stabilisation
-
-    return TuningSetup(ideal_config("euler"), replace(stabilisation(), duration=TUNE_DURATION),
-                       label="ideal")
-
-
-def judged_setup(plant: PlantConfig | None = None, scenario: Scenario | None = None,
-                 seed: int = TUNE_SEED) -> TuningSetup:
-    """The plant and scenario a rival is judged on (default: the realistic rigid plant and the
-    Table II load scenario), its metric window whole."""
-    from designer.sim.scenarios import load_steps
-
-    sc = load_steps() if scenario is None else scenario
-    return TuningSetup(PlantConfig() if plant is None else plant, sc, seed, label="judged")
-
-
-@dataclass(frozen=True)
-class RivalGains:
-    """Per-axis bandwidth parameter of each rival, the matched ISE and the settling times."""
-
-    omega: dict[str, tuple[float, float, float]]
-    target_ise: tuple[float, float, float]
-    achieved_ise: dict[str, tuple[float, float, float]]
-    target_settling: tuple[float, float, float]
-    achieved_settling: dict[str, tuple[float, float, float]]
-    setup: str = "judged"  # which rule: "judged" (the run's plant and scenario) or "ideal"
-    scenario: str = "load"
-    plant: str = "rigid"  # PlantConfig.kind here; run_simulation records the preset's label
 
 
 def build_rival(name: str, design: Design, n: int, omega: np.ndarray) -> Controller:
@@ -546,146 +490,3 @@ def build_rival(name: str, design: Design, n: int, omega: np.ndarray) -> Control
         # adaptation reaches D in 1 s at |s| = 1 deg
         return ANFTSMC(design, n, omega, dbar, dbar / SWITCH_BANDWIDTH**2, dbar / (1.0 * DEG))
     raise KeyError(name)
-
-
-def make_controller(name: str, design: Design, n: int,
-                    setup: TuningSetup | None = None) -> Controller:
-    """A controller by name (see :data:`NAMES`) for N flights, rivals tuned by the rule on
-    ``setup`` (default :func:`judged_setup`)."""
-    if name == "ctsmbaadc":
-        return CTSMBAADC(design, n)
-    if name == "ctsmbaadc_ff":
-        return CTSMBAADCFeedForward(design, n)
-    if name == "px4":
-        return PX4Cascade(design, n)
-    if name not in NAMES:
-        raise KeyError(f"unknown controller {name!r}: choose from {', '.join(NAMES)}")
-    gains = tune_rivals(design, setup)
-    return build_rival(name, design, n, np.array(gains.omega[name]))
-
-
-def tuning_scores(design: Design, name: str, setup: TuningSetup,
-                  omega: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """(ISE, settling time), each (N, 3), of ``name`` on the setup's scenario and plant, one
-    flight per row of ``omega`` (N, 3) (a rival's bandwidths; None for ``ctsmbaadc_ff``),
-    all with the setup's seed; diverged flights score inf.  Rigid plants run on the
-    compiled kernel (per-flight gains), the Euler plant on the numpy path.  The ideal rule
-    adds its constant disturbance and measures settling to SETTLE_BAND of the initial
-    error; the judged rule to 0.1 deg."""
-    from designer.sim.scenarios import Disturbance
-    from designer.sim.simulate import simulate
-
-    sc = setup.scenario
-    if setup.label == "ideal":
-        tau = tuple(TUNE_DISTURBANCE * x for x in design.vehicle.torque_max)
-        sc = replace(sc, disturbances=(Disturbance(0.0, tau),))
-        band = SETTLE_BAND * np.abs(np.array(sc.initial_attitude))
-    else:
-        band = np.deg2rad(0.1)
-    n = 1 if omega is None else int(omega.shape[0])
-    if setup.plant.kind == "rigid":  # one flight per gain set: every one sees the same noise
-        from designer.sim.kernel import simulate_compiled
-
-        parts = [simulate_compiled(design, sc, setup.plant, n=1, seed=setup.seed, check=False,
-                                   settle_band=band, controller=name,
-                                   rival_omega=None if omega is None else omega[j:j + 1])
-                 for j in range(n)]
-        ise = np.concatenate([p.acc.ise for p in parts])
-        ts = np.concatenate([p.acc.last_outside for p in parts])
-        bad = np.array([p.extra["unstable"].size > 0 for p in parts])
-        return np.where(bad[:, None], np.inf, ise), np.where(bad[:, None], np.inf, ts)
-    else:
-        ctrl = (CTSMBAADCFeedForward(design, n) if omega is None
-                else build_rival(name, design, n, omega))
-        res = simulate(design, sc, ctrl, setup.plant, n=n, seed=setup.seed, record=False,
-                       check=False, settle_band=band)
-    diverged = np.zeros((n, 1), dtype=bool)
-    diverged[res.extra["unstable"]] = True
-    ts = res.acc.last_outside
-    if setup.label == "ideal":
-        ts = np.where(res.acc.max_error_late > band, np.inf, ts)
-    return np.where(diverged, np.inf, res.acc.ise), np.where(diverged, np.inf, ts)
-
-
-_TUNED: dict[tuple, RivalGains] = {}
-
-
-def rival_key(design: Design, setup_key: str) -> str:
-    """The cache key of the equal-effort rule's result for ``design`` on a tuning setup
-    (``setup_key``: its label, seed, plant and scenario); the package's sources and the library
-    versions are in every key (:func:`designer.cache.entry_key`)."""
-    return cache.entry_key({"kind": "rivals", "design": design.to_dict(), "setup": setup_key})
-
-
-def _setup_key(design: Design, setup: TuningSetup) -> tuple:
-    return (design.digest(), setup.label, setup.seed, repr(setup.plant), repr(setup.scenario))
-
-
-def tune_rivals(design: Design, setup: TuningSetup | None = None) -> RivalGains:
-    """The equal-effort rule: match CTSMBAADC's ISE, axis by axis, on the setup's plant and
-    scenario (default :func:`judged_setup`: the plant and the full window a rival is judged
-    on; :func:`ideal_setup`: the former 4 s ideal-plant rule).  Cached per design and setup,
-    in this process and on disk (:func:`rival_key`: the design, the setup, the
-    package's sources and the library versions), so a second ``designer simulate`` of the
-    same design skips the grid.
-
-    Each rival is a one-parameter family in a bandwidth omega (rad/s) per axis -- BSSMC
-    c1 = c2 = omega; TC L = omega^3; ANFTSMC a2 = omega^-1.5, ks = omega^2 -- with its robust
-    terms sized for the same disturbance bound D = 25 % of torque_max / J and smoothing layers
-    of the same 40 rad/s small-signal bandwidth.  omega is the *smallest* value (least
-    aggressive) whose ISE is no larger than CTSMBAADC's on that axis (the best achievable if
-    none matches), found by a coarse then a fine log grid; on a rigid plant every flight of
-    the grid is flown alone with the setup's seed, so every candidate (and the target) sees
-    the same noise, and the achieved ISE is the grid's.  The target is CTSMBAADC fed the
-    scenario's exact reference (``ctsmbaadc_ff``), as the rivals are.
-    """
-    setup = judged_setup() if setup is None else setup
-    key = _setup_key(design, setup)
-    if key in _TUNED:
-        return _TUNED[key]
-    path = cache.folder("rivals") / f"{rival_key(design, repr(key[1:]))}.json"
-    res = _gains_from_json(cache.read_json(path))  # None when missing or malformed
-    if res is None:
-        res = _tune_rivals(design, setup)
-        cache.write_json(path, asdict(res))
-    _TUNED[key] = res
-    return res
-
-
-def _gains_from_json(doc: dict | None) -> RivalGains | None:
-    """A RivalGains from its cache entry (``asdict``), None when the entry is malformed."""
-    try:
-        three = lambda v: tuple(float(x) for x in v)  # noqa: E731
-        per = lambda d: {str(k): three(v) for k, v in d.items()}  # noqa: E731
-        out = RivalGains(per(doc["omega"]), three(doc["target_ise"]), per(doc["achieved_ise"]),
-                         three(doc["target_settling"]), per(doc["achieved_settling"]),
-                         setup=str(doc["setup"]), scenario=str(doc["scenario"]),
-                         plant=str(doc["plant"]))
-    except (KeyError, TypeError, ValueError, AttributeError):
-        return None
-    return out if set(out.omega) == set(RIVALS) else None
-
-
-def _tune_rivals(design: Design, setup: TuningSetup) -> RivalGains:
-    """:func:`tune_rivals` without its caches: the grid search itself."""
-    target, target_ts = tuning_scores(design, "ctsmbaadc_ff", setup)
-    target, target_ts = target[0], target_ts[0]
-    out, achieved, achieved_ts = {}, {}, {}
-    m = 24
-    for name in RIVALS:
-        lo, hi = np.full(3, OMEGA_RANGE[0]), np.full(3, OMEGA_RANGE[1])
-        for _ in range(2):
-            grid = lo[None, :] * (hi / lo)[None, :] ** np.linspace(0.0, 1.0, m)[:, None]
-            ise, _ = tuning_scores(design, name, setup, grid)
-            ok = ise <= target[None, :]
-            first = np.where(ok.any(axis=0), np.argmax(ok, axis=0), np.argmin(ise, axis=0))
-            best = grid[first, np.arange(3)]
-            prev = grid[np.maximum(first - 1, 0), np.arange(3)]
-            lo, hi = np.where(ok.any(axis=0) & (first > 0), prev, best / 1.2), best
-        ise, ts = tuning_scores(design, name, setup, best[None, :])
-        out[name] = tuple(float(x) for x in best)
-        achieved[name] = tuple(float(x) for x in ise[0])
-        achieved_ts[name] = tuple(float(x) for x in ts[0])
-    return RivalGains(out, tuple(float(x) for x in target), achieved,
-                      tuple(float(x) for x in target_ts), achieved_ts, setup=setup.label,
-                      scenario=setup.scenario.name, plant=setup.plant.kind)

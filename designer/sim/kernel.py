@@ -33,8 +33,8 @@ on AVX-512 machines, numba calls libm) and the summation order inside ``@`` (BLA
 Only ``kind="rigid"`` plants are compiled (the Euler plant uses
 :func:`designer.sim.simulate.simulate`), for every controller of :data:`COMPILED_CONTROLLERS`:
 CTSMBAADC, PX4 and the rivals BSSMC (sat and sign), TC (backward and forward Euler) and ANFTSMC
-(:func:`_rival_step`, with the gains :func:`designer.sim.controllers.make_controller` tunes, or
-per-flight gains).
+(:func:`_rival_step`, with the gains of ``rival_omega``: the equal-effort rule's,
+:func:`designer.sim.rival_tuning.tuned_omega`, or per-flight gains).
 A flight's controller and metrics are frozen once the check flags it (its plant, a lane of the
 vectorised loop, runs on; the numpy path keeps integrating everything until every flight
 diverged); its metrics are then meaningless, and :class:`designer.sim.simulate.Unstable` is
@@ -64,7 +64,7 @@ from designer.attitude import (
 from designer.codegen.config import Precision
 from designer.design import Design
 from designer.sim import controllers as ctl
-from designer.sim.controllers import PX4Cascade, TuningSetup, tc_implicit
+from designer.sim.controllers import PX4Cascade, tc_implicit
 from designer.sim.cstep import LAYOUT_KEYS, CStep, call_step
 from designer.sim.plants import (
     Allocation,
@@ -621,17 +621,16 @@ def _draw(rng, out):
 # ----------------------------------------------------------------------------- driver
 
 
-def _rival_constants(design: Design, name: str, n: int = 1, omega: np.ndarray | None = None,
-                     setup: TuningSetup | None = None
+def _rival_constants(design: Design, name: str, n: int, omega: np.ndarray | None
                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(cvec, cscal, RG) of a rival for _rival_step: the rival at bandwidths ``omega``
-    ((3,) or (n, 3): per-flight gains) or, when None, as make_controller builds it (the
-    gains tuned on ``setup``); RG (n, 5, 3) holds each flight's gain rows, cvec rows 5-7 the
-    shared J, gyro and torque_max."""
+    ((3,) or (n, 3): per-flight gains); RG (n, 5, 3) holds each flight's gain rows, cvec rows
+    5-7 the shared J, gyro and torque_max."""
     if omega is None:
-        c = ctl.make_controller(name, design, 1, setup)
-    else:
-        c = ctl.build_rival(name, design, n, np.asarray(omega, dtype=float))
+        raise ValueError(f"controller {name!r}: a rival flies the gains it is given "
+                         "(rival_omega; the equal-effort rule's: "
+                         "designer.sim.rival_tuning.tuned_omega)")
+    c = ctl.build_rival(name, design, n, np.asarray(omega, dtype=float))
     z = np.zeros(3)
     if isinstance(c, ctl.BSSMC):
         rows = [c.c1, c.k, z if c.phi is None else c.phi, z, z]
@@ -642,7 +641,7 @@ def _rival_constants(design: Design, name: str, n: int = 1, omega: np.ndarray | 
     elif isinstance(c, ctl.ANFTSMC):
         rows = [c.a2, c.ks, c.k_max, c.eps, c.beta]
         cscal = np.array([c.g1, c.g2, c.a1], dtype=float)
-    else:  # pragma: no cover - _CODES and make_controller name the same set
+    else:  # pragma: no cover - _CODES and build_rival name the same set
         raise KeyError(name)
     rg = np.stack([np.broadcast_to(np.asarray(x, dtype=float), (n, 3)) for x in rows], axis=1)
     cvec = np.zeros((8, 3))
@@ -690,7 +689,6 @@ def simulate_compiled(
     threads: int = 1,
     controller: str = "ctsmbaadc",
     precision: Precision = "f32",
-    tuning: TuningSetup | None = None,
     rival_omega: np.ndarray | None = None,
 ) -> SimResult:
     """:func:`designer.sim.simulate.simulate` for any controller of COMPILED_CONTROLLERS on the
@@ -701,9 +699,8 @@ def simulate_compiled(
     next noise block (same numbers as one thread: the tests check bit equality).  With
     ``record`` the (K, N, 3) signals of :data:`REC_FIELDS` are returned in
     ``result.extra["record"]`` and the numpy path's Trajectory in ``result.traj``.
-    A rival flies the gains the equal-effort rule tunes on ``tuning`` (default
-    :func:`designer.sim.controllers.judged_setup`), or, with ``rival_omega`` ((3,) or (n, 3)),
-    the family's gains at those bandwidths, per flight.
+    A rival flies the family's gains at the bandwidths ``rival_omega`` ((3,) or (n, 3): per
+    flight); the equal-effort rule's are :func:`designer.sim.rival_tuning.tuned_omega`.
     """
     cfg = effective_config(scenario, config)
     if not supported(controller, cfg):
@@ -765,7 +762,7 @@ def simulate_compiled(
         qref = np.ascontiguousarray(quaternion_from_euler(eta_d))
         ffref = np.ascontiguousarray(body_from_euler_rates(eta_d, eta_d_dot))
     elif controller not in CTSM_VARIANTS:
-        cvec, cscal, RG = _rival_constants(design, controller, n, rival_omega, tuning)
+        cvec, cscal, RG = _rival_constants(design, controller, n, rival_omega)
     else:  # the generated C step: the set-point quaternion in, the module's own filter
         cvec, cscal = np.zeros((8, 3)), np.zeros(1)
         cvec[7] = v.torque_max  # the time-saturated metric's threshold

@@ -47,16 +47,19 @@ import numpy as np
 from tqdm import tqdm
 
 from designer.design import AXES, Design
-from designer.sim.controllers import (
-    RIVALS,
+from designer.sim import kernel
+from designer.sim.controllers import RIVALS
+from designer.sim.metrics import LABELS, write_csv
+from designer.sim.plants import PlantConfig
+from designer.sim.rival_tuning import (
     TuningSetup,
     ideal_setup,
     judged_setup,
     make_controller,
     tune_rivals,
+    tuned_omega,
 )
-from designer.sim.metrics import LABELS, write_csv
-from designer.sim.plants import PlantConfig
+from designer.sim.run import plant_config
 from designer.sim.scenarios import LOAD_MASS, get_scenario
 from designer.sim.simulate import Unstable, simulate
 
@@ -92,8 +95,6 @@ PRESET_LAG_SPREAD = 0.20  # a preset's motor lag is randomised +-20 % around its
 def preset_spec(plant: str = "rigid", **fields: object) -> MonteCarloSpec:
     """The Monte-Carlo around the plant preset ``plant`` of :func:`designer.sim.run.plant_config`
     (the rule in the module docstring); ``fields``: the other ``MonteCarloSpec`` fields."""
-    from designer.sim.run import plant_config
-
     base = plant_config(plant)
     fields = {"preset": plant, **fields}
     if plant == "rigid":  # base == PlantConfig(): the spec's own motor range
@@ -145,8 +146,6 @@ def _compiled(backend: str, controller: str, spec: MonteCarloSpec) -> bool:
     """Whether a job of this controller runs on the compiled kernel."""
     if backend != "compiled":
         return False
-    from designer.sim import kernel
-
     return kernel.supported(controller, spec.base)
 
 
@@ -159,10 +158,9 @@ def _chunk_job(args) -> dict:
         sc = replace(sc, duration=spec.duration, metric_window=None)
     setup = tuning_setup(spec)
     if compiled:
-        from designer.sim.kernel import simulate_compiled
-
-        res = simulate_compiled(design, sc, cfg, n=n, seed=seed, check=False,
-                                controller=controller, precision=spec.precision, tuning=setup)
+        res = kernel.simulate_compiled(design, sc, cfg, n=n, seed=seed, check=False,
+                                       controller=controller, precision=spec.precision,
+                                       rival_omega=tuned_omega(design, controller, setup))
     else:
         res = simulate(design, sc, make_controller(controller, design, n, setup), cfg, n=n,
                        seed=seed, record=False, check=False)

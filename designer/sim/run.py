@@ -20,19 +20,19 @@ from designer.progress import Steps, steps, wanted
 from designer.signals import spectrum, total_variation
 from designer.sim import kernel
 from designer.sim import metrics as M
-from designer.sim.controllers import (
-    NAMES,
-    RIVALS,
+from designer.sim.controllers import NAMES, RIVALS
+from designer.sim.cstep import CCoreController
+from designer.sim.plants import PlantConfig, ideal_config
+from designer.sim.plots import write_figures
+from designer.sim.rival_tuning import (
     RivalGains,
     TuningSetup,
     ideal_setup,
     judged_setup,
     make_controller,
     tune_rivals,
+    tuned_omega,
 )
-from designer.sim.cstep import CCoreController
-from designer.sim.plants import PlantConfig, ideal_config
-from designer.sim.plots import write_figures
 from designer.sim.scenarios import Scenario, ScenarioError, get_scenario
 from designer.sim.simulate import SimResult, effective_config, simulate
 
@@ -296,7 +296,7 @@ def run_simulation(
     numpy oracle to ~1e-11); the Euler plant, and ``backend="numpy"``, use
     :func:`designer.sim.simulate.simulate` with the numpy oracle.
 
-    The rivals are tuned by the equal-effort rule (:func:`designer.sim.controllers.tune_rivals`)
+    The rivals are tuned by the equal-effort rule (:func:`designer.sim.rival_tuning.tune_rivals`)
     on each scenario's own plant and full window (``rival_tuning="judged"``), or by the former
     rule on the ideal Euler plant (``"ideal"``).
 
@@ -336,7 +336,7 @@ def run_simulation(
             if backend == "compiled" and kernel.supported(c, effective_config(sc, cfg)):
                 res = kernel.simulate_compiled(design, sc, cfg, n=1, seed=seed, record=True,
                                                check=True, controller=c, precision=precision,
-                                               tuning=setups[name])
+                                               rival_omega=tuned_omega(design, c, setups[name]))
             else:
                 ctrl = make_controller(c, design, 1, setups[name])
                 if backend == "compiled" and c in kernel.CTSM_VARIANTS:  # the C, on any plant
@@ -390,7 +390,7 @@ def _write_tuning(path: Path, tunings: dict[str, RivalGains], label: str) -> Pat
             "Rule: each rival is a one-parameter family in a bandwidth ω per axis; ω is the "
             f"smallest value whose ISE on {where} is no larger than CTSMBAADC's (fed the exact "
             "reference) on that axis, else the smallest ISE found.  See "
-            "designer.sim.controllers.tune_rivals.", "",
+            "designer.sim.rival_tuning.tune_rivals.", "",
             "| controller | ω roll | ω pitch | ω yaw | ISE roll | ISE pitch | ISE yaw | "
             f"{settle} |", "|---|---|---|---|---|---|---|---|",
             "| CTSMBAADC (target) | - | - | - | "
