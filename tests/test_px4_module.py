@@ -637,14 +637,14 @@ def test_status_after_disarm_is_clean(harness: dict[str, str]) -> None:
 
 CMAKE_MOCK = MOCK / "cmake"
 OLD_CMAKELISTS = MOCK / "old_output" / "CMakeLists.txt"  # the generator's output before issue 9
-README = Path(__file__).resolve().parents[1] / "README.md"
+PX4_DOC = Path(__file__).resolve().parents[1] / "docs" / "px4.md"
 MISSING_TARGET = 'get_target_property() called with non-existent target "px4_work_queue"'
 
 
-def _readme_out_of_tree_commands() -> list[str]:
-    """The README's out-of-tree shell commands (On a PX4 vehicle), without ``make``."""
-    text = README.read_text(encoding="utf-8")
-    section = text.split("### On a PX4 vehicle", 1)[1]
+def _doc_out_of_tree_commands() -> list[str]:
+    """docs/px4.md's out-of-tree shell commands ("Out of tree"), without ``make``."""
+    text = PX4_DOC.read_text(encoding="utf-8")
+    section = text.split("### Out of tree", 1)[1]
     block = section.split("```sh\n", 1)[1].split("```", 1)[0]
     commands = block.replace("\\\n", "").splitlines()
     assert any(c.startswith("make px4_") and "EXTERNAL_MODULES_LOCATION=$PWD/px4-external" in c
@@ -665,7 +665,7 @@ def _cmake_px4(design: Design, api: str, layout: str, tmp_path: Path, *, build: 
                cmakelists: str | None = None, board_line: bool = True
                ) -> tuple[subprocess.CompletedProcess[str], str]:
     """Configure (and build the module target of) the mock PX4 CMake project with the module
-    in ``layout``: ``external`` through the README's commands and EXTERNAL_MODULES_LOCATION,
+    in ``layout``: ``external`` through docs/px4.md's commands and EXTERNAL_MODULES_LOCATION,
     ``in-tree`` in src/modules/ with the generated .px4board line (unless not ``board_line``).
     ``cmakelists`` replaces the module's CMakeLists.txt (the old output).  Returns the last
     run and its output."""
@@ -691,7 +691,7 @@ def _cmake_px4(design: Design, api: str, layout: str, tmp_path: Path, *, build: 
         source = CMAKE_MOCK
         work = tmp_path / "px4-tree"
         work.mkdir()
-        for command in _readme_out_of_tree_commands():
+        for command in _doc_out_of_tree_commands():
             command = command.replace("DIR/", f"{tmp_path / 'out'}/").replace(
                 "ctsm_att_control", name)
             res = subprocess.run(["bash", "-ec", command], cwd=work, capture_output=True,
