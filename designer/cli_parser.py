@@ -8,6 +8,7 @@ import os
 from collections.abc import Callable, Mapping
 
 from designer import __version__
+from designer.design import AXES
 
 
 def _positive_int(text: str) -> int:
@@ -51,8 +52,6 @@ def _positive_float(text: str) -> float:
 def _axes_list(text: str) -> tuple[str, ...]:
     """argparse type of tune --torque-cutoff and --rate-observer: distinct axes among roll,
     pitch, yaw."""
-    from designer.design import AXES
-
     names = tuple(a.strip() for a in text.split(","))
     if any(a not in AXES for a in names) or len(set(names)) != len(names):
         raise argparse.ArgumentTypeError(f"{text!r}: a comma-separated list of distinct axes "

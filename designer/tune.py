@@ -74,7 +74,10 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, fields, replace
 
 import numpy as np
+from tqdm import tqdm
 
+from designer import analysis
+from designer.analysis import linear_zone
 from designer.analysis.actuators import NAME as ACTUATORS
 from designer.analysis.actuators import check_actuators
 from designer.analysis.deployed import CYCLE_TORQUE_FRACTION  # the constraint's scale
@@ -82,6 +85,11 @@ from designer.analysis.reaching import MAX_REACHING, S0, check_reaching
 from designer.analysis.result import CheckResult, Verdict
 from designer.design import AXES, Controller, Design
 from designer.geometry import hover_torque
+from designer.sim.kernel import simulate_compiled
+from designer.sim.montecarlo import preset_spec, run_montecarlo
+from designer.sim.run import limit_cycles, plant_config
+from designer.sim.scenarios import get_scenario
+from designer.sim.simulate import Unstable
 
 REACHING = "Reaching time"
 # search ranges, as factors of the start design's value (log-uniform); linear_zone absolute
@@ -397,8 +405,6 @@ def exempt_warns(base: Design, spec: TuneSpec) -> tuple[str, ...]:
 def mc_spec(plant: str, scenario: str, duration: float | None):
     """The Monte-Carlo of a candidate: ``designer simulate --montecarlo``'s around the plant
     preset (:func:`designer.sim.montecarlo.preset_spec`), CTSMBAADC only."""
-    from designer.sim.montecarlo import preset_spec
-
     return preset_spec(plant, scenario=scenario, controllers=("ctsmbaadc",), duration=duration)
 
 
@@ -408,15 +414,8 @@ def evaluate(design: Design, spec: TuneSpec) -> dict:
     dicts), ``mc`` (scenario -> metric -> axis -> statistics), ``cycles_by_seed`` (per hover
     seed, per axis None or [Hz, N m]), ``cycles`` (per axis the worst of the seeds: None when
     none has a cycle, else the largest amplitude's), ``seconds``."""
-    from designer.analysis import run_checks
-    from designer.sim.kernel import simulate_compiled
-    from designer.sim.montecarlo import run_montecarlo
-    from designer.sim.run import limit_cycles, plant_config
-    from designer.sim.scenarios import get_scenario
-    from designer.sim.simulate import Unstable
-
     t0 = time.perf_counter()
-    rows = [r.to_dict() for r in run_checks(design)]
+    rows = [r.to_dict() for r in analysis.run_checks(design)]
     out: dict = {"rejected": None, "checks": rows, "mc": {}, "cycles": None}
     failed = [r["check"] for r in rows if r["verdict"] == "FAIL"]
     if failed:
@@ -463,12 +462,9 @@ def _margins(design: Design) -> dict[str, float]:
     expose a number (0 when met): the Small-signal gain row's rate-loop phase margin per axis,
     in units of its threshold.  A slope toward PASS for the sampler (a WARN row alone is only
     counted)."""
-    try:
-        from designer.analysis.linear_zone import NAME, PM_WARN_DEG, small_signal
-    except ImportError:  # a designer without that check
-        return {}
-    short = sum(max(0.0, PM_WARN_DEG - r["pm"]) / PM_WARN_DEG for r in small_signal(design))
-    return {NAME: float(short)}
+    short = sum(max(0.0, linear_zone.PM_WARN_DEG - r["pm"]) / linear_zone.PM_WARN_DEG
+                for r in linear_zone.small_signal(design))
+    return {linear_zone.NAME: float(short)}
 
 
 def totals(ev: dict, stat: str) -> dict[str, dict[str, float]]:
@@ -579,7 +575,6 @@ def run_tune(start: Design, spec: TuneSpec, client=None,  # noqa: ANN001 - a das
     candidates already evaluated: the result then has ``interrupted`` set.  Raises TuneError
     when the start design cannot be flown (its metrics are the objective's reference)."""
     import optuna
-    from tqdm import tqdm
 
     if min(spec.budget, spec.batch, spec.flights, spec.hover_seeds) < 1:
         raise TuneError("budget, batch, flights and hover seeds must be >= 1")

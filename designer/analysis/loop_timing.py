@@ -16,6 +16,7 @@ That the period ``1/rate_hz`` lies within ``[dt_min, dt_max]`` is a load-time ru
 from __future__ import annotations
 
 from designer.analysis.result import CheckResult, Verdict
+from designer.codegen.c_core import PARAM_RULES
 from designer.design import Design
 
 NAME = "Loop timing"
@@ -25,8 +26,6 @@ STALE_PERIODS = 2.0
 def check_loop_timing(design: Design) -> CheckResult:
     """Loop timing: `stale_timeout >= 2/rate_hz`; `dt_min`, `dt_max` within the C core's `P_init`
     ranges; WARN when `dt_max > stale_timeout`."""
-    from designer.codegen.c_core import PARAM_RULES
-
     lp = design.loop
     period = 1.0 / lp.rate_hz
     lo_min, hi_min = PARAM_RULES["dt_min"].lo, PARAM_RULES["dt_min"].hi

@@ -18,7 +18,9 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
+from designer.analysis import px4_names_data as d
 from designer.analysis.result import CheckResult, Verdict
+from designer.codegen.px4 import class_name, px4_params
 from designer.design import Design
 
 NAME = "PX4 names"
@@ -103,8 +105,6 @@ def render_data(names: Px4Names) -> str:
 
 def snapshot() -> Px4Names:
     """The stored snapshot of PX4's names."""
-    from designer.analysis import px4_names_data as d
-
     return Px4Names(d.SOURCE, d.MODULES, d.CLASSES, d.PARAMS)
 
 
@@ -118,8 +118,6 @@ def _param_clashes(ours: list[str], theirs: frozenset[str]) -> list[str]:
 def check_px4_names(design: Design, names: Px4Names | None = None) -> CheckResult:
     """PX4 names: `module.name`, its class and every parameter name differ from PX4's own (a
     snapshot read from a PX4-Autopilot tree: `python -m designer.analysis.px4_names GIT_DIR`)."""
-    from designer.codegen.px4 import class_name, px4_params
-
     px4 = names or snapshot()
     m = design.module
     cls = class_name(m.name)

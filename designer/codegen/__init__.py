@@ -4,7 +4,9 @@ from __future__ import annotations
 
 from pathlib import PurePosixPath
 
+from designer.codegen.c_core import render_c
 from designer.codegen.config import MathMode
+from designer.codegen.px4 import render_px4
 from designer.design import Design
 
 
@@ -20,9 +22,6 @@ def generate_files(
     (libm) or ``"fast"`` (polynomial helpers in the float32 core, also in the PX4 module's
     copy of it; see :class:`designer.codegen.config.CConfig`).
     """
-    from designer.codegen.c_core import render_c
-    from designer.codegen.px4 import render_px4
-
     if px4_layout not in ("external", "in-tree"):
         raise ValueError(f"px4_layout = {px4_layout!r}: must be 'external' or 'in-tree'")
     files = dict(render_c(design, math=math))

@@ -14,6 +14,7 @@ from pathlib import PurePath
 from typing import Any
 
 import casadi as ca
+import mpmath
 import numpy as np
 
 from designer.codegen.config import MATH_MODES, CConfig, MathMode, Precision
@@ -172,8 +173,6 @@ def ripple_nodes(n: int, width: Any) -> list[Any]:
     [0, width] least: the roots of the Chebyshev polynomial T_(n+1) mapped so that its smallest
     root falls on 0 and 1 on ``width`` (mpmath numbers).  Interpolating f(c + t) - f(c) through
     t = 0 and these nodes gives an error of about that product times f^(n+1)/(n+1)!."""
-    import mpmath
-
     s = [mpmath.cos((2 * k + 1) * mpmath.pi / (2 * (n + 1))) for k in range(n + 1)]
     lo = min(s)
     return sorted(width * (x - lo) / (1 - lo) for x in s if x != lo)
@@ -183,8 +182,6 @@ def interval_rows(f: Any, starts: Sequence[Any], width: Any, degree: int) -> lis
     """Per interval [c, c + width) of ``starts``: [hi, lo, g_0, .., g_(degree-1)] (float32),
     f(c) = hi + lo and (f(c + t) - f(c))/t ~ sum g_k t^k interpolated at :func:`ripple_nodes`
     (mpmath at the caller's precision)."""
-    import mpmath
-
     nodes = ripple_nodes(degree, width)
     vander = mpmath.matrix([[t ** k for k in range(degree)] for t in nodes])
     rows = []
@@ -199,8 +196,6 @@ def interval_rows(f: Any, starts: Sequence[Any], width: Any, degree: int) -> lis
 def pow_tables(a: float) -> PowTables:
     """The tables of the fast power helper for the exponent a, computed with mpmath at 80 bits
     (the same on every machine)."""
-    import mpmath
-
     n = POW_TABLE_INTERVALS
     with mpmath.workprec(80):
         am = mpmath.mpf(a)
@@ -214,8 +209,6 @@ def pow_tables(a: float) -> PowTables:
 def atan_table() -> list[list[float]]:
     """The rows of the fast atan on [0, 1] (mpmath at 80 bits): [hi, lo, g_0, .., c, 0, ..]
     for the interval that starts at c = j/ATAN_TABLE_INTERVALS, j = 0..ATAN_TABLE_INTERVALS."""
-    import mpmath
-
     n = ATAN_TABLE_INTERVALS
     with mpmath.workprec(80):
         starts = [mpmath.mpf(j) / n for j in range(n + 1)]

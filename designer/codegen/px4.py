@@ -35,6 +35,7 @@ from dataclasses import dataclass
 from pathlib import Path, PurePath
 from typing import Any
 
+from designer.codegen.c_core import render_c
 from designer.codegen.render import GENERATOR_VERSION, environment, preamble
 from designer.design import Design
 from designer.geometry import quad_x
@@ -347,8 +348,6 @@ def source_name(design: Design) -> str:
 
 def _core_files(design: Design) -> dict[str, str]:
     """``<prefix>_f32.h`` and ``.c`` from the C core generator, by file name."""
-    from designer.codegen.c_core import render_c
-
     rendered: Any = render_c(design)
     base = f"{design.module.c_prefix}_f32"
     wanted = {f"{base}.h", f"{base}.c"}

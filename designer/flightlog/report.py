@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from designer.attitude import euler_from_quaternion
+from designer.flightlog import metrics as metrics_module
 from designer.flightlog.metrics import LogMetrics
 from designer.signals import Interval, Oscillation, Spectrum, in_intervals
 
@@ -171,8 +172,6 @@ def report_text(metrics: list[LogMetrics], authority: np.ndarray | None = None) 
 
 def markdown(metrics: list[LogMetrics], authority: np.ndarray | None = None) -> str:
     """summary.md: the table, the messages, the files and the definitions."""
-    from designer.flightlog import metrics as mod
-
     names = unique_names(metrics)
     per_log = [table_rows(m, authority) for m in metrics]
     esc = str.maketrans({"|": "\\|"})
@@ -189,7 +188,7 @@ def markdown(metrics: list[LogMetrics], authority: np.ndarray | None = None) -> 
             lines += ["| t [s] | level | message |", "| --- | --- | --- |"]
             lines += [f"| {w.t:.2f} | {w.level} | {w.text.translate(esc)} |" for w in m.warnings]
             lines.append("")
-    lines += ["## Definitions", "", (mod.__doc__ or "").strip(), ""]
+    lines += ["## Definitions", "", (metrics_module.__doc__ or "").strip(), ""]
     return "\n".join(lines)
 
 

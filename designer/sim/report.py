@@ -12,6 +12,8 @@ import json
 import re
 from pathlib import Path
 
+import markdown
+
 from designer.design import Design
 
 # the columns of `designer check` (its DETAILS are the value and the fix), then the rule
@@ -40,8 +42,6 @@ def _md_table(rows: list[dict]) -> str:
 
 def md_to_html(md: str) -> str:
     """The report's markdown as HTML (Python-Markdown with pipe tables)."""
-    import markdown
-
     return markdown.markdown(md, extensions=["tables"], output_format="html")
 
 
