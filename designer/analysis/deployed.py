@@ -27,6 +27,12 @@ import numpy as np
 
 from designer.analysis.result import CheckResult, Verdict
 from designer.design import AXES, Design
+from designer.signals import spectrum
+from designer.sim.kernel import simulate_compiled
+from designer.sim.plants import PlantConfig
+from designer.sim.run import SPECTRUM_SKIP, limit_cycles
+from designer.sim.scenarios import hover, stabilisation
+from designer.sim.simulate import Unstable
 
 NAME = "Deployed closed loop"
 STAB_DURATION = 6.0  # s
@@ -49,13 +55,6 @@ def check_deployed(design: Design) -> CheckResult:
     the design's `motor_time_constant`, one-sample delay, loop rate: must settle; WARN on a
     hover limit cycle above 5 % of `torque_max` or 0.1 deg (the paper design WARNs: yaw 9.2 Hz
     at 20 ms motors; the SIH design with 50 ms motors: yaw 4.36 Hz, as its SIH flight)."""
-    from designer.signals import spectrum
-    from designer.sim.kernel import simulate_compiled
-    from designer.sim.plants import PlantConfig
-    from designer.sim.run import SPECTRUM_SKIP, limit_cycles
-    from designer.sim.scenarios import hover, stabilisation
-    from designer.sim.simulate import Unstable
-
     rule = _rule(design)
     tau = design.vehicle.motor_time_constant
     cfg = PlantConfig(motor_tau_up=tau, motor_tau_down=tau, gyro_noise=0.0, att_noise=0.0,

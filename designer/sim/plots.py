@@ -14,14 +14,10 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from designer.sim.metrics import LABELS  # noqa: E402
-from designer.sim.simulate import Trajectory  # noqa: E402
+from designer.sim.metrics import LABELS
+from designer.sim.simulate import Trajectory
 
 AXIS_LABELS = ("roll φ", "pitch θ", "yaw ψ")
 COLORS = {
@@ -30,6 +26,18 @@ COLORS = {
     "anftsmc": "#9467bd", "px4": "#ff7f0e",
 }
 MAX_POINTS = 6000
+
+
+def _pyplot():  # noqa: ANN202 - the matplotlib.pyplot module
+    """matplotlib's pyplot on the Agg backend, loaded when a figure is drawn: importing it
+    takes about half a second, which the checks and the tuner (they fly this package but draw
+    nothing) need not pay."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
 
 
 def _dec(n: int) -> slice:
@@ -49,12 +57,12 @@ def _save(fig, out_dir: Path, stem: str, formats: Sequence[str]) -> list[Path]:
         p = out_dir / f"{stem}.{fmt}"
         fig.savefig(p, dpi=130 if fmt == "png" else None, bbox_inches="tight")
         paths.append(p)
-    plt.close(fig)
+    _pyplot().close(fig)
     return paths
 
 
 def _axes(title: str, ylabel: str):
-    fig, axs = plt.subplots(3, 1, figsize=(9, 7.5), sharex=True)
+    fig, axs = _pyplot().subplots(3, 1, figsize=(9, 7.5), sharex=True)
     fig.suptitle(title)
     for ax, name in zip(axs, AXIS_LABELS, strict=True):
         ax.set_ylabel(f"{name} {ylabel}")
