@@ -9,6 +9,7 @@ be written), 3 an internal error (a bug: a short message, ``DESIGNER_DEBUG=1`` r
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import shutil
@@ -18,7 +19,14 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from designer.design import DesignError, design_to_toml, load_design
+from designer import cli_parser
+from designer.design import DesignError, default_design, design_to_toml, load_design
+
+# Each command imports the modules it runs on inside its ``cmd_*`` function (and the helpers
+# it calls): loading the checks, the code generators or the simulator takes seconds (sympy,
+# casadi, numba), so ``designer --help``, ``designer init`` and a bad argument answer at once.
+# Below the CLI no module imports inside functions except for optional heavy dependencies
+# (matplotlib, dask.distributed, optuna, pyulog, scipy's one use); see docs/architecture.md.
 
 EXIT_OK, EXIT_FAIL, EXIT_USAGE, EXIT_BUG = 0, 1, 2, 3
 BUG_HINT = ("this is a bug in designer, not in your input: please report it with the command "
@@ -124,8 +132,6 @@ def check_table(rows: list[dict[str, str]], width: int = 100, verbose: bool = Fa
 
 
 def cmd_init(args: argparse.Namespace) -> int:
-    from designer.design import default_design
-
     text = design_to_toml(default_design())
     if args.path == "-":
         sys.stdout.write(text)
@@ -289,9 +295,10 @@ def cmd_verify(args: argparse.Namespace) -> int:
 def cmd_simulate(args: argparse.Namespace) -> int:
     from designer.analysis.positivity import check_positivity
     from designer.analysis.runner import run_checks
-    from designer.sim import MonteCarloSpec, Unstable, run_montecarlo, run_simulation
-    from designer.sim.montecarlo import preset_spec
-    from designer.sim.run import max_montecarlo, resolve_arguments
+    from designer.sim.kernel import warm_up
+    from designer.sim.montecarlo import MonteCarloSpec, dask_client, preset_spec, run_montecarlo
+    from designer.sim.run import max_montecarlo, resolve_arguments, run_simulation
+    from designer.sim.simulate import Unstable
 
     design = load_design(args.design)
     out = Path(args.out)
@@ -325,8 +332,6 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         if not args.quiet and args.backend == "compiled" and (args.plant != "euler"
                                                               or args.montecarlo):
             # the rigid-plant flights use the compiled kernel: say so when it compiles
-            from designer.sim.kernel import warm_up
-
             warm_up(design, notify=_err)
         res = run_simulation(design, args.scenario, args.controllers, out, seed=args.seed,
                              plant=args.plant, progress=progress, plots=not args.no_plots,
@@ -349,8 +354,6 @@ def cmd_simulate(args: argparse.Namespace) -> int:
                                    client=client, drop_diverged=args.drop_diverged, stem=stem)
 
             if args.scheduler:  # every chunk of flights a task of that Dask cluster
-                from designer.sim.montecarlo import dask_client
-
                 try:
                     with dask_client(args.scheduler) as client:
                         fly(client)
@@ -402,6 +405,7 @@ def _tune_log(spec) -> Callable:  # noqa: ANN001 - a TuneSpec
 
 
 def cmd_tune(args: argparse.Namespace) -> int:
+    from designer.sim.montecarlo import dask_client
     from designer.sim.scenarios import ScenarioError, get_scenario
     from designer.tune import (
         CUTOFF_RANGE,
@@ -465,10 +469,6 @@ def cmd_tune(args: argparse.Namespace) -> int:
         _err(str(exc))
         return EXIT_USAGE
     progress = not args.quiet and sys.stderr.isatty()
-    import contextlib
-
-    from designer.sim.montecarlo import dask_client
-
     where = (f"the Dask cluster at {args.scheduler}" if args.scheduler else
              f"a LocalCluster of {args.workers} worker processes" if args.workers > 1
              else "this process")
@@ -512,7 +512,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
 def cmd_report(args: argparse.Namespace) -> int:
     from designer.analysis.runner import run_checks
     from designer.progress import wanted
-    from designer.sim import write_report
+    from designer.sim.report import write_report
 
     design = load_design(args.design)
     out = Path(args.out)
@@ -549,6 +549,7 @@ def cmd_report(args: argparse.Namespace) -> int:
 def cmd_log(args: argparse.Namespace) -> int:
     from designer.flightlog import LogError, compute_metrics, read_ulog
     from designer.flightlog.report import report_text, write_outputs
+    from designer.geometry import torque_authority
 
     out = Path(args.out) if args.out else None
     if out is not None and out.exists() and not out.is_dir():
@@ -556,8 +557,6 @@ def cmd_log(args: argparse.Namespace) -> int:
         return EXIT_USAGE
     authority = None
     if args.design:
-        from designer.geometry import torque_authority
-
         authority = torque_authority(load_design(args.design).vehicle)
     logs, bad = [], False
     for path in args.ulog:
@@ -591,9 +590,7 @@ def cmd_log(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser, each command bound to its ``cmd_*`` function."""
-    from designer.cli_parser import build_parser as parser
-
-    return parser({"init": cmd_init, "check": cmd_check, "generate": cmd_generate,
+    return cli_parser.build_parser({"init": cmd_init, "check": cmd_check, "generate": cmd_generate,
                    "verify": cmd_verify, "simulate": cmd_simulate, "tune": cmd_tune,
                    "report": cmd_report, "log": cmd_log})
 
