@@ -1,6 +1,6 @@
-"""The smooth variant of the load scenario (docs/load_variant.toml, docs/simulation.md "Load
-scenario: the smooth variant"), and the bound that says why its yaw cannot also be as smooth as
-PX4's.
+"""The smooth variant of the load scenario (docs/load_variant.toml,
+docs/results/load_variant.md "Load scenario: the smooth variant"), and the bound that says why
+its yaw cannot also be as smooth as PX4's.
 
 Properties measured on the load scenario, realistic rigid plant, seed 0, the generated f32 C
 flown (each flight ~1 s): against the paper's law, on every axis ISE <= 1.10x and IADU <= 1/3;

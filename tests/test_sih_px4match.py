@@ -1,8 +1,8 @@
 """docs/sih_px4match/design.toml: the SIH preset at PX4's noise budget (issue 11).
 
-What docs/simulation.md ("PX4's smoothness at PX4's accuracy") claims of the committed file,
-each flown here with the generated C core on the SIH plant preset against the simulated PX4
-cascade of the same run (same noise draws):
+What docs/results/sih_px4match.md ("PX4's smoothness at PX4's accuracy") claims of the
+committed file, each flown here with the generated C core on the SIH plant preset against the
+simulated PX4 cascade of the same run (same noise draws):
 
 * its checks have no FAIL (the FTDO row with the yaw step of the load's share of the yaw
   authority; the Small-signal row WARNs on yaw, as it does on PX4's own yaw gains);

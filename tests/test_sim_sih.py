@@ -14,7 +14,7 @@ from designer.design import default_design, load_design
 from designer.sim.run import limit_cycles, run_simulation
 
 ULOG = Path(__file__).resolve().parents[2] / "shared" / "data" / "ulog"
-FLOWN_YAW_HZ = 4.35  # `designer log sih_ctsm_sihdesign.ulg.xz` (docs/px4.md)
+FLOWN_YAW_HZ = 4.35  # `designer log sih_ctsm_sihdesign.ulg.xz` (docs/results/px4_sitl_flights.md)
 
 
 def sih_design():

@@ -509,11 +509,11 @@ def test_tune_on_the_sih_preset_removes_the_limit_cycle(tmp_path: Path) -> None:
     tuned design without a hover limit cycle at any of 3 noise seeds, ISE no worse than the
     start, every check PASS (--require-pass, torque_max the frame's hover torque).  At f33fcdf
     (default space) no candidate met every constraint (every one WARNed on Small-signal gain:
-    docs/simulation.md section 9).  With the smooth variant's keys
+    docs/results/tune_sih.md).  With the smooth variant's keys
     searched (--gains kpkd --kp-range 1 60 --kd-range 1 20 --torque-input motors
     --torque-cutoff yaw, budget 400, docs/tune_sih_pass/) 52 candidates had every check PASS
     and ISE no worse than the start, none was free of a ~2 Hz yaw hover peak; with the D term
-    searched too (--rate-d roll,pitch,yaw, four runs of 200-400, docs/simulation.md section 9)
+    searched too (--rate-d roll,pitch,yaw, four runs of 200-400, docs/results/tune_sih_lead.md)
     the fifth (the spec below, 300 candidates, ~30 minutes) found candidate 294, which meets
     every constraint (docs/tune_sih_lead/); a hand-placed design with the D term does too (the
     next test)."""
