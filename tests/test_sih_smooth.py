@@ -2,13 +2,13 @@
 
 What the flights relied on, checked in simulation on the SIH preset
 (docs/results/sih_smooth.md, "The smooth SIH variant"): every check passes; no hover limit
-cycle at three noise seeds; against the simulated PX4 cascade (with its 2 Hz yaw torque
-filter) the normalised torque varies less on roll and pitch, the yaw torque at most twice as
-much, and the motor commands at most 1.3x as much.  Measured (12 s, seed 0): torque TV 2.07 / 1.02 / 0.033 /s against 7.6 / 3.77 /
-0.020, motor TV 1.63 against 6.01.  Not claimed: the simulated hover's attitude-error RMS, which is
-larger than the cascade's (0.28 / 0.15 / 0.18 deg against 0.20 / 0.10 / 0.11: the noise alone
-drives it, where the stiffer cascade wins; the SIH flight, with its position loop and yaw turn,
-has 1.28 deg against stock's 1.97)."""
+cycle at three noise seeds; against the simulated PX4 cascade (with its 2 Hz yaw torque filter)
+the normalised torque varies less on roll and pitch, the yaw torque at most twice as much, and
+the motor commands at most 1.3x as much. Measured (12 s, seed 0): torque TV 2.07 / 1.02 / 0.033
+/s against 7.6 / 3.77 / 0.020, motor TV 1.63 against 6.01. Not claimed: the simulated hover's
+attitude-error RMS, which is larger than the cascade's (0.28 / 0.15 / 0.18 deg against 0.20 /
+0.10 / 0.11: the noise alone drives it, where the stiffer cascade wins; the SIH flight, with
+its position loop and yaw turn, has 1.28 deg against stock's 1.97)."""
 
 from __future__ import annotations
 
