@@ -167,11 +167,12 @@ def cmd_init(args: argparse.Namespace) -> int:
 
 def cmd_check(args: argparse.Namespace) -> int:
     from designer.analysis import has_failure
-    from designer.analysis.runner import run_checks
+    from designer.analysis.runner import cached_checks
     from designer.progress import wanted
 
     design = load_design(args.design)
-    results = run_checks(design, wanted())  # a bar on stderr while they run, on a terminal
+    # always run (a bar on stderr while they run, on a terminal), and kept for `generate`
+    results, _ = cached_checks(design, progress=wanted(), refresh=True)
     if args.json:
         doc = {
             "design": design.source,

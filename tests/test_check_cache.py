@@ -128,3 +128,15 @@ def test_cached_fail_still_refuses(monkeypatch: pytest.MonkeyPatch, tmp_path: Pa
         assert "check failed: Hurwitz (manifold)" in capsys.readouterr().err
         assert not (tmp_path / out).exists()
     assert len(calls) == 1
+
+
+def test_check_always_runs_and_keeps_its_rows_for_generate(counted: list, tmp_path: Path,
+                                                          capsys) -> None:
+    """`designer check` runs the checks whatever the cache holds, and a `generate` after it
+    reads the rows it kept instead of running them again."""
+    assert main(["check"]) == 0
+    assert main(["check"]) == 0
+    assert len(counted) == 2  # never read from the cache
+    assert main(["generate", "-o", str(tmp_path / "a")]) == 0
+    assert len(counted) == 2  # the rows check kept
+    capsys.readouterr()

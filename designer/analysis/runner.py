@@ -63,13 +63,15 @@ def _write(path: Path, design: Design, rows: list[CheckResult]) -> None:
 
 
 def cached_checks(design: Design, use_cache: bool = True, progress: bool = False,
-                  ) -> tuple[list[CheckResult], bool]:
+                  refresh: bool = False) -> tuple[list[CheckResult], bool]:
     """(the rows of ``run_checks(design)``, whether they came from the cache); ``progress``:
-    a bar on stderr while the checks run (see :mod:`designer.progress`)."""
+    a bar on stderr while the checks run (see :mod:`designer.progress`); ``refresh``: run
+    them whatever the cache holds and keep the rows (``designer check``, which always runs
+    them, so that a ``generate`` after it reads them)."""
     if not use_cache:
         return run_checks(design, progress), False
     path = checks_dir() / f"{check_key(design)}.json"
-    rows = _read(path)  # None when missing or malformed
+    rows = None if refresh else _read(path)  # None when missing or malformed
     if rows is not None:
         return rows, True
     rows = run_checks(design, progress)
