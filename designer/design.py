@@ -23,6 +23,8 @@ from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
+from designer.parameters import CTSMBAADC_PARAMS, STALE_TIMEOUT_RANGE, out_of_range
+
 AXES = ("roll", "pitch", "yaw")
 
 
@@ -309,6 +311,8 @@ def design_from_dict(data: dict[str, Any], source: str = "<dict>") -> Design:
                 raise DesignError(f"{source}: {full} = {_fmt(v)}: must be > 0")
             values[name] = v
         parts[sname] = cls(**values)
+    built = Design(**parts, source=source)
+    _within_parameter_ranges(built)
     loop = parts["loop"]
     if not MIN_RATE_HZ <= loop.rate_hz <= MAX_RATE_HZ:
         raise DesignError(
@@ -330,12 +334,38 @@ def design_from_dict(data: dict[str, Any], source: str = "<dict>") -> Design:
             f"<= loop.rate_hz / 2 = {loop.rate_hz / 2.0:g} Hz (Nyquist; 0: no output low-pass)"
         )
     fd = parts["controller"].rate_d_cutoff
-    if not fd <= loop.rate_hz / 2.0:
+    if any(k > 0.0 for k in parts["controller"].rate_d) and not fd <= loop.rate_hz / 2.0:
         raise DesignError(
             f"{source}: controller.rate_d_cutoff = {_fmt(fd)}: must be "
-            f"<= loop.rate_hz / 2 = {loop.rate_hz / 2.0:g} Hz (Nyquist)"
+            f"<= loop.rate_hz / 2 = {loop.rate_hz / 2.0:g} Hz (Nyquist) while controller.rate_d "
+            "is on"
         )
-    return Design(**parts, source=source)
+    return built
+
+
+def _within_parameter_ranges(design: Design) -> None:
+    """Refuse a value above what the C core's P_init and its PX4 parameter accept (the one
+    parameter table, designer.parameters): 1e300 is not a gain to check and then fail to
+    generate.  A value below the range is the Positivity or Hurwitz check's FAIL (with its
+    fix), or the generator's range error, not a load error."""
+    source = design.source
+    for key, value, px4_name, p in out_of_range(CTSMBAADC_PARAMS, design):
+        section, name = p.design_key.split(".")
+        if not isinstance(getattr(getattr(design, section), name), tuple):
+            key = p.design_key  # one number in the file (observer.L), read per axis
+        if value > p.hi:
+            raise DesignError(
+                f"{source}: {key} = {_fmt(value)}: must be <= {p.hi:g}, the largest value the "
+                f"C core and its PX4 parameter <PREFIX>_{px4_name} accept (range "
+                f"[{p.lo:g}, {p.hi:g}])"
+            )
+    lo, hi = STALE_TIMEOUT_RANGE
+    if design.loop.stale_timeout > hi:
+        raise DesignError(
+            f"{source}: loop.stale_timeout = {_fmt(design.loop.stale_timeout)}: must be <= "
+            f"{hi:g} s, the largest value its PX4 parameter <PREFIX>_STALE_TMO accepts (range "
+            f"[{lo:g}, {hi:g}] s)"
+        )
 
 
 def load_design(path: str | Path | None) -> Design:

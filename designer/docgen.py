@@ -2,9 +2,8 @@
 
 Every table comes from the structures the program itself uses: the design schema and the
 loader's rule tables (:mod:`designer.design`, the comments of ``designer init``'s file), the
-law's run-time parameters (:data:`designer.law.PARAMS`) with the C core's validity rules
-(:data:`designer.codegen.c_core.PARAM_RULES`) and the PX4 metadata
-(:mod:`designer.codegen.px4`), the checks (:data:`designer.analysis.CHECKS`, each function's
+law's run-time parameters from the one parameter table (:mod:`designer.parameters`: layout,
+C and PX4 range, PX4 names), the checks (:data:`designer.analysis.CHECKS`, each function's
 docstring being ``"<row>: <rule>"``) and the argument parser (:mod:`designer.cli_parser`).
 
     python -m designer.docgen            # print it
@@ -26,8 +25,7 @@ from typing import Any
 from designer import analysis, design
 from designer.cli_parser import build_parser
 from designer.codegen import px4
-from designer.codegen.c_core import PARAM_RULES
-from designer.law import PARAMS
+from designer.parameters import BY_NAME, CTSMBAADC_PARAMS, STALE_TIMEOUT_RANGE
 
 ROOT = Path(__file__).resolve().parent.parent
 REFERENCE = ROOT / "docs" / "reference.md"
@@ -125,6 +123,12 @@ def _load_rule(sname: str, key: str, default: Any) -> str:
         rules.append(f"every element >= 0 (0: {design._NONNEGATIVE_AT_LOAD[k]})")
     if k in design._POSITIVE_AT_LOAD:
         rules.append("> 0")
+    table = [q for q in CTSMBAADC_PARAMS if q.design_key == f"{sname}.{key}"]
+    if table:
+        rules.append(f"<= {table[0].hi:g} (the C core's and the PX4 parameter's range, "
+                     f"[{table[0].lo:g}, {table[0].hi:g}])")
+    if k == ("loop", "stale_timeout"):
+        rules.append(f"<= {STALE_TIMEOUT_RANGE[1]:g} (the PX4 parameter's range)")
     rules += CROSS_RULES.get(k, [])
     return "; ".join(rules)
 
@@ -136,7 +140,8 @@ CROSS_RULES: dict[tuple[str, str], list[str]] = {
                           f"checks simulate {design.CHECK_HORIZON_S:g} s at the loop rate)",
                           "1/rate_hz within [dt_min, dt_max]"],
     ("controller", "torque_cutoff"): ["every element <= loop.rate_hz / 2 (Nyquist)"],
-    ("controller", "rate_d_cutoff"): ["<= loop.rate_hz / 2 (Nyquist)"],
+    ("controller", "rate_d_cutoff"): ["<= loop.rate_hz / 2 (Nyquist) while controller.rate_d "
+                                      "is on"],
 }
 
 
@@ -146,7 +151,7 @@ def _px4_names() -> dict[str, list[px4.Px4Param]]:
     for p in px4.px4_params(design.default_design()):
         if p.field is not None:
             by_block[p.field.split("[", 1)[0]].append(p)
-    return {px4._DESIGN_KEYS[block]: params for block, params in by_block.items()}
+    return {BY_NAME[block].design_key: params for block, params in by_block.items()}
 
 
 def design_section() -> list[str]:
@@ -197,21 +202,20 @@ def design_section() -> list[str]:
 def params_section() -> list[str]:
     """The law's run-time parameters: what the C core's ``P_init`` and the PX4 module accept."""
     rows = []
-    for block, size, doc in PARAMS.blocks:
-        meta = px4._META[block]
-        rule = PARAM_RULES[block]
-        names = [f"{meta.short}{s}" for s in meta.suffixes]
-        hi = "" if meta.max is None else f"{meta.max:g}"
-        rows.append([f"`{block}`", str(size), px4._DESIGN_KEYS[block], rule.text,
-                     ", ".join(f"`<P>_{n}`" for n in names), f"[{meta.min:g}, {hi}]",
-                     meta.unit or "", doc])
+    for p in CTSMBAADC_PARAMS:
+        names = [f"{p.px4}{s}" for s in p.suffixes]
+        rows.append([f"`{p.name}`", str(p.size), p.design_key, p.rule,
+                     ", ".join(f"`<P>_{n}`" for n in names), f"[{p.lo:g}, {p.hi:g}]",
+                     p.unit or "", p.doc])
     return [
         "### Run-time parameters",
         "",
-        "The generated core's parameter struct (`P_params`, `docs/c_api.md`), in layout order: "
-        "`P_init` refuses a value outside its C rule (status `EPARAM`), and each element is "
-        "the PX4 parameter `<P>_<name>` (`<P>` = `module.param_prefix`), whose range "
-        "module.yaml declares; the generator refuses a design value outside it.",
+        "The generated core's parameter struct (`P_params`, `docs/c_api.md`), in layout order, "
+        "from one table (`designer/parameters.py`): each field has one range, which `P_init` "
+        "applies (status `EPARAM` outside it), module.yaml declares for the PX4 parameter "
+        "`<P>_<name>` (`<P>` = `module.param_prefix`), and the design loader applies to the "
+        "design key (a value above it is refused when the file is read, one below it is a "
+        "check FAIL or refused by the generator).",
         "",
         *table(["field", "size", "from the design", "C rule (`P_init`)", "PX4 parameters",
                 "PX4 range", "PX4 unit", "meaning"], rows),

@@ -46,6 +46,7 @@ import casadi as ca
 from designer.backend import CasadiOps, clamp, wrap
 from designer.design import Design
 from designer.geometry import torque_authority
+from designer.parameters import CTSMBAADC_PARAMS
 
 # Observer exponents fixed by eq. 5 (a second-order Levant differentiator).
 OBS_EXP = (Fraction(2, 3), Fraction(1, 2))
@@ -100,26 +101,9 @@ OUTPUT_STATE = Layout((("torque_f", 3, "low-passed applied torque (N m)"),
                        ("rate_f", 3, "low-passed rate error of the D term (rad/s)")))
 STATE = Layout(CORE_STATE.blocks + FILTER_STATE.blocks + OUTPUT_STATE.blocks)
 
-# Run-time parameters, as the user sets them (PX4 parameters map onto these).
-PARAMS = Layout(
-    (
-        ("k1", 3, "gain on sig^alpha1(e) (eq. 8)"),
-        ("k2", 3, "gain on sig^alpha2(e') (eq. 8)"),
-        ("nu", 1, "reaching gain (eq. 12)"),
-        ("mu", 1, "reaching damping (eq. 12)"),
-        ("rho", 3, "observer gains rho1..rho3 (eq. 5)"),
-        ("L", 3, "observer bound on |d''| per axis (eq. 5)"),
-        ("J", 3, "inertia Jxx, Jyy, Jzz (kg m^2)"),
-        ("torque_max", 3, "torque saturation per axis (N m)"),
-        ("torque_authority", 3, "N m per unit normalised torque (PX4 allocator, geometry)"),
-        ("gyro_max", 1, "largest plausible |body rate| per axis (rad/s)"),
-        ("un_max", 1, "clamp on u_n (rad/s^2)"),
-        ("sp_omega", 1, "reference filter natural frequency (rad/s)"),
-        ("sp_zeta", 1, "reference filter damping ratio"),
-        ("dt_min", 1, "lower clamp on dt (s)"),
-        ("dt_max", 1, "upper clamp on dt (s)"),
-    )
-)
+# Run-time parameters, as the user sets them (PX4 parameters map onto these): the blocks of
+# the one parameter table (designer.parameters), in its order.
+PARAMS = Layout(tuple((p.name, p.size, p.doc) for p in CTSMBAADC_PARAMS))
 # Quantities derived once from PARAMS, so a step computes no power of a parameter.
 DERIVED = Layout(
     (
@@ -145,32 +129,13 @@ DERIVED = Layout(
 
 
 def params_vector(design: Design) -> list[float]:
-    """PARAMS of a design, in layout order."""
-    c, o, v, lp, s = (
-        design.controller,
-        design.observer,
-        design.vehicle,
-        design.loop,
-        design.setpoint,
-    )
-    vals = {
-        "k1": c.k1,
-        "k2": c.k2,
-        "nu": (c.nu,),
-        "mu": (c.mu,),
-        "rho": o.rho,
-        "L": o.L_axes,
-        "J": v.inertia,
-        "torque_max": v.torque_max,
-        "torque_authority": tuple(torque_authority(v)),
-        "gyro_max": (lp.gyro_max,),
-        "un_max": (c.un_max,),
-        "sp_omega": (s.omega,),
-        "sp_zeta": (s.zeta,),
-        "dt_min": (lp.dt_min,),
-        "dt_max": (lp.dt_max,),
-    }
-    return [float(x) for name, _, _ in PARAMS.blocks for x in vals[name]]
+    """PARAMS of a design, in layout order (each block's design value from the parameter
+    table; the torque authority from the rotor geometry)."""
+    out: list[float] = []
+    for p in CTSMBAADC_PARAMS:
+        vals = p.value(design) if p.value is not None else torque_authority(design.vehicle)
+        out += [float(x) for x in vals]
+    return out
 
 
 # ----------------------------------------------------------------------------- pieces

@@ -200,14 +200,14 @@ def test_param_names(design: Design) -> None:
         assert len(n) <= 16 and re.fullmatch(r"[0-9A-Z_]+", n)
         assert n.startswith(design.module.param_prefix + "_")
     per_axis = [n for n in names if n.endswith(("_R", "_P", "_Y"))]
-    axis_blocks = [m for m in px4._META.values() if m.suffixes == ("_R", "_P", "_Y")]
+    axis_blocks = [m for m in px4.TABLE if m.suffixes == ("_R", "_P", "_Y")]
     assert len(per_axis) == 3 * len(axis_blocks) >= 9  # k1, k2, torque_max, ...
 
 
 def test_param_name_length_is_enforced(monkeypatch: pytest.MonkeyPatch) -> None:
-    meta = dict(px4._META)
-    meta["nu"] = dataclasses.replace(meta["nu"], short="REACHINGGAIN")
-    monkeypatch.setattr(px4, "_META", meta)
+    table = tuple(dataclasses.replace(p, px4="REACHINGGAIN") if p.name == "nu" else p
+                  for p in px4.TABLE)
+    monkeypatch.setattr(px4, "TABLE", table)
     with pytest.raises(ValueError, match="at most 16"):
         px4_params(other_design())
 
@@ -227,7 +227,7 @@ def test_module_yaml_defaults(design: Design) -> None:
     defs = definitions(files["module.yaml"])
     core = [p for p in px4_params(design) if p.field is not None]
     assert [defs[p.name]["default"] for p in core] == params_vector(design)
-    # the core accepts only finite values > 0 (c_core.PARAM_RULES): so do the PX4 ranges
+    # the core accepts only finite values > 0 (designer.parameters): so do the PX4 ranges
     assert all(defs[p.name]["min"] > 0.0 for p in core)
     pp = design.module.param_prefix
     assert defs[f"{pp}_STALE_TMO"]["default"] == design.loop.stale_timeout

@@ -61,7 +61,8 @@ def _design_dict(section: str, **changes: object) -> dict:
     ("loop", {"rate_hz": 200_000.0, "dt_min": 1e-6}, "loop.rate_hz"),  # above MAX_RATE_HZ
     ("loop", {"rate_hz": 20.0}, "loop.rate_hz"),                       # 1/20 s > dt_max
     ("controller", {"torque_cutoff": [0.0, 0.0, 201.0]}, "controller.torque_cutoff"),
-    ("controller", {"rate_d_cutoff": 201.0}, "controller.rate_d_cutoff"),
+    ("controller", {"rate_d_cutoff": 201.0, "rate_d": [0.1, 0.0, 0.0]},
+     "controller.rate_d_cutoff"),
 ])
 def test_the_documented_cross_key_rules_are_the_loaders(section: str, changes: dict,
                                                         key: str) -> None:

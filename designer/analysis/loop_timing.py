@@ -4,7 +4,7 @@
   declares the inputs stale between two ordinary samples (zero torque and a reset every
   sample on the vehicle).
 * ``dt_min`` and ``dt_max`` must lie in the range the C core's ``P_init`` accepts
-  (:data:`designer.codegen.c_core.PARAM_RULES`), or the generated code refuses its own
+  (the one parameter table, :mod:`designer.parameters`), or the generated code refuses its own
   defaults.
 * ``dt_max`` above ``stale_timeout`` is never used (the failsafe resets the controller before
   a sample interval can reach it): a WARN.
@@ -16,8 +16,8 @@ That the period ``1/rate_hz`` lies within ``[dt_min, dt_max]`` is a load-time ru
 from __future__ import annotations
 
 from designer.analysis.result import CheckResult, Verdict
-from designer.codegen.c_core import PARAM_RULES
 from designer.design import Design
+from designer.parameters import BY_NAME
 
 NAME = "Loop timing"
 STALE_PERIODS = 2.0
@@ -28,10 +28,10 @@ def check_loop_timing(design: Design) -> CheckResult:
     ranges; WARN when `dt_max > stale_timeout`."""
     lp = design.loop
     period = 1.0 / lp.rate_hz
-    lo_min, hi_min = PARAM_RULES["dt_min"].lo, PARAM_RULES["dt_min"].hi
-    lo_max, hi_max = PARAM_RULES["dt_max"].lo, PARAM_RULES["dt_max"].hi
-    rule = (f"stale_timeout >= {STALE_PERIODS:g}/rate_hz; dt_min in ({lo_min:g}, {hi_min:g}] s "
-            f"and dt_max in ({lo_max:g}, {hi_max:g}] s (the C core's P_init); "
+    lo_min, hi_min = BY_NAME["dt_min"].lo, BY_NAME["dt_min"].hi
+    lo_max, hi_max = BY_NAME["dt_max"].lo, BY_NAME["dt_max"].hi
+    rule = (f"stale_timeout >= {STALE_PERIODS:g}/rate_hz; dt_min in [{lo_min:g}, {hi_min:g}] s "
+            f"and dt_max in [{lo_max:g}, {hi_max:g}] s (the C core's P_init); "
             "dt_max <= stale_timeout (WARN)")
     value = (f"period {period:.4g} s, stale_timeout {lp.stale_timeout:g} s "
              f"({lp.stale_timeout / period:.3g} periods), dt in [{lp.dt_min:g}, {lp.dt_max:g}] s")
@@ -41,12 +41,12 @@ def check_loop_timing(design: Design) -> CheckResult:
                      f"periods ({STALE_PERIODS * period:.4g} s)")
         fixes.append(f"raise loop.stale_timeout to >= {STALE_PERIODS * period:.4g} s (the "
                      "built-in design uses 0.1 s)")
-    if not lo_min < lp.dt_min <= hi_min:
-        fails.append(f"loop.dt_min = {lp.dt_min:g} s outside ({lo_min:g}, {hi_min:g}]")
-        fixes.append(f"set loop.dt_min within ({lo_min:g}, {hi_min:g}] s")
-    if not lo_max < lp.dt_max <= hi_max:
-        fails.append(f"loop.dt_max = {lp.dt_max:g} s outside ({lo_max:g}, {hi_max:g}]")
-        fixes.append(f"set loop.dt_max within ({lo_max:g}, {hi_max:g}] s")
+    if not lo_min <= lp.dt_min <= hi_min:
+        fails.append(f"loop.dt_min = {lp.dt_min:g} s outside [{lo_min:g}, {hi_min:g}]")
+        fixes.append(f"set loop.dt_min within [{lo_min:g}, {hi_min:g}] s")
+    if not lo_max <= lp.dt_max <= hi_max:
+        fails.append(f"loop.dt_max = {lp.dt_max:g} s outside [{lo_max:g}, {hi_max:g}]")
+        fixes.append(f"set loop.dt_max within [{lo_max:g}, {hi_max:g}] s")
     if fails:
         return CheckResult(NAME, Verdict.FAIL, "; ".join(fails) + f" ({value})", rule,
                            "; ".join(fixes))

@@ -32,6 +32,7 @@ from designer.law import (
     build_graphs,
     params_vector,
 )
+from designer.parameters import BY_NAME
 
 PRECISIONS: tuple[Precision, ...] = ("f32", "f64")
 
@@ -39,45 +40,10 @@ PRECISIONS: tuple[Precision, ...] = ("f32", "f64")
 EPARAM_BASE = 16
 
 
-@dataclass(frozen=True)
-class ParamRule:
-    """Validity rule of one PARAMS field: every element finite, ``lo < v <= hi``, plus
-    ``extra`` (a C condition on ``p``, fields by name).  The ranges are plausibility bounds:
-    wider than any real quadrotor needs, narrow enough that a unit slip (g for kg, deg for rad)
-    or a zero is refused rather than flown."""
-
-    lo: float
-    hi: float
-    extra: str = ""
-    why: str = ""
-
-    @property
-    def text(self) -> str:
-        t = f"finite, > {self.lo:g} and <= {self.hi:g}"
-        return t + (f", {self.why}" if self.why else "")
-
-
-PARAM_RULES: dict[str, ParamRule] = {
-    "k1": ParamRule(0.0, 1e4),
-    "k2": ParamRule(0.0, 1e4),
-    "nu": ParamRule(0.0, 1e3),
-    "mu": ParamRule(0.0, 1e3),
-    "rho": ParamRule(0.0, 1e3),
-    "L": ParamRule(0.0, 1e6),
-    "J": ParamRule(1e-5, 10.0),
-    "torque_max": ParamRule(0.0, 100.0),
-    "torque_authority": ParamRule(
-        0.0, 1e3,
-        "p->torque_authority[0] >= p->torque_max[0] && p->torque_authority[1] >= "
-        "p->torque_max[1] && p->torque_authority[2] >= p->torque_max[2]",
-        ">= torque_max (the allocator cannot make more)"),
-    "gyro_max": ParamRule(0.0, 200.0),
-    "un_max": ParamRule(0.0, 1e4),
-    "sp_omega": ParamRule(0.0, 1e3),
-    "sp_zeta": ParamRule(0.0, 10.0),
-    "dt_min": ParamRule(1e-6, 1.0),
-    "dt_max": ParamRule(1e-6, 1.0, "p->dt_max >= p->dt_min", ">= dt_min"),
-}
+# The validity rule of each PARAMS field (P_init: status EPARAM otherwise) is its range in the
+# one parameter table, designer.parameters: every element finite and within [lo, hi], plus
+# the table's cross-field condition.
+PARAM_RULES = BY_NAME
 
 
 # The observer states gamma0, gamma1, gamma2 (3 axes each, contiguous from STATE gamma0) that
@@ -274,14 +240,14 @@ def fast_clamp(printer: CPrinter, x: str, m: str, nonneg: bool) -> str:
 
 def nonnegative_derived(graphs: Graphs) -> list[str]:
     """The entries ``derived[k]`` that derive copies from a PARAMS entry whose rule keeps it
-    > 0 (ParamRule.lo >= 0; the step runs only with validated parameters): torque_max, un_max,
+    > 0 (its range's lo > 0; the step runs only with validated parameters): torque_max, un_max,
     ... (found on the derive graph itself)."""
     pv = ca.SX.sym("p", PARAMS.size)
     dv = graphs.derive(pv)
     out = []
     for name, size, _ in DERIVED.blocks:
         rule = PARAM_RULES.get(name)
-        if rule is None or rule.lo < 0.0 or name not in {n for n, _, _ in PARAMS.blocks}:
+        if rule is None or not rule.lo > 0.0 or name not in {n for n, _, _ in PARAMS.blocks}:
             continue
         for i in range(size):
             k, j = DERIVED.offset(name) + i, PARAMS.offset(name) + i
@@ -414,7 +380,7 @@ def render_context(
         if rule.extra:
             check += f" && {rule.extra}"
         rules.append({
-            "name": name, "upper": name.upper(), "code": EPARAM_BASE + i, "text": rule.text,
+            "name": name, "upper": name.upper(), "code": EPARAM_BASE + i, "text": rule.rule,
             "check": check,
         })
     c = design.controller

@@ -40,6 +40,7 @@ from designer.codegen.render import GENERATOR_VERSION, environment, preamble
 from designer.design import Design
 from designer.geometry import quad_x
 from designer.law import PARAMS, observer_motor_lag, params_vector
+from designer.parameters import CTSMBAADC_PARAMS, STALE_TIMEOUT_RANGE, Param
 
 APIS = ("main", "v1.16")
 DEFAULT_API = "main"  # the ModuleBase of current PX4 main
@@ -58,126 +59,13 @@ _C_PREFIX_RE = re.compile(r"[a-z][a-z0-9_]{0,15}")
 _PARAM_PREFIX_RE = re.compile(r"[A-Z][A-Z0-9]{0,4}")
 _PARAM_NAME_RE = re.compile(r"[A-Z][A-Z0-9_]*")
 
-_AXIS_SUFFIXES = ("_R", "_P", "_Y")
 _AXIS_WORDS = ("roll", "pitch", "yaw")
 
 
-@dataclass(frozen=True)
-class _Meta:
-    """PX4 presentation of one PARAMS block."""
-
-    short: str  # parameter name stem after "<PREFIX>_"
-    suffixes: tuple[str, ...]  # per-element name suffixes, e.g. "_R" or "1" ("" for a scalar)
-    title: str  # short description; "{i}" is replaced by the element word
-    long: str  # long description (equation reference)
-    unit: str | None
-    min: float
-    max: float | None
-    decimal: int
-    increment: float | None = None
-
-
-# One entry per PARAMS block, in the same order (checked at render time).
-_META: dict[str, _Meta] = {
-    "k1": _Meta(
-        "K1", _AXIS_SUFFIXES, "Sliding manifold gain k1, {i}",
-        "Gain k1 on sig^alpha1(e) in the sliding manifold s = e'' + k1 sig^alpha1(e) + "
-        "k2 sig^alpha2(e') (eq. 8); p^2 + k2 p + k1 must be Hurwitz (Lemma 1).",
-        None, 0.001, 10000.0, 3, 0.5,
-    ),
-    "k2": _Meta(
-        "K2", _AXIS_SUFFIXES, "Sliding manifold gain k2, {i}",
-        "Gain k2 on sig^alpha2(e') in the sliding manifold (eq. 8).",
-        None, 0.001, 10000.0, 3, 0.5,
-    ),
-    "nu": _Meta(
-        "NU", ("",), "Reaching law gain nu",
-        "Reaching law gain nu in u_n' + mu u_n = -(nu + mu |u_n|) sign(s) (eq. 12), rad/s^3.",
-        None, 0.000001, 1000.0, 4,
-    ),
-    "mu": _Meta(
-        "MU", ("",), "Reaching law damping mu",
-        "Reaching law damping mu in u_n' + mu u_n = -(nu + mu |u_n|) sign(s) (eq. 12), 1/s.",
-        None, 0.000001, 1000.0, 4,
-    ),
-    "rho": _Meta(
-        "RHO", ("1", "2", "3"), "Observer gain rho{i}",
-        "Finite-time disturbance observer gain (eq. 5): lambda = (rho1 L^(1/3), rho2 L^(1/2), "
-        "rho3 L).",
-        None, 0.001, 1000.0, 3,
-    ),
-    "L": _Meta(
-        "OBS_L", _AXIS_SUFFIXES, "Observer bound L on |d''|, {i}",
-        "Lipschitz bound L of the disturbance derivative used by the observer on this axis "
-        "(eq. 5), rad/s^4.",
-        None, 0.0001, 1000000.0, 4,
-    ),
-    "J": _Meta(
-        "J", ("XX", "YY", "ZZ"), "Inertia J{i}",
-        "Principal moment of inertia of the vehicle (eqs. 2-4: g = 1/J and the gyroscopic "
-        "coefficients of f).",
-        "kg m^2", 0.00001, 10.0, 5,
-    ),
-    "torque_max": _Meta(
-        "TQ_MAX", _AXIS_SUFFIXES, "Torque saturation, {i}",
-        "Saturation of the controller torque (at most the torque authority of the axis).",
-        "Nm", 0.0001, 100.0, 4,
-    ),
-    "torque_authority": _Meta(
-        "TQ_AUTH", _AXIS_SUFFIXES, "Torque per normalised unit, {i}",
-        "Torque that a normalised vehicle_torque_setpoint of 1 produces through PX4's control "
-        "allocator on this frame (from the design's rotor geometry); the published setpoint is "
-        "the applied torque divided by this value.",
-        "Nm", 0.0001, 1000.0, 4,
-    ),
-    "gyro_max": _Meta(
-        "GYRO_MAX", ("",), "Largest plausible body rate",
-        "A vehicle_angular_velocity component beyond this is refused as implausible (zero "
-        "torque, controller reset).",
-        "rad/s", 0.01, 200.0, 2,
-    ),
-    "un_max": _Meta(
-        "UN_MAX", ("",), "Reaching state clamp",
-        "Clamp on the reaching-law state u_n (eq. 12).",
-        "rad/s^2", 0.01, 100000.0, 2,
-    ),
-    "sp_omega": _Meta(
-        "SP_OMEGA", ("",), "Reference filter natural frequency",
-        "Natural frequency of the second-order filter that yields eta_d, eta_d' and eta_d'' "
-        "from vehicle_attitude_setpoint.q_d.",
-        "rad/s", 0.01, 1000.0, 2,
-    ),
-    "sp_zeta": _Meta(
-        "SP_ZETA", ("",), "Reference filter damping ratio",
-        "Damping ratio of the attitude reference filter.",
-        None, 0.01, 10.0, 2,
-    ),
-    "dt_min": _Meta(
-        "DT_MIN", ("",), "Shortest accepted sample interval",
-        "An interval between vehicle_angular_velocity samples (timestamp_sample deltas) "
-        "outside [DT_MIN, DT_MAX] (a gap, a repeated sample) re-initialises the controller, "
-        "which then runs that step with the interval clamped (core status EDT).",
-        "s", 0.000001, 1.0, 6,
-    ),
-    "dt_max": _Meta(
-        "DT_MAX", ("",), "Longest accepted sample interval",
-        "An interval between vehicle_angular_velocity samples (timestamp_sample deltas) "
-        "outside [DT_MIN, DT_MAX] (a gap, a repeated sample) re-initialises the controller, "
-        "which then runs that step with the interval clamped (core status EDT).",
-        "s", 0.000001, 1.0, 6,
-    ),
-}
-
-# The design key behind each PARAMS block (named in range errors).
-_DESIGN_KEYS = {
-    "k1": "controller.k1", "k2": "controller.k2", "nu": "controller.nu", "mu": "controller.mu",
-    "rho": "observer.rho", "L": "observer.L", "J": "vehicle.inertia",
-    "torque_max": "vehicle.torque_max",
-    "torque_authority": "the torque authority (from vehicle.arm_length, max_motor_thrust and "
-    "yaw_moment_coefficient)",
-    "gyro_max": "loop.gyro_max", "un_max": "controller.un_max", "sp_omega": "setpoint.omega",
-    "sp_zeta": "setpoint.zeta", "dt_min": "loop.dt_min", "dt_max": "loop.dt_max",
-}
+# The PX4 presentation of each PARAMS block (name stem, suffixes, descriptions, unit, range,
+# decimals) is its row of the one parameter table, designer.parameters (looked up when
+# called, so a test may replace it).
+TABLE: tuple[Param, ...] = CTSMBAADC_PARAMS
 
 _ELEMENT_WORDS: dict[str, tuple[str, ...]] = {
     "_R": _AXIS_WORDS,
@@ -250,30 +138,31 @@ def px4_params(design: Design) -> list[Px4Param]:
     """
     prefix = _check(_PARAM_PREFIX_RE, design.module.param_prefix, "module.param_prefix")
     blocks = [name for name, _, _ in PARAMS.blocks]
-    if blocks != list(_META):
+    if blocks != [p.name for p in TABLE]:
         raise ValueError(
-            f"designer.law.PARAMS blocks {blocks} do not match the PX4 metadata {list(_META)}: "
-            "update designer/codegen/px4.py"
+            f"designer.law.PARAMS blocks {blocks} do not match the parameter table "
+            f"{[p.name for p in TABLE]}: update designer/parameters.py"
         )
     values = params_vector(design)
     out: list[Px4Param] = []
     off = 0
-    for block, size, _doc in PARAMS.blocks:
-        meta = _META[block]
+    for meta in TABLE:
+        size = meta.size
         if len(meta.suffixes) != size:
-            raise ValueError(f"PARAMS block {block} has {size} elements, metadata {meta.suffixes}")
+            raise ValueError(f"PARAMS block {meta.name} has {size} elements, suffixes "
+                             f"{meta.suffixes}")
         words = _ELEMENT_WORDS.get(meta.suffixes[0], ("",) * size)
         for i, suffix in enumerate(meta.suffixes):
             value = values[off + i]
-            name = f"{prefix}_{meta.short}{suffix}"
-            if value < meta.min or (meta.max is not None and value > meta.max):
-                key = _DESIGN_KEYS[block] + (f"[{i}]" if size > 1 else "")
+            name = f"{prefix}_{meta.px4}{suffix}"
+            if not meta.lo <= value <= meta.hi:
+                key = meta.keys()[i]
                 raise ValueError(
-                    f"{design.source}: {key} = {value!r}: outside [{meta.min!r}, {meta.max!r}],"
+                    f"{design.source}: {key} = {value!r}: outside [{meta.lo!r}, {meta.hi!r}],"
                     f" the range of its PX4 parameter {name} (module.yaml); bring it into that "
                     "range"
                 )
-            field = f"{block}[{i}]" if size > 1 else block
+            field = f"{meta.name}[{i}]" if size > 1 else meta.name
             out.append(
                 Px4Param(
                     name=name,
@@ -284,8 +173,8 @@ def px4_params(design: Design) -> list[Px4Param]:
                     short=meta.title.replace("{i}", words[i]),
                     long=meta.long,
                     unit=meta.unit,
-                    min=meta.min,
-                    max=meta.max,
+                    min=meta.lo,
+                    max=meta.hi,
                     decimal=_decimals_for(value, meta.decimal),
                     increment=meta.increment,
                     field=field,
@@ -316,7 +205,7 @@ def px4_params(design: Design) -> list[Px4Param]:
             long="If vehicle_attitude or vehicle_attitude_setpoint is older than this, or no "
             "vehicle_angular_velocity sample arrived for this long, the module publishes zero "
             "torque and resets the controller.",
-            unit="s", min=0.002, max=10.0,
+            unit="s", min=STALE_TIMEOUT_RANGE[0], max=STALE_TIMEOUT_RANGE[1],
             decimal=_decimals_for(design.loop.stale_timeout, 3), increment=None, field=None,
         )
     )

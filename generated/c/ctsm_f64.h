@@ -39,21 +39,21 @@ extern "C" {
 #define CTSM_F64_ESTATE 6      /* observer state beyond its bound (DERIVED x_bound): outputs zeroed, reset */
 #define CTSM_F64_STATUS_REJECTS(s) ((s) != CTSM_F64_OK && (s) != CTSM_F64_EDT)
 /* ctsm_f64_params_validate: the first field (in struct order) that breaks its rule. */
-#define CTSM_F64_EPARAM_K1 16  /* k1: finite, > 0 and <= 10000 */
-#define CTSM_F64_EPARAM_K2 17  /* k2: finite, > 0 and <= 10000 */
-#define CTSM_F64_EPARAM_NU 18  /* nu: finite, > 0 and <= 1000 */
-#define CTSM_F64_EPARAM_MU 19  /* mu: finite, > 0 and <= 1000 */
-#define CTSM_F64_EPARAM_RHO 20  /* rho: finite, > 0 and <= 1000 */
-#define CTSM_F64_EPARAM_L 21  /* L: finite, > 0 and <= 1e+06 */
-#define CTSM_F64_EPARAM_J 22  /* J: finite, > 1e-05 and <= 10 */
-#define CTSM_F64_EPARAM_TORQUE_MAX 23  /* torque_max: finite, > 0 and <= 100 */
-#define CTSM_F64_EPARAM_TORQUE_AUTHORITY 24  /* torque_authority: finite, > 0 and <= 1000, >= torque_max (the allocator cannot make more) */
-#define CTSM_F64_EPARAM_GYRO_MAX 25  /* gyro_max: finite, > 0 and <= 200 */
-#define CTSM_F64_EPARAM_UN_MAX 26  /* un_max: finite, > 0 and <= 10000 */
-#define CTSM_F64_EPARAM_SP_OMEGA 27  /* sp_omega: finite, > 0 and <= 1000 */
-#define CTSM_F64_EPARAM_SP_ZETA 28  /* sp_zeta: finite, > 0 and <= 10 */
-#define CTSM_F64_EPARAM_DT_MIN 29  /* dt_min: finite, > 1e-06 and <= 1 */
-#define CTSM_F64_EPARAM_DT_MAX 30  /* dt_max: finite, > 1e-06 and <= 1, >= dt_min */
+#define CTSM_F64_EPARAM_K1 16  /* k1: finite, >= 0.001 and <= 10000 */
+#define CTSM_F64_EPARAM_K2 17  /* k2: finite, >= 0.001 and <= 10000 */
+#define CTSM_F64_EPARAM_NU 18  /* nu: finite, >= 1e-06 and <= 1000 */
+#define CTSM_F64_EPARAM_MU 19  /* mu: finite, >= 1e-06 and <= 1000 */
+#define CTSM_F64_EPARAM_RHO 20  /* rho: finite, >= 0.001 and <= 1000 */
+#define CTSM_F64_EPARAM_L 21  /* L: finite, >= 0.0001 and <= 1e+06 */
+#define CTSM_F64_EPARAM_J 22  /* J: finite, >= 1e-05 and <= 10 */
+#define CTSM_F64_EPARAM_TORQUE_MAX 23  /* torque_max: finite, >= 0.0001 and <= 100 */
+#define CTSM_F64_EPARAM_TORQUE_AUTHORITY 24  /* torque_authority: finite, >= 0.0001 and <= 1000, >= torque_max (the allocator cannot make more) */
+#define CTSM_F64_EPARAM_GYRO_MAX 25  /* gyro_max: finite, >= 0.01 and <= 200 */
+#define CTSM_F64_EPARAM_UN_MAX 26  /* un_max: finite, >= 0.01 and <= 10000 */
+#define CTSM_F64_EPARAM_SP_OMEGA 27  /* sp_omega: finite, >= 0.01 and <= 1000 */
+#define CTSM_F64_EPARAM_SP_ZETA 28  /* sp_zeta: finite, >= 0.01 and <= 10 */
+#define CTSM_F64_EPARAM_DT_MIN 29  /* dt_min: finite, >= 1e-06 and <= 1 */
+#define CTSM_F64_EPARAM_DT_MAX 30  /* dt_max: finite, >= 1e-06 and <= 1, >= dt_min */
 #define CTSM_F64_EPARAM_FIRST 16
 #define CTSM_F64_EPARAM_LAST 30
 

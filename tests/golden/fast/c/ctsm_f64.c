@@ -181,7 +181,7 @@ static int ctsm_f64_all_within(const ctsm_f64_real *v, int n, ctsm_f64_real lo, 
     int i;
     int ok = 1;
     for (i = 0; i < n; ++i) {
-        ok &= ctsm_f64_isfinite(v[i]) & (v[i] > lo) & (v[i] <= hi);
+        ok &= ctsm_f64_isfinite(v[i]) & (v[i] >= lo) & (v[i] <= hi);
     }
     return ok;
 }
@@ -1092,43 +1092,43 @@ void ctsm_f64_params_default(ctsm_f64_params *p)
 
 int ctsm_f64_params_validate(const ctsm_f64_params *p)
 {
-    if (!(ctsm_f64_all_within(p->k1, 3, 0.0, 10000.0))) {
+    if (!(ctsm_f64_all_within(p->k1, 3, 0.001, 10000.0))) {
         return CTSM_F64_EPARAM_K1;
     }
-    if (!(ctsm_f64_all_within(p->k2, 3, 0.0, 10000.0))) {
+    if (!(ctsm_f64_all_within(p->k2, 3, 0.001, 10000.0))) {
         return CTSM_F64_EPARAM_K2;
     }
-    if (!(ctsm_f64_all_within(&p->nu, 1, 0.0, 1000.0))) {
+    if (!(ctsm_f64_all_within(&p->nu, 1, 1e-06, 1000.0))) {
         return CTSM_F64_EPARAM_NU;
     }
-    if (!(ctsm_f64_all_within(&p->mu, 1, 0.0, 1000.0))) {
+    if (!(ctsm_f64_all_within(&p->mu, 1, 1e-06, 1000.0))) {
         return CTSM_F64_EPARAM_MU;
     }
-    if (!(ctsm_f64_all_within(p->rho, 3, 0.0, 1000.0))) {
+    if (!(ctsm_f64_all_within(p->rho, 3, 0.001, 1000.0))) {
         return CTSM_F64_EPARAM_RHO;
     }
-    if (!(ctsm_f64_all_within(p->L, 3, 0.0, 1000000.0))) {
+    if (!(ctsm_f64_all_within(p->L, 3, 0.0001, 1000000.0))) {
         return CTSM_F64_EPARAM_L;
     }
     if (!(ctsm_f64_all_within(p->J, 3, 1e-05, 10.0))) {
         return CTSM_F64_EPARAM_J;
     }
-    if (!(ctsm_f64_all_within(p->torque_max, 3, 0.0, 100.0))) {
+    if (!(ctsm_f64_all_within(p->torque_max, 3, 0.0001, 100.0))) {
         return CTSM_F64_EPARAM_TORQUE_MAX;
     }
-    if (!(ctsm_f64_all_within(p->torque_authority, 3, 0.0, 1000.0) && p->torque_authority[0] >= p->torque_max[0] && p->torque_authority[1] >= p->torque_max[1] && p->torque_authority[2] >= p->torque_max[2])) {
+    if (!(ctsm_f64_all_within(p->torque_authority, 3, 0.0001, 1000.0) && p->torque_authority[0] >= p->torque_max[0] && p->torque_authority[1] >= p->torque_max[1] && p->torque_authority[2] >= p->torque_max[2])) {
         return CTSM_F64_EPARAM_TORQUE_AUTHORITY;
     }
-    if (!(ctsm_f64_all_within(&p->gyro_max, 1, 0.0, 200.0))) {
+    if (!(ctsm_f64_all_within(&p->gyro_max, 1, 0.01, 200.0))) {
         return CTSM_F64_EPARAM_GYRO_MAX;
     }
-    if (!(ctsm_f64_all_within(&p->un_max, 1, 0.0, 10000.0))) {
+    if (!(ctsm_f64_all_within(&p->un_max, 1, 0.01, 10000.0))) {
         return CTSM_F64_EPARAM_UN_MAX;
     }
-    if (!(ctsm_f64_all_within(&p->sp_omega, 1, 0.0, 1000.0))) {
+    if (!(ctsm_f64_all_within(&p->sp_omega, 1, 0.01, 1000.0))) {
         return CTSM_F64_EPARAM_SP_OMEGA;
     }
-    if (!(ctsm_f64_all_within(&p->sp_zeta, 1, 0.0, 10.0))) {
+    if (!(ctsm_f64_all_within(&p->sp_zeta, 1, 0.01, 10.0))) {
         return CTSM_F64_EPARAM_SP_ZETA;
     }
     if (!(ctsm_f64_all_within(&p->dt_min, 1, 1e-06, 1.0))) {

@@ -121,7 +121,7 @@ void CtsmAttControl::parameters_update()
 	in_range = param_in_range("CTSM_TQ_AUTH_P", _param_ctsm_tq_auth_p.get(), 0.0001f, 1000.0f) && in_range;
 	in_range = param_in_range("CTSM_TQ_AUTH_Y", _param_ctsm_tq_auth_y.get(), 0.0001f, 1000.0f) && in_range;
 	in_range = param_in_range("CTSM_GYRO_MAX", _param_ctsm_gyro_max.get(), 0.01f, 200.0f) && in_range;
-	in_range = param_in_range("CTSM_UN_MAX", _param_ctsm_un_max.get(), 0.01f, 100000.0f) && in_range;
+	in_range = param_in_range("CTSM_UN_MAX", _param_ctsm_un_max.get(), 0.01f, 10000.0f) && in_range;
 	in_range = param_in_range("CTSM_SP_OMEGA", _param_ctsm_sp_omega.get(), 0.01f, 1000.0f) && in_range;
 	in_range = param_in_range("CTSM_SP_ZETA", _param_ctsm_sp_zeta.get(), 0.01f, 10.0f) && in_range;
 	in_range = param_in_range("CTSM_DT_MIN", _param_ctsm_dt_min.get(), 1e-06f, 1.0f) && in_range;

@@ -181,7 +181,7 @@ static int ctsm_f32_all_within(const ctsm_f32_real *v, int n, ctsm_f32_real lo, 
     int i;
     int ok = 1;
     for (i = 0; i < n; ++i) {
-        ok &= ctsm_f32_isfinite(v[i]) & (v[i] > lo) & (v[i] <= hi);
+        ok &= ctsm_f32_isfinite(v[i]) & (v[i] >= lo) & (v[i] <= hi);
     }
     return ok;
 }
@@ -1833,43 +1833,43 @@ void ctsm_f32_params_default(ctsm_f32_params *p)
 
 int ctsm_f32_params_validate(const ctsm_f32_params *p)
 {
-    if (!(ctsm_f32_all_within(p->k1, 3, 0.0f, 10000.0f))) {
+    if (!(ctsm_f32_all_within(p->k1, 3, 0.001f, 10000.0f))) {
         return CTSM_F32_EPARAM_K1;
     }
-    if (!(ctsm_f32_all_within(p->k2, 3, 0.0f, 10000.0f))) {
+    if (!(ctsm_f32_all_within(p->k2, 3, 0.001f, 10000.0f))) {
         return CTSM_F32_EPARAM_K2;
     }
-    if (!(ctsm_f32_all_within(&p->nu, 1, 0.0f, 1000.0f))) {
+    if (!(ctsm_f32_all_within(&p->nu, 1, 1e-06f, 1000.0f))) {
         return CTSM_F32_EPARAM_NU;
     }
-    if (!(ctsm_f32_all_within(&p->mu, 1, 0.0f, 1000.0f))) {
+    if (!(ctsm_f32_all_within(&p->mu, 1, 1e-06f, 1000.0f))) {
         return CTSM_F32_EPARAM_MU;
     }
-    if (!(ctsm_f32_all_within(p->rho, 3, 0.0f, 1000.0f))) {
+    if (!(ctsm_f32_all_within(p->rho, 3, 0.001f, 1000.0f))) {
         return CTSM_F32_EPARAM_RHO;
     }
-    if (!(ctsm_f32_all_within(p->L, 3, 0.0f, 1e+06f))) {
+    if (!(ctsm_f32_all_within(p->L, 3, 0.0001f, 1e+06f))) {
         return CTSM_F32_EPARAM_L;
     }
     if (!(ctsm_f32_all_within(p->J, 3, 1e-05f, 10.0f))) {
         return CTSM_F32_EPARAM_J;
     }
-    if (!(ctsm_f32_all_within(p->torque_max, 3, 0.0f, 100.0f))) {
+    if (!(ctsm_f32_all_within(p->torque_max, 3, 0.0001f, 100.0f))) {
         return CTSM_F32_EPARAM_TORQUE_MAX;
     }
-    if (!(ctsm_f32_all_within(p->torque_authority, 3, 0.0f, 1000.0f) && p->torque_authority[0] >= p->torque_max[0] && p->torque_authority[1] >= p->torque_max[1] && p->torque_authority[2] >= p->torque_max[2])) {
+    if (!(ctsm_f32_all_within(p->torque_authority, 3, 0.0001f, 1000.0f) && p->torque_authority[0] >= p->torque_max[0] && p->torque_authority[1] >= p->torque_max[1] && p->torque_authority[2] >= p->torque_max[2])) {
         return CTSM_F32_EPARAM_TORQUE_AUTHORITY;
     }
-    if (!(ctsm_f32_all_within(&p->gyro_max, 1, 0.0f, 200.0f))) {
+    if (!(ctsm_f32_all_within(&p->gyro_max, 1, 0.01f, 200.0f))) {
         return CTSM_F32_EPARAM_GYRO_MAX;
     }
-    if (!(ctsm_f32_all_within(&p->un_max, 1, 0.0f, 10000.0f))) {
+    if (!(ctsm_f32_all_within(&p->un_max, 1, 0.01f, 10000.0f))) {
         return CTSM_F32_EPARAM_UN_MAX;
     }
-    if (!(ctsm_f32_all_within(&p->sp_omega, 1, 0.0f, 1000.0f))) {
+    if (!(ctsm_f32_all_within(&p->sp_omega, 1, 0.01f, 1000.0f))) {
         return CTSM_F32_EPARAM_SP_OMEGA;
     }
-    if (!(ctsm_f32_all_within(&p->sp_zeta, 1, 0.0f, 10.0f))) {
+    if (!(ctsm_f32_all_within(&p->sp_zeta, 1, 0.01f, 10.0f))) {
         return CTSM_F32_EPARAM_SP_ZETA;
     }
     if (!(ctsm_f32_all_within(&p->dt_min, 1, 1e-06f, 1.0f))) {

@@ -268,7 +268,7 @@ parameters:
         default: 20.0
         unit: "rad/s^2"
         min: 0.01
-        max: 100000.0
+        max: 10000.0
         decimal: 2
         volatile: false
       CTSM_SP_OMEGA:
