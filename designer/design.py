@@ -23,7 +23,12 @@ from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
-from designer.parameters import CTSMBAADC_PARAMS, STALE_TIMEOUT_RANGE, out_of_range
+from designer.parameters import (
+    CTSMBAADC_PARAMS,
+    FRAME_BOUNDS,
+    STALE_TIMEOUT_RANGE,
+    out_of_range,
+)
 
 AXES = ("roll", "pitch", "yaw")
 
@@ -358,6 +363,14 @@ def _within_parameter_ranges(design: Design) -> None:
                 f"{source}: {key} = {_fmt(value)}: must be <= {p.hi:g}, the largest value the "
                 f"C core and its PX4 parameter <PREFIX>_{px4_name} accept (range "
                 f"[{p.lo:g}, {p.hi:g}])"
+            )
+    for key, (hi_frame, unit) in FRAME_BOUNDS.items():
+        section, name = key.split(".")
+        value = getattr(getattr(design, section), name)
+        if value > hi_frame:
+            raise DesignError(
+                f"{source}: {key} = {_fmt(value)}: must be <= {hi_frame:g} {unit} (a "
+                "plausibility bound far above any quadrotor's)"
             )
     lo, hi = STALE_TIMEOUT_RANGE
     if design.loop.stale_timeout > hi:

@@ -25,7 +25,7 @@ from typing import Any
 from designer import analysis, design
 from designer.cli_parser import build_parser
 from designer.codegen import px4
-from designer.parameters import BY_NAME, CTSMBAADC_PARAMS, STALE_TIMEOUT_RANGE
+from designer.parameters import BY_NAME, CTSMBAADC_PARAMS, FRAME_BOUNDS, STALE_TIMEOUT_RANGE
 
 ROOT = Path(__file__).resolve().parent.parent
 REFERENCE = ROOT / "docs" / "reference.md"
@@ -127,6 +127,9 @@ def _load_rule(sname: str, key: str, default: Any) -> str:
     if table:
         rules.append(f"<= {table[0].hi:g} (the C core's and the PX4 parameter's range, "
                      f"[{table[0].lo:g}, {table[0].hi:g}])")
+    if f"{sname}.{key}" in FRAME_BOUNDS:
+        hi, unit = FRAME_BOUNDS[f"{sname}.{key}"]
+        rules.append(f"<= {hi:g} {unit} (plausibility)")
     if k == ("loop", "stale_timeout"):
         rules.append(f"<= {STALE_TIMEOUT_RANGE[1]:g} (the PX4 parameter's range)")
     rules += CROSS_RULES.get(k, [])

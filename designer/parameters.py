@@ -159,6 +159,17 @@ BY_NAME: dict[str, Param] = {p.name: p for p in CTSMBAADC_PARAMS}
 # which the loader applies to loop.stale_timeout too.
 STALE_TIMEOUT_RANGE = (0.002, 10.0)
 
+# Upper plausibility bounds of the frame keys that are no core parameter but feed one (the
+# torque authority, through the rotor geometry) or the plants: far above any quadrotor, far
+# below what overflows the allocation's arithmetic (an arm of 1e308 m made its SVD fail).
+FRAME_BOUNDS: dict[str, tuple[float, str]] = {
+    "vehicle.mass": (1e3, "kg"),
+    "vehicle.arm_length": (10.0, "m"),
+    "vehicle.max_motor_thrust": (1e4, "N"),
+    "vehicle.yaw_moment_coefficient": (1.0, "m"),
+    "vehicle.motor_time_constant": (10.0, "s"),
+}
+
 
 def out_of_range(params: Sequence[Param], design: Any) -> list[tuple[str, float, str, Param]]:
     """(design key, value, PX4 name after the prefix, parameter) of every element of

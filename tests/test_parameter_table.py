@@ -19,7 +19,7 @@ from designer.codegen.c_core import render_c
 from designer.codegen.px4 import render_px4
 from designer.design import DesignError, default_design, design_from_dict
 from designer.law import PARAMS, params_vector
-from designer.parameters import BY_NAME, CTSMBAADC_PARAMS, Param
+from designer.parameters import BY_NAME, CTSMBAADC_PARAMS, FRAME_BOUNDS, Param
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not installed")
 
@@ -117,4 +117,17 @@ def test_a_stale_timeout_above_its_px4_range_is_refused_at_load() -> None:
     doc = _as_toml_dict(dataclasses.replace(D, loop=dataclasses.replace(D.loop,
                                                                         stale_timeout=1e300)))
     with pytest.raises(DesignError, match=r"loop\.stale_timeout = 1e\+300: must be <= 10 s"):
+        design_from_dict(doc, "t.toml")
+
+
+@pytest.mark.parametrize("key", sorted(FRAME_BOUNDS))
+def test_a_frame_key_beyond_its_plausibility_bound_is_refused_at_load(key: str) -> None:
+    section, name = key.split(".")
+    hi, unit = FRAME_BOUNDS[key]
+    doc = _as_toml_dict(D)
+    doc[section][name] = hi
+    design_from_dict(doc, "t.toml")  # the bound itself loads
+    doc[section][name] = 1e308  # an arm of 1e308 m made the allocation's SVD fail (exit 3)
+    with pytest.raises(DesignError, match=rf"t\.toml: {re.escape(key)} = 1e\+308: must be "
+                       rf"<= {re.escape(f'{hi:g}')} {unit}"):
         design_from_dict(doc, "t.toml")
