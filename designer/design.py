@@ -327,6 +327,11 @@ def design_from_dict(data: dict[str, Any], source: str = "<dict>") -> Design:
             "samples) and measure over its last second (PX4's IMU_GYRO_RATEMAX allows "
             "100-2000 Hz)"
         )
+    if loop.dt_min > loop.dt_max:
+        raise DesignError(
+            f"{source}: loop.dt_min = {_fmt(loop.dt_min)}: must be <= loop.dt_max = "
+            f"{_fmt(loop.dt_max)} (the clamp [dt_min, dt_max] on the measured sample interval)"
+        )
     if not loop.dt_min <= 1.0 / loop.rate_hz <= loop.dt_max:
         raise DesignError(
             f"{source}: loop.rate_hz = {loop.rate_hz!r}: its period 1/rate_hz must lie within "

@@ -142,6 +142,7 @@ CROSS_RULES: dict[tuple[str, str], list[str]] = {
     ("loop", "rate_hz"): [f"within [{design.MIN_RATE_HZ:g}, {design.MAX_RATE_HZ:g}] Hz (the "
                           f"checks simulate {design.CHECK_HORIZON_S:g} s at the loop rate)",
                           "1/rate_hz within [dt_min, dt_max]"],
+    ("loop", "dt_min"): ["<= loop.dt_max"],
     ("controller", "torque_cutoff"): ["every element <= loop.rate_hz / 2 (Nyquist)"],
     ("controller", "rate_d_cutoff"): ["<= loop.rate_hz / 2 (Nyquist) while controller.rate_d "
                                       "is on"],

@@ -60,6 +60,7 @@ def _design_dict(section: str, **changes: object) -> dict:
     ("loop", {"rate_hz": 5.0, "dt_max": 0.5}, "loop.rate_hz"),         # below MIN_RATE_HZ
     ("loop", {"rate_hz": 200_000.0, "dt_min": 1e-6}, "loop.rate_hz"),  # above MAX_RATE_HZ
     ("loop", {"rate_hz": 20.0}, "loop.rate_hz"),                       # 1/20 s > dt_max
+    ("loop", {"dt_min": 0.03, "dt_max": 0.02}, "loop.dt_min"),          # dt_min > dt_max
     ("controller", {"torque_cutoff": [0.0, 0.0, 201.0]}, "controller.torque_cutoff"),
     ("controller", {"rate_d_cutoff": 201.0, "rate_d": [0.1, 0.0, 0.0]},
      "controller.rate_d_cutoff"),
