@@ -4,6 +4,8 @@
     python benchmarks/bench_sim.py --duration 20   # the Monte-Carlo target size (20 M steps)
     python benchmarks/bench_sim.py --dask          # Dask LocalCluster, 1 vs 2 workers
     python benchmarks/bench_sim.py --quick         # CI: every section at small sizes
+    python benchmarks/bench_sim.py --quick --no-dask   # the same without the Dask scaling
+    python benchmarks/bench_sim.py --quick --dask      # and the Dask scaling alone
 
 Ways of running the same closed loop (CTSMBAADC + rigid-body plant with motors, sensors and
 noise, 4 integration sub-steps per period):
@@ -335,14 +337,19 @@ def main() -> None:
     ap.add_argument("--naive-flights", type=int, default=3)
     ap.add_argument("--dask", action="store_true",
                     help="only the Dask scaling: LocalCluster of 1 vs 2 workers")
+    ap.add_argument("--no-dask", action="store_true",
+                    help="every section but the Dask scaling")
     ap.add_argument("--dask-flights", type=int, default=2000)
     ap.add_argument("--dask-candidates", type=int, default=16)
     ap.add_argument("--quick", action="store_true",
                     help="CI: every section at small sizes (16 flights x 0.2 s, one naive flight), "
                     "then the Dask scaling (16 flights x 0.5 s, one candidate, no warm-up search)")
     a = ap.parse_args()
+    if a.dask and a.no_dask:
+        ap.error("--dask and --no-dask exclude each other")
     if a.quick:
         a.flights, a.duration, a.naive_flights = 16, 0.2, 1
+        a.dask_flights, a.dask_candidates = 16, 1
     if a.dask:
         dask_scaling(a.dask_flights, a.dask_candidates, quick=a.quick)
         return
@@ -407,8 +414,8 @@ def main() -> None:
     print(f"target 5 M steps/s: {'met' if best >= target else 'NOT met'} "
           f"(best {best / 1e6:.2f} M steps/s = {best / target:.0%} of target; "
           f"1000 x 20 s x 1 kHz would take {20e6 / best:.1f} s)")
-    if a.quick:
-        dask_scaling(16, 1, quick=True)
+    if a.quick and not a.no_dask:
+        dask_scaling(a.dask_flights, a.dask_candidates, quick=True)
 
 
 if __name__ == "__main__":

@@ -4,7 +4,9 @@
 Each runs as ``python benchmarks/<script> --quick`` in a process of its own, in a temporary
 directory with an empty ``DESIGNER_CACHE``; the test asserts its exit status and that every
 section printed its heading or a figure line.  The figures themselves are not judged (no
-timing is asserted).
+timing is asserted).  bench_sim.py runs as two cases, ``--quick --no-dask`` and
+``--quick --dask`` (together its ``--quick``), so that its Dask scaling, most of its time, runs
+beside the other sections rather than after them.
 """
 
 from __future__ import annotations
@@ -23,7 +25,8 @@ from designer import target
 BENCH = Path(__file__).resolve().parent.parent / "benchmarks"
 TIMEOUT_S = 600  # a hung script fails instead of blocking the run
 
-# script -> what each of its sections prints (regular expressions, multi-line mode)
+# case (the script, unless ARGS says otherwise) -> what each of its sections prints (regular
+# expressions, multi-line mode)
 SECTIONS: dict[str, tuple[str, ...]] = {
     "bench_c_loop.py": (
         r"^C in the loop: generated step",
@@ -45,6 +48,8 @@ SECTIONS: dict[str, tuple[str, ...]] = {
         r"^vectorised numpy, 2 workers +\d+\.\d+",
         r"^compiled, 2 threads x chunks +\d+\.\d+",
         r"^target 5 M steps/s: (met|NOT met)",
+    ),
+    "bench_sim.py-dask": (
         r"^Dask LocalCluster, Monte-Carlo, .* 1 worker \d+\.\d s, 2 workers \d+\.\d s",
         r"^Dask LocalCluster, tune, .* 1 worker \d+\.\d s, 2 workers \d+\.\d s",
     ),
@@ -76,11 +81,18 @@ SECTIONS: dict[str, tuple[str, ...]] = {
     ),
 }
 HOST_COUNTS = r"^host +-O2 +fast +\d+\.\d"  # bench_target, with valgrind
+# the script and its options of a case other than "<case> --quick": bench_sim's --quick in two
+ARGS = {"bench_sim.py": ("bench_sim.py", "--quick", "--no-dask"),
+        "bench_sim.py-dask": ("bench_sim.py", "--quick", "--dask")}
+
+
+def args(case: str) -> tuple[str, ...]:
+    return ARGS.get(case, (case, "--quick"))
 
 
 def test_every_script_is_run():
     """A new script under benchmarks/ gets its quick run here too."""
-    assert sorted(p.name for p in BENCH.glob("*.py")) == sorted(SECTIONS)
+    assert sorted(p.name for p in BENCH.glob("*.py")) == sorted({args(c)[0] for c in SECTIONS})
 
 
 def _missing(script: str) -> str | None:
@@ -94,18 +106,20 @@ def _missing(script: str) -> str | None:
     return None
 
 
-@pytest.mark.parametrize("script", sorted(SECTIONS))
-def test_benchmark_runs_in_quick_mode(script, tmp_path):
+@pytest.mark.parametrize("case", sorted(SECTIONS))
+def test_benchmark_runs_in_quick_mode(case, tmp_path):
+    script, *options = args(case)
     why = _missing(script)
     if why is not None:
         pytest.skip(why)
     env = {**os.environ, "DESIGNER_CACHE": str(tmp_path / "cache"), "MPLBACKEND": "Agg"}
-    proc = subprocess.run([sys.executable, str(BENCH / script), "--quick"], cwd=tmp_path,
+    proc = subprocess.run([sys.executable, str(BENCH / script), *options], cwd=tmp_path,
                           env=env, capture_output=True, text=True, timeout=TIMEOUT_S)
     tail = f"\n--- stdout ---\n{proc.stdout[-3000:]}\n--- stderr ---\n{proc.stderr[-3000:]}"
-    assert proc.returncode == 0, f"benchmarks/{script} --quick exited {proc.returncode}{tail}"
-    wanted = SECTIONS[script]
+    run = f"benchmarks/{script} {' '.join(options)}"
+    assert proc.returncode == 0, f"{run} exited {proc.returncode}{tail}"
+    wanted = SECTIONS[case]
     if script == "bench_target.py" and shutil.which("valgrind") is not None:
         wanted = (*wanted, HOST_COUNTS)
     absent = [p for p in wanted if not re.search(p, proc.stdout, flags=re.M)]
-    assert not absent, f"benchmarks/{script} --quick printed no line matching {absent}{tail}"
+    assert not absent, f"{run} printed no line matching {absent}{tail}"

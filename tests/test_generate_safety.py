@@ -305,21 +305,32 @@ _KILL_SCRIPT = """
 import sys
 from designer.codegen.output import write_tree
 out, n = sys.argv[1], 0
+print("looping", flush=True)
 while True:
     n += 1
-    write_tree({f"d{i % 10}/f{i}": f"{n} {i}\\n" * 50 for i in range(400)}, out)
+    write_tree({f"d{i % 10}/f{i}": f"{n} {i}\\n" * 50 for i in range(100)}, out)
+    print(n, flush=True)
 """
 
 
 def test_sigkill_at_random_times_never_loses_the_tree(tmp_path: Path) -> None:
-    """Real SIGKILLs inside the write loop: after the next run the tree is whole."""
+    """Real SIGKILLs inside the write loop, each at a uniformly random point of a write (of a
+    100-file tree in 10 folders, each file fsynced: once the first tree is written, after a
+    random fraction of the time that one took), so every phase (the new tree, the renames,
+    the old one's removal) is hit in proportion to its length: after the next run the tree
+    is whole."""
     out = tmp_path / "out"
     rng = random.Random(12)
     for _ in range(8):
-        p = subprocess.Popen([sys.executable, "-c", _KILL_SCRIPT, str(out)], cwd=SRC)
-        time.sleep(1.0 + rng.uniform(0.0, 1.0))
+        p = subprocess.Popen([sys.executable, "-c", _KILL_SCRIPT, str(out)], cwd=SRC,
+                             stdout=subprocess.PIPE, text=True)
+        assert p.stdout is not None and p.stdout.readline() == "looping\n"
+        t0 = time.perf_counter()
+        assert p.stdout.readline() == "1\n"  # the first tree is written, the second begins
+        time.sleep(rng.uniform(0.0, 1.0) * (time.perf_counter() - t0))
         p.send_signal(signal.SIGKILL)
         p.wait(30)
+        p.stdout.close()
         r = write_tree({"x.txt": "after\n"}, out, force=True)
         assert tree_is(out, {"x.txt": "after\n"}), r
         assert no_leftovers(tmp_path, "out")
