@@ -14,6 +14,7 @@ import json
 import os
 import shutil
 import sys
+import tempfile
 import textwrap
 import time
 from collections.abc import Callable
@@ -55,7 +56,37 @@ def _unwritable(path: Path) -> str | None:
         return f"{path}: cannot write: {p} is not a directory"
     if not os.access(p, os.W_OK | os.X_OK):
         return f"{path}: cannot write: {p} is not writable"
+    return _probe(path, p)
+
+
+def _probe(path: Path, folder: Path) -> str | None:
+    """Why no file can be created in the existing ``folder`` (a file made and removed at once:
+    /proc, /sys, a read-only mount answer here even to root), or None."""
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".designer-probe-", dir=folder)
+    except OSError as exc:
+        return f"{path}: cannot write: cannot create a file in {folder} ({exc.strerror or exc})"
+    os.close(fd)
+    os.unlink(probe)
     return None
+
+
+def _file_target_problem(path: Path, option: str, example: str) -> str | None:
+    """Why ``path`` cannot be a file written by ``option`` (init's PATH, tune's -o): empty, a
+    directory, under a missing folder or a file, or in a folder that takes no new file.  A
+    missing parent folder is refused, not created (``example``: the file name to suggest)."""
+    if not str(path).strip():
+        return f"{option}: empty path; name a file, e.g. {example}"
+    if path.is_dir():
+        return f"{option} {path}: is a directory; name a file inside it, e.g. {path / example}"
+    parent = path.parent
+    if not parent.is_dir():
+        why = ("is not a directory" if parent.exists() or parent.is_symlink() or
+               any(p.is_file() for p in path.parents) else "does not exist (create it first)")
+        return f"{path}: cannot write: {parent} {why}"
+    if path.exists() and not path.is_file():
+        return f"{option} {path}: exists and is not a regular file"
+    return _probe(path, parent)
 
 
 def _output_dir_problem(path: Path, option: str) -> str | None:
@@ -140,16 +171,12 @@ def cmd_init(args: argparse.Namespace) -> int:
     if not args.path.strip():
         _err("init: empty path; name a file, e.g. design.toml ('-' for stdout)")
         return EXIT_USAGE
-    if path.is_dir():
-        _err(f"{path}: is a directory; name a file inside it, e.g. {path / 'design.toml'}")
-        return EXIT_USAGE
-    if path.exists() and not args.force:
+    if path.is_file() and not args.force:
         _err(f"{path}: exists; not overwritten (use --force)")
         return EXIT_USAGE
-    if not path.parent.is_dir():
-        why = ("is not a directory" if path.parent.exists() or path.parent.is_symlink() or
-               any(p.is_file() for p in path.parents) else "does not exist (create it first)")
-        _err(f"{path}: cannot write: {path.parent} {why}")
+    reason = _file_target_problem(path, "init", "design.toml")
+    if reason:
+        _err(reason)
         return EXIT_USAGE
     tmp = path.parent / f".{path.name}.tmp-{os.getpid()}"
     try:  # a temporary file renamed into place: never a half-written design
@@ -297,10 +324,27 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from designer.analysis.positivity import check_positivity
     from designer.analysis.runner import run_checks
     from designer.sim.kernel import warm_up
-    from designer.sim.montecarlo import MonteCarloSpec, dask_client, preset_spec, run_montecarlo
+    from designer.sim.montecarlo import (
+        MonteCarloSpec,
+        SchedulerError,
+        dask_client,
+        preset_spec,
+        run_montecarlo,
+        scheduler_address,
+    )
     from designer.sim.run import max_montecarlo, resolve_arguments, run_simulation
     from designer.sim.simulate import Unstable
 
+    if args.scheduler is not None:
+        if not args.montecarlo:
+            _err(f"--scheduler {args.scheduler}: runs the Monte-Carlo on a Dask cluster; give "
+                 "--montecarlo N too")
+            return EXIT_USAGE
+        try:
+            scheduler_address(args.scheduler)
+        except SchedulerError as exc:
+            _err(f"--scheduler {exc}")
+            return EXIT_USAGE
     design = load_design(args.design)
     out = Path(args.out)
     progress = not args.quiet and sys.stderr.isatty()
@@ -323,59 +367,58 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     if reason:
         _err(reason)
         return EXIT_USAGE
-    positivity = check_positivity(design)
-    if positivity.verdict == "FAIL":  # no plant can be built: --ignore-checks cannot help
-        _err(f"cannot simulate: {positivity.value} ({positivity.rule}); fix: {positivity.fix}")
-        return EXIT_FAIL
-    if _failed_rows(design, args.ignore_checks, "simulating", run_checks(design, progress)):
-        return EXIT_FAIL
-    try:
-        if not args.quiet and args.backend == "compiled" and (args.plant != "euler"
-                                                              or args.montecarlo):
-            # the rigid-plant flights use the compiled kernel: say so when it compiles
-            warm_up(design, notify=_err)
-        res = run_simulation(design, args.scenario, args.controllers, out, seed=args.seed,
-                             plant=args.plant, progress=progress, plots=not args.no_plots,
-                             backend=args.backend, precision=args.precision,
-                             rival_tuning=args.rival_tuning)
-        if args.montecarlo:
-            chosen = {} if args.controllers is None else {"controllers": tuple(args.controllers)}
-            # the scenarios named (each a NAME|FILE and the name its files carry), else load
-            flown = (list(zip(args.scenario, scs, strict=True)) if args.scenario
-                     else [(MonteCarloSpec().scenario, MonteCarloSpec().scenario)])
-            runs = [(preset_spec(args.plant, scenario=source, precision=args.precision,
-                                 rival_tuning=args.rival_tuning, **chosen),
-                     "montecarlo" if len(flown) == 1 else f"montecarlo_{name}")
-                    for source, name in flown]
-
-            def fly(client=None) -> None:  # noqa: ANN001 - a dask.distributed.Client
-                for spec, stem in runs:
+    client = None
+    with contextlib.ExitStack() as stack:
+        if args.scheduler:  # connected before anything is checked, flown or written
+            try:
+                client = stack.enter_context(dask_client(args.scheduler))
+            except OSError as exc:  # nothing there, or not a Dask scheduler
+                _err(f"--scheduler {args.scheduler}: {exc}")
+                return EXIT_USAGE
+        positivity = check_positivity(design)
+        if positivity.verdict == "FAIL":  # no plant can be built: --ignore-checks cannot help
+            _err(f"cannot simulate: {positivity.value} ({positivity.rule}); fix: "
+                 f"{positivity.fix}")
+            return EXIT_FAIL
+        if _failed_rows(design, args.ignore_checks, "simulating", run_checks(design, progress)):
+            return EXIT_FAIL
+        try:
+            if not args.quiet and args.backend == "compiled" and (args.plant != "euler"
+                                                                  or args.montecarlo):
+                # the rigid-plant flights use the compiled kernel: say so when it compiles
+                warm_up(design, notify=_err)
+            res = run_simulation(design, args.scenario, args.controllers, out, seed=args.seed,
+                                 plant=args.plant, progress=progress, plots=not args.no_plots,
+                                 backend=args.backend, precision=args.precision,
+                                 rival_tuning=args.rival_tuning)
+            if args.montecarlo:
+                chosen = ({} if args.controllers is None
+                          else {"controllers": tuple(args.controllers)})
+                # the scenarios named (each a NAME|FILE and the name its files carry), else load
+                flown = (list(zip(args.scenario, scs, strict=True)) if args.scenario
+                         else [(MonteCarloSpec().scenario, MonteCarloSpec().scenario)])
+                for source, name in flown:  # with a client, every chunk a task of the cluster
+                    spec = preset_spec(args.plant, scenario=source, precision=args.precision,
+                                       rival_tuning=args.rival_tuning, **chosen)
                     run_montecarlo(design, args.montecarlo, args.seed, out, progress=progress,
                                    workers=args.workers, spec=spec, backend=args.backend,
-                                   client=client, drop_diverged=args.drop_diverged, stem=stem)
-
-            if args.scheduler:  # every chunk of flights a task of that Dask cluster
-                try:
-                    with dask_client(args.scheduler) as client:
-                        fly(client)
-                except OSError as exc:  # no scheduler there, or it went away
-                    _err(f"--scheduler {args.scheduler}: {exc}")
-                    return EXIT_USAGE
-            else:
-                fly()
-            if len(flown) > 1:  # montecarlo.md: every scenario's table, in the order named
-                (out / "montecarlo.md").write_text("\n".join(
-                    (out / f"montecarlo_{name}.md").read_text(encoding="utf-8")
-                    for _, name in flown), encoding="utf-8")
-    except Unstable as exc:
-        _err(f"unstable: {exc}")
-        return EXIT_FAIL
-    except (KeyError, ValueError) as exc:
-        _err(str(exc).strip("'\""))
-        return EXIT_USAGE
-    except OSError as exc:
-        _err(_os_reason(out, exc, "write the simulation results"))
-        return EXIT_USAGE
+                                   client=client, drop_diverged=args.drop_diverged,
+                                   stem="montecarlo" if len(flown) == 1
+                                   else f"montecarlo_{name}")
+                if len(flown) > 1:  # montecarlo.md: every scenario's table, in the order named
+                    (out / "montecarlo.md").write_text("\n".join(
+                        (out / f"montecarlo_{name}.md").read_text(encoding="utf-8")
+                        for _, name in flown), encoding="utf-8")
+        except Unstable as exc:
+            _err(f"unstable: {exc}")
+            return EXIT_FAIL
+        except (KeyError, ValueError) as exc:
+            _err(str(exc).strip("'\""))
+            return EXIT_USAGE
+        except OSError as exc:  # (a cluster that went away is an OSError too)
+            _err(_os_reason(out, exc, "write the simulation results") if client is None
+                 else f"--scheduler {args.scheduler} or --out {out}: {exc}")
+            return EXIT_USAGE
     for name in res.tables:
         md = out / f"table2_{name}.md"
         print(md.read_text(encoding="utf-8"))
@@ -405,8 +448,32 @@ def _tune_log(spec) -> Callable:  # noqa: ANN001 - a TuneSpec
     return log
 
 
+def _tuned_file_problem(output: Path | None, out: Path, start: str | None) -> str | None:
+    """Why the tuned design cannot be written to ``output`` (tune's -o; None: OUT/tuned.toml):
+    the start design itself, an existing file that tune did not write (its first line is not
+    tune_report.MARKER), or a path :func:`_file_target_problem` refuses."""
+    from designer.tune_report import MARKER, written_by_tune
+
+    path, option = (output, "-o") if output is not None else (out / "tuned.toml", "--out")
+    if output is not None:
+        reason = _file_target_problem(path, "-o", "tuned.toml")
+        if reason:
+            return reason
+    elif path.is_dir():
+        return f"--out {out}: {path} is a directory; tune writes its tuned design there"
+    if not path.exists():
+        return None
+    if start is not None and Path(start).exists() and path.samefile(start):
+        return (f"{option} {path}: is the start design; tune never overwrites it (name "
+                "another file, e.g. tuned.toml)")
+    if not written_by_tune(path):
+        return (f"{option} {path}: exists and was not written by designer tune (its first "
+                f"line is not '{MARKER} ...'); not overwritten: name another file or remove it")
+    return None
+
+
 def cmd_tune(args: argparse.Namespace) -> int:
-    from designer.sim.montecarlo import dask_client
+    from designer.sim.montecarlo import SchedulerError, dask_client, scheduler_address
     from designer.sim.scenarios import ScenarioError, get_scenario
     from designer.tune import (
         CUTOFF_RANGE,
@@ -424,6 +491,12 @@ def cmd_tune(args: argparse.Namespace) -> int:
     )
     from designer.tune_report import write_outputs
 
+    if args.scheduler is not None:
+        try:
+            scheduler_address(args.scheduler)
+        except SchedulerError as exc:
+            _err(f"--scheduler {exc}")
+            return EXIT_USAGE
     design = load_design(args.design)
     out = Path(args.out)
     try:
@@ -438,14 +511,11 @@ def cmd_tune(args: argparse.Namespace) -> int:
     except (TuneError, ScenarioError) as exc:
         _err(str(exc))
         return EXIT_USAGE
-    for path, what in ((out, "--out"), (Path(args.output).parent if args.output else None,
-                                        "-o")):
-        if path is None:
-            continue
-        reason = _output_dir_problem(path, what)
-        if reason:
-            _err(reason)
-            return EXIT_USAGE
+    reason = _output_dir_problem(out, "--out") or _tuned_file_problem(
+        Path(args.output) if args.output is not None else None, out, args.design)
+    if reason:  # before the search, so that an hour of it never ends in a refusal
+        _err(reason)
+        return EXIT_USAGE
     spec = TuneSpec(plant=args.plant, scenarios=tuple(names), objective=objective,
                     budget=args.budget, seed=args.seed, flights=args.flights, batch=args.batch,
                     linear_zone=not args.no_linear_zone, hover_seeds=args.hover_seeds,

@@ -5,16 +5,30 @@ from __future__ import annotations
 
 import datetime
 import json
+import os
 from pathlib import Path
 
 from designer.design import AXES, Design, design_to_toml
 from designer.tune import Candidate, TuneResult, TuneSpec
 
+# The first line of every tuned design file starts with MARKER: how `designer tune` knows a file
+# is its own and may be replaced by a later run's -o (any other existing file is refused).
+MARKER = "# Tuned by `designer tune`"
+
+
+def written_by_tune(path: Path) -> bool:
+    """Whether the file at ``path`` starts with :data:`MARKER` (a tuned design file)."""
+    try:
+        with open(path, "rb") as fh:
+            return fh.read(len(MARKER.encode())) == MARKER.encode()
+    except OSError:
+        return False
+
 
 def header(result: TuneResult, start: Design) -> str:
     s, b = result.spec, result.best
     lines = [
-        f"# Tuned by `designer tune` on {datetime.date.today().isoformat()} from {start.source} "
+        f"{MARKER} on {datetime.date.today().isoformat()} from {start.source} "
         f"(design hash {start.digest()}).",
         f"# Objective: {s.objective.text}; plant preset {s.plant}; scenarios "
         f"{', '.join(s.scenarios)}; {s.flights} Monte-Carlo flights per scenario (seed {s.seed}).",
@@ -280,6 +294,18 @@ def _jsonable(c: Candidate) -> dict:
             "design_digest": c.design.digest()}
 
 
+def _write_atomic(path: Path, text: str) -> None:
+    """``path`` replaced at once by ``text`` (a temporary file beside it, renamed): a tuned
+    design is never half-written."""
+    tmp = path.parent / f".{path.name}.tmp-{os.getpid()}"
+    try:
+        tmp.write_text(text, encoding="utf-8")
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
 def write_outputs(result: TuneResult, start: Design, out_dir: Path,
                   tuned_path: Path | None = None) -> dict[str, Path]:
     """tuned.toml (with its header), tune.md, tune.json, trials.csv, pareto.md, pareto.png;
@@ -289,8 +315,7 @@ def write_outputs(result: TuneResult, start: Design, out_dir: Path,
     b = result.best
     if b is not None:
         tuned = tuned_path or out_dir / "tuned.toml"
-        tuned.parent.mkdir(parents=True, exist_ok=True)
-        tuned.write_text(header(result, start) + design_to_toml(b.design), encoding="utf-8")
+        _write_atomic(tuned, header(result, start) + design_to_toml(b.design))
         files["tuned"] = tuned
         files["pareto.png"] = pareto_plot(result, out_dir / "pareto.png")
         (out_dir / "pareto.md").write_text("\n".join(pareto_sections(result)) + "\n",

@@ -37,7 +37,12 @@ import json
 import logging
 import math
 import multiprocessing as mp
+import re
+import signal
+import socket
+import struct
 import sys
+import warnings
 from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass, replace
@@ -64,7 +69,14 @@ from designer.sim.scenarios import LOAD_MASS, get_scenario
 from designer.sim.simulate import Unstable, simulate
 
 CHUNK = 250  # flights per vectorised batch
-CONNECT_TIMEOUT = "20s"  # to reach an existing Dask scheduler
+CONNECT_TIMEOUT = "10s"  # for the Dask client, once probe_scheduler found a scheduler there
+PROBE_TIMEOUT = 5.0  # s: to connect to a --scheduler address and read its greeting
+SCHEDULER_FORM = re.compile(r"(?:(tcp|tls)://)?(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9][A-Za-z0-9.-]*):"
+                            r"([0-9]{1,5})")
+SCHEDULER_RULE = ("a Dask scheduler's address is [tcp:// or tls://]HOST:PORT, PORT in 1-65535, "
+                  "e.g. "
+                  "tcp://10.0.0.5:8786 (the port `dask scheduler` prints, not its dashboard's "
+                  "http:// address)")
 BACKENDS = ("compiled", "numpy")
 
 
@@ -172,24 +184,124 @@ def _chunk_job(args) -> dict:
     }
 
 
+class SchedulerError(OSError):
+    """A --scheduler address that is malformed, or where no Dask scheduler answers (exit 2)."""
+
+
+def scheduler_address(text: str) -> str:
+    """``text`` as ``scheme://host:port`` (tcp when no scheme is given); SchedulerError naming
+    the rule (:data:`SCHEDULER_RULE`) unless it has that form with a port in 1-65535."""
+    m = SCHEDULER_FORM.fullmatch(text.strip())
+    if not m or not 1 <= int(m.group(3)) <= 65535:
+        raise SchedulerError(f"{text!r}: {SCHEDULER_RULE}")
+    return f"{m.group(1) or 'tcp'}://{m.group(2)}:{int(m.group(3))}"
+
+
+def _recv(sock: socket.socket, n: int) -> bytes:
+    out = b""
+    while len(out) < n:
+        chunk = sock.recv(n - len(out))
+        if not chunk:
+            raise SchedulerError("closed the connection without the greeting a Dask scheduler "
+                                 "sends")
+        out += chunk
+    return out
+
+
+def probe_scheduler(address: str, timeout: float = PROBE_TIMEOUT) -> None:
+    """Refuse (SchedulerError, within ``timeout`` per step) an address where no Dask scheduler
+    answers: nothing listening, no answer, or a peer whose first message is not the small
+    framed handshake a Dask server sends on every new connection (8-byte length, frame count
+    and lengths, a msgpack map naming its Python version).  A tls:// address is only connected
+    to (its greeting is encrypted); the client's own timeout covers the rest."""
+    addr = scheduler_address(address)
+    scheme, _, rest = addr.partition("://")
+    host, _, port = rest.rpartition(":")
+    host = host.strip("[]")
+    try:
+        sock = socket.create_connection((host, int(port)), timeout=timeout)
+    except socket.gaierror as exc:
+        raise SchedulerError(f"cannot resolve host {host!r} ({exc.strerror})") from None
+    except TimeoutError:
+        raise SchedulerError(f"no connection within {timeout:g} s") from None
+    except OSError as exc:
+        raise SchedulerError(f"cannot connect ({exc.strerror or exc}): is `dask scheduler` "
+                             "running there?") from None
+    with sock:
+        if scheme != "tcp":
+            return
+        try:
+            (size,) = struct.unpack("<Q", _recv(sock, 8))
+            if not 16 <= size <= 2**16:
+                raise SchedulerError(f"not a Dask scheduler (its first message announces "
+                                     f"{size} bytes, not a handshake)")
+            body = _recv(sock, size)
+        except TimeoutError:
+            raise SchedulerError(f"something listens there but sent no Dask greeting within "
+                                 f"{timeout:g} s (not a Dask scheduler?)") from None
+        except OSError as exc:
+            if isinstance(exc, SchedulerError):
+                raise
+            raise SchedulerError(f"connection failed ({exc.strerror or exc})") from None
+    (n_frames,) = struct.unpack_from("<Q", body)
+    if not 1 <= n_frames <= 16 or 8 * (1 + n_frames) > size:
+        raise SchedulerError("not a Dask scheduler (its first message is not framed as Dask "
+                             "frames)")
+    lengths = struct.unpack_from(f"<{n_frames}Q", body, 8)
+    start = 8 * (1 + n_frames)
+    try:
+        import msgpack
+
+        info = msgpack.unpackb(body[start:start + lengths[0]])
+    except Exception:  # noqa: BLE001 - any undecodable bytes: not a Dask peer
+        info = None
+    if not isinstance(info, dict) or "python" not in info:
+        raise SchedulerError("not a Dask scheduler (its greeting is not Dask's handshake)")
+
+
+@contextlib.contextmanager
+def _sigint_ignored() -> Iterator[None]:
+    """SIGINT ignored in the processes started meanwhile (they inherit it): a Ctrl-C then
+    reaches only this process, which stops the LocalCluster itself, quietly."""
+    try:
+        old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    except ValueError:  # not the main thread: nothing to change
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
+
+
 @contextlib.contextmanager
 def dask_client(scheduler: str | None = None, workers: int = 1) -> Iterator:
     """A ``dask.distributed.Client``: of the cluster whose scheduler is at ``scheduler``
-    (``tcp://host:8786``, started with ``dask scheduler``), else of a LocalCluster of
+    (``tcp://host:8786``, started with ``dask scheduler``; :func:`probe_scheduler` first, so
+    that a wrong address is a SchedulerError within seconds), else of a LocalCluster of
     ``workers`` single-threaded worker processes on this machine, its scheduler on loopback and
-    no dashboard; closed (and the LocalCluster stopped) on exit."""
+    no dashboard, which ignore SIGINT (a Ctrl-C interrupts this process only); closed (and the
+    LocalCluster stopped) on exit."""
     from distributed import Client, LocalCluster
 
     if scheduler:
-        client = Client(scheduler, timeout=CONNECT_TIMEOUT)
+        probe_scheduler(scheduler)
+        try:
+            client = Client(scheduler_address(scheduler), timeout=CONNECT_TIMEOUT)
+        except (OSError, ValueError) as exc:
+            raise SchedulerError(str(exc)) from None
         try:
             yield client
         finally:
             client.close()
         return
-    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                           host="127.0.0.1", dashboard_address=None,
-                           silence_logs=logging.ERROR)
+    with _sigint_ignored(), warnings.catch_warnings():
+        # its scheduler's HTTP server takes another port when 8787 is taken (another cluster
+        # on this machine): nothing the user needs to hear
+        warnings.filterwarnings("ignore", message="Port 8787 is already in use")
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                               host="127.0.0.1", dashboard_address=None,
+                               silence_logs=logging.ERROR)
     try:
         client = Client(cluster)
         try:
