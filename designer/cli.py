@@ -127,12 +127,24 @@ def use_colour(stream: object) -> bool:
         and os.environ.get("TERM") != "dumb"
 
 
+MIN_WIDTH = 40  # columns: narrower terminals get tables of this width
+
+
+def terminal_width(stream: object) -> int:
+    """The columns tables fit in: ``COLUMNS`` when set, else the terminal's (when ``stream``
+    is one), else 80; never below MIN_WIDTH."""
+    text = os.environ.get("COLUMNS", "").strip()
+    if text.isdigit() and int(text) > 0:
+        cols = int(text)
+    else:
+        isatty = getattr(stream, "isatty", None)
+        cols = (shutil.get_terminal_size((80, 24)).columns if isatty and isatty() else 80)
+    return max(MIN_WIDTH, cols)
+
+
 def output_width(stream: object) -> int:
-    """At most 100 columns; fewer on a narrower terminal (never below 60)."""
-    isatty = getattr(stream, "isatty", None)
-    if not (isatty and isatty()):
-        return 100
-    return max(60, min(100, shutil.get_terminal_size((100, 24)).columns))
+    """The check table's width: :func:`terminal_width`, at most 100 columns."""
+    return min(100, terminal_width(stream))
 
 
 def check_table(rows: list[dict[str, str]], width: int = 100, verbose: bool = False,
@@ -641,14 +653,16 @@ def cmd_log(args: argparse.Namespace) -> int:
     metrics = []
     for log in logs:
         if log.corrupt:
-            _err(f"{log.path}: corrupt or truncated ULog; read up to the damage")
+            _err(f"{log.path}: cut or damaged ({log.damage}); read up to the damage")
         try:
             metrics.append(compute_metrics(log))
         except Exception as exc:  # a log the metrics cannot handle: name it, no traceback
             _err(f"{log.path}: cannot evaluate ({type(exc).__name__}: {exc}); "
                  "this is a designer bug, please report it with the log")
             return EXIT_USAGE
-    print(report_text(metrics, authority))
+        for w in metrics[-1].slow_logging:
+            _err(f"{log.path}: warning: {w}")
+    print(report_text(metrics, authority, terminal_width(sys.stdout)))
     if out is not None:
         try:
             write_outputs(metrics, out, authority)

@@ -37,6 +37,14 @@ Definitions (times in s from the log start; every topic is held, zero-order, bet
   Hann main lobe excluded).  The dominant oscillation is the significant peak of largest
   amplitude, ``sqrt(2 sum P df)`` over its main lobe (+-2 bins): the amplitude of the
   equivalent sinusoid.  Frequency by log-parabolic interpolation; "none" without a peak.
+* **logging rates**: each topic a metric needs (``vehicle_attitude``,
+  ``vehicle_torque_setpoint``, ``actuator_motors``) at its median airborne sampling rate,
+  against the rate loop's: the gyro's (``vehicle_imu_status.gyro_rate_hz``) capped by
+  ``IMU_GYRO_RATEMAX``, for the attitude also by the estimator's ``IMU_INTEG_RATE`` (without
+  them, the fastest of those topics).  A topic logged below 0.8 of it is a warning: its
+  variations (IADU, TV/s) read low and its oscillations above half its rate are unseen (PX4's
+  default SDLOG_PROFILE 131 logs the torque setpoint at 50 Hz and the motors at 10 Hz;
+  docs/px4.md says how to log at full rate).
 * **failsafe**: ``vehicle_status.failsafe``; **failure detector**: the bits of
   ``vehicle_status.failure_detector_status`` and the ``fd_*`` flags of
   ``failure_detector_status``; **messages**: logged messages of level warning or worse.
@@ -77,6 +85,16 @@ NAV_STATES = {
     22: "vtol takeoff",
 }
 FD_BITS = ("roll", "pitch", "alt", "ext", "arm_escs", "battery", "imbalanced_prop", "motor")
+SLOW_LOGGING = 0.8  # a metric's topic logged below this fraction of the loop's rate: a warning
+RATE_TOPICS = {  # topic -> what reads wrong when it is logged slower than the loop
+    "vehicle_attitude": "the attitude error's max and its oscillations above {nyq:g} Hz are "
+                        "missed",
+    "vehicle_torque_setpoint": "torque IADU and TV/s read low, oscillations above {nyq:g} Hz "
+                               "unseen",
+    "actuator_motors": "motor TV/s reads low, saturation can be missed",
+}
+FULL_RATE_HINT = ("log at full rate: SDLOG_PROFILE with its high-rate bit (16), e.g. 147, "
+                  "then reboot (docs/px4.md)")
 
 
 # ---------------------------------------------------------------- intervals
@@ -161,6 +179,7 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
 
 def smooth(x: np.ndarray, n: int) -> np.ndarray:
     """Centred moving average over n samples, normalised at the edges."""
+    n = min(n, len(x))  # an airborne moment shorter than the window: its own mean
     if n <= 1:
         return np.asarray(x, dtype=float)
     k = np.ones(n)
@@ -289,6 +308,68 @@ def attitude_series(log: FlightLog) -> AttitudeSeries | str:
     return AttitudeSeries(t[ok], q[ok], q_d[ok], attitude_error(q[ok], q_d[ok]))
 
 
+# ---------------------------------------------------------------- logging rates
+
+def _median_rate(t: np.ndarray, air: list[Interval]) -> float | None:
+    """Median sampling rate (Hz) of a topic over the airborne time (else the whole log)."""
+    m = in_intervals(t, air) if air else np.zeros(t.size, dtype=bool)
+    ts = t[m] if m.sum() >= 3 else t
+    dt = np.diff(ts)
+    dt = dt[dt > 0]
+    return float(1.0 / np.median(dt)) if dt.size else None
+
+
+def loop_rate(log: FlightLog, rates: dict[str, float]) -> tuple[float, str] | None:
+    """The rate loop's rate (Hz) and where it comes from: the gyro's rate capped by
+    IMU_GYRO_RATEMAX (PX4 runs its rate loop on every vehicle_angular_velocity sample), else
+    the fastest logged metric topic (``rates``); None when nothing tells."""
+    imu = log.topic("vehicle_imu_status")
+    gyro = None
+    if imu is not None and "gyro_rate_hz" in imu:
+        g = np.asarray(imu["gyro_rate_hz"], dtype=float)
+        g = g[np.isfinite(g) & (g > 0)]
+        gyro = float(np.median(g)) if g.size else None
+    cap = log.params.get("IMU_GYRO_RATEMAX")
+    cap = cap if cap is not None and cap > 0 else None
+    if gyro is not None and cap is not None:
+        return (min(gyro, cap), f"gyro {gyro:.4g} Hz" + (f", IMU_GYRO_RATEMAX {cap:g}"
+                                                        if cap < gyro else ""))
+    if gyro is not None:
+        return gyro, f"gyro {gyro:.4g} Hz"
+    if cap is not None:
+        return cap, f"IMU_GYRO_RATEMAX {cap:g}, an upper bound"
+    if rates:
+        return max(rates.values()), "the fastest logged control topic"
+    return None
+
+
+def logging_warnings(log: FlightLog, air: list[Interval]) -> tuple[dict[str, float], list[str]]:
+    """Each metric topic's logged rate, and a warning per topic logged below SLOW_LOGGING of
+    the loop's rate (:func:`loop_rate`; the attitude's also capped by IMU_INTEG_RATE)."""
+    rates = {}
+    for name in RATE_TOPICS:
+        tp = log.topic(name)
+        r = None if tp is None else _median_rate(tp["t"], air)
+        if r is not None:
+            rates[name] = r
+    loop = loop_rate(log, rates)
+    if loop is None:
+        return rates, []
+    out = []
+    for name, r in rates.items():
+        ref, why = loop
+        est = log.params.get("IMU_INTEG_RATE")
+        if name == "vehicle_attitude" and est is not None and 0 < est < ref:
+            ref, why = est, f"{why}; the estimator's IMU_INTEG_RATE {est:g}"
+        if r < SLOW_LOGGING * ref:
+            profile = log.params.get("SDLOG_PROFILE")
+            out.append(f"{name} logged at {r:.3g} Hz, below the {ref:.4g} Hz loop ({why}"
+                       + (f"; SDLOG_PROFILE {profile:g}" if profile is not None else "")
+                       + f"): {RATE_TOPICS[name].format(nyq=round(r / 2, 1))}; "
+                       + FULL_RATE_HINT)
+    return rates, out
+
+
 # ---------------------------------------------------------------- per log
 
 @dataclass
@@ -316,6 +397,8 @@ class LogMetrics:
     failsafe: list[Interval] | str = "n/a"
     failure_flags: list[str] | str = "n/a"
     warnings: list[Message] = field(default_factory=list)
+    rates: dict[str, float] = field(default_factory=dict)  # Hz, the metric topics' logged rates
+    slow_logging: list[str] = field(default_factory=list)  # logging_warnings
 
 
 def compute_metrics(log: FlightLog) -> LogMetrics:
@@ -412,4 +495,5 @@ def compute_metrics(log: FlightLog) -> LogMetrics:
     else:
         lm.failure_flags = sorted(flags)
     lm.warnings = [m for m in log.messages if m.severity <= WARNING]
+    lm.rates, lm.slow_logging = logging_warnings(log, air)
     return lm

@@ -1,9 +1,11 @@
 """Reading PX4 ULog files (``.ulg`` or ``.ulg.xz``) with pyulog into plain numpy arrays.
 
-Only the topics the metrics use are parsed (first instance, ``multi_id`` 0).  Times are seconds
-from the log's start timestamp.  A file that is missing, empty, not a ULog, or so truncated that
-no data message survives raises :class:`LogError` naming the file; a log cut short in its data
-section is read up to the cut and flagged (``FlightLog.corrupt``).
+Only the topics the metrics use are parsed (first instance, ``multi_id`` 0), and the parameters
+that say how fast the control topics were logged (:data:`PARAMS`).  Times are seconds from the
+log's start timestamp.  A file that is missing, empty, not a ULog, a damaged ``.xz`` (bad data
+or check), or so truncated that no data message survives raises :class:`LogError` naming the
+file; a log cut anywhere after its first data message (a ``.ulg`` or the ``.xz`` stream of a
+``.ulg.xz``) is read up to the cut and flagged (``FlightLog.corrupt``, ``FlightLog.damage``).
 """
 
 from __future__ import annotations
@@ -27,7 +29,11 @@ TOPICS = (
     "vehicle_torque_setpoint",
     "actuator_motors",
     "failure_detector_status",
+    "vehicle_imu_status",  # the gyro's rate: the rate loop's (designer.flightlog.metrics)
 )
+# logging profile, the rate loop's gyro rate cap, the attitude estimator's rate
+PARAMS = ("SDLOG_PROFILE", "IMU_GYRO_RATEMAX", "IMU_INTEG_RATE")
+XZ_CHUNK = 1 << 20  # bytes of compressed input per decompression step
 
 # ULog logging levels: ASCII '0' (emergency) .. '7' (debug); warning is '4'
 LEVELS = {48: "emergency", 49: "alert", 50: "critical", 51: "error", 52: "warning",
@@ -60,7 +66,9 @@ class FlightLog:
     messages: list[Message]
     duration: float  # s, header start to the last timestamp
     info: dict[str, str] = field(default_factory=dict)
-    corrupt: bool = False  # pyulog found corruption (e.g. truncated); read up to it
+    corrupt: bool = False  # cut or damaged (pyulog, or the .xz stream cut); read up to it
+    damage: str = ""  # what was cut or damaged, for the message
+    params: dict[str, float] = field(default_factory=dict)  # of PARAMS, those in the log
 
     def topic(self, name: str) -> dict[str, np.ndarray] | None:
         """The fields of a topic, or None when the log has no sample of it."""
@@ -76,24 +84,44 @@ def log_name(path: Path) -> str:
     return name
 
 
-def _open_bytes(path: Path) -> bytes:
+def _decompress_xz(path: Path) -> tuple[bytes, bool]:
+    """The decompressed bytes of an .xz file and whether its stream was cut short (then what
+    was decompressed before the cut); LogError naming the file for damaged data."""
+    dec = lzma.LZMADecompressor()
+    parts = []
+    with open(path, "rb") as fh:
+        while not dec.eof:
+            block = fh.read(XZ_CHUNK)
+            if not block:
+                break
+            try:
+                parts.append(dec.decompress(block))
+            except lzma.LZMAError as exc:
+                raise LogError(f"{path}: damaged .xz file ({exc}): not a readable "
+                               "compressed ULog") from None
+    return b"".join(parts), not dec.eof
+
+
+def _open_bytes(path: Path) -> tuple[bytes, str]:
+    """The log's bytes and, for an .xz stream cut short, what was cut ("" otherwise)."""
     if not path.exists():
         raise LogError(f"{path}: no such file")
     if not path.is_file():
         raise LogError(f"{path}: not a file")
+    cut = ""
     try:
         if path.name.endswith(".xz"):
-            with lzma.open(path) as fh:
-                data = fh.read()
+            data, short = _decompress_xz(path)
+            if short:
+                cut = f"the .xz stream is cut after {len(data)} decompressed bytes"
         else:
             data = path.read_bytes()
-    except lzma.LZMAError as exc:
-        raise LogError(f"{path}: not a readable .xz file ({exc})") from None
     except OSError as exc:
         raise LogError(f"{path}: cannot read ({exc.strerror or exc})") from None
     if not data:
-        raise LogError(f"{path}: empty file; a ULog starts with the 16-byte header 'ULog'")
-    return data
+        raise LogError(f"{path}: {'a cut .xz file: nothing decompresses' if cut else 'empty file'}"
+                       "; a ULog starts with the 16-byte header 'ULog'")
+    return data, cut
 
 
 def read_ulog(path: str | Path) -> FlightLog:
@@ -102,7 +130,7 @@ def read_ulog(path: str | Path) -> FlightLog:
     from pyulog.core import ULogException
 
     path = Path(path)
-    data = _open_bytes(path)
+    data, cut = _open_bytes(path)
     if not data.startswith(b"ULog\x01\x12\x35"):
         raise LogError(f"{path}: not a ULog file (the first bytes are not the ULog magic "
                        f"'ULog\\x01\\x12\\x35')")
@@ -123,13 +151,14 @@ def read_ulog(path: str | Path) -> FlightLog:
         fields = {k: np.asarray(v) for k, v in d.data.items() if k != "timestamp"}
         fields["t"] = (ts - t0) * 1e-6
         topics[d.name] = fields
-    if not topics and not ulog.logged_messages:
-        if ulog.file_corruption:
-            raise LogError(f"{path}: truncated or corrupt ULog: cut before its first data "
-                           f"message ({len(data)} bytes)")
+    if not topics and not ulog.logged_messages:  # nothing to measure, however it ended
         if not ulog.message_formats:
             raise LogError(f"{path}: truncated ULog: a header but no message definitions "
                            f"({len(data)} bytes)")
+        raise LogError(f"{path}: no sample of the topics designer reads (vehicle_status, "
+                       "vehicle_attitude, ...) and no logged message: a ULog cut before its "
+                       f"data, or not a flight log ({len(data)} bytes" + (f"; {cut})" if cut
+                                                                          else ")"))
     msgs = list(ulog.logged_messages)
     for tagged in getattr(ulog, "logged_messages_tagged", {}).values():
         msgs.extend(tagged)
@@ -140,7 +169,10 @@ def read_ulog(path: str | Path) -> FlightLog:
     )
     info = {k: str(v) for k, v in ulog.msg_info_dict.items()
             if k in ("ver_hw", "sys_name", "ver_sw", "sys_os_name")}
+    params = {k: float(v) for k, v in ulog.initial_parameters.items() if k in PARAMS}
+    damage = "; ".join(x for x in (cut, "pyulog found the ULog cut or corrupt"
+                                   if ulog.file_corruption else "") if x)
     return FlightLog(path=path, name=log_name(path), topics=topics, messages=messages,
                      duration=max(0.0, (ulog.last_timestamp - t0) * 1e-6), info=info,
-                     corrupt=bool(ulog.file_corruption))
+                     corrupt=bool(damage), damage=damage, params=params)
 

@@ -19,6 +19,7 @@ from designer.signals import Interval, Oscillation, Spectrum, in_intervals
 AXES = ("roll", "pitch", "yaw")
 WIDTH = 100
 LABEL_W = 18
+MIN_CELL = 8  # columns of a log's cell at the narrowest (its words wrap within it)
 NOTE = ("a / b / c = roll / pitch / yaw; over the airborne time (armed and not landed); attitude "
         "error = ZYX Euler angles of conj(q_d)*q; definitions in designer/flightlog/metrics.py")
 
@@ -121,6 +122,13 @@ def table_rows(m: LogMetrics, authority: np.ndarray | None = None) -> list[tuple
         counts[w.level] = counts.get(w.level, 0) + 1
     rows.append(("warnings, errors", ", ".join(f"{n} {lv}{'s' if n > 1 else ''}"
                                                for lv, n in counts.items()) or "none"))
+    short = {"vehicle_attitude": "attitude", "vehicle_torque_setpoint": "torque",
+             "actuator_motors": "motors"}
+    rows.append(("logged at [Hz]", ", ".join(f"{short[k]} {v:.3g}" for k, v in m.rates.items())
+                 or "n/a (no attitude, torque or motor topic)"))
+    rows.append(("slow logging", "none" if not m.slow_logging else "SLOW: " + ", ".join(
+        w.split(" ", 1)[0] for w in m.slow_logging) + " (below the control loop's rate; "
+        "their variations read low)"))
     return rows
 
 
@@ -131,13 +139,14 @@ def format_table(metrics: list[LogMetrics], authority: np.ndarray | None = None,
     per_log = [table_rows(m, authority) for m in metrics]
     labels = [r[0] for r in per_log[0]]
     lab_w = max(LABEL_W, max(len(x) for x in labels))
-    cell_w = max(16, (width - lab_w - 2 * len(metrics)) // len(metrics))
+    cell_w = max(MIN_CELL, (width - lab_w - 2 * len(metrics)) // len(metrics))
     content = max([len(n) for n in names] + [len(r[1]) for rows in per_log for r in rows])
     cell_w = min(cell_w, content)
     lines = ["  ".join(["METRIC".ljust(lab_w)] + [n[:cell_w].ljust(cell_w) for n in names])
              .rstrip(), "  ".join(["-" * lab_w] + ["-" * cell_w] * len(names))]
     for i, label in enumerate(labels):
-        cells = [textwrap.wrap(rows[i][1], cell_w) or [""] for rows in per_log]
+        cells = [textwrap.wrap(rows[i][1], cell_w, break_on_hyphens=False) or [""]
+                 for rows in per_log]
         for k in range(max(len(c) for c in cells)):
             parts = [(label if k == 0 else "").ljust(lab_w)]
             parts += [(c[k] if k < len(c) else "").ljust(cell_w) for c in cells]
@@ -145,26 +154,37 @@ def format_table(metrics: list[LogMetrics], authority: np.ndarray | None = None,
     return "\n".join(lines)
 
 
-def format_messages(metrics: list[LogMetrics], limit: int = 20) -> str:
-    """The logged messages of level warning or worse, per log."""
+def format_messages(metrics: list[LogMetrics], limit: int = 20, width: int = WIDTH) -> str:
+    """The logged messages of level warning or worse, per log, wrapped within ``width``."""
     out = []
     for name, m in zip(unique_names(metrics), metrics, strict=True):
         if not m.warnings:
             continue
         out.append(f"{name}: messages of level warning or worse")
         for w in m.warnings[:limit]:
-            out.append(f"  {w.t:8.2f} s  {w.level:<8} {w.text}")
+            out += textwrap.wrap(f"{w.t:8.2f} s  {w.level:<8} {w.text}", max(20, width - 2),
+                                 initial_indent="  ", subsequent_indent=" " * 23)
         if len(m.warnings) > limit:
             out.append(f"  ... and {len(m.warnings) - limit} more")
     return "\n".join(out)
 
 
-def report_text(metrics: list[LogMetrics], authority: np.ndarray | None = None) -> str:
-    """What ``designer log`` prints."""
-    parts = [format_table(metrics, authority), textwrap.fill(NOTE, WIDTH)]
-    msgs = format_messages(metrics)
-    if msgs:
-        parts.append(msgs)
+def format_slow_logging(metrics: list[LogMetrics], width: int = WIDTH) -> str:
+    """Per log, each metric topic logged slower than the control loop (the warnings)."""
+    out = []
+    for name, m in zip(unique_names(metrics), metrics, strict=True):
+        for w in m.slow_logging:
+            out += textwrap.wrap(f"{name}: {w}", width, subsequent_indent="  ")
+    return "\n".join(out)
+
+
+def report_text(metrics: list[LogMetrics], authority: np.ndarray | None = None,
+                width: int = WIDTH) -> str:
+    """What ``designer log`` prints, within ``width`` columns."""
+    parts = [format_table(metrics, authority, width), textwrap.fill(NOTE, width)]
+    for extra in (format_slow_logging(metrics, width), format_messages(metrics, width=width)):
+        if extra:
+            parts.append(extra)
     return "\n\n".join(parts)
 
 
@@ -182,6 +202,8 @@ def markdown(metrics: list[LogMetrics], authority: np.ndarray | None = None) -> 
     lines += ["", NOTE + ".", ""]
     for name, m in zip(names, metrics, strict=True):
         lines += [f"## {name}", "", f"`{m.log.path}`", ""]
+        lines += [f"**Logged slower than the control loop:** {w}." for w in m.slow_logging]
+        lines += [""] if m.slow_logging else []
         lines += [f"![attitude]({name}/attitude.png)", f"![torque]({name}/torque.png)",
                   f"![spectrum]({name}/spectrum.png)", ""]
         if m.warnings:

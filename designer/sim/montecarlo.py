@@ -66,7 +66,7 @@ from designer.sim.rival_tuning import (
 )
 from designer.sim.run import plant_config
 from designer.sim.scenarios import LOAD_MASS, get_scenario
-from designer.sim.simulate import Unstable, simulate
+from designer.sim.simulate import ERROR_LIMIT, OMEGA_LIMIT, Unstable, simulate
 
 CHUNK = 250  # flights per vectorised batch
 CONNECT_TIMEOUT = "10s"  # for the Dask client, once probe_scheduler found a scheduler there
@@ -405,7 +405,9 @@ def run_montecarlo(
             per[c] = {k: v[keep] for k, v in per[c].items()} if keep.size else {}
     elif failed:
         msg = "; ".join(
-            f"{c}: {b.size} of {n} flights diverged, e.g. flight {b[0]} with "
+            f"{c}: {b.size} of {n} flights diverged (beyond {OMEGA_LIMIT:g} rad/s or "
+            f"{math.degrees(ERROR_LIMIT):g} deg of error), e.g. flight {b[0]} (largest |body "
+            f"rate| {float(per[c]['max_rate'][b[0]]):.3g} rad/s) with "
             + ", ".join(f"{k}={np.round(v[b[0]], 4).tolist()}" for k, v in params.items())
             for c, b in failed.items()
         )

@@ -34,7 +34,14 @@ from designer.sim.rival_tuning import (
     tuned_omega,
 )
 from designer.sim.scenarios import Scenario, ScenarioError, get_scenario
-from designer.sim.simulate import SimResult, effective_config, simulate
+from designer.sim.simulate import (
+    ERROR_LIMIT,
+    OMEGA_LIMIT,
+    SimResult,
+    Unstable,
+    effective_config,
+    simulate,
+)
 
 DEFAULT_CONTROLLERS = ("ctsmbaadc", "ctsmbaadc_ff", "bssmc", "bssmc_sign", "tc", "tc_explicit",
                        "anftsmc", "px4")
@@ -241,6 +248,45 @@ def validate_scenario(sc: Scenario, design: Design, n_controllers: int, where: s
             raise ScenarioError(
                 f"{where}: scenario.sinusoid[{i}]: pitch offset + amplitude = "
                 f"{math.degrees(abs(sn.offset) + abs(sn.amplitude)):g} deg: {rule}")
+        if not sn.frequency < rate / 2:
+            raise ScenarioError(
+                f"{where}: scenario.sinusoid[{i}].frequency = {sn.frequency:g} Hz: must be "
+                f"below the loop's Nyquist frequency, {rate / 2:g} Hz (loop.rate_hz = "
+                f"{rate:g}): a reference the loop samples can only be slower")
+        peak = 2.0 * math.pi * sn.frequency * abs(sn.amplitude)
+        if peak > OMEGA_LIMIT:
+            raise ScenarioError(
+                f"{where}: scenario.sinusoid[{i}]: amplitude x 2 pi frequency = {peak:.3g} "
+                f"rad/s: the reference's rate must stay within {OMEGA_LIMIT:g} rad/s, beyond "
+                "which the simulator counts a flight as diverged")
+
+
+def divergence(res: SimResult, where: str) -> str:
+    """How flight 0 of a recorded result diverged: when it first left the simulator's limits
+    (|rate| <= OMEGA_LIMIT rad/s, |attitude error| <= ERROR_LIMIT rad, finite), by which axis
+    and how far, and its largest body rate."""
+    peak = float(np.nanmax(res.acc.max_rate)) if res.acc.max_rate.size else math.nan
+    tail = f"; largest |body rate| {peak:.3g} rad/s (seed {res.seed})"
+    tr = res.traj
+    if tr is None:
+        return f"{where}: the flight diverged{tail}"
+    e, r = np.abs(tr.error[:, 0, :]), np.abs(tr.eta_dot[:, 0, :])
+    nonfinite = ~(np.isfinite(e).all(axis=1) & np.isfinite(r).all(axis=1))
+    with np.errstate(invalid="ignore"):
+        out = nonfinite | (e.max(axis=1) > ERROR_LIMIT) | (r.max(axis=1) > OMEGA_LIMIT)
+    if not out.any():
+        return f"{where}: the flight diverged{tail}"
+    k = int(np.argmax(out))
+    if nonfinite[k]:
+        what = "a non-finite state"
+    elif r[k].max() > OMEGA_LIMIT:
+        a = int(np.argmax(r[k]))
+        what = f"{AXES[a]} rate {r[k, a]:.3g} rad/s > {OMEGA_LIMIT:g}"
+    else:
+        a = int(np.argmax(e[k]))
+        what = (f"{AXES[a]} attitude error {math.degrees(e[k, a]):.3g} deg > "
+                f"{math.degrees(ERROR_LIMIT):g}")
+    return f"{where}: the flight diverged at t = {tr.t[k]:.3g} s ({what}){tail}"
 
 
 def resolve_arguments(
@@ -335,16 +381,18 @@ def run_simulation(
         for c in steps(controllers, len(controllers), name, bars):
             if backend == "compiled" and kernel.supported(c, effective_config(sc, cfg)):
                 res = kernel.simulate_compiled(design, sc, cfg, n=1, seed=seed, record=True,
-                                               check=True, controller=c, precision=precision,
+                                               check=False, controller=c, precision=precision,
                                                rival_omega=tuned_omega(design, c, setups[name]))
             else:
                 ctrl = make_controller(c, design, 1, setups[name])
                 if backend == "compiled" and c in kernel.CTSM_VARIANTS:  # the C, on any plant
                     ctrl = CCoreController(design, 1, kernel.CTSM_VARIANTS[c], precision)
-                res = simulate(design, sc, ctrl, cfg, n=1, seed=seed, record=True, check=True,
-                               progress=progress)
+                res = simulate(design, sc, ctrl, cfg, n=1, seed=seed, record=True,
+                               check=False, progress=progress)
                 if isinstance(ctrl, CCoreController):
                     res.extra["c_library"] = str(ctrl.lib)
+            if res.extra["unstable"].size:  # said with when and how it left the limits
+                raise Unstable(divergence(res, f"{name}/{c}"))
             runs[name][c] = res
             mets[name][c] = flight_metrics(res)
         tables[name] = M.table2_rows({c: {k: np.array(v) for k, v in m.items()}

@@ -40,6 +40,14 @@ TOML schema (angles in degrees, times in seconds, torques in N m, body FRD axes)
     [scenario.load]                          # optional point mass fixed to the body
     mass = 0.117                             # kg
     position = [0.0, 0.225, 0.0]             # m, body FRD
+
+Refused when read, naming the key (:class:`ScenarioError`): a step ``time`` or disturbance
+``start`` outside [0, duration], a ``stop`` before its ``start``, a negative frequency, angles
+(step values, amplitudes, offsets, the initial roll and yaw) beyond 180 deg, torques beyond
+:data:`MAX_TORQUE` N m, a load beyond :data:`MAX_LOAD_MASS` kg or :data:`MAX_LOAD_ARM` m.
+With the design (:func:`designer.sim.run.validate_scenario`): frequencies at or above the
+loop's Nyquist, a sinusoid whose rate amplitude exceeds the simulator's divergence limit, the
+pitch's singularity and the sample count.
 """
 
 from __future__ import annotations
@@ -57,6 +65,10 @@ from designer.attitude import wrap_angle
 from designer.design import AXES, Design
 
 DEG = math.pi / 180.0
+MAX_ANGLE_DEG = 180.0  # |step value|, |amplitude|, |offset|, |initial roll and yaw|
+MAX_TORQUE = 100.0  # N m, per axis of a disturbance (the C core's torque_max bound)
+MAX_LOAD_MASS = 100.0  # kg
+MAX_LOAD_ARM = 10.0  # m, per axis of the load's position
 
 
 @dataclass(frozen=True)
@@ -254,6 +266,21 @@ def _vec(where: str, key: str, v: Any) -> tuple[float, float, float]:
     return tuple(_num(where, f"{key}[{i}]", x) for i, x in enumerate(v))  # type: ignore[return-value]
 
 
+def _bounded(where: str, key: str, v: float, lo: float, hi: float, unit: str,
+             why: str = "") -> float:
+    """``v`` unless it lies outside [lo, hi] (then ScenarioError naming the key and rule)."""
+    if not lo <= v <= hi:
+        raise ScenarioError(f"{where}: {key} = {v:g}: must be within [{lo:g}, {hi:g}] {unit}"
+                            + (f" ({why})" if why else ""))
+    return v
+
+
+def _angle(where: str, key: str, v: Any) -> float:
+    """A finite angle in degrees within +-MAX_ANGLE_DEG, in radians."""
+    x = _num(where, key, v)
+    return _bounded(where, key, x, -MAX_ANGLE_DEG, MAX_ANGLE_DEG, "deg") * DEG
+
+
 def _axis(where: str, key: str, v: Any) -> int:
     if v not in AXES:
         raise ScenarioError(f"{where}: {key} = {v!r}: must be one of {', '.join(AXES)}")
@@ -292,6 +319,9 @@ def scenario_from_dict(data: dict[str, Any], source: str = "<dict>") -> Scenario
     if duration <= 0:
         raise ScenarioError(f"{source}: scenario.duration = {duration!r}: must be > 0")
     eta0 = _vec(source, "scenario.initial_attitude", s.get("initial_attitude", [0, 0, 0]))
+    for i in (0, 2):  # pitch: (-90, 90), refused with the design (run.validate_scenario)
+        _bounded(source, f"scenario.initial_attitude[{i}]", eta0[i], -MAX_ANGLE_DEG,
+                 MAX_ANGLE_DEG, "deg")
     filt = s.get("filter", True)
     if not isinstance(filt, bool):
         raise ScenarioError(f"{source}: scenario.filter = {filt!r}: must be true or false")
@@ -309,34 +339,47 @@ def scenario_from_dict(data: dict[str, Any], source: str = "<dict>") -> Scenario
     for i, st in enumerate(s.get("step", [])):
         where = f"scenario.step[{i}]"
         _check_keys(source, st, {"time", "axis", "value"}, where)
-        steps.append(Step(_num(source, f"{where}.time", st.get("time")),
-                          _axis(source, f"{where}.axis", st.get("axis")),
-                          _num(source, f"{where}.value", st.get("value")) * DEG))
+        t = _bounded(source, f"{where}.time", _num(source, f"{where}.time", st.get("time")),
+                     0.0, duration, "s", "the scenario's [0, duration]")
+        steps.append(Step(t, _axis(source, f"{where}.axis", st.get("axis")),
+                          _angle(source, f"{where}.value", st.get("value"))))
     sins = []
     for i, sn in enumerate(s.get("sinusoid", [])):
         where = f"scenario.sinusoid[{i}]"
         _check_keys(source, sn, {"axis", "amplitude", "frequency", "phase", "offset"}, where)
+        f = _num(source, f"{where}.frequency", sn.get("frequency"))
+        if f < 0:
+            raise ScenarioError(f"{source}: {where}.frequency = {f:g}: must be >= 0 Hz")
         sins.append(Sinusoid(_axis(source, f"{where}.axis", sn.get("axis")),
-                             _num(source, f"{where}.amplitude", sn.get("amplitude")) * DEG,
-                             _num(source, f"{where}.frequency", sn.get("frequency")),
+                             _angle(source, f"{where}.amplitude", sn.get("amplitude")), f,
                              _num(source, f"{where}.phase", sn.get("phase", 0.0)) * DEG,
-                             _num(source, f"{where}.offset", sn.get("offset", 0.0)) * DEG))
+                             _angle(source, f"{where}.offset", sn.get("offset", 0.0))))
     dists = []
     for i, d in enumerate(s.get("disturbance", [])):
         where = f"scenario.disturbance[{i}]"
         _check_keys(source, d, {"start", "stop", "torque"}, where)
-        dists.append(Disturbance(_num(source, f"{where}.start", d.get("start", 0.0)),
-                                 _vec(source, f"{where}.torque", d.get("torque")),
-                                 _num(source, f"{where}.stop", d.get("stop", math.inf))
-                                 if "stop" in d else math.inf))
+        start = _bounded(source, f"{where}.start", _num(source, f"{where}.start",
+                                                         d.get("start", 0.0)),
+                         0.0, duration, "s", "the scenario's [0, duration]")
+        stop = _num(source, f"{where}.stop", d["stop"]) if "stop" in d else math.inf
+        if stop < start:
+            raise ScenarioError(f"{source}: {where}.stop = {stop:g}: must be >= its start "
+                                f"({start:g} s)")
+        torque = _vec(source, f"{where}.torque", d.get("torque"))
+        for k, x in enumerate(torque):
+            _bounded(source, f"{where}.torque[{k}]", x, -MAX_TORQUE, MAX_TORQUE, "N m")
+        dists.append(Disturbance(start, torque, stop))
     load = None
     if "load" in s:
         ld = s["load"]
         _check_keys(source, ld, {"mass", "position"}, "scenario.load")
-        mass = _num(source, "scenario.load.mass", ld.get("mass"))
-        if mass < 0:
-            raise ScenarioError(f"{source}: scenario.load.mass = {mass!r}: must be >= 0")
-        load = Load(mass, _vec(source, "scenario.load.position", ld.get("position")))
+        mass = _bounded(source, "scenario.load.mass", _num(source, "scenario.load.mass",
+                                                           ld.get("mass")),
+                        0.0, MAX_LOAD_MASS, "kg")
+        pos = _vec(source, "scenario.load.position", ld.get("position"))
+        for k, x in enumerate(pos):
+            _bounded(source, f"scenario.load.position[{k}]", x, -MAX_LOAD_ARM, MAX_LOAD_ARM, "m")
+        load = Load(mass, pos)
     return Scenario(
         name=name, duration=duration, initial_attitude=tuple(x * DEG for x in eta0),  # type: ignore[arg-type]
         steps=tuple(steps), sinusoids=tuple(sins), disturbances=tuple(dists), load=load,
