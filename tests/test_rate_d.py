@@ -48,10 +48,21 @@ def test_defaults_are_the_paper_law_and_old_files_still_load() -> None:
 ])
 def test_bad_values_are_refused_naming_the_key(key: str, value: str, words: str) -> None:
     data = tomllib.loads(design_to_toml(D))
+    data["controller"]["rate_d"] = [0.5, 0.0, 0.0]  # the D term on: its cut-off is used
     data["controller"][key] = tomllib.loads(f"v = {value}")["v"]
     with pytest.raises(DesignError) as e:
         design_from_dict(data, "x.toml")
     assert f"controller.{key}" in str(e.value) and words in str(e.value)
+
+
+def test_the_cut_off_s_nyquist_rule_applies_only_while_the_d_term_is_on() -> None:
+    """A 50 Hz loop with no D term loads whatever rate_d_cutoff says (it is not used)."""
+    data = tomllib.loads(design_to_toml(D))
+    data["loop"].update(rate_hz=50.0, dt_max=0.05)
+    assert design_from_dict(data, "x.toml").controller.rate_d_cutoff == 30.0  # > 25 Hz
+    data["controller"]["rate_d"] = [0.5, 0.0, 0.0]
+    with pytest.raises(DesignError, match=r"rate_d_cutoff = 30\.0: must be <= loop\.rate_hz / 2"):
+        design_from_dict(data, "x.toml")
 
 
 def test_discrete_derivative_of_a_ramp_converges_to_its_slope() -> None:
