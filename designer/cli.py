@@ -310,7 +310,11 @@ def cmd_verify(args: argparse.Namespace) -> int:
 
     design = load_design(args.design)
     if not Path(args.dir).is_dir():
-        _err(f"{args.dir}: no such directory; run `designer generate -o {args.dir}` first")
+        if Path(args.dir).exists():
+            _err(f"{args.dir}: not a directory; verify reads the folder `designer generate -o "
+                 "DIR` wrote (the design is --design FILE)")
+        else:
+            _err(f"{args.dir}: no such directory; run `designer generate -o {args.dir}` first")
         return EXIT_USAGE
     try:
         info = inspect_output(args.dir)
@@ -460,13 +464,15 @@ def _tune_log(spec) -> Callable:  # noqa: ANN001 - a TuneSpec
     return log
 
 
-def _tuned_file_problem(output: Path | None, out: Path, start: str | None) -> str | None:
+def _tuned_file_problem(output: str | None, out: Path, start: str | None) -> str | None:
     """Why the tuned design cannot be written to ``output`` (tune's -o; None: OUT/tuned.toml):
     the start design itself, an existing file that tune did not write (its first line is not
     tune_report.MARKER), or a path :func:`_file_target_problem` refuses."""
     from designer.tune_report import MARKER, written_by_tune
 
-    path, option = (output, "-o") if output is not None else (out / "tuned.toml", "--out")
+    if output is not None and not output.strip():
+        return "-o: empty path; name a file, e.g. tuned.toml"
+    path, option = (Path(output), "-o") if output is not None else (out / "tuned.toml", "--out")
     if output is not None:
         reason = _file_target_problem(path, "-o", "tuned.toml")
         if reason:
@@ -486,6 +492,7 @@ def _tuned_file_problem(output: Path | None, out: Path, start: str | None) -> st
 
 def cmd_tune(args: argparse.Namespace) -> int:
     from designer.sim.montecarlo import SchedulerError, dask_client, scheduler_address
+    from designer.sim.run import validate_scenario
     from designer.sim.scenarios import ScenarioError, get_scenario
     from designer.tune import (
         CUTOFF_RANGE,
@@ -516,15 +523,15 @@ def cmd_tune(args: argparse.Namespace) -> int:
         names: list[str] = []
         for s in args.scenario or ["hover+load"]:
             names += SCENARIO_SETS.get(s, (s,))
-        for s in names:
-            get_scenario(s)
+        for s in names:  # the Monte-Carlo flights record nothing: one "controller" of memory
+            validate_scenario(get_scenario(s), design, 1, s)
         if len(set(names)) != len(names):
             raise TuneError(f"--scenario: {', '.join(names)}: a scenario given twice")
     except (TuneError, ScenarioError) as exc:
         _err(str(exc))
         return EXIT_USAGE
-    reason = _output_dir_problem(out, "--out") or _tuned_file_problem(
-        Path(args.output) if args.output is not None else None, out, args.design)
+    reason = _output_dir_problem(out, "--out") or _tuned_file_problem(args.output, out,
+                                                                      args.design)
     if reason:  # before the search, so that an hour of it never ends in a refusal
         _err(reason)
         return EXIT_USAGE

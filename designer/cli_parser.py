@@ -59,6 +59,13 @@ def _axes_list(text: str) -> tuple[str, ...]:
     return names
 
 
+# what the help texts list (tests/test_bad_inputs_round3.py holds them equal to
+# designer.analysis.CHECKS and designer.sim.scenarios.BUILTIN, which take seconds to import)
+CHECK_ROWS = ("Lemma 1 exponents", "Hurwitz (manifold)", "Positivity", "Nonsingularity",
+              "Actuators", "FTDO convergence", "Reaching time", "Discrete closed loop",
+              "Small-signal gain", "Deployed closed loop", "Loop timing", "PX4 names")
+SCENARIOS = ("stabilisation", "tracking", "load", "hover")
+
 MAX_CASES = 100_000  # verify: ~7 kB per case (0.7 GB, about a minute at the bound)
 MAX_WORKERS = 256
 MAX_SEED = 2**63 - 1
@@ -106,8 +113,9 @@ def build_parser(handlers: Mapping[str, Callable[[argparse.Namespace], int]]
     s = sub.add_parser(
         "check",
         help="check the stability conditions of a design",
-        description="Check Lemma 1, Hurwitz, positivity, nonsingularity, observer "
-        "convergence, reaching time and the discrete closed loop.",
+        description="Run every check row on the design and print PASS, WARN or FAIL with the "
+        "measured value (and the fix of a WARN or FAIL): " + ", ".join(CHECK_ROWS) + ".  The "
+        "table fits the terminal (COLUMNS; 80 columns when unknown, at most 100).",
     )
     s.add_argument("design", nargs="?", help="design TOML (default: the built-in paper design)")
     s.add_argument("--json", action="store_true", help="machine-readable output")
@@ -146,8 +154,11 @@ def build_parser(handlers: Mapping[str, Callable[[argparse.Namespace], int]]
     s.set_defaults(func=handlers["generate"])
 
     s = sub.add_parser("verify", help="compile the generated C and compare it with Python",
-                       description="Compile DIR/c with gcc (float32, float64), load it with "
-                       "ctypes and compare one step with the Python references.")
+                       description="Check every file of DIR against its manifest, then compile "
+                       "every copy of the core with gcc -Werror: DIR/c (float32, float64) and "
+                       "the PX4 module's copy DIR/px4/<module>/<prefix>_f32.c, the one that "
+                       "flies; load each with ctypes and compare one step with the casadi graph "
+                       "and the Python reference on random states.")
     s.add_argument("dir", nargs="?", default="generated",
                    help="directory written by `designer generate` (default: generated)")
     s.add_argument("--design", help="design TOML the code was generated from (default: built-in)")
@@ -162,8 +173,8 @@ def build_parser(handlers: Mapping[str, Callable[[argparse.Namespace], int]]
                        "tables on stdout, CSV/markdown/plots in --out, optional Monte-Carlo.")
     s.add_argument("design", nargs="?", help="design TOML (default: the built-in paper design)")
     s.add_argument("--scenario", action="append", metavar="NAME|FILE",
-                   help="stabilisation, tracking, load or a scenario TOML (repeatable; "
-                   "default: all three)")
+                   help=f"{', '.join(SCENARIOS)} (a 20 s level hover) or a scenario TOML "
+                   "(repeatable; default: the paper's stabilisation, tracking and load)")
     s.add_argument("--controllers", type=_controller_list, metavar="LIST",
                    help="comma-separated: ctsmbaadc,ctsmbaadc_ff,bssmc,bssmc_sign,tc,"
                    "tc_explicit,anftsmc,px4 (default: all)")
@@ -189,8 +200,10 @@ def build_parser(handlers: Mapping[str, Callable[[argparse.Namespace], int]]
                                                   "only slow the run down"), default=1,
                    help="threads/processes for the Monte-Carlo (default 1)")
     s.add_argument("--scheduler", metavar="ADDRESS",
-                   help="run the Monte-Carlo on the Dask cluster of this scheduler, e.g. "
-                   "tcp://10.0.0.5:8786 (same numbers as in this process)")
+                   help="with --montecarlo: run it on the Dask cluster of this scheduler, "
+                   "[tcp://]HOST:PORT, e.g. tcp://10.0.0.5:8786 (same numbers as in this "
+                   "process); connected to before anything runs, a wrong address refused in "
+                   "seconds")
     s.add_argument("--backend", choices=("compiled", "numpy"), default="compiled",
                    help="rigid-plant flights in the compiled kernel, CTSMBAADC being the "
                    "generated C core (default), or the numpy model and oracle they are checked "
@@ -242,7 +255,8 @@ def build_parser(handlers: Mapping[str, Callable[[argparse.Namespace], int]]
                    help="worker processes of the LocalCluster on this machine (default: 2, or "
                    "the cores if fewer; 1 runs in this process)")
     s.add_argument("--scheduler", metavar="ADDRESS",
-                   help="an existing Dask cluster's scheduler, e.g. tcp://10.0.0.5:8786")
+                   help="an existing Dask cluster's scheduler, [tcp://]HOST:PORT, e.g. "
+                   "tcp://10.0.0.5:8786 (a wrong address is refused in seconds)")
     s.add_argument("--no-linear-zone", action="store_true",
                    help="keep the start design's controller.linear_zone")
     s.add_argument("--no-nu", action="store_true",
@@ -299,7 +313,9 @@ def build_parser(handlers: Mapping[str, Callable[[argparse.Namespace], int]]
                    help="search observer.L per axis (roll, pitch, yaw), each in the L range; "
                    "always so when the start design has L per axis")
     s.add_argument("-o", "--output", metavar="TUNED.toml",
-                   help="the tuned design file (default DIR/tuned.toml)")
+                   help="the tuned design file (default DIR/tuned.toml); its folder must "
+                   "exist, and it may not be the start design nor an existing file tune did "
+                   "not write (one whose first line is not '# Tuned by `designer tune`')")
     s.add_argument("--out", default="tune", metavar="DIR",
                    help="folder of the report, Pareto front and trials (default: tune)")
     s.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
@@ -320,7 +336,9 @@ def build_parser(handlers: Mapping[str, Callable[[argparse.Namespace], int]]
                        "per log: flight phases, attitude-error RMS/max and ISE, torque-setpoint "
                        "IADU and variation, motor variation and saturation, the dominant "
                        "oscillation per axis, failsafes and warnings.")
-    s.add_argument("ulog", nargs="+", metavar="ULOG", help="PX4 log file(s), .ulg or .ulg.xz")
+    s.add_argument("ulog", nargs="+", metavar="ULOG",
+                   help="PX4 log file(s), .ulg or .ulg.xz; a log cut short is read up to the "
+                   "cut, a topic logged slower than the control loop is warned about")
     s.add_argument("--design", help="design TOML: also give torques in N m (PX4 allocator)")
     s.add_argument("--out", metavar="DIR",
                    help="also write DIR/summary.md and DIR/<log>/ (CSV, PNG plots)")

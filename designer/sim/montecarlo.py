@@ -208,12 +208,13 @@ def _recv(sock: socket.socket, n: int) -> bytes:
     return out
 
 
-def probe_scheduler(address: str, timeout: float = PROBE_TIMEOUT) -> None:
+def probe_scheduler(address: str, timeout: float | None = None) -> None:
     """Refuse (SchedulerError, within ``timeout`` per step) an address where no Dask scheduler
     answers: nothing listening, no answer, or a peer whose first message is not the small
     framed handshake a Dask server sends on every new connection (8-byte length, frame count
     and lengths, a msgpack map naming its Python version).  A tls:// address is only connected
     to (its greeting is encrypted); the client's own timeout covers the rest."""
+    timeout = PROBE_TIMEOUT if timeout is None else timeout
     addr = scheduler_address(address)
     scheme, _, rest = addr.partition("://")
     host, _, port = rest.rpartition(":")
@@ -262,7 +263,8 @@ def probe_scheduler(address: str, timeout: float = PROBE_TIMEOUT) -> None:
 @contextlib.contextmanager
 def _sigint_ignored() -> Iterator[None]:
     """SIGINT ignored in the processes started meanwhile (they inherit it): a Ctrl-C then
-    reaches only this process, which stops the LocalCluster itself, quietly."""
+    reaches only this process, which stops the LocalCluster itself, quietly (one pressed in
+    the second or two the cluster takes to start is not seen)."""
     try:
         old = signal.signal(signal.SIGINT, signal.SIG_IGN)
     except ValueError:  # not the main thread: nothing to change
