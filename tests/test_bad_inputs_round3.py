@@ -495,7 +495,8 @@ def test_help_lists_every_scenario_and_check_and_says_what_verify_compiles(capsy
 
 def test_tables_fit_the_terminal(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.delenv("COLUMNS", raising=False)
-    assert terminal_width(open(os.devnull, "w")) == 80  # noqa: SIM115 - not a terminal
+    with open(os.devnull, "w") as not_a_terminal:
+        assert terminal_width(not_a_terminal) == 80
     monkeypatch.setenv("COLUMNS", "57")
     assert terminal_width(sys.stdout) == 57
     monkeypatch.setenv("COLUMNS", "12")
