@@ -219,7 +219,7 @@ def _fmt(value: Any) -> str:
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, str):
-        return json.dumps(value)
+        return json.dumps(value, ensure_ascii=False)
     if isinstance(value, int) and abs(value) > 10**20:
         return f"{str(value)[:12]}... ({len(str(abs(value)))} digits)"
     if isinstance(value, datetime.date | datetime.time):

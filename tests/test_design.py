@@ -2,9 +2,17 @@
 
 from __future__ import annotations
 
+import tomllib
+
 import pytest
 
-from designer.design import DesignError, default_design, design_from_dict, load_design
+from designer.design import (
+    DesignError,
+    default_design,
+    design_from_dict,
+    design_to_toml,
+    load_design,
+)
 
 
 def test_default_is_the_paper(design):
@@ -87,3 +95,11 @@ def test_not_toml(tmp_path):
 def test_unreadable(tmp_path):
     with pytest.raises(DesignError, match="cannot read design file"):
         load_design(tmp_path / "absent.toml")
+
+
+def test_a_refused_string_is_shown_as_typed() -> None:
+    """Messages quote a string value as the file has it: é, not \\u00e9."""
+    doc = tomllib.loads(design_to_toml(default_design()))
+    doc["module"]["name"] = "ctsm_é"
+    with pytest.raises(DesignError, match='module.name = "ctsm_é": must be a lower-case'):
+        design_from_dict(doc, "u.toml")
