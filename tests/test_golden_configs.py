@@ -1,9 +1,10 @@
 """Golden output for every generator configuration a user can pick besides the default.
 
 generated/ is the built-in design's output in the default configuration (PX4 API main,
-external layout, exact maths; tests/test_generated_in_sync.py).  Each tree under
-tests/golden/<config>/ is the output, manifest included, with one choice of
-`designer generate` changed from the default:
+external layout, exact maths; tests/test_generated_in_sync.py).  Each folder
+tests/golden/<config>/ holds the files, and the manifest, of the output with one choice of
+`designer generate` changed from the default that differ from generated/; every other file of
+that output must equal generated/'s byte for byte (so no copy of an unchanged file is kept):
 
 * ``px4-v1.16``: ``--px4-api v1.16`` (the module class on ``ModuleBase<T>``);
 * ``in-tree``: ``--px4-layout in-tree`` (no ``EXTERNAL`` in CMakeLists.txt, the .px4board line);
@@ -27,11 +28,12 @@ import pytest
 
 from designer.codegen import generate_files
 from designer.codegen.config import MATH_MODES
-from designer.codegen.output import MANIFEST, manifest_text, write_tree
+from designer.codegen.output import MANIFEST, manifest_text
 from designer.codegen.px4 import APIS, DEFAULT_API, LAYOUTS
 from designer.design import default_design
 
 GOLDEN = Path(__file__).resolve().parent / "golden"
+GENERATED = Path(__file__).resolve().parents[1] / "generated"
 REFRESH = "python -m pytest tests/test_golden_configs.py --update-generated"
 
 # config name -> the generate_files options it changes from the default
@@ -63,19 +65,32 @@ def _differences(expected: dict[str, bytes], on_disk: dict[str, bytes]) -> list[
     return lines
 
 
+def _write_golden(root: Path, files: dict[str, bytes]) -> None:
+    """Rewrite ``root`` with exactly ``files`` (relative path -> bytes)."""
+    for p in sorted(root.rglob("*"), reverse=True) if root.is_dir() else []:
+        p.unlink() if p.is_file() else p.rmdir()
+    for rel, data in files.items():
+        (root / rel).parent.mkdir(parents=True, exist_ok=True)
+        (root / rel).write_bytes(data)
+
+
 @pytest.mark.parametrize("config", sorted(CONFIGS))
 def test_golden_tree_matches_the_generator(config, design, request):
     files = generate_files(design, **CONFIGS[config])
     root = GOLDEN / config
-    if request.config.getoption("--update-generated"):
-        write_tree(files, root, force=True)
-    assert root.is_dir(), f"no golden tree {root}; create it with `{REFRESH}`"
     data = {rel: text.encode("utf-8") for rel, text in files.items()}
-    expected = {**data, MANIFEST: manifest_text(data).encode("utf-8")}
-    diff = _differences(expected, _tree(root))
+    default = _tree(GENERATED)
+    own = {rel: b for rel, b in data.items() if default.get(rel) != b}
+    own[MANIFEST] = manifest_text(data).encode("utf-8")
+    if request.config.getoption("--update-generated"):
+        _write_golden(root, own)
+    assert root.is_dir(), f"no golden tree {root}; create it with `{REFRESH}`"
+    diff = _differences(own, _tree(root))
     flags = " ".join(f"--{k.replace('_', '-')} {v}" for k, v in CONFIGS[config].items())
     assert not diff, (f"tests/golden/{config} (designer generate {flags}) is out of date:\n  "
-                      + "\n  ".join(diff) + f"\nrefresh with `{REFRESH}`")
+                      + "\n  ".join(diff) + f"\n(the other files equal generated/'s); refresh "
+                      f"with `{REFRESH}`")
+    assert set(data) - set(own) <= set(default)  # the rest is generated/'s, byte for byte
 
 
 def test_every_choice_has_a_golden_tree():
