@@ -183,8 +183,10 @@ def test_bad_input(case: Case, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
 
 
 def test_corpus_size() -> None:
-    """Issue 22 asks 40 new cases across the classes: this corpus and the tests below."""
+    """At least 40 cases across the classes, and the README states how many."""
     assert len(CASES) >= 40
+    readme = (Path(__file__).parents[1] / "README.md").read_text(encoding="utf-8")
+    assert f"{len(CASES)} more for" in readme
 
 
 # ----------------------------------------------------------------------------- tune -o
