@@ -17,8 +17,8 @@ from designer.analysis.positivity import check_nonsingular, check_positivity, ne
 from designer.analysis.reaching import check_reaching
 
 
-def test_builtin_design_all_pass_but_the_inert_reaching_law_and_the_yaw_cycle(design):
-    results = run_checks(design)
+def test_builtin_design_all_pass_but_the_inert_reaching_law_and_the_yaw_cycle(builtin_checks):
+    results = list(builtin_checks)  # run_checks(default_design()), once per test process
     verdicts = {r.check: r.verdict for r in results}
     assert verdicts.pop("Reaching time") is Verdict.WARN
     # the paper's yaw gains against 20 ms motors: a 9 Hz cycle of 7 % of torque_max

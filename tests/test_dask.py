@@ -56,10 +56,11 @@ def test_worker_count_does_not_change_the_result(client) -> None:
     assert one == threads == cluster
 
 
-def test_tune_in_process_equals_two_dask_workers(client) -> None:
+def test_tune_in_process_equals_two_dask_workers(client, checks_once) -> None:
     """Checks + Monte-Carlo of the generated C, tiny (the start and 2 candidates, 3 flights x
     1 s, the limit-cycle hovers 8 s at 3 noise seeds), in process and on the 2-worker
-    LocalCluster: the same candidates, the same numbers."""
+    LocalCluster: the same candidates, the same numbers (in process, the start design's check
+    rows are those computed once for the session; the workers run every check)."""
     d = default_design()
     spec = TuneSpec(plant="rigid", budget=2, batch=2, flights=3, duration=1.0, seed=2)
     here = run_tune(d, spec)
@@ -77,7 +78,8 @@ def test_tune_in_process_equals_two_dask_workers(client) -> None:
     assert math.isclose(here.start.score["J"], 1.2)
 
 
-def test_simulate_montecarlo_on_a_scheduler_address(client, tmp_path, monkeypatch) -> None:
+def test_simulate_montecarlo_on_a_scheduler_address(client, tmp_path, monkeypatch,
+                                                    checks_once) -> None:
     """`designer simulate --montecarlo N --scheduler ADDRESS` (an existing cluster, here the
     LocalCluster's scheduler on loopback): the same montecarlo.json as without it."""
     import json

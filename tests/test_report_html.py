@@ -3,20 +3,21 @@ and, on a real `designer report`, in a headless browser (Debian's chromium) that
 
 from __future__ import annotations
 
+import io
 import json
 import os
 import shutil
 import struct
 import subprocess
-import sys
+from collections.abc import Iterator
+from contextlib import contextmanager, redirect_stderr, redirect_stdout
 from html.parser import HTMLParser
 from pathlib import Path
 
 import pytest
+from fixtures_shared import builtin_checks_reused
 
-from designer.analysis import run_checks
-from designer.cli import check_table
-from designer.design import default_design
+from designer.cli import check_table, main
 from designer.sim.report import CHECK_COLUMNS, _md_table, md_to_html
 
 HEADERS = [h for _, h in CHECK_COLUMNS]
@@ -77,16 +78,16 @@ TRICKY = {"check": "Tricky | name", "verdict": "WARN",
           "fix": "_keep_ **these** &amp; a\\|b", "rule": "|s0|/nu <= 1 s"}
 
 
-def test_check_table_columns_are_designer_checks() -> None:
+def test_check_table_columns_are_designer_checks(builtin_checks) -> None:
     """`designer check` prints CHECK, VERDICT, DETAILS (the value, then the fix); the report
     has the same columns in that order, and the rule after them."""
-    rows = [r.to_dict() for r in run_checks(default_design())]
+    rows = [r.to_dict() for r in builtin_checks]
     assert check_table(rows).splitlines()[0].split() == ["CHECK", "VERDICT", "DETAILS"]
     assert HEADERS == ["CHECK", "VERDICT", "VALUE", "FIX", "RULE"]
 
 
-def test_check_table_columns_and_cells_survive_markdown() -> None:
-    rows = [r.to_dict() for r in run_checks(default_design())] + [TRICKY]
+def test_check_table_columns_and_cells_survive_markdown(builtin_checks) -> None:
+    rows = [r.to_dict() for r in builtin_checks] + [TRICKY]
     t = parse_tables(md_to_html("## Checks\n\n" + _md_table(rows) + "\n"))
     table = check_table_of(t)
     assert [c for _, c in table[0]] == HEADERS and {tag for tag, _ in table[0]} == {"th"}
@@ -140,23 +141,37 @@ def chromium(*args: str, profile: Path) -> subprocess.CompletedProcess:
 
 
 @pytest.fixture(scope="module")
-def report_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """`designer simulate` (one short scenario, with figures) then `designer report`."""
-    out = tmp_path_factory.mktemp("report") / "sim"
-    designer = [sys.executable, "-m", "designer.cli"]
-    r = subprocess.run([*designer, "simulate", "--scenario", "stabilisation", "--controllers",
-                        "ctsmbaadc,px4", "--plant", "euler", "-q", "--out", str(out)],
-                       capture_output=True, text=True, timeout=600)
-    assert r.returncode == 0, r.stderr
-    r = subprocess.run([*designer, "report", "--out", str(out)], capture_output=True, text=True,
-                       timeout=600)
-    assert r.returncode == 0, r.stderr
-    assert r.stdout.split() == [str(out / "report.md"), str(out / "report.html")]
+def report_dir(tmp_path_factory: pytest.TempPathFactory, builtin_checks) -> Path:
+    """`designer simulate` (one short scenario: the stabilisation's first 2 s, with figures)
+    then `designer report`, both in-process (the page is under test, not the process), the
+    built-in design's check rows those of the session."""
+    root = tmp_path_factory.mktemp("report")
+    out, sc = root / "sim", root / "short.toml"
+    sc.write_text('[scenario]\nname = "short"\nduration = 2.0\n'
+                  'initial_attitude = [20.0, -20.0, 15.0]\n')
+    with builtin_checks_reused(builtin_checks), _captured() as (stdout, stderr):
+        code = main(["simulate", "--scenario", str(sc), "--controllers", "ctsmbaadc,px4",
+                     "--plant", "euler", "-q", "--out", str(out)])
+        assert code == 0, stderr.getvalue()
+        stdout.seek(0)
+        stdout.truncate()
+        code = main(["report", "--out", str(out)])
+        assert code == 0, stderr.getvalue()
+    assert stdout.getvalue().split() == [str(out / "report.md"), str(out / "report.html")]
     return out
 
 
+@contextmanager
+def _captured() -> Iterator[tuple[io.StringIO, io.StringIO]]:
+    """sys.stdout and sys.stderr into strings (a module fixture has no capsys)."""
+    out, err = io.StringIO(), io.StringIO()
+    with redirect_stdout(out), redirect_stderr(err):
+        yield out, err
+
+
 @needs_chromium
-def test_report_html_rendered_by_chromium(report_dir: Path, tmp_path: Path) -> None:
+def test_report_html_rendered_by_chromium(report_dir: Path, tmp_path: Path,
+                                          builtin_checks) -> None:
     page = tmp_path / "probed.html"  # a copy beside the figures, with the probe appended
     html = (report_dir / "report.html").read_text(encoding="utf-8")
     assert html.count("</body>") == 1
@@ -167,7 +182,7 @@ def test_report_html_rendered_by_chromium(report_dir: Path, tmp_path: Path) -> N
     t = parse_tables(dom)
     table = check_table_of(t)
     assert [c for _, c in table[0]] == HEADERS
-    expected = [r.to_dict() for r in run_checks(default_design())]
+    expected = [r.to_dict() for r in builtin_checks]
     assert len(table) == len(expected) + 1
     for row, cells in zip(expected, table[1:], strict=True):
         assert [c for _, c in cells] == [" ".join(row[k].split()) for k, _ in CHECK_COLUMNS]
@@ -177,7 +192,7 @@ def test_report_html_rendered_by_chromium(report_dir: Path, tmp_path: Path) -> N
         for row in rows:
             for _, cell in row:
                 assert "\\|" not in cell, cell
-    assert t.titles.count("Simulation") == 1  # Table II of the stabilisation
+    assert t.titles.count("Simulation") == 1  # Table II of the one scenario
 
     probe = json.loads(dom.split('<pre id="probe">', 1)[1].split("</pre>", 1)[0]
                        .replace("&quot;", '"').replace("&amp;", "&"))

@@ -235,10 +235,11 @@ def test_worst_cycles_per_axis_over_the_seeds(monkeypatch: pytest.MonkeyPatch) -
     assert tune.score(ref, ref, Objective(), tmax)["constraints"][2] == 0.0
 
 
-def test_hover_seeds_are_the_flights_of_simulate_seed() -> None:
+def test_hover_seeds_are_the_flights_of_simulate_seed(checks_once) -> None:
     """The real evaluation on the SIH preset (the paper's gains, tiny Monte-Carlo): one hover
     per noise seed seed .. seed+2, each the flight `designer simulate --seed S` makes (the same
-    detector), the constraint's cycles the worst per axis; deterministic."""
+    detector), the constraint's cycles the worst per axis; deterministic (the flights: the
+    design's checks run once, the three evaluations share their rows)."""
     from designer.sim.kernel import simulate_compiled
     from designer.sim.run import limit_cycles, plant_config
     from designer.sim.scenarios import get_scenario
