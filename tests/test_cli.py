@@ -14,9 +14,17 @@ from designer.design import default_design, load_design
 
 
 def run(*args: str) -> subprocess.CompletedProcess:
+    """The command in a process of its own: for what the process itself shows (--help)."""
     return subprocess.run(
         [sys.executable, "-m", "designer.cli", *args], capture_output=True, text=True, timeout=300
     )
+
+
+def cli(capsys: pytest.CaptureFixture[str], *args: str) -> tuple[int, str, str]:
+    """(exit code, stdout, stderr) of the command run in-process."""
+    code = main(list(args))
+    cap = capsys.readouterr()
+    return code, cap.out, cap.err
 
 
 def test_help():
@@ -24,14 +32,14 @@ def test_help():
     assert r.returncode == 0 and "check" in r.stdout and "Exit status" in r.stdout
 
 
-def test_check_builtin_passes():
-    r = run("check")
-    assert r.returncode == 0, r.stderr
-    assert "Lemma 1 exponents" in r.stdout and "0.538462" in r.stdout and "0 FAIL" in r.stdout
-    assert r.stderr == ""
+def test_check_builtin_passes(capsys, checks_once):
+    code, out, err = cli(capsys, "check")
+    assert code == 0, err
+    assert "Lemma 1 exponents" in out and "0.538462" in out and "0 FAIL" in out
+    assert err == ""
 
 
-def test_check_json(capsys):
+def test_check_json(capsys, checks_once):
     assert main(["check", "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)
     assert doc["ok"] is True and len(doc["checks"]) == len(CHECKS)
@@ -61,9 +69,9 @@ def test_bad_input_exit_2_on_stderr(design_file, capsys):
     assert str(path) in cap.err and "observer.L = nan" in cap.err and "finite" in cap.err
 
 
-def test_usage_error_exit_2():
-    r = run("check", "--no-such-flag")
-    assert r.returncode == 2 and "usage" in r.stderr
+def test_usage_error_exit_2(capsys):
+    code, _, err = cli(capsys, "check", "--no-such-flag")
+    assert code == 2 and "usage" in err
 
 
 def test_init_writes_loadable_commented_file(tmp_path, capsys):
@@ -88,34 +96,39 @@ def test_subcommand_help(cmd):
     assert r.returncode == 0 and "usage" in r.stdout
 
 
-def test_simulate_and_report(tmp_path):
+def test_simulate_and_report(tmp_path, capsys, checks_once):
+    # the commands' plumbing, not the numbers: the stabilisation's first second
+    sc = tmp_path / "short.toml"
+    sc.write_text('[scenario]\nname = "short"\nduration = 1.0\n'
+                  'initial_attitude = [20.0, -20.0, 15.0]\n')
     out = tmp_path / "sim"
-    r = run("simulate", "--scenario", "stabilisation", "--controllers", "ctsmbaadc,px4",
-            "--plant", "euler", "--no-plots", "-q", "--out", str(out))
-    assert r.returncode == 0, r.stderr
-    assert "| CTSMBAADC |" in r.stdout and "ISE" in r.stdout
-    assert (out / "table2_stabilisation.csv").is_file()
-    r = run("report", "--out", str(out))
-    assert r.returncode == 0, r.stderr
+    code, stdout, err = cli(capsys, "simulate", "--scenario", str(sc), "--controllers",
+                            "ctsmbaadc,px4", "--plant", "euler", "--no-plots", "-q", "--out",
+                            str(out))
+    assert code == 0, err
+    assert "| CTSMBAADC |" in stdout and "ISE" in stdout
+    assert (out / "table2_short.csv").is_file()
+    code, _, err = cli(capsys, "report", "--out", str(out))
+    assert code == 0, err
     text = (out / "report.md").read_text()
     assert "Lemma 1 exponents" in text and "CTSMBAADC" in text
 
 
-def test_simulate_montecarlo_runs_the_chosen_controllers(tmp_path):
+def test_simulate_montecarlo_runs_the_chosen_controllers(tmp_path, capsys, checks_once):
     out = tmp_path / "sim"
     # PX4's cascade, the one rival without a tuning flight, on the compiled rigid plant: the
     # selection is under test, not the rivals' tuning (tests/test_sim_kernel.py flies every
     # rival on randomised Monte-Carlo flights)
-    r = run("simulate", "--scenario", "stabilisation", "--controllers", "ctsmbaadc,px4",
-            "--plant", "ideal-rigid", "--no-plots", "-q", "--montecarlo", "3",
-            "--out", str(out))
-    assert r.returncode == 0, r.stderr
+    code, _, err = cli(capsys, "simulate", "--scenario", "stabilisation", "--controllers",
+                       "ctsmbaadc,px4", "--plant", "ideal-rigid", "--no-plots", "-q",
+                       "--montecarlo", "3", "--out", str(out))
+    assert code == 0, err
     mc = (out / "montecarlo.md").read_text()
     assert "| CTSMBAADC | ise |" in mc and "| PX4 cascade | ise |" in mc
     assert "TC" not in mc and "BSSMC" not in mc and "ANFTSMC" not in mc
 
 
-def test_simulate_montecarlo_drop_diverged_lists_them(tmp_path):
+def test_simulate_montecarlo_drop_diverged_lists_them(tmp_path, checks_once):
     out = tmp_path / "sim"
     assert main(["simulate", "--scenario", "stabilisation", "--controllers", "ctsmbaadc",
                  "--plant", "ideal-rigid", "--no-plots", "-q", "--montecarlo", "2",
@@ -124,7 +137,7 @@ def test_simulate_montecarlo_drop_diverged_lists_them(tmp_path):
     assert mc["diverged"] == {"ctsmbaadc": []} and mc["n"] == 2
 
 
-def test_simulate_montecarlo_flies_the_scenarios_named(tmp_path, capsys):
+def test_simulate_montecarlo_flies_the_scenarios_named(tmp_path, capsys, checks_once):
     """--montecarlo flies each --scenario given (it flew the load scenario whatever --scenario
     said), one file set per scenario when there are several; load when none is given."""
     common = ["--controllers", "ctsmbaadc", "--plant", "ideal-rigid", "--no-plots", "-q",
@@ -148,7 +161,7 @@ def test_simulate_montecarlo_flies_the_scenarios_named(tmp_path, capsys):
     assert json.loads((default / "montecarlo.json").read_text())["scenario"] == "load"
 
 
-def test_simulate_montecarlo_names_the_plant_preset(tmp_path):
+def test_simulate_montecarlo_names_the_plant_preset(tmp_path, checks_once):
     """montecarlo.md says around which preset the noise is drawn ("the sih plant preset's"), not
     "the base plant's"; a spec built by hand, with no preset, still says the base plant."""
     from designer.sim.montecarlo import MonteCarloSpec, run_montecarlo
@@ -166,45 +179,46 @@ def test_simulate_montecarlo_names_the_plant_preset(tmp_path):
     assert "0–2× the base plant's," in (tmp_path / "own" / "montecarlo.md").read_text()
 
 
-def test_simulate_backends_print_the_same_table(tmp_path):
+def test_simulate_backends_print_the_same_table(tmp_path, capsys, checks_once):
     tables = []
     for backend in ("compiled", "numpy"):
         out = tmp_path / backend
-        r = run("simulate", "--scenario", "stabilisation", "--controllers", "ctsmbaadc,px4",
-                "--backend", backend, "--no-plots", "-q", "--out", str(out))
-        assert r.returncode == 0, r.stderr
+        code, _, err = cli(capsys, "simulate", "--scenario", "stabilisation", "--controllers",
+                           "ctsmbaadc,px4", "--backend", backend, "--no-plots", "-q", "--out",
+                           str(out))
+        assert code == 0, err
         tables.append((out / "table2_stabilisation.md").read_text())
     assert tables[0] == tables[1]  # the printed digits (4 significant)
 
 
-def test_simulate_bad_controller_exit_2(tmp_path):
-    r = run("simulate", "--controllers", "nope", "--out", str(tmp_path / "s"))
-    assert r.returncode == 2 and "unknown controller" in r.stderr
+def test_simulate_bad_controller_exit_2(tmp_path, capsys):
+    code, _, err = cli(capsys, "simulate", "--controllers", "nope", "--out", str(tmp_path / "s"))
+    assert code == 2 and "unknown controller" in err
     assert not (tmp_path / "s").exists()
 
 
-def test_report_without_results_exit_2(tmp_path):
-    r = run("report", "--out", str(tmp_path / "none"))
-    assert r.returncode == 2 and "designer simulate" in r.stderr
+def test_report_without_results_exit_2(tmp_path, capsys):
+    code, _, err = cli(capsys, "report", "--out", str(tmp_path / "none"))
+    assert code == 2 and "designer simulate" in err
 
 
-def test_generate_refuses_failing_design_and_writes_nothing(design_file, tmp_path):
+def test_generate_refuses_failing_design_and_writes_nothing(design_file, tmp_path, capsys):
     path = design_file(("alpha1 = 0.5385", "alpha1 = 0.6"))
     out = tmp_path / "gen"
-    r = run("generate", str(path), "-o", str(out))
-    assert r.returncode == 1 and "Lemma 1" in r.stderr
+    code, _, err = cli(capsys, "generate", str(path), "-o", str(out))
+    assert code == 1 and "Lemma 1" in err
     assert not out.exists()
 
 
-def test_generate_bad_input_writes_nothing(design_file, tmp_path):
+def test_generate_bad_input_writes_nothing(design_file, tmp_path, capsys):
     path = design_file(('c_prefix = "ctsm"', 'c_prefix = "a b"'))
     out = tmp_path / "gen"
-    r = run("generate", str(path), "-o", str(out))
-    assert r.returncode == 2 and "module.c_prefix" in r.stderr
+    code, _, err = cli(capsys, "generate", str(path), "-o", str(out))
+    assert code == 2 and "module.c_prefix" in err
     assert not out.exists()
 
 
-def test_check_fits_100_columns_details_under_verbose(capsys):
+def test_check_fits_100_columns_details_under_verbose(capsys, checks_once):
     assert main(["check"]) == 0
     out = capsys.readouterr().out
     assert max(len(line) for line in out.splitlines()) <= 100
@@ -217,7 +231,7 @@ def test_check_fits_100_columns_details_under_verbose(capsys):
     assert "rule: 0 < alpha2 < 1" in out
 
 
-def test_check_colour_only_on_a_terminal_without_no_color(monkeypatch):
+def test_check_colour_only_on_a_terminal_without_no_color(monkeypatch, checks_once):
     import io
 
     from designer.cli import use_colour

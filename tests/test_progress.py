@@ -1,5 +1,6 @@
 """Progress bars: on stderr when it is a terminal (a pseudo-terminal here), never on stdout,
-nothing when stderr is a pipe or with -q; the bar keeps ticking through a long step."""
+nothing when stderr is not a terminal (the command in-process, file descriptors captured) or
+with -q; the bar keeps ticking through a long step."""
 
 from __future__ import annotations
 
@@ -18,6 +19,7 @@ import pytest
 
 from designer import progress
 from designer.analysis import CHECKS
+from designer.cli import main
 
 DESIGNER = [sys.executable, "-m", "designer.cli"]
 
@@ -51,24 +53,21 @@ def run_on_tty(*args: str, cwd: Path | None = None) -> tuple[int, str, str]:
     return p.returncode, p.stdout.decode(), b"".join(chunks).decode(errors="replace")
 
 
-def run_piped(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
-    return subprocess.run([*DESIGNER, *args], capture_output=True, text=True, timeout=600,
-                          cwd=cwd)
-
-
-def test_check_bar_on_a_terminal_only() -> None:
+def test_check_bar_on_a_terminal_only(capfd: pytest.CaptureFixture[str], checks_once) -> None:
     rc, out, err = run_on_tty("check")
     assert rc == 0, err
     assert f"checks: {len(CHECKS) - 1}/{len(CHECKS)}" in err and "px4 names" in err
     assert "deployed" in err  # the running check is named
-    piped = run_piped("check")
-    assert piped.returncode == 0, piped.stderr
-    assert piped.stderr == ""  # silent into a pipe
-    assert out == piped.stdout  # stdout is the same table: the bar never goes there
+    capfd.readouterr()
+    # stderr not a terminal (file descriptors 1 and 2 captured: whatever writes there is seen)
+    assert main(["check"]) == 0
+    piped = capfd.readouterr()
+    assert piped.err == ""  # silent when stderr is not a terminal
+    assert out == piped.out  # stdout is the same table: the bar never goes there
     assert "\r" not in out
 
 
-def test_generate_and_verify_bars(tmp_path: Path) -> None:
+def test_generate_and_verify_bars(tmp_path: Path, capfd: pytest.CaptureFixture[str]) -> None:
     rc, out, err = run_on_tty("generate", "--no-cache", "-o", str(tmp_path / "g"))
     assert rc == 0, err
     assert "checks:" in err and "checks:" not in out and "\r" not in out
@@ -76,21 +75,25 @@ def test_generate_and_verify_bars(tmp_path: Path) -> None:
     assert rc == 0, err
     assert "verify: 1/4" in err and "c/ctsm_f64.c" in err and "px4/" in err
     assert "verify: PASSED" in out and "\r" not in out
-    piped = run_piped("verify", str(tmp_path / "g"), "-n", "300")
-    assert piped.returncode == 0, piped.stderr
-    assert piped.stderr == ""
+    capfd.readouterr()
+    assert main(["verify", str(tmp_path / "g"), "-n", "300"]) == 0
+    assert capfd.readouterr().err == ""  # stderr not a terminal: no bar
 
 
 def test_simulate_and_report_bars_and_quiet(tmp_path: Path) -> None:
-    # the former (ideal-plant) tuning rule: the bars are under test, not the rule (twice as fast)
-    sim = ["simulate", "--scenario", "stabilisation", "--controllers", "ctsmbaadc,tc",
+    # the bars are under test, not the numbers: the former (ideal-plant) tuning rule (twice as
+    # fast) and the stabilisation's first second
+    sc = tmp_path / "short.toml"
+    sc.write_text('[scenario]\nname = "short"\nduration = 1.0\n'
+                  'initial_attitude = [20.0, -20.0, 15.0]\n')
+    sim = ["simulate", "--scenario", str(sc), "--controllers", "ctsmbaadc,tc",
            "--plant", "euler", "--rival-tuning", "ideal", "--no-plots",
            "--out", str(tmp_path / "s")]
     rc, out, err = run_on_tty(*sim)
     assert rc == 0, err
     assert "checks:" in err  # the checks simulate runs first
     assert "tuning the rivals" in err  # TC is tuned first
-    assert "stabilisation: 1/2" in err and "tc" in err  # one bar over the scenario's flights
+    assert "short: 1/2" in err and "tc" in err  # one bar over the scenario's flights
     assert "\r" not in out and "| CTSMBAADC |" in out
     rc, out_q, err_q = run_on_tty(*sim, "-q")
     assert rc == 0, err_q
