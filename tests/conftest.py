@@ -12,6 +12,8 @@ import pytest
 
 from designer.design import Design, default_design, design_to_toml
 
+pytest_plugins = ["fixtures_shared"]  # builtin_checks, checks_once (tests/fixtures_shared.py)
+
 
 @pytest.fixture
 def design() -> Design:
