@@ -16,6 +16,10 @@ sensor noise:
    on the paper's gains); WARN when its torque amplitude exceeds CYCLE_TORQUE_FRACTION of
    torque_max or its attitude amplitude CYCLE_ATTITUDE_DEG on some axis (what the PX4 SIH
    flight of the paper's gains shows in yaw: 4.35 Hz, 0.06 N m of 0.4).
+
+Not run (FAIL naming the key) when a design-time constant the f32 core compiles in (the linear
+zone and its inverse, the output low-pass and D-term time constants, the motor model's) is
+beyond float32's range, or when the core's parameter check refuses the design.
 """
 
 from __future__ import annotations
@@ -35,6 +39,7 @@ from designer.sim.scenarios import hover, stabilisation
 from designer.sim.simulate import Unstable
 
 NAME = "Deployed closed loop"
+FLT_MAX = float(np.finfo(np.float32).max)
 STAB_DURATION = 6.0  # s
 SETTLE_DEG = 1.0
 HOVER_DURATION = 10.0  # s
@@ -50,6 +55,37 @@ def _rule(design: Design) -> str:
             f"{CYCLE_TORQUE_FRACTION:.0%} torque_max and {CYCLE_ATTITUDE_DEG:g} deg (WARN)")
 
 
+def float32_overflows(design: Design) -> list[tuple[str, str]]:
+    """(key = value, how to fix it) of each design key whose compiled-in constant exceeds
+    float32's range in the f32 core (the generator refuses to print it)."""
+    c = design.controller
+
+    def fmt(v: tuple[float, ...]) -> str:
+        return "[" + ", ".join(f"{x:g}" for x in v) + "]"
+
+    def over(x: float) -> bool:
+        return abs(x) > FLT_MAX
+
+    out = []
+    zone = c.linear_zone
+    if any(e > 0.0 and (over(e) or over(1.0 / e)) for e in zone):
+        out.append((f"controller.linear_zone = {fmt(zone)}",
+                    f"keep each element within [{1.0 / FLT_MAX:.2g}, {FLT_MAX:.2g}] (0: no zone); "
+                    "a zone wider than the attitude and rate ranges (pi rad, gyro_max) never "
+                    "leaves its PD, too weak to settle (see the Discrete closed loop row)"))
+    if any(f > 0.0 and over(1.0 / (2.0 * math.pi * f)) for f in c.torque_cutoff):
+        out.append((f"controller.torque_cutoff = {fmt(c.torque_cutoff)} (time constant "
+                    f"1/(2 pi f) beyond {FLT_MAX:.2g} s)",
+                    "raise controller.torque_cutoff (0: no output low-pass)"))
+    if any(k > 0.0 for k in c.rate_d) and (over(c.rate_d_cutoff)
+                                           or over(1.0 / (2.0 * math.pi * c.rate_d_cutoff))):
+        out.append((f"controller.rate_d_cutoff = {c.rate_d_cutoff:g}",
+                    "raise controller.rate_d_cutoff (at most the loop's Nyquist rate)"))
+    if any(over(k) for k in c.rate_d):
+        out.append((f"controller.rate_d = {fmt(c.rate_d)}", "lower controller.rate_d"))
+    return out
+
+
 def check_deployed(design: Design) -> CheckResult:
     """Deployed closed loop: the generated f32 C with its set-point filter on the rigid plant with
     the design's `motor_time_constant`, one-sample delay, loop rate: must settle; WARN on a
@@ -59,6 +95,12 @@ def check_deployed(design: Design) -> CheckResult:
     tau = design.vehicle.motor_time_constant
     cfg = PlantConfig(motor_tau_up=tau, motor_tau_down=tau, gyro_noise=0.0, att_noise=0.0,
                       att_delay=1)
+    overflows = float32_overflows(design)
+    if overflows:
+        return CheckResult(NAME, Verdict.FAIL,
+                           "not run: " + "; ".join(k for k, _ in overflows)
+                           + ": overflows float32 in the f32 core", rule,
+                           "; ".join(f for _, f in overflows))
     try:
         stab = simulate_compiled(design, replace(stabilisation(), duration=STAB_DURATION), cfg,
                                  record=True)
@@ -67,7 +109,9 @@ def check_deployed(design: Design) -> CheckResult:
                                                 initial_attitude=offset), cfg, record=True)
     except ValueError as exc:  # the core refuses the parameters (e.g. torque_max > authority)
         return CheckResult(NAME, Verdict.FAIL, f"not run: {exc}", rule,
-                           "fix the failures above first")
+                           "bring the design key of the field the core names within that "
+                           "field's rule (docs/c_api.md: P_params_validate; torque_max <= the "
+                           "Actuators row's authority)")
     except Unstable as exc:
         return CheckResult(NAME, Verdict.FAIL, f"diverged: {exc}", rule,
                            "lower k1/k2, raise the loop rate or use faster motors")

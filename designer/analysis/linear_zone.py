@@ -54,6 +54,9 @@ GYRO_NOISE_REF = 0.007  # rad/s per sample
 ATT_NOISE_REF = 0.0002  # rad
 PM_WARN_DEG = 30.0  # a resonant peak of at most 1 / (2 sin(PM / 2)) = 1.9 (5.7 dB)
 GYRO_CUTOFF_HZ = 40.0  # PX4 IMU_GYRO_CUTOFF default: the module reads the filtered rates
+# below this lead of the PD at its crossover the fix is the ratio kd / kp, not the gain level
+LEAD_MIN_DEG = 45.0
+POLE_WARN = 1.0  # 1/s: inside a linear zone, an error decaying slower than exp(-t) (WARN)
 
 
 def _slope(k: float, a: float, eps: float, noise: float) -> float:
@@ -201,10 +204,12 @@ def check_small_signal(design: Design) -> CheckResult:
             + "; an axis whose rate is the observer's (rate_source) with eq. 5 linearised at "
             "that noise in the loop instead of the gyro, the smallest margin of its crossovers, "
             "and WARN when that rate errs by more than eps_r (10x the gyro noise without a "
-            "zone) while eq. 5 learns the FTDO row's load step")
+            "zone) while eq. 5 learns the FTDO row's load step; with a zone, WARN when the "
+            f"PD's slowest pole is below {POLE_WARN:g} 1/s")
     if not (all(k > 0 for k in (*c.k1, *c.k2)) and 0 < c.alpha1 < 1 and 0 < c.alpha2 < 1):
         return CheckResult(NAME, Verdict.FAIL, "not run: gains or exponents out of range", rule,
-                           "fix the failures above first")
+                           "make controller.k1 and k2 > 0 and controller.alpha1, alpha2 lie in "
+                           "(0, 1) (the Positivity and Lemma 1 rows)")
     rows = small_signal(design)
     obs = rate_from_observer(design)
     parts = [f"{AXES[i]}{' (rate: observer)' if obs[i] else ''} kp {r['kp']:.3g} kd "
@@ -233,14 +238,32 @@ def check_small_signal(design: Design) -> CheckResult:
                          "its rate damping until then; keep rate_source \"gyro\" there (a larger "
                          "observer.L shrinks the error only down to eq. 5's discretisation "
                          "chattering)")
-    low = [f"{AXES[i]} {r['pm']:.0f} deg" for i, r in enumerate(rows) if r["pm"] < PM_WARN_DEG]
-    if low:
+    low = [i for i, r in enumerate(rows) if r["pm"] < PM_WARN_DEG]
+    # the PD's own lead at the crossover: without it no lower crossover helps
+    leadless = [i for i in low if math.isfinite(rows[i]["wc"]) and math.degrees(math.atan2(
+        rows[i]["kd"] * rows[i]["wc"], rows[i]["kp"])) < LEAD_MIN_DEG]
+    fast = [i for i in low if i not in leadless]
+    if leadless:
+        names = ", ".join(f"{AXES[i]} {rows[i]['pm']:.0f} deg" for i in leadless)
+        how = ("narrow eps_r of controller.linear_zone or raise k2 (kd = k2 eps_r^(alpha2 - 1)), "
+               "or widen eps_e or lower k1 (kp = k1 eps_e^(alpha1 - 1))" if zone else
+               "raise k2 or lower k1")
+        fixes.insert(0, f"the rate gain gives no phase lead at the crossover ({names}: "
+                     f"atan(kd w_c / kp) < {LEAD_MIN_DEG:g} deg): {how}")
+    if fast:
+        names = ", ".join(f"{AXES[i]} {rows[i]['pm']:.0f} deg" for i in fast)
         how = ("widen controller.linear_zone or lower k1 and k2 (kp = k1 eps_e^(alpha1 - 1), "
                "kd = k2 eps_r^(alpha2 - 1)): a crossover below 1 / (2 tau) keeps the motor lag "
                "under 27 deg; or add phase lead with controller.rate_d" if zone else
                "set controller.linear_zone (e.g. [0.02, 0.2]) or lower k2")
-        fixes.insert(0, f"the motors cannot follow the small-signal gain ({', '.join(low)}): "
-                     f"{how}")
+        fixes.insert(0, f"the motors cannot follow the small-signal gain ({names}): {how}")
+    slow = [f"{AXES[i]} {r['pole']:.3g} 1/s" for i, r in enumerate(rows)
+            if zone and not r["pole"] >= POLE_WARN]
+    if slow:
+        fixes.append(f"inside the linear zone the PD's slowest pole is too slow to settle the "
+                     f"error ({', '.join(slow)} < {POLE_WARN:g} 1/s): narrow "
+                     "controller.linear_zone (kp = k1 eps_e^(alpha1 - 1), kd = k2 "
+                     "eps_r^(alpha2 - 1))")
     if fixes:
         return CheckResult(NAME, Verdict.WARN, value, rule, "; ".join(fixes))
     return CheckResult(NAME, Verdict.PASS, value, rule)

@@ -10,6 +10,8 @@ below a tolerance.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from designer import law
@@ -22,6 +24,7 @@ LEVANT_2003 = (2.0, 1.5, 1.1)
 TOLERANCE = 0.02  # rad/s^2 on |gamma1 - d|
 HORIZON = 10.0  # s
 G0 = 9.80665
+SCALE = 4.0  # the factor on L the fix of a FAIL tries both ways
 
 
 def load_disturbance(design: Design, axis: int = 0) -> float:
@@ -154,12 +157,37 @@ def check_observer(design: Design) -> CheckResult:
         f"{' / '.join(f'{x:.3g}' for x in d0)} rad/s^2"
     )
     if not np.isfinite(worst):
-        return CheckResult(
-            name,
-            Verdict.FAIL,
-            value,
-            rule,
-            "raise L (convergence time grows like sqrt(|d0| / L)) or the gains "
-            "rho2, rho3; the paper's (2, 4.5, 2) converges for L = 1.2",
-        )
+        return CheckResult(name, Verdict.FAIL, value, rule, _direction(design, at))
     return CheckResult(name, Verdict.PASS, value, rule)
+
+
+def _residual(design: Design, axis: int) -> float:
+    """Largest |gamma1 - d| over the last second of the test signals, one axis."""
+    t, d, est, _ = simulate_observer(design, design.dt, axis)
+    return float(np.max(np.abs(est - d)[:, t > HORIZON - 1.0]))
+
+
+def _direction(design: Design, axis: int) -> str:
+    """The fix of a failing axis: L too small (the estimate still converging at the horizon)
+    or too large for the loop rate (eq. 5's explicit-Euler error floor, which grows like L h),
+    told apart by the residual of the same test with that axis's L divided and multiplied by
+    SCALE: too large when the residual grows with L across the three (the floor's signature;
+    while it converges the residual is not monotone in L)."""
+    o = design.observer
+    L = list(o.L_axes)
+
+    def at(f: float) -> float:
+        axes = list(L)
+        axes[axis] = L[axis] * f
+        return _residual(replace(design, observer=replace(o, L=tuple(axes))), axis)
+
+    now, low, high = _residual(design, axis), at(1.0 / SCALE), at(SCALE)
+    where = f" on {AXES[axis]}" if len(set(L)) > 1 else ""
+    if low < now < high:
+        return (f"lower observer.L{where} (residual {now:.2g} rad/s^2 at L = {L[axis]:g}, "
+                f"{low:.2g} at L / {SCALE:g}, {high:.2g} at {SCALE:g} L): eq. 5's "
+                "discretisation error floor grows like L h, so this L is too large for the "
+                "loop rate; or raise loop.rate_hz")
+    return (f"raise observer.L{where} (the estimate is still converging at {HORIZON:g} s; "
+            "convergence time grows like sqrt(|d0| / L)) or the gains rho2, rho3; the paper's "
+            "(2, 4.5, 2) converges for L = 1.2")
