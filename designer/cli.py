@@ -338,7 +338,7 @@ def cmd_verify(args: argparse.Namespace) -> int:
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     from designer.analysis.positivity import check_positivity
-    from designer.analysis.runner import run_checks
+    from designer.analysis.runner import cached_checks
     from designer.sim.kernel import warm_up
     from designer.sim.montecarlo import (
         MonteCarloSpec,
@@ -396,7 +396,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             _err(f"cannot simulate: {positivity.value} ({positivity.rule}); fix: "
                  f"{positivity.fix}")
             return EXIT_FAIL
-        if _failed_rows(design, args.ignore_checks, "simulating", run_checks(design, progress)):
+        rows, _ = cached_checks(design, not args.no_cache, progress)
+        if _failed_rows(design, args.ignore_checks, "simulating", rows):
             return EXIT_FAIL
         try:
             if not args.quiet and args.backend == "compiled" and (args.plant != "euler"
@@ -600,7 +601,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
 
 
 def cmd_report(args: argparse.Namespace) -> int:
-    from designer.analysis.runner import run_checks
+    from designer.analysis.runner import cached_checks
     from designer.progress import wanted
     from designer.sim.report import write_report
 
@@ -622,7 +623,7 @@ def cmd_report(args: argparse.Namespace) -> int:
              f"{design.digest()}): run `designer simulate{design_arg} --out {out}` first, or "
              "report the design that made these results")
         return EXIT_USAGE
-    checks = run_checks(design, wanted())  # once, with a bar on a terminal
+    checks, _ = cached_checks(design, not args.no_cache, wanted())  # a bar while they run
     if _failed_rows(design, args.ignore_checks, "reporting", checks):
         return EXIT_FAIL
     rows = [r.to_dict() for r in checks]

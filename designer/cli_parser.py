@@ -220,6 +220,9 @@ def build_parser(handlers: Mapping[str, Callable[[argparse.Namespace], int]]
     s.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
     s.add_argument("--ignore-checks", action="store_true",
                    help="simulate even if a stability check fails (not a Positivity failure)")
+    s.add_argument("--no-cache", action="store_true",
+                   help="run the checks even when their results for this design, generator "
+                   "and checks' source are cached (designer cache dir, checks/)")
     s.set_defaults(func=handlers["simulate"])
 
     s = sub.add_parser("tune", help="search the gains, every candidate passing the checks",
@@ -329,6 +332,9 @@ def build_parser(handlers: Mapping[str, Callable[[argparse.Namespace], int]]
                    help="folder written by `designer simulate` (default: sim)")
     s.add_argument("--ignore-checks", action="store_true",
                    help="report even if a stability check fails")
+    s.add_argument("--no-cache", action="store_true",
+                   help="run the checks even when their results for this design, generator "
+                   "and checks' source are cached (designer cache dir, checks/)")
     s.set_defaults(func=handlers["report"])
 
     s = sub.add_parser("log", help="read PX4 flight logs: phases, tracking, effort, oscillations",

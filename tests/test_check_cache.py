@@ -140,3 +140,20 @@ def test_check_always_runs_and_keeps_its_rows_for_generate(counted: list, tmp_pa
     assert main(["generate", "-o", str(tmp_path / "a")]) == 0
     assert len(counted) == 2  # the rows check kept
     capsys.readouterr()
+
+
+def test_simulate_and_report_read_the_cache_and_no_cache_bypasses_it(counted: list,
+                                                                     tmp_path: Path,
+                                                                     capsys) -> None:
+    sc = tmp_path / "short.toml"
+    sc.write_text('[scenario]\nname = "short"\nduration = 0.2\n'
+                  'initial_attitude = [5.0, 0.0, 0.0]\n')
+    sim = ["simulate", "--scenario", str(sc), "--controllers", "ctsmbaadc", "--plant",
+           "ideal-rigid", "--no-plots", "-q", "--out", str(tmp_path / "s")]
+    assert main(sim) == 0 and len(counted) == 1
+    assert main(sim) == 0 and len(counted) == 1  # the cached rows
+    assert main([*sim, "--no-cache"]) == 0 and len(counted) == 2
+    assert main(["report", "--out", str(tmp_path / "s")]) == 0 and len(counted) == 2
+    assert main(["report", "--out", str(tmp_path / "s"), "--no-cache"]) == 0
+    assert len(counted) == 3
+    capsys.readouterr()

@@ -88,7 +88,7 @@ def test_simulate_and_report_bars_and_quiet(tmp_path: Path) -> None:
                   'initial_attitude = [20.0, -20.0, 15.0]\n')
     sim = ["simulate", "--scenario", str(sc), "--controllers", "ctsmbaadc,tc",
            "--plant", "euler", "--rival-tuning", "ideal", "--no-plots",
-           "--out", str(tmp_path / "s")]
+           "--out", str(tmp_path / "s"), "--no-cache"]  # the checks run: their bar
     rc, out, err = run_on_tty(*sim)
     assert rc == 0, err
     assert "checks:" in err  # the checks simulate runs first
@@ -99,7 +99,7 @@ def test_simulate_and_report_bars_and_quiet(tmp_path: Path) -> None:
     assert rc == 0, err_q
     assert err_q.strip() == f"designer: wrote {tmp_path / 's'}"  # -q: no bar at all
     assert out_q == out
-    rc, out, err = run_on_tty("report", "--out", str(tmp_path / "s"))
+    rc, out, err = run_on_tty("report", "--out", str(tmp_path / "s"), "--no-cache")
     assert rc == 0, err
     assert "checks:" in err and out.split() == [str(tmp_path / "s" / "report.md"),
                                                 str(tmp_path / "s" / "report.html")]
