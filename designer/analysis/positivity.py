@@ -8,6 +8,8 @@ written with |e|^(alpha - 1) e' would be caught here.
 
 from __future__ import annotations
 
+from functools import cache
+
 import sympy as sp
 
 from designer import law
@@ -55,6 +57,17 @@ def check_positivity(design: Design) -> CheckResult:
 
 def negative_powers(design: Design) -> list[tuple[sp.Expr, sp.Expr]]:
     """(base, exponent) of every negative power in the symbolic step of a design."""
+    c = design.controller
+    return list(_negative_powers(c.alpha1, c.alpha2, c.reaching_update == "implicit",
+                                 tuple(float(x) for x in c.linear_zone)))
+
+
+@cache
+def _negative_powers(alpha1: float, alpha2: float, implicit: bool,
+                     zone: tuple[float, ...]) -> tuple[tuple[sp.Expr, sp.Expr], ...]:
+    """The scan of :func:`negative_powers` for the only choices of a design the symbolic step
+    depends on (every gain is a positive symbol): built once per choice, not per check run
+    (a tune search or a test suite asks for the same exponents many times)."""
     B = SympyOps
     pos = dict(positive=True)
     p = {
@@ -76,10 +89,8 @@ def negative_powers(design: Design) -> list[tuple[sp.Expr, sp.Expr]]:
         for n in ("eta", "etadot", "etad", "etaddot", "etadddot")
     ]
     h = sp.Symbol("h", **pos)
-    a1 = sp.nsimplify(design.controller.alpha1)
-    a2 = sp.nsimplify(design.controller.alpha2)
-    implicit = design.controller.reaching_update == "implicit"
-    zone = tuple(float(x) for x in design.controller.linear_zone)
+    a1 = sp.nsimplify(alpha1)
+    a2 = sp.nsimplify(alpha2)
     nxt, out = law.core_step(B, state, *sym3, h, p, (a1, a2), implicit, zone=zone)
     exprs = [e for v in (*nxt.values(), *out.values()) for e in v]
     found = []
@@ -87,7 +98,7 @@ def negative_powers(design: Design) -> list[tuple[sp.Expr, sp.Expr]]:
         for node in sp.preorder_traversal(expr):
             if isinstance(node, sp.Pow) and node.exp.is_negative:
                 found.append((node.base, node.exp))
-    return found
+    return tuple(found)
 
 
 def check_nonsingular(design: Design) -> CheckResult:
