@@ -411,7 +411,7 @@ def _exact_a(x1: float, x2: float, v: float, h: float, k: list[float], s1: float
         lo -= 4 * (hi - lo)
     while g(hi) < 0:
         hi += 4 * (hi - lo)
-    for _ in range(240):
+    for _ in range(130):  # 1e-9 to below 1e-47 of |y|
         mid = (lo + hi) / 2
         lo, hi = (lo, mid) if g(mid) > 0 else (mid, hi)
     y = (lo + hi) / 2
