@@ -681,11 +681,37 @@ def cmd_log(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_laws(args: argparse.Namespace) -> int:
+    from designer.laws import LAWS
+    from designer.parameters import CTSMBAADC_PARAMS
+
+    rows = [("ctsmbaadc", "CTSMBAADC, the paper's law (designer/law.py)",
+             "C core, PX4 module, checks, verify", CTSMBAADC_PARAMS)]
+    rows += [(law.name, law.title, "symbolic, equal to its numpy oracle; no C core yet",
+              law.params) for law in LAWS.values()]
+    if args.json:
+        print(json.dumps([{"name": n, "title": title, "status": status,
+                           "parameters": [{"name": p.name, "size": p.size,
+                                           "design_key": p.design_key, "min": p.lo,
+                                           "max": p.hi, "unit": p.unit,
+                                           "px4": [p.px4 + s for s in p.suffixes]}
+                                          for p in params]}
+                          for n, title, status, params in rows], indent=2))
+        return EXIT_OK
+    for n, title, status, params in rows:
+        print(f"{n}: {title}\n  {status}")
+        for p in params:
+            unit = f" {p.unit}" if p.unit else ""
+            print(f"  {p.name:<18} {p.design_key:<28} [{p.lo:g}, {p.hi:g}]{unit}  "
+                  f"<P>_{p.px4}{p.suffixes[0]}" + (" ..." if len(p.suffixes) > 1 else ""))
+    return EXIT_OK
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser, each command bound to its ``cmd_*`` function."""
     return cli_parser.build_parser({"init": cmd_init, "check": cmd_check, "generate": cmd_generate,
                    "verify": cmd_verify, "simulate": cmd_simulate, "tune": cmd_tune,
-                   "report": cmd_report, "log": cmd_log})
+                   "report": cmd_report, "laws": cmd_laws, "log": cmd_log})
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -337,6 +337,15 @@ def build_parser(handlers: Mapping[str, Callable[[argparse.Namespace], int]]
                    "and checks' source are cached (designer cache dir, checks/)")
     s.set_defaults(func=handlers["report"])
 
+    s = sub.add_parser("laws", help="list the attitude laws and their run-time parameters",
+                       description="The control laws designer knows: the paper's CTSMBAADC "
+                       "(C core, PX4 module, checks and verify) and the rivals of Table II and "
+                       "PX4's cascade written once through the law seam (designer/laws/, held "
+                       "equal to the simulator's numpy classes; no C core or module yet), each "
+                       "with its parameters: design key, range, PX4 name.")
+    s.add_argument("--json", action="store_true", help="machine-readable output")
+    s.set_defaults(func=handlers["laws"])
+
     s = sub.add_parser("log", help="read PX4 flight logs: phases, tracking, effort, oscillations",
                        description="Read PX4 ULog files (.ulg or .ulg.xz) and print, one column "
                        "per log: flight phases, attitude-error RMS/max and ISE, torque-setpoint "

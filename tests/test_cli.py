@@ -250,3 +250,20 @@ def test_check_colour_only_on_a_terminal_without_no_color(monkeypatch, checks_on
     monkeypatch.setattr(sys, "stdout", tty)
     assert main(["check"]) == 0
     assert "\033[33mWARN" in tty.getvalue() and "\033[32mPASS" in tty.getvalue()
+
+
+def test_laws_lists_every_registered_law_and_its_parameters(capsys):
+    from designer.laws import LAWS
+    from designer.parameters import CTSMBAADC_PARAMS
+
+    assert main(["laws", "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert [x["name"] for x in doc] == ["ctsmbaadc", *LAWS]
+    assert {"bssmc", "bssmc_sign", "tc", "tc_explicit", "anftsmc", "px4_cascade"} <= set(LAWS)
+    tables = {"ctsmbaadc": CTSMBAADC_PARAMS, **{n: law.params for n, law in LAWS.items()}}
+    for law in doc:
+        assert [(p["design_key"], p["min"], p["max"]) for p in law["parameters"]] == [
+            (p.design_key, p.lo, p.hi) for p in tables[law["name"]]]
+    assert main(["laws"]) == 0
+    text = capsys.readouterr().out
+    assert all(f"{name}: " in text for name in tables) and "bssmc.omega" in text
