@@ -86,7 +86,7 @@ from designer.analysis.result import CheckResult, Verdict
 from designer.design import AXES, Controller, Design
 from designer.geometry import hover_torque
 from designer.sim.kernel import simulate_compiled
-from designer.sim.montecarlo import preset_spec, run_montecarlo
+from designer.sim.montecarlo import preset_spec, run_montecarlo, settle
 from designer.sim.run import limit_cycles, plant_config
 from designer.sim.scenarios import get_scenario
 from designer.sim.simulate import Unstable
@@ -564,6 +564,9 @@ def _evaluate_all(designs: list[Design], spec: TuneSpec, client) -> list[dict]: 
     futures = client.map(evaluate, designs, [spec] * len(designs), pure=False)
     try:
         return client.gather(futures)
+    except KeyboardInterrupt:
+        settle(client, futures)  # the batch in flight finishes, then the search stops
+        raise
     finally:
         client.cancel(futures)
 

@@ -314,6 +314,23 @@ def dask_client(scheduler: str | None = None, workers: int = 1) -> Iterator:
         cluster.close()
 
 
+# seconds a Ctrl-C lets the tasks in flight run on before the cluster is stopped
+STOP_GRACE = 30.0
+
+
+def settle(client, futures: list) -> None:  # noqa: ANN001 - a dask Client and its futures
+    """After a Ctrl-C: wait (at most :data:`STOP_GRACE`) for the tasks in flight, which the
+    workers finish anyway (they ignore SIGINT), then cancel what is left.  Cancelling them
+    mid-run instead leaves the client's gather tasks failing with nobody to hear it ("Task
+    exception was never retrieved", a traceback each) and the cluster's workers killed with
+    their semaphores leaked."""
+    from distributed import wait
+
+    with contextlib.suppress(Exception, KeyboardInterrupt):
+        wait(futures, timeout=STOP_GRACE)
+    client.cancel(futures)
+
+
 def _dask_map(client, fn, items: list, on_done) -> list:
     """``[fn(x) for x in items]`` on a Dask cluster, in order; ``on_done()`` per result."""
     from distributed import as_completed
@@ -323,6 +340,9 @@ def _dask_map(client, fn, items: list, on_done) -> list:
         for _ in as_completed(futures):
             on_done()
         return client.gather(futures)
+    except KeyboardInterrupt:
+        settle(client, futures)
+        raise
     finally:
         client.cancel(futures)
 
