@@ -384,6 +384,13 @@ def _listing(root: Path) -> dict[str, str]:
 @pytest.mark.parametrize("case", CASES, ids=[c.id for c in CASES])
 def test_bad_input(case: Case, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
                    capsys: pytest.CaptureFixture[str]) -> None:
+    run_case(case, tmp_path, monkeypatch, capsys)
+
+
+def run_case(case: Case, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+             capsys: pytest.CaptureFixture[str]) -> None:
+    """One case of a corpus, in-process: its exit code, no traceback, its words in the
+    message, and nothing written or changed in its folder."""
     for name, content in case.files.items():
         p = tmp_path / name
         p.write_bytes(content) if isinstance(content, bytes) else p.write_text(content)

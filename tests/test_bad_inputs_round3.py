@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_bad_inputs import Case, _listing, design_text, scenario_text
+from test_bad_inputs import Case, design_text, run_case, scenario_text
 
 import designer.sim.montecarlo as montecarlo
 import designer.tune as tune
@@ -166,20 +166,7 @@ CASES: list[Case] = [
 @pytest.mark.parametrize("case", CASES, ids=[c.id for c in CASES])
 def test_bad_input(case: Case, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
                    capsys: pytest.CaptureFixture[str]) -> None:
-    for name, content in case.files.items():
-        p = tmp_path / name
-        p.write_bytes(content) if isinstance(content, bytes) else p.write_text(content)
-    monkeypatch.chdir(tmp_path)
-    if case.setup is not None:
-        case.setup(tmp_path, monkeypatch)
-    before = _listing(tmp_path)
-    code = main(case.argv)
-    err = capsys.readouterr().err
-    assert code == case.code, err
-    assert "Traceback" not in err and "internal error" not in err, err
-    for text in case.expect:
-        assert text in err, (text, err)
-    assert _listing(tmp_path) == before
+    run_case(case, tmp_path, monkeypatch, capsys)
 
 
 def test_corpus_size() -> None:
