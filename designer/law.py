@@ -26,12 +26,20 @@ Discrete step at sample interval h (one call per gyro sample):
    multiplier that makes s_hat(k+1) = 0 when that needs less than the full gain), not moved in
    the direction that deepens saturation, then clamped to +-un_max;
 4. the applied torque u_f: u_sat, or its first-order low-pass when ``controller.torque_cutoff``
-   asks for one (not in the paper: PX4's MC_YAW_TQ_CUTOFF does the same on yaw);
+   asks for one (not in the paper: PX4's MC_YAW_TQ_CUTOFF does the same on yaw), whose state is
+   clamped to +-torque_max before it is read, so that the low-pass output, a convex combination
+   of two torques within the limit, never exceeds the current limit (a torque_max lowered at
+   run time by set_params included);
 5. observer explicit-Euler update fed the *applied* torque u_f (or, with
    ``observer.torque_input = "motors"``, u_f through a first-order model of the motors);
-6. initialisation (first call, reset, and every call while landed): gamma0 = eta',
+6. the sensor-consistency gap z (body axes): z+ = max(1 - h / T, 0) z + clamp(W(eta)^-1
+   (wrap(eta - eta_prev) - h eta'), -R h, R h), the attitude's change against the integrated
+   gyro over a window of about T = ATT_GAP_WINDOW (the first sample after an initialisation
+   contributes nothing); |z_i| > ATT_GAP_BOUND makes P_step re-initialise and step again
+   (status EINCONSISTENT, see ``docs/c_api.md``);
+7. initialisation (first call, reset, and every call while landed): gamma0 = eta',
    gamma1 = gamma2 = u_n = u_f = u_m = 0, r_f = eta', reference filter at the measured attitude
-   at rest.
+   at rest, eta_prev = eta, z = 0.
 """
 
 from __future__ import annotations
@@ -99,7 +107,14 @@ FILTER_STATE = Layout(
 OUTPUT_STATE = Layout((("torque_f", 3, "low-passed applied torque (N m)"),
                        ("torque_m", 3, "motor-model torque the observer is fed (N m)"),
                        ("rate_f", 3, "low-passed rate error of the D term (rad/s)")))
-STATE = Layout(CORE_STATE.blocks + FILTER_STATE.blocks + OUTPUT_STATE.blocks)
+# The sensor-consistency check: the previous attitude, the gap z between the attitude's change
+# and the integrated gyro, and whether a previous sample is stored.
+SENSOR_STATE = Layout((("att_prev", 3, "ZYX Euler angles of the previous sample (rad)"),
+                       ("att_gap", 3, "attitude change minus integrated gyro, body axes, "
+                                      "leaky sum over ~ATT_GAP_WINDOW (rad)"),
+                       ("att_primed", 1, "1 once a previous sample is stored, 0 after init")))
+STATE = Layout(CORE_STATE.blocks + FILTER_STATE.blocks + OUTPUT_STATE.blocks
+               + SENSOR_STATE.blocks)
 
 # Run-time parameters, as the user sets them (PX4 parameters map onto these): the blocks of
 # the one parameter table (designer.parameters), in its order.
@@ -124,6 +139,7 @@ DERIVED = Layout(
         ("sp_2zw", 1, "2 zeta omega"),
         ("dt_min", 1, ""),
         ("dt_max", 1, ""),
+        ("att_gap_bound", 1, "ATT_GAP_BOUND: |att_gap_i| beyond it is EINCONSISTENT (rad)"),
     )
 )
 
@@ -167,6 +183,7 @@ def derive(B: Any, p: dict[str, list[Any]]) -> dict[str, list[Any]]:
         "sp_2zw": [2 * z * w],
         "dt_min": p["dt_min"],
         "dt_max": p["dt_max"],
+        "att_gap_bound": [B.const(ATT_GAP_BOUND)],
     }
 
 
@@ -177,6 +194,17 @@ def derive(B: Any, p: dict[str, list[Any]]) -> dict[str, list[Any]]:
 # rate, that times the reference filter's bandwidth.
 GAMMA0_BOUND = 2.0
 GAMMA1_BOUND = 4.0
+
+# The sensor-consistency check (docs/derivation.md, "Sensor consistency"): the gap z between the
+# attitude's change and the integrated gyro is a leaky sum with memory ATT_GAP_WINDOW, each
+# sample's share clamped to ATT_GAP_RATE h (a single jump of the attitude estimate, e.g. an
+# estimator's yaw reset, counts as at most that), and |z_i| > ATT_GAP_BOUND is a gyro (or an
+# attitude) that contradicts the other: a gyro error above ATT_GAP_BOUND / ATT_GAP_WINDOW
+# (0.6 rad/s) sustained for a fraction of the window.  Flight logs of PX4 (SIH and real) stay
+# below 0.025 rad.
+ATT_GAP_WINDOW = 0.25  # s
+ATT_GAP_RATE = 2.0  # rad/s
+ATT_GAP_BOUND = 0.15  # rad
 
 
 def state_bounds(B: Any, p: dict[str, list[Any]]) -> list[Any]:
@@ -342,9 +370,10 @@ def core_step(
     tau_m: float = 0.0,
     rate_obs: tuple[bool, bool, bool] = (False, False, False),
     rate_d: tuple[tuple[float, float], ...] = ((0.0, 0.0),) * 3,
+    trig: tuple[Any, Any, Any, Any] | None = None,
 ) -> tuple[dict[str, list[Any]], dict[str, list[Any]]]:
-    """One sample of observer + HCNTSMC + reaching law + output low-pass.  Returns (next core
-    and output-filter state, outputs).
+    """One sample of observer + HCNTSMC + reaching law + output low-pass (+ the sensor gap when
+    ``x`` has SENSOR_STATE).  Returns (next core, output-filter and sensor state, outputs).
 
     ``applied`` = (torque, use): when ``use`` is 1 the observer is fed ``torque`` (what the
     actuators achieved, clamped to the saturation) instead of the applied command.
@@ -360,6 +389,10 @@ def core_step(
     acceleration gets -k_d r'_f, r'_f = (r - r_f) / (h + tau_d) the derivative of the rate error
     through the first-order low-pass r_f+ = r_f + h / (h + tau_d) (r - r_f) (k_d = 0: none,
     r_f follows r).
+    The low-pass reads its state clamped to +-torque_max: its output is then within the
+    current limit even right after set_params lowered it.
+    ``trig`` (sin, cos of roll, sin, cos of pitch) for the sensor gap's W(eta)^-1 (None: from
+    eta); see :func:`sensor_gap`.
     """
     a1, a2 = alpha
     (nu,) = p["nu"]
@@ -390,7 +423,8 @@ def core_step(
         step = reaching_update(B, un, c, h, nu, mu, implicit) - un
         deepens = B.gt((u - u_sat) * step, 0.0)
         un_next = clamp(B, un + (1 - deepens) * step, -un_max, un_max)
-        u_app = alpha_filter(x["torque_f"][i], u_sat, h, tau_f[i]) if tau_f[i] > 0.0 else u_sat
+        u_app = (alpha_filter(clamp(B, x["torque_f"][i], -tmax, tmax), u_sat, h, tau_f[i])
+                 if tau_f[i] > 0.0 else u_sat)
         u_obs = u_app
         if applied is not None:
             tau, use = applied
@@ -408,7 +442,31 @@ def core_step(
         out["s_hat"].append(un + c)
         out["d_hat"].append(g1)
         out["e"].append(e)
+    if "att_gap" in x:
+        if trig is None:
+            trig = (B.sin(eta[0]), B.cos(eta[0]), B.sin(eta[1]), B.cos(eta[1]))
+        nxt.update(sensor_gap(B, x, eta, eta_dot, h, trig))
     return nxt, out
+
+
+def sensor_gap(B: Any, x: dict[str, list[Any]], eta: list[Any], eta_dot: list[Any], h: Any,
+               trig: tuple[Any, Any, Any, Any]) -> dict[str, list[Any]]:
+    """Next SENSOR_STATE: z+ = max(1 - h / ATT_GAP_WINDOW, 0) z + primed clamp(b, -R h, R h),
+    b = W(eta)^-1 (wrap(eta - eta_prev) - h eta') the body-axes rotation of the attitude's change
+    less the gyro's (W^-1 bounded where W is singular: p = phi' - sin(theta) psi', q = cos(phi)
+    theta' + sin(phi) cos(theta) psi', r = -sin(phi) theta' + cos(phi) cos(theta) psi'),
+    R = ATT_GAP_RATE; eta_prev+ = eta, primed+ = 1.  No negative power (1 / T a constant)."""
+    sr, cr, sp, cp = trig
+    (primed,) = x["att_primed"]
+    prev = x["att_prev"]
+    d = [wrap(B, eta[0] - prev[0]) - h * eta_dot[0], eta[1] - prev[1] - h * eta_dot[1],
+         wrap(B, eta[2] - prev[2]) - h * eta_dot[2]]
+    body = [d[0] - sp * d[2], cr * d[1] + sr * cp * d[2], cr * cp * d[2] - sr * d[1]]
+    cap = h * ATT_GAP_RATE
+    keep = B.fmax(1.0 - h * (1.0 / ATT_GAP_WINDOW), 0.0)
+    gap = [keep * z + primed * clamp(B, b, -cap, cap)
+           for z, b in zip(x["att_gap"], body, strict=True)]
+    return {"att_prev": list(eta), "att_gap": gap, "att_primed": [B.const(1.0)]}
 
 
 def filter_step(
@@ -478,6 +536,9 @@ def init_state(B: Any, eta: list[Any], eta_dot: list[Any]) -> dict[str, list[Any
         "torque_f": list(zero),
         "torque_m": list(zero),
         "rate_f": list(eta_dot),  # the rate error at rest reference: the D term starts at 0
+        "att_prev": list(eta),
+        "att_gap": list(zero),
+        "att_primed": [zero[0]],
     }
 
 
@@ -636,7 +697,7 @@ def build_graphs(design: Design) -> Graphs:
     fnxt, (ref, rate, acc) = feed_forward(fnxt, sample, target, sl(ffm), sl(rff), sl(aff))
     cnxt, cout = core_step(B, xs, e_m, r_m, ref, rate, acc, hh, p, alpha, implicit,
                            applied=(sl(tap), use_app), zone=zone, tau_f=tau_f, tau_m=tau_m,
-                           rate_obs=rate_obs, rate_d=rate_d)
+                           rate_obs=rate_obs, rate_d=rate_d, trig=trig)
     outs = dict(cout)
     outs["torque_norm"] = [cout["torque"][i] / p["torque_authority"][i] for i in range(3)]
     outs["eta"] = e_m

@@ -7,6 +7,10 @@ its attitude maths (Euler angles, quaternions) is :mod:`designer.attitude`'s.
 
 Everything is vectorised: every array has a trailing axis of 3 (roll, pitch, yaw) and any
 leading batch shape, so one call advances many independent flights (Monte-Carlo).
+
+Two safeguards of the deployed law are written here from docs/derivation.md as well: the output
+low-pass reads its state within +-torque_max ("Output low-pass"), and the sensor-consistency
+gap ("Sensor consistency") re-initialises a flight whose attitude contradicts its gyro.
 """
 
 from __future__ import annotations
@@ -15,9 +19,25 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from designer.attitude import euler_from_quaternion, euler_rates_from_body, wrap_angle
+from designer.attitude import (
+    body_from_euler_rates,
+    euler_from_quaternion,
+    euler_rates_from_body,
+    wrap_angle,
+)
 from designer.design import Design
 from designer.geometry import torque_authority
+
+# Sensor consistency (docs/derivation.md): memory of the gap (s), the largest gap rate one sample
+# may add (rad/s), the gap beyond which attitude and gyro disagree (rad).
+GAP_WINDOW = 0.25
+GAP_RATE = 2.0
+GAP_BOUND = 0.15
+
+# the State blocks in the order of designer.law.STATE, with their sizes
+_BLOCKS = (("gamma0", 3), ("gamma1", 3), ("gamma2", 3), ("un", 3), ("ref", 3), ("ref_rate", 3),
+           ("torque_f", 3), ("torque_m", 3), ("rate_f", 3), ("att_prev", 3), ("att_gap", 3),
+           ("att_primed", 1))
 
 
 def sig(x: np.ndarray, a: float) -> np.ndarray:
@@ -46,18 +66,22 @@ class State:
     torque_f: np.ndarray
     torque_m: np.ndarray
     rate_f: np.ndarray
+    att_prev: np.ndarray  # the previous sample's Euler angles
+    att_gap: np.ndarray  # attitude change less integrated gyro, body axes
+    att_primed: np.ndarray  # (..., 1): 1 once att_prev holds a previous sample
 
     def as_vector(self) -> np.ndarray:
-        """(..., 27) in the order of designer.law.STATE."""
-        return np.concatenate(
-            [self.gamma0, self.gamma1, self.gamma2, self.un, self.ref, self.ref_rate,
-             self.torque_f, self.torque_m, self.rate_f], axis=-1
-        )
+        """(..., 34) in the order of designer.law.STATE."""
+        return np.concatenate([getattr(self, name) for name, _ in _BLOCKS], axis=-1)
 
     @classmethod
     def from_vector(cls, v: np.ndarray) -> State:
         v = np.asarray(v, dtype=float)
-        return cls(*(v[..., 3 * i : 3 * i + 3].copy() for i in range(9)))
+        parts, off = [], 0
+        for _, n in _BLOCKS:
+            parts.append(v[..., off:off + n].copy())
+            off += n
+        return cls(*parts)
 
     def copy(self) -> State:
         return State(*(np.array(a, copy=True) for a in vars(self).values()))
@@ -117,7 +141,19 @@ class Reference:
             z.copy(),
             z.copy(),
             np.array(eta_dot, dtype=float),
+            np.array(eta, dtype=float),
+            z.copy(),
+            np.zeros(z.shape[:-1] + (1,)),
         )
+
+    def sensor_gap(self, st: State, eta: np.ndarray, eta_dot: np.ndarray,
+                   h: float | np.ndarray) -> np.ndarray:
+        """Next gap: the body-axes rotation of the attitude's change since the previous sample
+        less the gyro's over h, each sample's share within +-GAP_RATE h, in a sum that forgets
+        at the rate 1 / GAP_WINDOW; nothing from the first sample after an initialisation."""
+        change = body_from_euler_rates(eta, wrap_angle(eta - st.att_prev) - h * eta_dot)
+        share = np.clip(change, -GAP_RATE * h, GAP_RATE * h)
+        return np.maximum(1.0 - h / GAP_WINDOW, 0.0) * st.att_gap + st.att_primed * share
 
     def core(
         self,
@@ -173,8 +209,10 @@ class Reference:
         step = np.where((u - u_sat) * step > 0.0, 0.0, step)  # do not wind up into saturation
         un_next = np.clip(st.un + step, -self.un_max, self.un_max)
         # output low-pass (PX4 AlphaFilter: a = h / (h + tau)); tau 0: u_sat itself
+        # its state read within the current limit: a torque_max lowered since is never exceeded
         a = h / (h + self.tau_f)
-        u_app = np.where(self.tau_f > 0.0, st.torque_f + a * (u_sat - st.torque_f), u_sat)
+        held = np.clip(st.torque_f, -self.torque_max, self.torque_max)
+        u_app = np.where(self.tau_f > 0.0, held + a * (u_sat - held), u_sat)
         u_obs = u_app if torque_applied is None else np.clip(
             torque_applied, -self.torque_max, self.torque_max)
         if self.tau_m > 0.0:
@@ -189,6 +227,9 @@ class Reference:
             u_app,
             u_obs,
             rate_f,
+            np.array(eta, dtype=float),
+            self.sensor_gap(st, eta, eta_dot, h),
+            np.ones_like(st.att_primed),
         )
         out = {"torque": u_app, "torque_cmd": u, "s_hat": s_hat, "d_hat": st.gamma1, "e": e}
         return new, out
@@ -228,11 +269,35 @@ class Reference:
         """One controller sample from PX4-native inputs (st None: first call), with the
         semantics of ``P_step`` for valid inputs: dt outside [dt_min, dt_max] re-initialises
         the state (EDT) and is clamped; axes of ``ff_mask`` take the set-point unfiltered with
-        the given rate and acceleration; while landed the torques are zero and the state held.
+        the given rate and acceleration; while landed the torques are zero and the state held;
+        a flight whose sensor gap leaves +-GAP_BOUND is re-initialised and stepped again
+        (EINCONSISTENT: ``out["inconsistent"]``, per flight).
         """
         eta, eta_dot = self.measure(q, omega)
         if st is None or landed or not self.dt_min <= dt <= self.dt_max:
             st = self.initial_state(eta, eta_dot)
+        new, out = self._step(st, eta, eta_dot, q_sp, dt, ff_mask, rate_ff, acc_ff,
+                              torque_applied)
+        bad = np.any(np.abs(new.att_gap) > GAP_BOUND, axis=-1) & (not landed)
+        if bad.any():
+            new2, out2 = self._step(self.initial_state(eta, eta_dot), eta, eta_dot, q_sp, dt,
+                                    ff_mask, rate_ff, acc_ff, torque_applied)
+            new = State(*(np.where(bad[..., None], a, b)
+                          for a, b in zip(vars(new2).values(), vars(new).values(), strict=True)))
+            out = {k: np.where(bad[..., None], out2[k], v) for k, v in out.items()}
+        if landed:
+            new = self.initial_state(eta, eta_dot)
+            for k in ("torque", "torque_cmd"):
+                out[k] = np.zeros_like(out[k])
+        out["torque_norm"] = out["torque"] / self.torque_authority
+        out["eta"] = eta
+        out["inconsistent"] = bad
+        return new, out
+
+    def _step(self, st: State, eta: np.ndarray, eta_dot: np.ndarray, q_sp: np.ndarray,
+              dt: float, ff_mask: int, rate_ff: np.ndarray | None, acc_ff: np.ndarray | None,
+              torque_applied: np.ndarray | None) -> tuple[State, dict[str, np.ndarray]]:
+        """Reference filter, feed-forward and core from a given state (no landed handling)."""
         h = min(max(dt, self.dt_min), self.dt_max)
         target = euler_from_quaternion(q_sp)
         eta_d, eta_d_dot, eta_d_ddot, ref_next, rate_next = self.filter(st, target, h)
@@ -248,11 +313,5 @@ class Reference:
             rate_next = np.where(ff, rff, rate_next)
         new, out = self.core(st, eta, eta_dot, eta_d, eta_d_dot, eta_d_ddot, h, torque_applied)
         new.ref, new.ref_rate = ref_next, rate_next
-        if landed:
-            new = self.initial_state(eta, eta_dot)
-            for k in ("torque", "torque_cmd"):
-                out[k] = np.zeros_like(out[k])
-        out["torque_norm"] = out["torque"] / self.torque_authority
-        out["eta"] = eta
         out["eta_d"] = eta_d
         return new, out

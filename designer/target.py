@@ -376,6 +376,10 @@ def random_vectors(design: Design, n: int, rng: np.random.Generator) -> dict[str
                         * np.resize(np.array(design.vehicle.torque_max), extra)], axis=1)
     x[:, 12:15] = (x[:, 12:15] + np.pi) % (2 * np.pi) - np.pi
     dt = design.dt * rng.uniform(0.8, 1.25, n)
+    # the sensor-consistency state: a previous sample near this one, a gap well within its bound
+    s = law.STATE.offset("att_prev")
+    x[:, s:s + 7] = np.c_[eta + rng.normal(0.0, 1e-3, (n, 3)),
+                          rng.uniform(-0.5, 0.5, (n, 3)) * law.ATT_GAP_BOUND, np.ones(n)]
     return {
         "x": _f32(x), "q": _f32(_unit(quaternion_from_euler(eta))),
         "omega": _f32(rng.normal(0.0, 1.5, (n, 3))),

@@ -5,6 +5,14 @@ A rigid body (the design's inertia, ideal actuators, 400 Hz) flown by the float3
 plant itself is unaffected).  While bad, every step returns a status other than OK; within 2 s
 after the burst the vehicle is within 1 deg of where a fresh controller, started from the
 plant's state at the end of the burst, takes it.
+
+Then a wrong but plausible gyro (in range, finite: a bias or a sign error) for 1 s, flown by a
+design tuned for PX4's SIH quad whose observer and reaching law remember what they learn for
+seconds: the sensor-consistency check says EINCONSISTENT during the fault and restarts the
+state, so that 3 s after it the vehicle is within 1 deg of where a fresh controller takes it.
+Measured before the check existed (the same flights): 4.3 deg (roll bias 2 rad/s), 1.3 deg
+(yaw bias 1 rad/s), 16 deg (yaw bias 3 rad/s), 30 deg (yaw sign) off the fresh controller 3 s
+after the fault; with it 0.002, 0.04, 0.3 and 0.03 deg.
 """
 
 from __future__ import annotations
@@ -13,6 +21,7 @@ import math
 
 import numpy as np
 import pytest
+from conftest import with_section
 
 from designer.attitude import euler_from_quaternion, quaternion_from_euler
 from designer.build import EDT, ESTATE, REJECTING, CController
@@ -31,9 +40,10 @@ def _derivative(w: np.ndarray, tau: np.ndarray, J: np.ndarray) -> np.ndarray:
     return (tau - np.cross(w, J * w)) / J
 
 
-def _plant_step(q: np.ndarray, w: np.ndarray, tau: np.ndarray, J: np.ndarray, n: int = 4):
+def _plant_step(q: np.ndarray, w: np.ndarray, tau: np.ndarray, J: np.ndarray, n: int = 4,
+                h: float = H):
     """RK4 of J w' = tau - w x J w and q' = q (0, w) / 2, torque held over the period."""
-    hs = H / n
+    hs = h / n
     for _ in range(n):
         k1 = _derivative(w, tau, J)
         k2 = _derivative(w + 0.5 * hs * k1, tau, J)
@@ -52,25 +62,25 @@ def _plant_step(q: np.ndarray, w: np.ndarray, tau: np.ndarray, J: np.ndarray, n:
     return q, w
 
 
-def _controller() -> CController:
-    c = CController(library(D, "f32"), "f32")
-    assert c.init(params_vector(D)) == 0
+def _controller(design=D) -> CController:
+    c = CController(library(design, "f32"), "f32")
+    assert c.init(params_vector(design)) == 0
     return c
 
 
-def _fly(c: CController, q, w, k0: int, k1: int, bad=None):
+def _fly(c: CController, q, w, k0: int, k1: int, bad=None, design=D):
     """Samples k0..k1-1 from (q, w); ``bad(k, inputs) -> inputs`` corrupts what the controller
     sees.  Returns (q, w, attitudes (deg), statuses)."""
-    J = np.array(D.vehicle.inertia)
+    J = np.array(design.vehicle.inertia)
     q_sp = quaternion_from_euler(np.zeros(3))
     att, status = [], []
     for k in range(k0, k1):
-        inp = {"q": q.copy(), "omega": w.copy(), "q_sp": q_sp, "dt": H}
+        inp = {"q": q.copy(), "omega": w.copy(), "q_sp": q_sp, "dt": design.dt}
         if bad is not None:
             inp = bad(k, inp)
         out = c.step(inp["q"], inp["omega"], inp["q_sp"], inp["dt"])
         status.append(c.last_status)
-        q, w = _plant_step(q, w, out["torque"], J)
+        q, w = _plant_step(q, w, out["torque"], J, h=design.dt)
         att.append(np.degrees(euler_from_quaternion(q)))
     return q, w, np.array(att), np.array(status)
 
@@ -161,6 +171,76 @@ def test_observer_state_beyond_its_bound_is_reset(precision: str) -> None:
     assert c.last_status == ESTATE and not out["torque"].any() and not c.initialized
     out = c.step(q, [0.0, 0.0, 0.0], q_sp, H)
     assert c.last_status == 0 and abs(c.x[3]) < 1e-6  # started afresh
+
+
+# docs/tune_sih_pass/tuned.toml (a tune for PX4's SIH quad at 250 Hz): an active reaching law
+# (nu 1.6), the observer fed through a motor model, a yaw torque low-pass
+SIH_TUNED = with_section(with_section(with_section(with_section(
+    D, "vehicle", mass=1.0, arm_length=0.2828, inertia=(0.025, 0.025, 0.03),
+    max_motor_thrust=5.0, yaw_moment_coefficient=0.02, torque_max=(1.961, 1.961, 0.1961),
+    motor_time_constant=0.05),
+    "controller", k1=(12.38, 13.75, 3.553), k2=(18.33, 18.53, 7.484), nu=1.585,
+    linear_zone=(0.0472, 0.7752), torque_cutoff=(0.0, 0.0, 4.314)),
+    "observer", rho=(3.959, 3.998, 3.442), L=5.887, torque_input="motors"),
+    "loop", rate_hz=250.0)
+WRONG_FOR = 1.0  # s
+RECOVER_WRONG = 3.0  # s after the fault
+
+
+def _biased(axis: int, bias: float):
+    def corrupt(inp: dict) -> dict:
+        inp["omega"] = inp["omega"] + bias * np.eye(3)[axis]
+        return inp
+    return corrupt
+
+
+def _sign_flipped(axis: int):
+    def corrupt(inp: dict) -> dict:
+        inp["omega"] = inp["omega"] * (1.0 - 2.0 * np.eye(3)[axis])
+        return inp
+    return corrupt
+
+
+WRONG_GYRO = {"roll_bias_2": _biased(0, 2.0), "yaw_bias_3": _biased(2, 3.0),
+              "yaw_bias_1": _biased(2, 1.0), "yaw_sign": _sign_flipped(2)}
+
+
+@pytest.mark.parametrize("case", list(WRONG_GYRO))
+def test_plausible_wrong_gyro_then_recovery_within_3s(case: str) -> None:
+    d, h = SIH_TUNED, SIH_TUNED.dt
+    corrupt = WRONG_GYRO[case]
+    k_b = int(round(T_BURST / h))
+    k_e = k_b + int(round(WRONG_FOR / h))
+    k_end = k_e + int(round((RECOVER_WRONG + 1.0) / h))
+    q0 = quaternion_from_euler(np.radians([10.0, -10.0, 20.0]))
+    c = _controller(d)
+    q, w, _, st0 = _fly(c, q0, np.zeros(3), 0, k_b, design=d)
+    assert (st0 == 0).all()
+    q, w, _, st = _fly(c, q, w, k_b, k_e, bad=lambda k, inp: corrupt(inp), design=d)
+    inconsistent = c.status_name(7)
+    assert inconsistent.endswith("_EINCONSISTENT")
+    assert set(st.tolist()) == {0, 7}, st  # flown on, restarted where detected, never rejected
+    _, _, att, st_after = _fly(c, q, w, k_e, k_end, design=d)
+    _, _, att_fresh, _ = _fly(_controller(d), q, w, k_e, k_end, design=d)
+    assert (st_after == 0).all()
+    late = slice(int(round(RECOVER_WRONG / h)), None)
+    diff = np.abs((att[late] - att_fresh[late] + 180.0) % 360.0 - 180.0).max()
+    print(f"\n{case}: {int((st == 7).sum())} {inconsistent} in {WRONG_FOR:g} s; max |diff| "
+          f"{diff:.2e} deg from a fresh controller after {RECOVER_WRONG:g} s")
+    assert diff < TOL_DEG
+    assert np.abs(att[-1]).max() < 1.0  # and it levels
+
+
+def test_a_wrong_gyro_below_the_bound_is_not_detected() -> None:
+    """0.5 rad/s of roll bias (below ATT_GAP_BOUND / ATT_GAP_WINDOW = 0.6 rad/s) for 1 s: no
+    EINCONSISTENT (what the check cannot see, docs/c_api.md), the flight is flown on it."""
+    d, h = SIH_TUNED, SIH_TUNED.dt
+    c = _controller(d)
+    q0 = quaternion_from_euler(np.radians([10.0, -10.0, 20.0]))
+    q, w, _, _ = _fly(c, q0, np.zeros(3), 0, int(round(T_BURST / h)), design=d)
+    _, _, _, st = _fly(c, q, w, 0, int(round(WRONG_FOR / h)),
+                       bad=lambda k, inp: _biased(0, 0.5)(inp), design=d)
+    assert (st == 0).all()
 
 
 def law_offset(name: str) -> int:

@@ -341,14 +341,15 @@ def test_default_is_exact_and_fast_replaces_libm(design: Design,
 
 def test_wrap_pattern_is_one_helper_call_in_fast_mode(design: Design,
                                                       fast_files: dict[str, str]) -> None:
-    """The law's 9 angle wraps x - 2 pi floor((x + pi) / (2 pi)) are recognised whole: one
-    ctsm_f32_wrap call each in the fast step, the floor chain gone; the exact cores keep it."""
+    """The law's 11 angle wraps x - 2 pi floor((x + pi) / (2 pi)) (9, and the sensor gap's roll
+    and yaw changes) are recognised whole: one ctsm_f32_wrap call each in the fast step, the
+    floor chain gone; the exact cores keep it."""
     f_step = _step_body(fast_files["c/ctsm_f32.c"])
-    assert f_step.count(f"{P}_wrap(") == 9 and f"{P}_floor(" not in f_step
+    assert f_step.count(f"{P}_wrap(") == 11 and f"{P}_floor(" not in f_step
     assert "6.2831855f *" not in f_step
     exact = render_c(design)
     e_step = _step_body(exact["c/ctsm_f32.c"])
-    assert f"{P}_wrap(" not in e_step and e_step.count(f"{P}_floor(") == 9
+    assert f"{P}_wrap(" not in e_step and e_step.count(f"{P}_floor(") == 11
     x = ca.SX.sym("x")
     y = ca.SX.sym("y")
 
@@ -370,10 +371,11 @@ def test_symmetric_clamp_is_one_helper_call_in_fast_mode(design: Design,
     """fmin(fmax(x, -m), m) (m a value and its negation, or constants -c and c) is one clamp
     call in the fast step (the asin arguments, torque, applied torque, reaching law and s_hat:
     14, all with m >= +0 known: constants 1, torque_max and un_max, which the parameter rules
-    keep > 0); the dt clamp, whose bounds differ, keeps fmax and fmin; exact keeps all."""
+    keep > 0); the sensor gap's three +-R h, whose bound is not known >= 0, are the general
+    clamp; the dt clamp, whose bounds differ, keeps fmax and fmin; exact keeps all."""
     f_step = _step_body(fast_files["c/ctsm_f32.c"])
-    assert f_step.count(f"{P}_clamp_nonneg(") == 14 and f"{P}_clamp(" not in f_step
-    assert f_step.count(f"{P}_fmin(") == 1 and f_step.count(f"{P}_fmax(") == 3
+    assert f_step.count(f"{P}_clamp_nonneg(") == 14 and f_step.count(f"{P}_clamp(") == 3
+    assert f_step.count(f"{P}_fmin(") == 1 and f_step.count(f"{P}_fmax(") == 4
     e_step = _step_body(render_c(design)["c/ctsm_f32.c"])
     assert f"{P}_clamp(" not in e_step
     x, m, lo = ca.SX.sym("x"), ca.SX.sym("m"), ca.SX.sym("lo")

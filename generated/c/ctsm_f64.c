@@ -136,15 +136,22 @@ static int ctsm_f64_step_finite(const ctsm_f64_real y[CTSM_F64_OUTPUT_SIZE], con
     acc = CTSM_F64_MAC0(acc, x[24]);
     acc = CTSM_F64_MAC0(acc, x[25]);
     acc = CTSM_F64_MAC0(acc, x[26]);
+    acc = CTSM_F64_MAC0(acc, x[27]);
+    acc = CTSM_F64_MAC0(acc, x[28]);
+    acc = CTSM_F64_MAC0(acc, x[29]);
+    acc = CTSM_F64_MAC0(acc, x[30]);
+    acc = CTSM_F64_MAC0(acc, x[31]);
+    acc = CTSM_F64_MAC0(acc, x[32]);
+    acc = CTSM_F64_MAC0(acc, x[33]);
     return ctsm_f64_isfinite(acc);
 #endif
 }
 
-/* 1 when the step's own results (x = its x_next) are finite, testing only the 18 reals that
+/* 1 when the step's own results (x = its x_next) are finite, testing only the 21 reals that
  * no other output flows into, except the 9 observer states that the ESTATE test bounds (it
  * flags an infinity or a NaN too, and its failing branch tells ENONFINITE from ESTATE): every
  * other output reaches one of them through +, -, *, a dividend, fabs, sqrt, a power or floor,
- * which keep an infinity or a NaN non-finite, so the answer is the same as testing all 51.
+ * which keep an infinity or a NaN non-finite, so the answer is the same as testing all 58.
  * That argument needs IEEE evaluation (fma contraction is fine); under reassociation or
  * -ffinite-math-only, or with CTSM_F64_CHECK_ALL defined, every real is tested. */
 static int ctsm_f64_graph_step_finite(const ctsm_f64_real y[CTSM_F64_OUTPUT_SIZE], const ctsm_f64_real x[CTSM_F64_STATE_SIZE])
@@ -172,6 +179,9 @@ static int ctsm_f64_graph_step_finite(const ctsm_f64_real y[CTSM_F64_OUTPUT_SIZE
     acc = CTSM_F64_MAC0(acc, x[15]);
     acc = CTSM_F64_MAC0(acc, x[16]);
     acc = CTSM_F64_MAC0(acc, x[17]);
+    acc = CTSM_F64_MAC0(acc, x[30]);
+    acc = CTSM_F64_MAC0(acc, x[31]);
+    acc = CTSM_F64_MAC0(acc, x[32]);
     return ctsm_f64_isfinite(acc);
 #endif
 }
@@ -281,7 +291,7 @@ static ctsm_f64_real ctsm_f64_fmax(ctsm_f64_real a, ctsm_f64_real b)
 /* ------------------------------------------------------------------ generated graphs */
 
 /* derive: PARAMS -> DERIVED (powers of parameters computed once). */
-static void ctsm_f64_graph_derive(const ctsm_f64_real params[29], ctsm_f64_real derived[47])
+static void ctsm_f64_graph_derive(const ctsm_f64_real params[29], ctsm_f64_real derived[48])
 {
     const ctsm_f64_real w0 = params[0];
     const ctsm_f64_real w2 = params[1];
@@ -397,10 +407,11 @@ static void ctsm_f64_graph_derive(const ctsm_f64_real params[29], ctsm_f64_real 
     derived[44] = w111;
     derived[45] = w113;
     derived[46] = w115;
+    derived[47] = 0.15;
 }
 
 /* init: (q, omega) -> STATE at start, reset and while landed. */
-static void ctsm_f64_graph_init(const ctsm_f64_real q[4], const ctsm_f64_real omega[3], ctsm_f64_real x[27])
+static void ctsm_f64_graph_init(const ctsm_f64_real q[4], const ctsm_f64_real omega[3], ctsm_f64_real x[34])
 {
     const ctsm_f64_real w0 = omega[0];
     const ctsm_f64_real w1 = q[0];
@@ -480,11 +491,18 @@ static void ctsm_f64_graph_init(const ctsm_f64_real q[4], const ctsm_f64_real om
     x[24] = w39;
     x[25] = w43;
     x[26] = w30;
+    x[27] = w56;
+    x[28] = w58;
+    x[29] = w69;
+    x[30] = 0.0;
+    x[31] = 0.0;
+    x[32] = 0.0;
+    x[33] = 0.0;
 }
 
 /* step: (x, q, omega, q_sp, dt, ff_mask, rate_ff, acc_ff, torque_applied, use_applied, derived)
  * -> (x_next, OUTPUTS); one sample of the law. */
-static void ctsm_f64_graph_step(const ctsm_f64_real x[27], const ctsm_f64_real q[4], const ctsm_f64_real omega[3], const ctsm_f64_real q_sp[4], const ctsm_f64_real dt[1], const ctsm_f64_real ff_mask[3], const ctsm_f64_real rate_ff[3], const ctsm_f64_real acc_ff[3], const ctsm_f64_real torque_applied[3], const ctsm_f64_real use_applied[1], const ctsm_f64_real derived[47], ctsm_f64_real x_next[27], ctsm_f64_real outputs[24])
+static void ctsm_f64_graph_step(const ctsm_f64_real x[34], const ctsm_f64_real q[4], const ctsm_f64_real omega[3], const ctsm_f64_real q_sp[4], const ctsm_f64_real dt[1], const ctsm_f64_real ff_mask[3], const ctsm_f64_real rate_ff[3], const ctsm_f64_real acc_ff[3], const ctsm_f64_real torque_applied[3], const ctsm_f64_real use_applied[1], const ctsm_f64_real derived[48], ctsm_f64_real x_next[34], ctsm_f64_real outputs[24])
 {
     const ctsm_f64_real w0 = x[0];
     const ctsm_f64_real w1 = dt[0];
@@ -993,15 +1011,73 @@ static void ctsm_f64_graph_step(const ctsm_f64_real x[27], const ctsm_f64_real q
     const ctsm_f64_real w531 = 1.0 - w265;
     const ctsm_f64_real w532 = w531 * w509;
     const ctsm_f64_real w533 = w530 + w532;
-    const ctsm_f64_real w547 = derived[29];
-    const ctsm_f64_real w548 = w145 / w547;
-    const ctsm_f64_real w550 = derived[30];
-    const ctsm_f64_real w551 = w235 / w550;
-    const ctsm_f64_real w553 = derived[31];
-    const ctsm_f64_real w554 = w337 / w553;
-    const ctsm_f64_real w559 = w140 - w53;
-    const ctsm_f64_real w561 = w230 - w160;
-    const ctsm_f64_real w563 = w332 - w250;
+    const ctsm_f64_real w548 = 4.0 * w5;
+    const ctsm_f64_real w549 = 1.0 - w548;
+    const ctsm_f64_real w550 = ctsm_f64_fmax(w549, 0.0);
+    const ctsm_f64_real w551 = x[30];
+    const ctsm_f64_real w552 = w550 * w551;
+    const ctsm_f64_real w553 = x[33];
+    const ctsm_f64_real w554 = x[27];
+    const ctsm_f64_real w555 = w108 - w554;
+    const ctsm_f64_real w556 = w555 + 3.141592653589793;
+    const ctsm_f64_real w557 = w556 / 6.283185307179586;
+    const ctsm_f64_real w558 = floor(w557);
+    const ctsm_f64_real w559 = 6.283185307179586 * w558;
+    const ctsm_f64_real w560 = w555 - w559;
+    const ctsm_f64_real w561 = w5 * w47;
+    const ctsm_f64_real w562 = w560 - w561;
+    const ctsm_f64_real w563 = x[29];
+    const ctsm_f64_real w564 = w302 - w563;
+    const ctsm_f64_real w565 = w564 + 3.141592653589793;
+    const ctsm_f64_real w566 = w565 / 6.283185307179586;
+    const ctsm_f64_real w567 = floor(w566);
+    const ctsm_f64_real w568 = 6.283185307179586 * w567;
+    const ctsm_f64_real w569 = w564 - w568;
+    const ctsm_f64_real w570 = w5 * w38;
+    const ctsm_f64_real w571 = w569 - w570;
+    const ctsm_f64_real w572 = w45 * w571;
+    const ctsm_f64_real w573 = w562 - w572;
+    const ctsm_f64_real w574 = 2.0 * w5;
+    const ctsm_f64_real w575 = -w574;
+    const ctsm_f64_real w576 = ctsm_f64_fmax(w573, w575);
+    const ctsm_f64_real w577 = ctsm_f64_fmin(w576, w574);
+    const ctsm_f64_real w578 = w553 * w577;
+    const ctsm_f64_real w579 = w552 + w578;
+    const ctsm_f64_real w581 = x[31];
+    const ctsm_f64_real w582 = w550 * w581;
+    const ctsm_f64_real w583 = x[28];
+    const ctsm_f64_real w584 = w200 - w583;
+    const ctsm_f64_real w585 = w5 * w58;
+    const ctsm_f64_real w586 = w584 - w585;
+    const ctsm_f64_real w587 = w32 * w586;
+    const ctsm_f64_real w588 = w29 * w26;
+    const ctsm_f64_real w589 = w588 * w571;
+    const ctsm_f64_real w590 = w587 + w589;
+    const ctsm_f64_real w591 = -w574;
+    const ctsm_f64_real w592 = ctsm_f64_fmax(w590, w591);
+    const ctsm_f64_real w593 = ctsm_f64_fmin(w592, w574);
+    const ctsm_f64_real w594 = w553 * w593;
+    const ctsm_f64_real w595 = w582 + w594;
+    const ctsm_f64_real w597 = x[32];
+    const ctsm_f64_real w598 = w550 * w597;
+    const ctsm_f64_real w599 = w32 * w26;
+    const ctsm_f64_real w600 = w599 * w571;
+    const ctsm_f64_real w601 = w29 * w586;
+    const ctsm_f64_real w602 = w600 - w601;
+    const ctsm_f64_real w603 = -w574;
+    const ctsm_f64_real w604 = ctsm_f64_fmax(w602, w603);
+    const ctsm_f64_real w605 = ctsm_f64_fmin(w604, w574);
+    const ctsm_f64_real w606 = w553 * w605;
+    const ctsm_f64_real w607 = w598 + w606;
+    const ctsm_f64_real w613 = derived[29];
+    const ctsm_f64_real w614 = w145 / w613;
+    const ctsm_f64_real w616 = derived[30];
+    const ctsm_f64_real w617 = w235 / w616;
+    const ctsm_f64_real w619 = derived[31];
+    const ctsm_f64_real w620 = w337 / w619;
+    const ctsm_f64_real w625 = w140 - w53;
+    const ctsm_f64_real w627 = w230 - w160;
+    const ctsm_f64_real w629 = w332 - w250;
     x_next[0] = w151;
     x_next[1] = w241;
     x_next[2] = w343;
@@ -1029,18 +1105,25 @@ static void ctsm_f64_graph_step(const ctsm_f64_real x[27], const ctsm_f64_real q
     x_next[24] = w131;
     x_next[25] = w222;
     x_next[26] = w324;
+    x_next[27] = w108;
+    x_next[28] = w200;
+    x_next[29] = w302;
+    x_next[30] = w579;
+    x_next[31] = w595;
+    x_next[32] = w607;
+    x_next[33] = 1.0;
     outputs[0] = w145;
     outputs[1] = w235;
     outputs[2] = w337;
-    outputs[3] = w548;
-    outputs[4] = w551;
-    outputs[5] = w554;
+    outputs[3] = w614;
+    outputs[4] = w617;
+    outputs[5] = w620;
     outputs[6] = w142;
     outputs[7] = w232;
     outputs[8] = w334;
-    outputs[9] = w559;
-    outputs[10] = w561;
-    outputs[11] = w563;
+    outputs[9] = w625;
+    outputs[10] = w627;
+    outputs[11] = w629;
     outputs[12] = w6;
     outputs[13] = w154;
     outputs[14] = w244;
@@ -1307,20 +1390,38 @@ int ctsm_f64_step(ctsm_f64_ctx *c, const ctsm_f64_input *in, ctsm_f64_output *ou
         c->initialized = 1;
     }
     /* the graph reads every input before it stores an output: x_next may be c->x itself */
-    ctsm_f64_graph_step(c->x, in->q, in->omega, in->q_sp, &in->dt, ff_mask, rate_ff, acc_ff,
-                       torque_applied, &use_applied, c->derived, c->x, y);
-    if (in->landed) {
-        ctsm_f64_graph_init(in->q, in->omega, c->x);
-        if (!ctsm_f64_step_finite(y, c->x)) {
+    /* one pass, or two when the first ends in EINCONSISTENT (one call site of the graph: it is
+     * inlined) */
+    for (;;) {
+        ctsm_f64_graph_step(c->x, in->q, in->omega, in->q_sp, &in->dt, ff_mask, rate_ff, acc_ff,
+                           torque_applied, &use_applied, c->derived, c->x, y);
+        if (in->landed) {
+            ctsm_f64_graph_init(in->q, in->omega, c->x);
+            if (!ctsm_f64_step_finite(y, c->x)) {
+                return ctsm_f64_reject(c, out, CTSM_F64_ENONFINITE);
+            }
+            ctsm_f64_fill(y + 0, 3);
+            ctsm_f64_fill(y + 3, 3);
+            ctsm_f64_fill(y + 6, 3);
+            break;
+        }
+        if (!ctsm_f64_graph_step_finite(y, c->x)
+            || (in->use_applied && !ctsm_f64_all_finite(torque_applied, 3))
+            || (ff && !(ctsm_f64_all_finite(rate_ff, 3) & ctsm_f64_all_finite(acc_ff, 3)))) {
             return ctsm_f64_reject(c, out, CTSM_F64_ENONFINITE);
         }
-        ctsm_f64_fill(y + 0, 3);
-        ctsm_f64_fill(y + 3, 3);
-        ctsm_f64_fill(y + 6, 3);
-    } else if (!ctsm_f64_graph_step_finite(y, c->x)
-               || (in->use_applied && !ctsm_f64_all_finite(torque_applied, 3))
-               || (ff && !(ctsm_f64_all_finite(rate_ff, 3) & ctsm_f64_all_finite(acc_ff, 3)))) {
-        return ctsm_f64_reject(c, out, CTSM_F64_ENONFINITE);
+        /* |att_gap[i]| > att_gap_bound (finite here): the attitude's change and the integrated
+         * gyro disagree, one of them is wrong and what the state learnt from them with it
+         * (EINCONSISTENT): re-initialised from this sample, the step runs again; outputs valid
+         * (those of a fresh controller).  After an initialisation the gap is 0: no third pass. */
+        over = ctsm_f64_above(c->x[CTSM_F64_X_ATT_GAP], c->derived[CTSM_F64_D_ATT_GAP_BOUND])
+            | ctsm_f64_above(c->x[CTSM_F64_X_ATT_GAP + 1], c->derived[CTSM_F64_D_ATT_GAP_BOUND])
+            | ctsm_f64_above(c->x[CTSM_F64_X_ATT_GAP + 2], c->derived[CTSM_F64_D_ATT_GAP_BOUND]);
+        if (!(over >> 63) || status == CTSM_F64_EINCONSISTENT) {
+            break;
+        }
+        ctsm_f64_graph_init(in->q, in->omega, c->x);
+        status = CTSM_F64_EINCONSISTENT;
     }
     /* |gamma0|, |gamma1|, |gamma2| > x_bound; an infinite or NaN state sets over too (in flight
      * its finiteness was left to this test): ENONFINITE then, as if it had been tested above */
@@ -1365,6 +1466,8 @@ const char *ctsm_f64_status_name(int status)
         return "CTSM_F64_EDT";
     case CTSM_F64_ESTATE:
         return "CTSM_F64_ESTATE";
+    case CTSM_F64_EINCONSISTENT:
+        return "CTSM_F64_EINCONSISTENT";
     case CTSM_F64_EPARAM_K1:
         return "CTSM_F64_EPARAM_K1";
     case CTSM_F64_EPARAM_K2:

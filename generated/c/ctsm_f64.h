@@ -27,7 +27,7 @@ extern "C" {
 #define CTSM_F64_GENERATOR_VERSION "0.1.0"
 
 /* Status codes of ctsm_f64_step.  Rejected (outputs zeroed, context reset): ENONFINITE, ENOPARAMS,
- * EQUAT, EGYRO, ESTATE.  Degraded (outputs valid): EDT. */
+ * EQUAT, EGYRO, ESTATE.  Degraded (outputs valid): EDT, EINCONSISTENT. */
 #define CTSM_F64_OK 0
 #define CTSM_F64_ENONFINITE 1  /* non-finite input or computed value: outputs zeroed, context reset */
 #define CTSM_F64_ENOPARAMS 2   /* context has no valid parameters (ctsm_f64_init failed or not called) */
@@ -37,7 +37,10 @@ extern "C" {
                                * the state is re-initialised from this sample and the step runs with
                                * dt clamped; outputs valid (those of a fresh controller) */
 #define CTSM_F64_ESTATE 6      /* observer state beyond its bound (DERIVED x_bound): outputs zeroed, reset */
-#define CTSM_F64_STATUS_REJECTS(s) ((s) != CTSM_F64_OK && (s) != CTSM_F64_EDT)
+#define CTSM_F64_EINCONSISTENT 7 /* the attitude's change and the integrated gyro disagree (x att_gap beyond
+                               * DERIVED att_gap_bound): the state is re-initialised from this sample
+                               * and the step runs again; outputs valid (those of a fresh controller) */
+#define CTSM_F64_STATUS_REJECTS(s) ((s) != CTSM_F64_OK && (s) != CTSM_F64_EDT && (s) != CTSM_F64_EINCONSISTENT)
 /* ctsm_f64_params_validate: the first field (in struct order) that breaks its rule. */
 #define CTSM_F64_EPARAM_K1 16  /* k1: finite, >= 0.001 and <= 10000 */
 #define CTSM_F64_EPARAM_K2 17  /* k2: finite, >= 0.001 and <= 10000 */
@@ -59,8 +62,8 @@ extern "C" {
 
 /* Sizes and offsets of the flat layouts of designer/law.py. */
 #define CTSM_F64_PARAMS_SIZE 29
-#define CTSM_F64_STATE_SIZE 27
-#define CTSM_F64_DERIVED_SIZE 47
+#define CTSM_F64_STATE_SIZE 34
+#define CTSM_F64_DERIVED_SIZE 48
 #define CTSM_F64_OUTPUT_SIZE 24
 #define CTSM_F64_X_GAMMA0 0  /* x[0..2]: observer estimate of eta' (rad/s) */
 #define CTSM_F64_X_GAMMA1 3  /* x[3..5]: observer estimate of d (rad/s^2) */
@@ -71,6 +74,9 @@ extern "C" {
 #define CTSM_F64_X_TORQUE_F 18  /* x[18..20]: low-passed applied torque (N m) */
 #define CTSM_F64_X_TORQUE_M 21  /* x[21..23]: motor-model torque the observer is fed (N m) */
 #define CTSM_F64_X_RATE_F 24  /* x[24..26]: low-passed rate error of the D term (rad/s) */
+#define CTSM_F64_X_ATT_PREV 27  /* x[27..29]: ZYX Euler angles of the previous sample (rad) */
+#define CTSM_F64_X_ATT_GAP 30  /* x[30..32]: attitude change minus integrated gyro, body axes, leaky sum over ~ATT_GAP_WINDOW (rad) */
+#define CTSM_F64_X_ATT_PRIMED 33  /* x[33..33]: 1 once a previous sample is stored, 0 after init */
 #define CTSM_F64_D_K1 0
 #define CTSM_F64_D_K2 3
 #define CTSM_F64_D_NU 6
@@ -88,6 +94,7 @@ extern "C" {
 #define CTSM_F64_D_SP_2ZW 44  /* 2 zeta omega */
 #define CTSM_F64_D_DT_MIN 45
 #define CTSM_F64_D_DT_MAX 46
+#define CTSM_F64_D_ATT_GAP_BOUND 47  /* ATT_GAP_BOUND: |att_gap_i| beyond it is EINCONSISTENT (rad) */
 
 typedef double ctsm_f64_real;
 
@@ -113,7 +120,7 @@ typedef struct {
 
 /* Controller context: state + parameters derived once (caller-owned). */
 typedef struct {
-    ctsm_f64_real x[CTSM_F64_STATE_SIZE];  /* STATE layout: gamma0[3] gamma1[3] gamma2[3] un[3] ref[3] ref_rate[3] torque_f[3] torque_m[3] rate_f[3] */
+    ctsm_f64_real x[CTSM_F64_STATE_SIZE];  /* STATE layout: gamma0[3] gamma1[3] gamma2[3] un[3] ref[3] ref_rate[3] torque_f[3] torque_m[3] rate_f[3] att_prev[3] att_gap[3] att_primed[1] */
     ctsm_f64_real derived[CTSM_F64_DERIVED_SIZE];  /* DERIVED layout, computed by ctsm_f64_set_params */
     int initialized;  /* 0: next step initialises the state from the measurement */
     int configured;   /* 1 once ctsm_f64_init / ctsm_f64_set_params accepted parameters */
@@ -167,13 +174,16 @@ void ctsm_f64_reset(ctsm_f64_ctx *c);
  *     reset, dt clamped, the step runs and EDT is returned;
  *  2. if !initialized or landed: state initialised from the measurement (gamma0 = eta',
  *     gamma1 = gamma2 = u_n = u_f = u_m = 0, r_f = eta', reference filter at the measured
- *     attitude at rest);
+ *     attitude at rest, att_prev = eta, att_gap = 0, att_primed = 0);
  *  3. the generated step computes outputs and the next state (the demand includes the D term
  *     on the axes where the design's controller.rate_d > 0; the applied torque is the
- *     saturated demand, low-passed per axis where controller.torque_cutoff > 0);
+ *     saturated demand, low-passed per axis where controller.torque_cutoff > 0, the low-pass
+ *     reading its state within +-torque_max: never beyond the current limit);
  *  4. if landed, the state is initialised again (held) and the torques are zero;
- *  5. a non-finite result gives ENONFINITE, an observer state beyond x_bound ESTATE (outputs
- *     zero, context reset).
+ *  5. a non-finite result gives ENONFINITE (outputs zero, context reset); a sensor gap beyond
+ *     att_gap_bound (the attitude's change against the integrated gyro) EINCONSISTENT: the
+ *     state is initialised from this sample and step 3 runs again; then an observer state
+ *     beyond x_bound gives ESTATE (outputs zero, context reset).
  */
 int ctsm_f64_step(ctsm_f64_ctx *c, const ctsm_f64_input *in, ctsm_f64_output *out);
 /* Name of a status code ("CTSM_F64_OK", ...), "unknown" for any other value. */

@@ -597,6 +597,13 @@ void CtsmAttControl::control_step(const vehicle_angular_velocity_s &angular_velo
 	if (status == CTSM_F32_EDT) {
 		_dt_anomaly_count++; // outputs valid: those of the freshly initialised controller
 	}
+#ifdef CTSM_F32_EINCONSISTENT
+	if (status == CTSM_F32_EINCONSISTENT) {
+		// attitude and gyro disagreed: the core restarted from this sample, outputs valid;
+		// status names it as the last core status
+		_last_step_status = status;
+	}
+#endif
 
 	publish_setpoints(angular_velocity.timestamp_sample, thrust, _output.torque_norm);
 	_state = State::Active;
@@ -690,7 +697,7 @@ int CtsmAttControl::print_status()
 	// two lines: PX4's log lines are cut at about 120 characters
 	PX4_INFO("failsafes: stale input %" PRIu32 ", gyro timeout %" PRIu32 ", step errors %" PRIu32
 		 " (last %s)", _stale_count, _gyro_timeout_count, _step_error_count,
-		 _step_error_count ? ctsm_f32_status_name(_last_step_status) : "none");
+		 _last_step_status != CTSM_F32_OK ? ctsm_f32_status_name(_last_step_status) : "none");
 	PX4_INFO("rejected parameter sets %" PRIu32 "; held setpoints %" PRIu32 "%s", _param_reject_count,
 		 _setpoint_hold_count, _holding_setpoint ? " (holding now)" : "");
 	PX4_INFO("stale timeout %.3f s, dt accepted in [%.5f, %.5f] s, outside it %" PRIu32 " times",

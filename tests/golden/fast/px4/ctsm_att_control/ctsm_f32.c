@@ -136,15 +136,22 @@ static int ctsm_f32_step_finite(const ctsm_f32_real y[CTSM_F32_OUTPUT_SIZE], con
     acc = CTSM_F32_MAC0(acc, x[24]);
     acc = CTSM_F32_MAC0(acc, x[25]);
     acc = CTSM_F32_MAC0(acc, x[26]);
+    acc = CTSM_F32_MAC0(acc, x[27]);
+    acc = CTSM_F32_MAC0(acc, x[28]);
+    acc = CTSM_F32_MAC0(acc, x[29]);
+    acc = CTSM_F32_MAC0(acc, x[30]);
+    acc = CTSM_F32_MAC0(acc, x[31]);
+    acc = CTSM_F32_MAC0(acc, x[32]);
+    acc = CTSM_F32_MAC0(acc, x[33]);
     return ctsm_f32_isfinite(acc);
 #endif
 }
 
-/* 1 when the step's own results (x = its x_next) are finite, testing only the 18 reals that
+/* 1 when the step's own results (x = its x_next) are finite, testing only the 21 reals that
  * no other output flows into, except the 9 observer states that the ESTATE test bounds (it
  * flags an infinity or a NaN too, and its failing branch tells ENONFINITE from ESTATE): every
  * other output reaches one of them through +, -, *, a dividend, fabs, sqrt, a power or floor,
- * which keep an infinity or a NaN non-finite, so the answer is the same as testing all 51.
+ * which keep an infinity or a NaN non-finite, so the answer is the same as testing all 58.
  * That argument needs IEEE evaluation (fma contraction is fine); under reassociation or
  * -ffinite-math-only, or with CTSM_F32_CHECK_ALL defined, every real is tested. */
 static int ctsm_f32_graph_step_finite(const ctsm_f32_real y[CTSM_F32_OUTPUT_SIZE], const ctsm_f32_real x[CTSM_F32_STATE_SIZE])
@@ -172,6 +179,9 @@ static int ctsm_f32_graph_step_finite(const ctsm_f32_real y[CTSM_F32_OUTPUT_SIZE
     acc = CTSM_F32_MAC0(acc, x[15]);
     acc = CTSM_F32_MAC0(acc, x[16]);
     acc = CTSM_F32_MAC0(acc, x[17]);
+    acc = CTSM_F32_MAC0(acc, x[30]);
+    acc = CTSM_F32_MAC0(acc, x[31]);
+    acc = CTSM_F32_MAC0(acc, x[32]);
     return ctsm_f32_isfinite(acc);
 #endif
 }
@@ -321,6 +331,22 @@ static ctsm_f32_real ctsm_f32_floor(ctsm_f32_real v)
 #else
 #define CTSM_F32_SMALL_INLINE
 #endif
+
+/* fmin(fmax(x, -m), m) (fast mode), the same bits as the two helpers above for every x and m
+ * (NaN too): when !(|x| > m), i.e. x in [-m, m] or a NaN operand, both return x, so x is
+ * returned after one compare (the common case: no saturation); otherwise the two
+ * compare-and-selects.  FPv5: vmaxnm and vminnm, as before. */
+static CTSM_F32_SMALL_INLINE ctsm_f32_real ctsm_f32_clamp(ctsm_f32_real x, ctsm_f32_real m)
+{
+#if CTSM_F32_FPV5
+    return ctsm_f32_fmin(ctsm_f32_fmax(x, -m), m);
+#else
+    if (fabsf(x) > m) {
+        return ctsm_f32_fmin(ctsm_f32_fmax(x, -m), m);
+    }
+    return x;
+#endif
+}
 
 /* fmin(fmax(x, -m), m) for m >= +0 (fast mode: a positive constant, or a parameter the rules
  * keep > 0), the same bits as ctsm_f32_clamp: x when !(|x| > m) (NaN too), else -m or m by the
@@ -1106,7 +1132,7 @@ static CTSM_F32_FAST_INLINE ctsm_f32_real ctsm_f32_asin(ctsm_f32_real v)
 /* ------------------------------------------------------------------ generated graphs */
 
 /* derive: PARAMS -> DERIVED (powers of parameters computed once). */
-static void ctsm_f32_graph_derive(const ctsm_f32_real params[29], ctsm_f32_real derived[47])
+static void ctsm_f32_graph_derive(const ctsm_f32_real params[29], ctsm_f32_real derived[48])
 {
     const ctsm_f32_real w0 = params[0];
     const ctsm_f32_real w2 = params[1];
@@ -1222,10 +1248,11 @@ static void ctsm_f32_graph_derive(const ctsm_f32_real params[29], ctsm_f32_real 
     derived[44] = w111;
     derived[45] = w113;
     derived[46] = w115;
+    derived[47] = 0.15f;
 }
 
 /* init: (q, omega) -> STATE at start, reset and while landed. */
-static void ctsm_f32_graph_init(const ctsm_f32_real q[4], const ctsm_f32_real omega[3], ctsm_f32_real x[27])
+static void ctsm_f32_graph_init(const ctsm_f32_real q[4], const ctsm_f32_real omega[3], ctsm_f32_real x[34])
 {
     x[3] = 0.0f;
     x[4] = 0.0f;
@@ -1245,6 +1272,10 @@ static void ctsm_f32_graph_init(const ctsm_f32_real q[4], const ctsm_f32_real om
     x[21] = 0.0f;
     x[22] = 0.0f;
     x[23] = 0.0f;
+    x[30] = 0.0f;
+    x[31] = 0.0f;
+    x[32] = 0.0f;
+    x[33] = 0.0f;
     const ctsm_f32_real w1 = q[0];
     const ctsm_f32_real w4 = q[2];
     const ctsm_f32_real w31 = w1 * w4;
@@ -1256,6 +1287,7 @@ static void ctsm_f32_graph_init(const ctsm_f32_real q[4], const ctsm_f32_real om
     const ctsm_f32_real w37 = ctsm_f32_clamp_nonneg(w34, 1.0f);
     const ctsm_f32_real w58 = ctsm_f32_asin(w37);
     x[13] = w58;
+    x[28] = w58;
     const ctsm_f32_real w3 = w1 * w2;
     const ctsm_f32_real w6 = w4 * w5;
     const ctsm_f32_real w7 = w3 + w6;
@@ -1267,6 +1299,7 @@ static void ctsm_f32_graph_init(const ctsm_f32_real q[4], const ctsm_f32_real om
     const ctsm_f32_real w15 = 1.0f - w14;
     const ctsm_f32_real w56 = ctsm_f32_atan2(w8, w15);
     x[12] = w56;
+    x[27] = w56;
     const ctsm_f32_real w60 = w1 * w5;
     const ctsm_f32_real w61 = w2 * w4;
     const ctsm_f32_real w62 = w60 + w61;
@@ -1278,6 +1311,7 @@ static void ctsm_f32_graph_init(const ctsm_f32_real q[4], const ctsm_f32_real om
     const ctsm_f32_real w68 = 1.0f - w67;
     const ctsm_f32_real w69 = ctsm_f32_atan2(w63, w68);
     x[14] = w69;
+    x[29] = w69;
     const ctsm_f32_real w9 = w8 * w8;
     const ctsm_f32_real w16 = w15 * w15;
     const ctsm_f32_real w17 = w9 + w16;
@@ -1308,7 +1342,7 @@ static void ctsm_f32_graph_init(const ctsm_f32_real q[4], const ctsm_f32_real om
 
 /* step: (x, q, omega, q_sp, dt, ff_mask, rate_ff, acc_ff, torque_applied, use_applied, derived)
  * -> (x_next, OUTPUTS); one sample of the law. */
-static void ctsm_f32_graph_step(const ctsm_f32_real x[27], const ctsm_f32_real q[4], const ctsm_f32_real omega[3], const ctsm_f32_real q_sp[4], const ctsm_f32_real dt[1], const ctsm_f32_real ff_mask[3], const ctsm_f32_real rate_ff[3], const ctsm_f32_real acc_ff[3], const ctsm_f32_real torque_applied[3], const ctsm_f32_real use_applied[1], const ctsm_f32_real derived[47], ctsm_f32_real x_next[27], ctsm_f32_real outputs[24])
+static void ctsm_f32_graph_step(const ctsm_f32_real x[34], const ctsm_f32_real q[4], const ctsm_f32_real omega[3], const ctsm_f32_real q_sp[4], const ctsm_f32_real dt[1], const ctsm_f32_real ff_mask[3], const ctsm_f32_real rate_ff[3], const ctsm_f32_real acc_ff[3], const ctsm_f32_real torque_applied[3], const ctsm_f32_real use_applied[1], const ctsm_f32_real derived[48], ctsm_f32_real x_next[34], ctsm_f32_real outputs[24])
 {
     const ctsm_f32_real w6 = x[3];
     outputs[12] = w6;
@@ -1435,8 +1469,8 @@ static void ctsm_f32_graph_step(const ctsm_f32_real x[27], const ctsm_f32_real q
     const ctsm_f32_real w155 = derived[11];
     const ctsm_f32_real w160 = w155 * w159;
     const ctsm_f32_real w230 = x[10];
-    const ctsm_f32_real w561 = w230 - w160;
-    outputs[10] = w561;
+    const ctsm_f32_real w627 = w230 - w160;
+    outputs[10] = w627;
     const ctsm_f32_real w382 = ctsm_f32_sign(w156);
     const ctsm_f32_real w381 = derived[13];
     const ctsm_f32_real w383 = w381 * w382;
@@ -1475,8 +1509,8 @@ static void ctsm_f32_graph_step(const ctsm_f32_real x[27], const ctsm_f32_real q
     const ctsm_f32_real w245 = derived[14];
     const ctsm_f32_real w250 = w245 * w249;
     const ctsm_f32_real w332 = x[11];
-    const ctsm_f32_real w563 = w332 - w250;
-    outputs[11] = w563;
+    const ctsm_f32_real w629 = w332 - w250;
+    outputs[11] = w629;
     const ctsm_f32_real w388 = ctsm_f32_sign(w246);
     const ctsm_f32_real w387 = derived[16];
     const ctsm_f32_real w389 = w387 * w388;
@@ -1508,8 +1542,8 @@ static void ctsm_f32_graph_step(const ctsm_f32_real x[27], const ctsm_f32_real q
     const ctsm_f32_real w7 = derived[8];
     const ctsm_f32_real w53 = w7 * w52;
     const ctsm_f32_real w140 = x[9];
-    const ctsm_f32_real w559 = w140 - w53;
-    outputs[9] = w559;
+    const ctsm_f32_real w625 = w140 - w53;
+    outputs[9] = w625;
     const ctsm_f32_real w376 = ctsm_f32_sign(w48);
     const ctsm_f32_real w375 = derived[10];
     const ctsm_f32_real w377 = w375 * w376;
@@ -1612,9 +1646,9 @@ static void ctsm_f32_graph_step(const ctsm_f32_real x[27], const ctsm_f32_real q
     const ctsm_f32_real w145 = ctsm_f32_clamp_nonneg(w142, w65);
     x_next[18] = w145;
     outputs[0] = w145;
-    const ctsm_f32_real w547 = derived[29];
-    const ctsm_f32_real w548 = w145 / w547;
-    outputs[3] = w548;
+    const ctsm_f32_real w613 = derived[29];
+    const ctsm_f32_real w614 = w145 / w613;
+    outputs[3] = w614;
     const ctsm_f32_real w63 = use_applied[0];
     const ctsm_f32_real w70 = 1.0f - w63;
     const ctsm_f32_real w146 = w70 * w145;
@@ -1657,9 +1691,9 @@ static void ctsm_f32_graph_step(const ctsm_f32_real x[27], const ctsm_f32_real q
     const ctsm_f32_real w235 = ctsm_f32_clamp_nonneg(w232, w168);
     x_next[19] = w235;
     outputs[1] = w235;
-    const ctsm_f32_real w550 = derived[30];
-    const ctsm_f32_real w551 = w235 / w550;
-    outputs[4] = w551;
+    const ctsm_f32_real w616 = derived[30];
+    const ctsm_f32_real w617 = w235 / w616;
+    outputs[4] = w617;
     const ctsm_f32_real w173 = 1.0f - w63;
     const ctsm_f32_real w236 = w173 * w235;
     const ctsm_f32_real w167 = torque_applied[1];
@@ -1701,9 +1735,9 @@ static void ctsm_f32_graph_step(const ctsm_f32_real x[27], const ctsm_f32_real q
     const ctsm_f32_real w337 = ctsm_f32_clamp_nonneg(w334, w258);
     x_next[20] = w337;
     outputs[2] = w337;
-    const ctsm_f32_real w553 = derived[31];
-    const ctsm_f32_real w554 = w337 / w553;
-    outputs[5] = w554;
+    const ctsm_f32_real w619 = derived[31];
+    const ctsm_f32_real w620 = w337 / w619;
+    outputs[5] = w620;
     const ctsm_f32_real w263 = 1.0f - w63;
     const ctsm_f32_real w338 = w263 * w337;
     const ctsm_f32_real w257 = torque_applied[2];
@@ -1719,6 +1753,57 @@ static void ctsm_f32_graph_step(const ctsm_f32_real x[27], const ctsm_f32_real q
     const ctsm_f32_real w342 = w5 * w341;
     const ctsm_f32_real w343 = w243 + w342;
     x_next[2] = w343;
+    const ctsm_f32_real w561 = w5 * w47;
+    const ctsm_f32_real w554 = x[27];
+    x_next[27] = w108;
+    const ctsm_f32_real w555 = w108 - w554;
+    const ctsm_f32_real w560 = ctsm_f32_wrap(w555);
+    const ctsm_f32_real w562 = w560 - w561;
+    const ctsm_f32_real w570 = w5 * w38;
+    const ctsm_f32_real w563 = x[29];
+    x_next[29] = w302;
+    const ctsm_f32_real w564 = w302 - w563;
+    const ctsm_f32_real w569 = ctsm_f32_wrap(w564);
+    const ctsm_f32_real w571 = w569 - w570;
+    const ctsm_f32_real w572 = w45 * w571;
+    const ctsm_f32_real w573 = w562 - w572;
+    const ctsm_f32_real w574 = 2.0f * w5;
+    const ctsm_f32_real w577 = ctsm_f32_clamp(w573, w574);
+    const ctsm_f32_real w553 = x[33];
+    x_next[33] = 1.0f;
+    const ctsm_f32_real w578 = w553 * w577;
+    const ctsm_f32_real w548 = 4.0f * w5;
+    const ctsm_f32_real w549 = 1.0f - w548;
+    const ctsm_f32_real w550 = ctsm_f32_fmax(w549, 0.0f);
+    const ctsm_f32_real w551 = x[30];
+    const ctsm_f32_real w552 = w550 * w551;
+    const ctsm_f32_real w579 = w552 + w578;
+    x_next[30] = w579;
+    const ctsm_f32_real w588 = w29 * w26;
+    const ctsm_f32_real w589 = w588 * w571;
+    const ctsm_f32_real w585 = w5 * w58;
+    const ctsm_f32_real w583 = x[28];
+    x_next[28] = w200;
+    const ctsm_f32_real w584 = w200 - w583;
+    const ctsm_f32_real w586 = w584 - w585;
+    const ctsm_f32_real w587 = w32 * w586;
+    const ctsm_f32_real w590 = w587 + w589;
+    const ctsm_f32_real w593 = ctsm_f32_clamp(w590, w574);
+    const ctsm_f32_real w594 = w553 * w593;
+    const ctsm_f32_real w581 = x[31];
+    const ctsm_f32_real w582 = w550 * w581;
+    const ctsm_f32_real w595 = w582 + w594;
+    x_next[31] = w595;
+    const ctsm_f32_real w599 = w32 * w26;
+    const ctsm_f32_real w600 = w599 * w571;
+    const ctsm_f32_real w601 = w29 * w586;
+    const ctsm_f32_real w602 = w600 - w601;
+    const ctsm_f32_real w605 = ctsm_f32_clamp(w602, w574);
+    const ctsm_f32_real w606 = w553 * w605;
+    const ctsm_f32_real w597 = x[32];
+    const ctsm_f32_real w598 = w550 * w597;
+    const ctsm_f32_real w607 = w598 + w606;
+    x_next[32] = w607;
     const ctsm_f32_real w394 = w142 - w145;
     const ctsm_f32_real w396 = derived[7];
     const ctsm_f32_real w401 = w5 * w396;
@@ -2049,20 +2134,38 @@ int ctsm_f32_step(ctsm_f32_ctx *c, const ctsm_f32_input *in, ctsm_f32_output *ou
     }
     /* the graph stores x_next[k] after it reads x[k], y and x_next as soon as they are
      * computed: x_next may be c->x itself, no other input overlaps c->x or y */
-    ctsm_f32_graph_step(c->x, in->q, in->omega, in->q_sp, &in->dt, ff_mask, rate_ff, acc_ff,
-                       torque_applied, &use_applied, c->derived, c->x, y);
-    if (in->landed) {
-        ctsm_f32_graph_init(in->q, in->omega, c->x);
-        if (!ctsm_f32_step_finite(y, c->x)) {
+    /* one pass, or two when the first ends in EINCONSISTENT (one call site of the graph: it is
+     * inlined) */
+    for (;;) {
+        ctsm_f32_graph_step(c->x, in->q, in->omega, in->q_sp, &in->dt, ff_mask, rate_ff, acc_ff,
+                           torque_applied, &use_applied, c->derived, c->x, y);
+        if (in->landed) {
+            ctsm_f32_graph_init(in->q, in->omega, c->x);
+            if (!ctsm_f32_step_finite(y, c->x)) {
+                return ctsm_f32_reject(c, out, CTSM_F32_ENONFINITE);
+            }
+            ctsm_f32_fill(y + 0, 3);
+            ctsm_f32_fill(y + 3, 3);
+            ctsm_f32_fill(y + 6, 3);
+            break;
+        }
+        if (!ctsm_f32_graph_step_finite(y, c->x)
+            || (in->use_applied && !ctsm_f32_all_finite(torque_applied, 3))
+            || (ff && !(ctsm_f32_all_finite(rate_ff, 3) & ctsm_f32_all_finite(acc_ff, 3)))) {
             return ctsm_f32_reject(c, out, CTSM_F32_ENONFINITE);
         }
-        ctsm_f32_fill(y + 0, 3);
-        ctsm_f32_fill(y + 3, 3);
-        ctsm_f32_fill(y + 6, 3);
-    } else if (!ctsm_f32_graph_step_finite(y, c->x)
-               || (in->use_applied && !ctsm_f32_all_finite(torque_applied, 3))
-               || (ff && !(ctsm_f32_all_finite(rate_ff, 3) & ctsm_f32_all_finite(acc_ff, 3)))) {
-        return ctsm_f32_reject(c, out, CTSM_F32_ENONFINITE);
+        /* |att_gap[i]| > att_gap_bound (finite here): the attitude's change and the integrated
+         * gyro disagree, one of them is wrong and what the state learnt from them with it
+         * (EINCONSISTENT): re-initialised from this sample, the step runs again; outputs valid
+         * (those of a fresh controller).  After an initialisation the gap is 0: no third pass. */
+        over = ctsm_f32_above(c->x[CTSM_F32_X_ATT_GAP], c->derived[CTSM_F32_D_ATT_GAP_BOUND])
+            | ctsm_f32_above(c->x[CTSM_F32_X_ATT_GAP + 1], c->derived[CTSM_F32_D_ATT_GAP_BOUND])
+            | ctsm_f32_above(c->x[CTSM_F32_X_ATT_GAP + 2], c->derived[CTSM_F32_D_ATT_GAP_BOUND]);
+        if (!(over >> 31) || status == CTSM_F32_EINCONSISTENT) {
+            break;
+        }
+        ctsm_f32_graph_init(in->q, in->omega, c->x);
+        status = CTSM_F32_EINCONSISTENT;
     }
     /* |gamma0|, |gamma1|, |gamma2| > x_bound; an infinite or NaN state sets over too (in flight
      * its finiteness was left to this test): ENONFINITE then, as if it had been tested above */
@@ -2107,6 +2210,8 @@ const char *ctsm_f32_status_name(int status)
         return "CTSM_F32_EDT";
     case CTSM_F32_ESTATE:
         return "CTSM_F32_ESTATE";
+    case CTSM_F32_EINCONSISTENT:
+        return "CTSM_F32_EINCONSISTENT";
     case CTSM_F32_EPARAM_K1:
         return "CTSM_F32_EPARAM_K1";
     case CTSM_F32_EPARAM_K2:
