@@ -1,12 +1,27 @@
 """The generated C cores fuzzed under AddressSanitizer and UndefinedBehaviorSanitizer.
 
-A small C driver (below) steps the controller with NaN, +-Inf, 1e30, denormals, zero, negative
-and huge dt, bad quaternions (zero, unnormalised, NaN), implausible rates, landed flags, the
-optional feed-forward and applied-torque inputs when the header has them, resets and
-parameter changes, mixed with sane inputs from a seeded PRNG.  After every step it asserts a
-known status, finite outputs and state, and |torque| <= torque_max within one ulp; any
-sanitizer finding aborts the run (``-fno-sanitize-recover=all``).
+A small C driver (below) alternates two kinds of segments, a few hundred to a few thousand
+steps each, from a seeded PRNG:
 
+* chaos: the controller stepped with NaN, +-Inf, 1e30, denormals, zero, negative and huge dt,
+  bad quaternions (zero, unnormalised, NaN), implausible rates, landed flags, the optional
+  feed-forward and applied-torque inputs when the header has them, resets and parameter
+  changes (sometimes absurd), mixed with sane but unrelated inputs;
+* flight: a vehicle whose attitude integrates its body rates (a random walk), so attitude and
+  gyro agree, with a set-point near it, the optional inputs sane (ff_mask with rate_ff and
+  acc_ff, use_applied with torque_applied, landed stretches), ``set_params`` during it (the
+  torque limit lowered down to 1/100, gains and the filter changed; now and then an invalid
+  set that must be refused and leave the old one in force), and bursts of a wrong but plausible
+  gyro (a bias or a sign error on one axis) that the sensor-consistency check must report.
+
+After every step it asserts a known status, finite outputs and state, and |torque| <= the
+torque_max in force within one ulp (in flight right after a lowered limit too: on the variant
+core the output low-pass then holds more than the new limit); any sanitizer finding aborts the
+run (``-fno-sanitize-recover=all``).  It prints the status counts and how many parameter sets
+were accepted and refused in flight, and how often a lowered limit was below the low-pass state.
+
+The cores: the built-in design in f32, f64 and f32 fast maths, and a variant with every
+design-time option on (output low-pass, the motor model, a D term, a linear zone) in f32.
 10^5 steps per core in the default suite, 10^7 under ``-m slow``.
 """
 
@@ -19,6 +34,7 @@ import subprocess
 from pathlib import Path
 
 import pytest
+from conftest import with_section
 
 from designer.codegen.c_core import render_c
 from designer.codegen.output import write_tree
@@ -30,6 +46,10 @@ SANITIZE = ["-fsanitize=address,undefined,float-cast-overflow", "-fno-sanitize-r
 SAN_ENV = {"ASAN_OPTIONS": "abort_on_error=0:detect_leaks=1:strict_string_checks=1",
            "UBSAN_OPTIONS": "print_stacktrace=1:halt_on_error=1"}
 OPTIONAL_INPUTS = ("rate_ff", "acc_ff", "torque_applied", "ff_mask", "use_applied")
+# every design-time option on: output low-pass, motor model, D term, linear zone
+VARIANT = with_section(with_section(
+    default_design(), "controller", torque_cutoff=(20.0, 10.0, 2.0), rate_d=(0.3, 0.0, 0.2),
+    linear_zone=(0.02, 0.2)), "observer", torque_input="motors")
 
 DRIVER = r"""
 #include <float.h>
@@ -43,6 +63,7 @@ DRIVER = r"""
 #define CAT2(a, b) a##b
 #define CAT(a, b) CAT2(a, b)
 #define F(name) CAT(PFX, name)
+#define M(name) CAT(MPFX, name)
 #define NEXTAFTER CAT(nextafter, SUFFIX)
 
 typedef F(real) real;
@@ -114,69 +135,199 @@ static void fail(long k, const char *what, int status, const output_t *out) {
     exit(1);
 }
 
+/* A flight: the attitude integrates the body rates (attitude and gyro agree). */
+typedef struct {
+    double q[4], w[3], sp[3];
+    long burst;         /* samples of wrong gyro left */
+    int burst_axis;
+    double burst_bias;  /* 0: a sign error on burst_axis */
+    long landed;        /* landed samples left */
+} flight_t;
+
+static void flight_start(flight_t *f) {
+    int i;
+    double n = 0.0;
+    memset(f, 0, sizeof *f);
+    for (i = 0; i < 4; ++i) { f->q[i] = between(-1.0, 1.0); n += f->q[i] * f->q[i]; }
+    n = sqrt(n) + 1e-300;
+    for (i = 0; i < 4; ++i) f->q[i] /= n;
+    for (i = 0; i < 3; ++i) { f->w[i] = between(-1.0, 1.0); f->sp[i] = between(-0.5, 0.5); }
+}
+
+/* q <- q exp(w dt / 2) (body rates), renormalised */
+static void flight_advance(flight_t *f, double dt) {
+    double v[3], a = 0.0, s, d[4], r[4], n = 0.0;
+    int i;
+    for (i = 0; i < 3; ++i) {
+        f->w[i] += between(-0.05, 0.05);  /* a random walk, |w| <= 4 rad/s */
+        if (f->w[i] > 4.0) f->w[i] = 4.0;
+        if (f->w[i] < -4.0) f->w[i] = -4.0;
+        v[i] = 0.5 * f->w[i] * dt;
+        a += v[i] * v[i];
+    }
+    a = sqrt(a);
+    s = a > 0.0 ? sin(a) / a : 1.0;
+    d[0] = cos(a); d[1] = s * v[0]; d[2] = s * v[1]; d[3] = s * v[2];
+    r[0] = f->q[0] * d[0] - f->q[1] * d[1] - f->q[2] * d[2] - f->q[3] * d[3];
+    r[1] = f->q[0] * d[1] + f->q[1] * d[0] + f->q[2] * d[3] - f->q[3] * d[2];
+    r[2] = f->q[0] * d[2] - f->q[1] * d[3] + f->q[2] * d[0] + f->q[3] * d[1];
+    r[3] = f->q[0] * d[3] + f->q[1] * d[2] - f->q[2] * d[1] + f->q[3] * d[0];
+    for (i = 0; i < 4; ++i) n += r[i] * r[i];
+    n = sqrt(n);
+    for (i = 0; i < 4; ++i) f->q[i] = r[i] / n;
+}
+
+/* the set-point: ZYX angles sp as a quaternion */
+static void euler_quaternion(const double e[3], real q[4]) {
+    double cr = cos(e[0] / 2), sr = sin(e[0] / 2), cp = cos(e[1] / 2), sp = sin(e[1] / 2);
+    double cy = cos(e[2] / 2), sy = sin(e[2] / 2);
+    q[0] = (real)(cr * cp * cy + sr * sp * sy);
+    q[1] = (real)(sr * cp * cy - cr * sp * sy);
+    q[2] = (real)(cr * sp * cy + sr * cp * sy);
+    q[3] = (real)(cr * cp * sy - sr * sp * cy);
+}
+
+static void chaos_input(input_t *in, real dt_min, real dt_max) {
+    int i;
+    unit_quaternion(in->q);
+    if (chance(0.02)) bad_quaternion(in->q);
+    for (i = 0; i < 4; ++i) in->q[i] = mix((double)in->q[i], 0.005);
+    if (chance(0.7)) memcpy(in->q_sp, in->q, sizeof in->q_sp); else unit_quaternion(in->q_sp);
+    if (chance(0.02)) bad_quaternion(in->q_sp);
+    for (i = 0; i < 3; ++i) {
+        double w = chance(0.01) ? between(-300.0, 300.0) : between(-5.0, 5.0);
+        in->omega[i] = mix(w, 0.005);
+    }
+    in->dt = (real)between((double)dt_min, (double)dt_max);
+    if (chance(0.05)) {
+        switch (next_u64() % 8) {
+        case 0: in->dt = (real)0.0; break;
+        case 1: in->dt = -in->dt; break;
+        case 2: in->dt = (real)1e30; break;
+        case 3: in->dt = (real)10.0; break;
+        default: in->dt = special(); break;
+        }
+    }
+    in->landed = chance(0.03);
+#ifdef HAVE_FF_MASK
+    in->ff_mask = chance(0.2) ? (int)(next_u64() % 8) : 0;
+#endif
+#ifdef HAVE_RATE_FF
+    for (i = 0; i < 3; ++i) in->rate_ff[i] = mix(between(-3.0, 3.0), 0.01);
+#endif
+#ifdef HAVE_ACC_FF
+    for (i = 0; i < 3; ++i) in->acc_ff[i] = mix(between(-30.0, 30.0), 0.01);
+#endif
+#ifdef HAVE_USE_APPLIED
+    in->use_applied = chance(0.2);
+#endif
+#ifdef HAVE_TORQUE_APPLIED
+    for (i = 0; i < 3; ++i) in->torque_applied[i] = mix(between(-2.0, 2.0), 0.01);
+#endif
+}
+
+/* a flight sample: consistent attitude and gyro (but for a wrong-gyro burst), sane optional
+ * inputs, the previous torque as the applied one */
+static void flight_input(flight_t *f, input_t *in, real dt_nominal, const real last[3]) {
+    int i;
+    double dt = (double)dt_nominal * between(0.9, 1.1);
+    flight_advance(f, dt);
+    for (i = 0; i < 4; ++i) in->q[i] = (real)f->q[i];
+    for (i = 0; i < 3; ++i) {
+        f->sp[i] += between(-0.002, 0.002);
+        in->omega[i] = (real)f->w[i];
+    }
+    euler_quaternion(f->sp, in->q_sp);
+    in->dt = (real)dt;
+    if (f->burst == 0 && chance(0.0004)) {  /* a wrong but plausible gyro for 0.1-1 s */
+        f->burst = (long)between(40.0, 400.0);
+        f->burst_axis = (int)(next_u64() % 3);
+        f->burst_bias = chance(0.5) ? between(-5.0, 5.0) : 0.0;
+    }
+    if (f->burst > 0) {
+        f->burst--;
+        if (f->burst_bias != 0.0) in->omega[f->burst_axis] += (real)f->burst_bias;
+        else in->omega[f->burst_axis] = -in->omega[f->burst_axis];
+    }
+    if (f->landed == 0 && chance(0.0005)) f->landed = (long)between(5.0, 200.0);
+    if (f->landed > 0) { f->landed--; in->landed = 1; }
+#ifdef HAVE_FF_MASK
+    in->ff_mask = chance(0.3) ? (int)(next_u64() % 8) : 0;
+#endif
+#ifdef HAVE_RATE_FF
+    for (i = 0; i < 3; ++i) in->rate_ff[i] = (real)between(-1.0, 1.0);
+#endif
+#ifdef HAVE_ACC_FF
+    for (i = 0; i < 3; ++i) in->acc_ff[i] = (real)between(-5.0, 5.0);
+#endif
+#ifdef HAVE_USE_APPLIED
+    in->use_applied = chance(0.5);
+#endif
+#ifdef HAVE_TORQUE_APPLIED
+    for (i = 0; i < 3; ++i) in->torque_applied[i] = last[i] * (real)between(0.8, 1.0);
+#else
+    (void)last;
+#endif
+}
+
 int main(int argc, char **argv) {
-    long steps = argc > 1 ? atol(argv[1]) : 100000, k;
-    long counts[16] = {0};
-    params_t p, trial;
+    long steps = argc > 1 ? atol(argv[1]) : 100000, k, left = 0;
+    long counts[16] = {0}, accepted = 0, refused = 0, below_state = 0;
+    params_t p, cur, trial;
     ctx_t c;
     input_t in;
     output_t out;
-    real tmax[3], dt_min, dt_max;
-    int i, status;
+    flight_t fl;
+    real tmax[3], last[3] = {0, 0, 0};
+    int i, status, flying = 0;
     rng_state = argc > 2 ? (uint64_t)strtoull(argv[2], NULL, 10) | 1u : 88172645463325252ULL;
     F(params_default)(&p);
     if (F(init)(&c, &p) != OK_CODE) { fprintf(stderr, "init refused the defaults\n"); return 1; }
+    cur = p;
     memcpy(tmax, p.torque_max, sizeof tmax);
-    dt_min = p.dt_min;
-    dt_max = p.dt_max;
     for (k = 0; k < steps; ++k) {
+        if (left-- <= 0) {  /* a new segment */
+            flying = chance(0.6);
+            left = (long)between(300.0, 3000.0);
+            if (flying) flight_start(&fl);
+        }
         memset(&in, 0, sizeof in);
-        unit_quaternion(in.q);
-        if (chance(0.02)) bad_quaternion(in.q);
-        for (i = 0; i < 4; ++i) in.q[i] = mix((double)in.q[i], 0.005);
-        if (chance(0.7)) memcpy(in.q_sp, in.q, sizeof in.q_sp); else unit_quaternion(in.q_sp);
-        if (chance(0.02)) bad_quaternion(in.q_sp);
-        for (i = 0; i < 3; ++i) {
-            double w = chance(0.01) ? between(-300.0, 300.0) : between(-5.0, 5.0);
-            in.omega[i] = mix(w, 0.005);
-        }
-        in.dt = (real)between((double)dt_min, (double)dt_max);
-        if (chance(0.05)) {
-            switch (next_u64() % 8) {
-            case 0: in.dt = (real)0.0; break;
-            case 1: in.dt = -in.dt; break;
-            case 2: in.dt = (real)1e30; break;
-            case 3: in.dt = (real)10.0; break;
-            default: in.dt = special(); break;
+        if (flying) {
+            flight_input(&fl, &in, p.dt_min > (real)0.0025 ? p.dt_min : (real)0.0025, last);
+            if (chance(0.003)) {  /* set_params in flight */
+                trial = cur;
+                for (i = 0; i < 3; ++i) {
+                    double m = chance(0.5) ? between(0.01, 1.0) : between(0.5, 1.5);
+                    trial.torque_max[i] = (real)(p.torque_max[i] * m);
+                    if (chance(0.2)) trial.k1[i] = (real)(p.k1[i] * between(0.5, 2.0));
+                }
+                if (chance(0.1)) trial.sp_omega = (real)(p.sp_omega * between(0.5, 2.0));
+                if (chance(0.1)) trial.torque_max[next_u64() % 3] = chance(0.5) ? special()
+                                                                 : (real)-1.0;
+                if (F(set_params)(&c, &trial) == OK_CODE) {
+                    accepted++;
+                    for (i = 0; i < 3; ++i)
+                        if (fabs((double)c.x[M(X_TORQUE_F) + i]) > (double)trial.torque_max[i])
+                            below_state++;
+                    cur = trial;
+                    memcpy(tmax, trial.torque_max, sizeof tmax);
+                } else {
+                    refused++;
+                }
             }
-        }
-        in.landed = chance(0.03);
-#ifdef HAVE_FF_MASK
-        in.ff_mask = chance(0.2) ? (int)(next_u64() % 8) : 0;
-#endif
-#ifdef HAVE_RATE_FF
-        for (i = 0; i < 3; ++i) in.rate_ff[i] = mix(between(-3.0, 3.0), 0.01);
-#endif
-#ifdef HAVE_ACC_FF
-        for (i = 0; i < 3; ++i) in.acc_ff[i] = mix(between(-30.0, 30.0), 0.01);
-#endif
-#ifdef HAVE_USE_APPLIED
-        in.use_applied = chance(0.2);
-#endif
-#ifdef HAVE_TORQUE_APPLIED
-        for (i = 0; i < 3; ++i) in.torque_applied[i] = mix(between(-2.0, 2.0), 0.01);
-#endif
-        if (chance(0.001)) F(reset)(&c);
-        if (chance(0.001)) {  /* new parameters: perturbed, sometimes absurd */
-            trial = p;
-            for (i = 0; i < 3; ++i)
-                trial.torque_max[i] = (real)(p.torque_max[i] * between(0.2, 1.5));
-            if (chance(0.3)) trial.k1[next_u64() % 3] = special();
-            if (chance(0.3)) trial.dt_max = special();
-            if (F(set_params)(&c, &trial) == OK_CODE) {
-                memcpy(tmax, trial.torque_max, sizeof tmax);
-                dt_min = trial.dt_min;
-                dt_max = trial.dt_max;
+        } else {
+            chaos_input(&in, cur.dt_min, cur.dt_max);
+            if (chance(0.001)) F(reset)(&c);
+            if (chance(0.001)) {  /* new parameters: perturbed, sometimes absurd */
+                trial = p;
+                for (i = 0; i < 3; ++i)
+                    trial.torque_max[i] = (real)(p.torque_max[i] * between(0.2, 1.5));
+                if (chance(0.3)) trial.k1[next_u64() % 3] = special();
+                if (chance(0.3)) trial.dt_max = special();
+                if (F(set_params)(&c, &trial) == OK_CODE) {
+                    cur = trial;
+                    memcpy(tmax, trial.torque_max, sizeof tmax);
+                }
             }
         }
         status = F(step)(&c, &in, &out);
@@ -200,14 +351,16 @@ int main(int argc, char **argv) {
             fail(k, "non-finite output", status, &out);
         if (!finite_all(c.x, (int)(sizeof c.x / sizeof c.x[0])))
             fail(k, "non-finite state", status, &out);
-        for (i = 0; i < 3; ++i)  /* within one ulp of torque_max */
+        for (i = 0; i < 3; ++i)  /* within one ulp of the torque_max in force */
             if (fabs((double)out.torque[i]) > (double)NEXTAFTER(tmax[i], (real)INFINITY))
                 fail(k, "|torque| > torque_max", status, &out);
+        memcpy(last, out.torque, sizeof last);
     }
     printf("steps %ld", steps);
     for (i = 0; i < 16; ++i)
         if (counts[i]) printf(" %s=%ld", F(status_name)(i), counts[i]);
-    printf("\n");
+    printf("\nset_params in flight: accepted %ld refused %ld below_state %ld\n", accepted,
+           refused, below_state);
     return 0;
 }
 """
@@ -241,8 +394,9 @@ def cores(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     design = default_design()
     write_tree(render_c(design), root / "exact")
     write_tree(render_c(design, math="fast"), root / "fast")
+    write_tree(render_c(VARIANT), root / "variant")
     return {"f32": root / "exact" / "c", "f64": root / "exact" / "c",
-            "f32-fast": root / "fast" / "c"}
+            "f32-fast": root / "fast" / "c", "f32-variant": root / "variant" / "c"}
 
 
 def _optional_inputs(header: str, prefix: str) -> list[str]:
@@ -262,7 +416,7 @@ def _build(variant: str, core_dir: Path, out: Path, extra: list[str] | None = No
     exe = out / f"fuzz_{variant}"
     cmd = [CC, "-std=c99", "-Wall", "-Wextra", *SANITIZE, f'-DCORE_HEADER="{prefix}.h"',
            f"-DPFX={prefix}_", f"-DOK_CODE={prefix.upper()}_OK",
-           f"-DSUFFIX={'f' if precision == 'f32' else ''}",
+           f"-DMPFX={prefix.upper()}_", f"-DSUFFIX={'f' if precision == 'f32' else ''}",
            *_optional_inputs(header, prefix), *(extra or []), "-I", str(core_dir), str(driver),
            str(core_dir / f"{prefix}.c"), "-o", str(exe), "-lm"]
     r = subprocess.run(cmd, capture_output=True, text=True)
@@ -281,16 +435,31 @@ def _fuzz(exe: Path, steps: int, seed: int) -> str:
 
 
 def _statuses(summary: str) -> dict[str, int]:
-    return {k.split("_")[-1]: int(v) for k, v in re.findall(r"(\w+)=(\d+)", summary)}
+    line = summary.splitlines()[0]
+    return {k.split("_")[-1]: int(v) for k, v in re.findall(r"(\w+)=(\d+)", line)}
 
 
-@pytest.mark.parametrize("variant", ["f32", "f64", "f32-fast"])
+def _in_flight(summary: str) -> dict[str, int]:
+    line = summary.splitlines()[1]
+    return {k: int(v) for k, v in re.findall(r"(\w+) (\d+)", line.split(":", 1)[1])}
+
+
+VARIANTS = ["f32", "f64", "f32-fast", "f32-variant"]
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
 def test_fuzz_1e5_steps(variant: str, cores: dict[str, Path], tmp_path: Path) -> None:
     exe = _build(variant, cores[variant], tmp_path)
-    counts = _statuses(_fuzz(exe, 100_000, seed=1))
+    summary = _fuzz(exe, 100_000, seed=1)
+    print(f"\n{variant}: {summary}")
+    counts, flight = _statuses(summary), _in_flight(summary)
     assert counts.get("OK", 0) > 10_000, counts  # the sane path is exercised ...
     assert counts.get("ENONFINITE", 0) > 100, counts  # ... and the failsafes are
-    assert len(counts) >= 3, counts
+    assert counts.get("EINCONSISTENT", 0) > 10, counts  # the wrong-gyro bursts reported
+    assert len(counts) >= 4, counts
+    assert flight["accepted"] > 20 and flight["refused"] > 2, flight  # set_params in flight
+    if variant == "f32-variant":  # a limit lowered below what the low-pass held, not exceeded
+        assert flight["below_state"] > 5, flight
 
 
 @pytest.mark.parametrize(("flag", "finding"), [
@@ -309,7 +478,7 @@ def test_harness_reports_a_finding(flag: str, finding: str, cores: dict[str, Pat
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("variant", ["f32", "f64", "f32-fast"])
+@pytest.mark.parametrize("variant", VARIANTS)
 def test_fuzz_1e7_steps(variant: str, cores: dict[str, Path], tmp_path: Path) -> None:
     exe = _build(variant, cores[variant], tmp_path)
     counts = _statuses(_fuzz(exe, 10_000_000, seed=7))
