@@ -70,6 +70,27 @@ SIM = ["simulate", "--scenario", "s.toml", "--controllers", "ctsmbaadc", "--plan
 TUNE = ["tune", "--workers", "1", "--budget", "2", "-q", "--out", "t"]
 
 CASES: list[Case] = [
+    # ---- plausibility at load, from the one parameter table (item 4)
+    Case("load-gyro-max-1e300", ["check", "d.toml"], 2,
+         ["d.toml: loop.gyro_max = 1e+300", "must be <= 200", "GYRO_MAX"],
+         {"d.toml": design_text(("gyro_max = 34.9", "gyro_max = 1e300"))}),
+    Case("load-inertia-above-range", ["generate", "d.toml", "-o", "out"], 2,
+         ["vehicle.inertia[2] = 50.0", "must be <= 10", "JZZ"],
+         {"d.toml": design_text(("inertia = [0.0232, 0.0249, 0.0342]",
+                                 "inertia = [0.0232, 0.0249, 50.0]"))}),
+    Case("load-stale-timeout-1e300", ["check", "d.toml"], 2,
+         ["loop.stale_timeout = 1e+300", "must be <= 10 s", "STALE_TMO"],
+         {"d.toml": design_text(("stale_timeout = 0.1", "stale_timeout = 1e300"))}),
+    Case("load-arm-1e308", ["check", "d.toml"], 2,
+         ["vehicle.arm_length = 1e+308", "must be <= 10 m"],
+         {"d.toml": design_text(("arm_length = 0.225", "arm_length = 1e308"))}),
+    Case("load-yaw-coefficient-1e308", ["simulate", "d.toml", "--out", "sim"], 2,
+         ["vehicle.yaw_moment_coefficient = 1e+308", "must be <= 1 m"],
+         {"d.toml": design_text(("yaw_moment_coefficient = 0.016",
+                                 "yaw_moment_coefficient = 1e308"))}),
+    Case("load-dt-min-above-dt-max", ["check", "d.toml"], 2,
+         ["loop.dt_min = 0.03", "must be <= loop.dt_max = 0.02"],
+         {"d.toml": design_text(("dt_min = 0.0005", "dt_min = 0.03"))}),
     # ---- tune: its outputs, checked before the search (item 1)
     Case("tune-o-start-design", ["tune", "d.toml", *TUNE[1:], "-o", "d.toml"], 2,
          ["-o d.toml", "is the start design"], {"d.toml": design_text()}),
