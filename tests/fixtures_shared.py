@@ -12,11 +12,14 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from pathlib import Path
 
 import pytest
 
 import designer.analysis
 from designer.analysis.result import CheckResult
+from designer.codegen import generate_files
+from designer.codegen.output import write_tree
 from designer.design import Design, default_design
 
 
@@ -68,3 +71,12 @@ def checks_once(monkeypatch: pytest.MonkeyPatch,
     (:func:`reusing`).  Returns the built-in design's rows."""
     monkeypatch.setattr(designer.analysis, "run_checks", reusing(builtin_checks))
     return builtin_checks
+
+
+@pytest.fixture(scope="session")
+def generated(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The built-in design's output written once per test process (tests read it or copy it
+    before changing anything)."""
+    out = tmp_path_factory.mktemp("gen") / "out"
+    write_tree(generate_files(default_design()), out)
+    return out

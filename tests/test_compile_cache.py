@@ -15,8 +15,6 @@ import pytest
 
 import designer.build as build
 from designer.build import CController, cached_shared, shared_key, translation_unit
-from designer.codegen import generate_files
-from designer.codegen.output import write_tree
 from designer.design import default_design
 from designer.law import OUTPUTS, build_graphs, params_vector
 from designer.verify import evaluate, random_cases, run_c, verify
@@ -25,13 +23,6 @@ pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not ins
 
 N = 60  # cases per comparison: the cache is under test here, not the accuracy
 PX4_CORE = "px4/ctsm_att_control/ctsm_f32.c"
-
-
-@pytest.fixture(scope="module")
-def generated(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    out = tmp_path_factory.mktemp("gen") / "out"
-    write_tree(generate_files(default_design()), out)
-    return out
 
 
 @pytest.fixture

@@ -21,13 +21,6 @@ N = "20"  # cases per comparison: the point here is which files are seen, not ac
 PX4_CORE = "px4/ctsm_att_control/ctsm_f32.c"
 
 
-@pytest.fixture(scope="module")
-def generated(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    out = tmp_path_factory.mktemp("gen") / "out"
-    write_tree(generate_files(default_design()), out)
-    return out
-
-
 def copy(generated: Path, tmp_path: Path) -> Path:
     dst = tmp_path / "out"
     shutil.copytree(generated, dst, symlinks=True)
