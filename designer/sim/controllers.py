@@ -43,6 +43,7 @@ from numba import njit
 
 from designer.attitude import body_from_euler_rates, quat_mul, quaternion_from_euler, wrap_angle
 from designer.design import Design
+from designer.laws.base import SWITCH_BANDWIDTH, disturbance_bound
 from designer.reference import Reference, sig
 from designer.sim.plants import (
     Allocation,
@@ -469,14 +470,13 @@ class PX4Cascade(Controller):
 NAMES = ("ctsmbaadc", "ctsmbaadc_ff", "bssmc", "bssmc_sign", "tc", "tc_explicit", "anftsmc",
          "px4")
 RIVALS = ("bssmc", "bssmc_sign", "tc", "tc_explicit", "anftsmc")  # tuned by the rule
-DISTURBANCE_FRACTION = 0.25  # robust terms sized for |tau_d| <= 25 % of torque_max per axis
-SWITCH_BANDWIDTH = 40.0  # rad/s: small-signal bandwidth of a smoothed switching term
 
 
 def build_rival(name: str, design: Design, n: int, omega: np.ndarray) -> Controller:
-    """A rival of the one-parameter family ``name`` at bandwidth omega ((3,) or (N, 3))."""
-    v = design.vehicle
-    dbar = DISTURBANCE_FRACTION * np.array(v.torque_max) / np.array(v.inertia)  # rad/s^2
+    """A rival of the one-parameter family ``name`` at bandwidth omega ((3,) or (N, 3)), its
+    robust terms sized by the rule the symbolic laws state (designer.laws.base:
+    DISTURBANCE_FRACTION of torque_max / J, smoothing layers of SWITCH_BANDWIDTH rad/s)."""
+    dbar = disturbance_bound(design)  # rad/s^2
     if name == "bssmc":
         return BSSMC(design, n, omega, dbar, dbar / SWITCH_BANDWIDTH)
     if name == "bssmc_sign":
