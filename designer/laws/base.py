@@ -29,7 +29,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from designer.backend import CasadiOps
+from designer.backend import CasadiOps, wrap
 from designer.design import Design
 from designer.law import Layout
 from designer.parameters import AXIS_SUFFIXES, BY_NAME, Param
@@ -222,11 +222,7 @@ def gyroscopic(a: Vec, rates: Vec) -> Vec:
 
 def tracking_errors(B: Any, sig: Blocks) -> tuple[Vec, Vec]:
     """e = wrap(eta - eta_d) and r = eta' - eta_d' per axis."""
-    two_pi = 2 * math.pi
-    e = []
-    for i in range(3):
-        x = sig["eta"][i] - sig["eta_d"][i]
-        e.append(x - two_pi * B.floor((x + math.pi) / two_pi))  # designer.attitude.wrap_angle
+    e = [wrap(B, sig["eta"][i] - sig["eta_d"][i]) for i in range(3)]
     r = [sig["eta_dot"][i] - sig["eta_d_dot"][i] for i in range(3)]
     return e, r
 
