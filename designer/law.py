@@ -171,7 +171,7 @@ def derive(B: Any, p: dict[str, list[Any]]) -> dict[str, list[Any]]:
         "mu": p["mu"],
         "lam": [x for Li in L for x in (rho[0] * Li ** (1.0 / 3.0), rho[1] * B.sqrt(Li),
                                          rho[2] * Li)],
-        "a": [(J[1] - J[2]) / J[0], (J[2] - J[0]) / J[1], (J[0] - J[1]) / J[2]],
+        "a": gyroscopic_coefficients(J),
         "J": J,
         "Jinv": [1 / J[0], 1 / J[1], 1 / J[2]],
         "torque_max": p["torque_max"],
@@ -214,6 +214,11 @@ def state_bounds(B: Any, p: dict[str, list[Any]]) -> list[Any]:
     g0 = [GAMMA0_BOUND * gmax / COS_PITCH_MIN] * 3
     g1 = [GAMMA1_BOUND * p["torque_max"][i] / p["J"][i] for i in range(3)]
     return g0 + g1 + [g * w for g in g1]
+
+
+def gyroscopic_coefficients(J: list[Any]) -> list[Any]:
+    """a of eq. 4, ((Jyy - Jzz) / Jxx, (Jzz - Jxx) / Jyy, (Jxx - Jyy) / Jzz)."""
+    return [(J[1] - J[2]) / J[0], (J[2] - J[0]) / J[1], (J[0] - J[1]) / J[2]]
 
 
 def gyroscopic(a: list[Any], rates: list[Any]) -> list[Any]:

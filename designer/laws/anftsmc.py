@@ -19,7 +19,7 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 from designer.design import Design
-from designer.law import Layout
+from designer.law import Layout, gyroscopic_coefficients
 from designer.laws.base import (
     DEG,
     INERTIA,
@@ -30,7 +30,6 @@ from designer.laws.base import (
     Law,
     axes_param,
     disturbance_bound,
-    gyroscopic_coefficients,
     model_torque,
     omega_of,
     omega_param,

@@ -209,11 +209,6 @@ def sign_sqrt(B: Any, x: Any) -> Any:
 # ----------------------------------------------------------------------------- law pieces
 
 
-def gyroscopic_coefficients(J: Vec) -> Vec:
-    """((Jy - Jz) / Jx, (Jz - Jx) / Jy, (Jx - Jy) / Jz): f's coefficients (eq. 4)."""
-    return [(J[1] - J[2]) / J[0], (J[2] - J[0]) / J[1], (J[0] - J[1]) / J[2]]
-
-
 def gyroscopic(a: Vec, rates: Vec) -> Vec:
     """f of eq. 4 with the products first, a_i (r_j r_k) (the rivals' numpy order)."""
     return [a[0] * (rates[1] * rates[2]), a[1] * (rates[0] * rates[2]),

@@ -16,7 +16,7 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 from designer.design import Design
-from designer.law import Layout
+from designer.law import Layout, gyroscopic_coefficients
 from designer.laws.base import (
     INERTIA,
     SWITCH_BANDWIDTH,
@@ -26,7 +26,6 @@ from designer.laws.base import (
     Law,
     axes_param,
     disturbance_bound,
-    gyroscopic_coefficients,
     model_torque,
     omega_of,
     omega_param,

@@ -21,7 +21,7 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 from designer.design import Design
-from designer.law import Layout
+from designer.law import Layout, gyroscopic_coefficients
 from designer.laws.base import (
     INERTIA,
     TORQUE_MAX,
@@ -29,7 +29,6 @@ from designer.laws.base import (
     Blocks,
     Law,
     eq,
-    gyroscopic_coefficients,
     model_torque,
     omega_of,
     omega_param,
