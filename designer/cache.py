@@ -26,6 +26,7 @@ time.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import os
@@ -103,13 +104,30 @@ def read_json(path: Path) -> dict | None:
 
 
 def write_json(path: Path, doc: dict) -> None:
-    """Write a cache entry atomically (a temporary file renamed into place); an unwritable
-    cache only costs the time."""
+    """Write a cache entry atomically (:func:`write_text_atomic`); an unwritable cache only
+    costs the time."""
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=".json")
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            json.dump(doc, fh, indent=1)
-        os.replace(tmp, path)
+        write_text_atomic(path, json.dumps(doc, indent=1))
     except OSError:
         pass
+
+
+_UMASK = os.umask(0o022)  # read once, at import (os.umask can only be read by setting it)
+os.umask(_UMASK)
+
+
+def write_text_atomic(path: Path, text: str) -> None:
+    """``path`` replaced at once by ``text``: a temporary file beside it, renamed into place
+    (a reader, or a kill, never sees half a file); the temporary file is removed on error,
+    which is raised (OSError)."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.tmp-")
+    try:
+        os.chmod(tmp, 0o666 & ~_UMASK)  # as open() would make it (mkstemp makes 0600)
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise

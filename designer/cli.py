@@ -21,6 +21,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from designer import cli_parser
+from designer.cache import write_text_atomic
 from designer.design import DesignError, default_design, design_to_toml, load_design
 
 # Each command imports the modules it runs on inside its ``cmd_*`` function (and the helpers
@@ -190,14 +191,9 @@ def cmd_init(args: argparse.Namespace) -> int:
     if reason:
         _err(reason)
         return EXIT_USAGE
-    tmp = path.parent / f".{path.name}.tmp-{os.getpid()}"
     try:  # a temporary file renamed into place: never a half-written design
-        with open(tmp, "x", encoding="utf-8") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
+        write_text_atomic(path, text)
     except OSError as exc:
-        if tmp.exists():
-            tmp.unlink()
         _err(_os_reason(path, exc, "write the design file"))
         return EXIT_USAGE
     print(path)

@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import datetime
 import json
-import os
 from pathlib import Path
 
+from designer.cache import write_text_atomic
 from designer.design import AXES, Design, design_to_toml
 from designer.tune import Candidate, TuneResult, TuneSpec
 
@@ -294,18 +294,6 @@ def _jsonable(c: Candidate) -> dict:
             "design_digest": c.design.digest()}
 
 
-def _write_atomic(path: Path, text: str) -> None:
-    """``path`` replaced at once by ``text`` (a temporary file beside it, renamed): a tuned
-    design is never half-written."""
-    tmp = path.parent / f".{path.name}.tmp-{os.getpid()}"
-    try:
-        tmp.write_text(text, encoding="utf-8")
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-
-
 def write_outputs(result: TuneResult, start: Design, out_dir: Path,
                   tuned_path: Path | None = None) -> dict[str, Path]:
     """tuned.toml (with its header), tune.md, tune.json, trials.csv, pareto.md, pareto.png;
@@ -315,7 +303,7 @@ def write_outputs(result: TuneResult, start: Design, out_dir: Path,
     b = result.best
     if b is not None:
         tuned = tuned_path or out_dir / "tuned.toml"
-        _write_atomic(tuned, header(result, start) + design_to_toml(b.design))
+        write_text_atomic(tuned, header(result, start) + design_to_toml(b.design))
         files["tuned"] = tuned
         files["pareto.png"] = pareto_plot(result, out_dir / "pareto.png")
         (out_dir / "pareto.md").write_text("\n".join(pareto_sections(result)) + "\n",
