@@ -19,6 +19,7 @@ import math
 import re
 import sys
 import tomllib
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
@@ -27,10 +28,21 @@ from designer.parameters import (
     CTSMBAADC_PARAMS,
     FRAME_BOUNDS,
     STALE_TIMEOUT_RANGE,
+    Param,
     out_of_range,
 )
 
 AXES = ("roll", "pitch", "yaw")
+
+# The top-level key ``law``: a law's registry name or a ``.py`` file (designer.laws.loading
+# resolves it); missing, the paper's law.  A law's own rows are the table named after it.
+LAW_KEY = "law"
+DEFAULT_LAW = "ctsmbaadc"
+LAW_NAME_RULE = (r"[a-z][a-z0-9_]{0,15}", "lower-case identifier of at most 16 characters")
+# What the loader is told of the laws (designer.laws.loading.law_tables): each law's name and
+# its parameter table; the rows whose design key is ``<name>.<row>`` are its section's keys.
+LawTables = Mapping[str, Sequence[Param]]
+LawValues = tuple[tuple[str, tuple[float, ...]], ...]
 
 
 class DesignError(ValueError):
@@ -141,15 +153,35 @@ class Design:
     loop: Loop = field(default_factory=Loop)
     setpoint: Setpoint = field(default_factory=Setpoint)
     module: Module = field(default_factory=Module)
+    # the law: a registry name, or a .py file relative to the design file's folder
+    law: str = DEFAULT_LAW
+    # the law sections' values, ((design key, values per element), ...) sorted by key
+    law_values: LawValues = ()
     source: str = field(default="<built-in>", compare=False)
 
     @property
     def dt(self) -> float:
         return 1.0 / self.loop.rate_hz
 
+    def law_value(self, key: str) -> tuple[float, ...] | None:
+        """The value a law section gives the row of design key ``key`` (``bssmc.omega``), or
+        None when the file leaves it to the law."""
+        for k, v in self.law_values:
+            if k == key:
+                return v
+        return None
+
     def to_dict(self) -> dict[str, Any]:
+        """The content (not ``source``); ``law`` and ``law_values`` only where they are not
+        the defaults, so that a design of the paper's law keeps its digest."""
         d = asdict(self)
         d.pop("source")
+        if d["law"] == DEFAULT_LAW:
+            d.pop("law")
+        if self.law_values:
+            d["law_values"] = {k: list(v) for k, v in self.law_values}
+        else:
+            d.pop("law_values")
         return d
 
     def digest(self) -> str:
@@ -257,13 +289,81 @@ def _coerce(where: str, key: str, value: Any, default: Any) -> Any:
     raise AssertionError(f"unsupported schema type for {key}")  # pragma: no cover
 
 
-def design_from_dict(data: dict[str, Any], source: str = "<dict>") -> Design:
-    """Validate a parsed TOML document and build a Design (missing sections -> error)."""
-    unknown = sorted(set(data) - set(SECTIONS))
+def law_spec_of(data: Mapping[str, Any], source: str = "<dict>") -> str:
+    """The document's top-level ``law`` (:data:`DEFAULT_LAW` when missing), checked for shape
+    only: a law's name or a ``.py`` path (which laws exist is designer.laws.loading's)."""
+    if LAW_KEY not in data:
+        return DEFAULT_LAW
+    value = data[LAW_KEY]
+    if isinstance(value, dict):
+        raise DesignError(f"{source}: [{LAW_KEY}] is a table: law is a top-level key, "
+                          'law = "NAME" or law = "path/to/law.py" before the first [section]')
+    pattern, rule = LAW_NAME_RULE
+    if not isinstance(value, str) or not (
+            re.fullmatch(pattern, value) or (value.endswith(".py") and len(value) > 3)):
+        raise DesignError(f"{source}: {LAW_KEY} = {_fmt(value)}: must be a law's name (a {rule}; "
+                          "`designer laws` lists them) or the path of a .py file that defines "
+                          "LAW, relative to the design file's folder")
+    return value
+
+
+def _law_section(source: str, sname: str, table: Any,
+                 rows: Sequence[Param]) -> list[tuple[str, tuple[float, ...]]]:
+    """The values of a law's section ``[sname]``: every key one of the law's own rows (design
+    key ``<sname>.<row>``), one number for every element or an array of the row's size, each
+    within the row's inclusive range."""
+    if not isinstance(table, dict):
+        raise DesignError(f"{source}: {sname} = {_fmt(table)}: must be a table [{sname}]")
+    own = {p.design_key[len(sname) + 1:]: p for p in rows
+           if p.value is None and p.design_key.startswith(f"{sname}.")}
+    for key in table:
+        if key not in own:
+            allowed = ", ".join(own) if own else "none (the law has no rows of its own)"
+            raise DesignError(f"{source}: unknown key {sname}.{key} = {_fmt(table[key])}: "
+                              f"allowed keys in [{sname}] are {allowed}")
+    out = []
+    for key, value in table.items():
+        p, full = own[key], f"{sname}.{key}"
+        shape = "a number" + (f" or an array of {p.size} numbers" if p.size > 1 else "")
+        if isinstance(value, list):
+            if len(value) != p.size:
+                raise DesignError(f"{source}: {full} = {_fmt(value)}: must be {shape}")
+            keys = [f"{full}[{i}]" if p.size > 1 else full for i in range(p.size)]
+            keyed = [(k, _coerce(source, k, v, 0.0), s)
+                     for k, v, s in zip(keys, value, p.suffixes, strict=True)]
+        else:
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                raise DesignError(f"{source}: {full} = {_fmt(value)}: must be {shape}")
+            keyed = [(full, _coerce(source, full, value, 0.0), "" if p.size > 1 else
+                      p.suffixes[0])]
+        for k, x, suffix in keyed:
+            if not p.lo <= x <= p.hi:
+                raise DesignError(
+                    f"{source}: {k} = {_fmt(x)}: must be >= {p.lo:g} and <= {p.hi:g}, the "
+                    f"range of {p.doc} (what the law's C core and its PX4 parameter "
+                    f"<PREFIX>_{p.px4}{suffix} accept)")
+        vals = tuple(x for _, x, _ in keyed)
+        out.append((full, vals if len(vals) == p.size else vals * p.size))
+    return out
+
+
+def design_from_dict(data: dict[str, Any], source: str = "<dict>",
+                     laws: LawTables | None = None) -> Design:
+    """Validate a parsed TOML document and build a Design (missing sections -> error).
+
+    ``laws`` names the laws whose sections the document may hold (each law's parameter
+    table, :func:`designer.laws.loading.law_tables`); without it a law section is unknown."""
+    laws = dict(laws or {})
+    clash = sorted(set(laws) & (set(SECTIONS) | {LAW_KEY}))
+    if clash:
+        raise ValueError(f"a law named {clash[0]!r} would clash with the design's own keys")
+    spec = law_spec_of(data, source)
+    unknown = sorted(set(data) - set(SECTIONS) - set(laws) - {LAW_KEY})
     if unknown:
         raise DesignError(
             f"{source}: unknown section [{unknown[0]}]: allowed sections are "
             + ", ".join(f"[{s}]" for s in SECTIONS)
+            + (", and a law's own: " + ", ".join(f"[{s}]" for s in laws) if laws else "")
         )
     parts: dict[str, Any] = {}
     for sname, cls in SECTIONS.items():
@@ -276,9 +376,11 @@ def design_from_dict(data: dict[str, Any], source: str = "<dict>") -> Design:
         names = [f.name for f in fields(cls)]
         for key in table:
             if key not in names:
+                hint = (" (law is a top-level key: put it before the first [section])"
+                        if key == LAW_KEY else "")
                 raise DesignError(
                     f"{source}: unknown key {sname}.{key} = {_fmt(table[key])}: "
-                    f"allowed keys in [{sname}] are {', '.join(names)}"
+                    f"allowed keys in [{sname}] are {', '.join(names)}{hint}"
                 )
         values = {}
         for name in names:
@@ -316,7 +418,9 @@ def design_from_dict(data: dict[str, Any], source: str = "<dict>") -> Design:
                 raise DesignError(f"{source}: {full} = {_fmt(v)}: must be > 0")
             values[name] = v
         parts[sname] = cls(**values)
-    built = Design(**parts, source=source)
+    law_values = [kv for sname, rows in laws.items() if sname in data
+                  for kv in _law_section(source, sname, data[sname], rows)]
+    built = Design(**parts, law=spec, law_values=tuple(sorted(law_values)), source=source)
     _within_parameter_ranges(built)
     loop = parts["loop"]
     if not MIN_RATE_HZ <= loop.rate_hz <= MAX_RATE_HZ:
@@ -386,10 +490,16 @@ def _within_parameter_ranges(design: Design) -> None:
         )
 
 
-def load_design(path: str | Path | None) -> Design:
-    """Load a design file; ``None`` gives the built-in default."""
+def load_design(path: str | Path | None, laws: LawTables | None = None) -> Design:
+    """Load a design file; ``None`` gives the built-in default.  ``laws``: as for
+    :func:`design_from_dict` (designer.laws.loading.load passes every known law's table)."""
     if path is None:
         return default_design()
+    return design_from_dict(read_design_data(path), source=str(Path(path)), laws=laws)
+
+
+def read_design_data(path: str | Path) -> dict[str, Any]:
+    """A design file parsed as TOML, not yet validated (DesignError if it cannot be read)."""
     p = Path(path)
     try:
         raw = p.read_bytes()
@@ -406,7 +516,7 @@ def load_design(path: str | Path | None) -> Design:
         raise DesignError(f"{p}: not valid TOML: {exc}") from exc
     except ValueError as exc:  # e.g. an integer of more than 4300 digits
         raise DesignError(f"{p}: not valid TOML: {exc}") from exc
-    return design_from_dict(data, source=str(p))
+    return data
 
 
 # ----------------------------------------------------------------------------- writing
@@ -481,14 +591,19 @@ def _toml_value(v: Any) -> str:
     return repr(float(v))
 
 
-def design_to_toml(design: Design) -> str:
-    """Render a design as a commented TOML document that loads back to the same design."""
+def design_to_toml(design: Design, laws: LawTables | None = None) -> str:
+    """Render a design as a commented TOML document that loads back to the same design (given
+    the same law tables); the laws in ``laws`` get their section in full, the rows left to the
+    law as comments (``designer init --law``)."""
     lines = [
         "# designer design file: CTSMBAADC quadrotor attitude controller.",
         "# Start from the paper's values (Mechali et al., Table I) and edit.",
         "# `designer check` validates the stability conditions of this file.",
         "",
     ]
+    if design.law != DEFAULT_LAW:
+        lines += [f"{LAW_KEY} = {json.dumps(design.law)}  # the law: a registered name "
+                  "(`designer laws`) or a .py file, relative to this file's folder", ""]
     d = design.to_dict()
     for sname in SECTIONS:
         lines.append(f"# {_COMMENTS[sname]['_']}")
@@ -496,4 +611,31 @@ def design_to_toml(design: Design) -> str:
         for key, value in d[sname].items():
             lines.append(f"{key} = {_toml_value(value)}  # {_COMMENTS[sname][key]}")
         lines.append("")
-    return "\n".join(lines)
+    return "\n".join(lines + _law_sections_toml(design, laws or {}))
+
+
+def _law_sections_toml(design: Design, laws: LawTables) -> list[str]:
+    """The law sections: every value the design sets, and each row of the laws in ``laws``
+    that it leaves to the law as a comment."""
+    lines: list[str] = []
+    names = list(laws) + sorted({k.split(".")[0] for k, _ in design.law_values} - set(laws))
+    for sname in names:
+        rows = {p.design_key: p for p in laws.get(sname, ())
+                if p.value is None and p.design_key.startswith(f"{sname}.")}
+        given = {k: v for k, v in design.law_values if k.startswith(f"{sname}.")}
+        keys = list(rows) + sorted(set(given) - set(rows))
+        if not keys:
+            continue
+        lines += [f"# The parameters of the law {sname}; a row left out is the law's own "
+                  "value (the equal-effort rule's for a rival).", f"[{sname}]"]
+        for key in keys:
+            p = rows.get(key)
+            note = f"  # {p.doc}, within [{p.lo:g}, {p.hi:g}]" if p else ""
+            if key in given:
+                v = given[key]
+                lines.append(f"{key.split('.', 1)[1]} = "
+                             f"{_toml_value(v if len(v) > 1 else v[0])}{note}")
+            else:
+                lines.append(f"# {key.split('.', 1)[1]} = ...{note}")
+        lines.append("")
+    return lines
