@@ -92,14 +92,32 @@ class Law:
         """What ``step`` reads as ``p``: ``derived``, or the parameters themselves."""
         return self.derived if self.derived is not None else self.param_layout
 
+    def design_values(self, design: Design) -> dict[str, tuple[float, ...]]:
+        """The rows without a ``value`` that the design's law sections set (``[bssmc]``
+        ``omega = ...``: design key ``bssmc.omega``), by row name."""
+        out = {}
+        for p in self.params:
+            v = design.law_value(p.design_key) if p.value is None else None
+            if v is not None:
+                out[p.name] = v
+        return out
+
     def param_vector(self, design: Design,
                      given: Mapping[str, Sequence[float]] | None = None) -> list[float]:
-        """The parameter vector of a design, in layout order: each row's design value, or
-        the law's own ``values`` for the rows computed from ``given`` and the design."""
-        computed = self.values(design, given or {})
+        """The parameter vector of a design, in layout order: each row's design value (its
+        ``value``, or its law section's), else the law's own ``values``, computed from
+        ``given`` and the design with the section's values in place of ``given``'s (a
+        bandwidth the file sets is the one the rule's other rows are sized for); ``values``
+        is not asked when the design sets every row."""
+        fixed = self.design_values(design)
+        left = [p for p in self.params if p.value is None and p.name not in fixed]
+        computed = self.values(design, {**(given or {}), **fixed}) if left else {}
         out: list[float] = []
         for p in self.params:
-            vals = p.value(design) if p.value is not None else computed[p.name]
+            if p.value is not None:
+                vals = p.value(design)
+            else:
+                vals = fixed[p.name] if p.name in fixed else computed[p.name]
             if len(vals) != p.size:
                 raise ValueError(f"{self.name}: {p.name} needs {p.size} values, got {len(vals)}")
             out += [float(x) for x in vals]
