@@ -65,6 +65,9 @@ CHECK_ROWS = ("Lemma 1 exponents", "Hurwitz (manifold)", "Positivity", "Nonsingu
               "Actuators", "FTDO convergence", "Reaching time", "Discrete closed loop",
               "Small-signal gain", "Deployed closed loop", "Loop timing", "PX4 names")
 SCENARIOS = ("stabilisation", "tracking", "load", "hover")
+# the built-in laws (tests/test_law_selection.py holds it equal to
+# designer.laws.loading.builtin_names(), whose import builds every law)
+LAW_NAMES = ("ctsmbaadc", "bssmc", "bssmc_sign", "tc", "tc_explicit", "anftsmc", "px4_cascade")
 
 MAX_CASES = 100_000  # verify: ~7 kB per case (0.7 GB, about a minute at the bound)
 MAX_WORKERS = 256
@@ -81,6 +84,15 @@ def _controller_list(text: str) -> list[str]:
     if dupes:
         raise argparse.ArgumentTypeError(f"{text!r}: {', '.join(dupes)} given twice")
     return names
+
+
+def _law_option(s: argparse.ArgumentParser, what: str, replaces: bool = True) -> None:
+    """``--law NAME|FILE`` on a command; ``what`` says what the law is for there."""
+    s.add_argument("--law", metavar="NAME|FILE",
+                   help=f"{what}: a built-in law ({', '.join(LAW_NAMES)}), an installed law "
+                   "(entry point group designer.laws) or a .py file defining LAW (relative to "
+                   "the working directory)" + ("; replaces the design file's `law` (default: "
+                   "the file's, else ctsmbaadc)" if replaces else ""))
 
 
 def build_parser(handlers: Mapping[str, Callable[[argparse.Namespace], int]]
@@ -108,6 +120,8 @@ def build_parser(handlers: Mapping[str, Callable[[argparse.Namespace], int]]
         help="file to write (default design.toml; '-' for stdout)",
     )
     s.add_argument("--force", action="store_true", help="overwrite an existing file")
+    _law_option(s, "the law the file names (its section written, its rows as comments)",
+                replaces=False)
     s.set_defaults(func=handlers["init"])
 
     s = sub.add_parser(
@@ -121,6 +135,7 @@ def build_parser(handlers: Mapping[str, Callable[[argparse.Namespace], int]]
     s.add_argument("--json", action="store_true", help="machine-readable output")
     s.add_argument("-v", "--verbose", action="store_true",
                    help="also every check's rule (and fix) in the table")
+    _law_option(s, "the law checked")
     s.set_defaults(func=handlers["check"])
 
     s = sub.add_parser("generate", help="generate the C99 core and the PX4 module",
@@ -151,6 +166,7 @@ def build_parser(handlers: Mapping[str, Callable[[argparse.Namespace], int]]
     s.add_argument("--force", action="store_true",
                    help="also replace generated files that were edited by hand (a file "
                    "designer did not write is never touched)")
+    _law_option(s, "the law generated")
     s.set_defaults(func=handlers["generate"])
 
     s = sub.add_parser("verify", help="compile the generated C and compare it with Python",
@@ -165,6 +181,7 @@ def build_parser(handlers: Mapping[str, Callable[[argparse.Namespace], int]]
     s.add_argument("-n", "--cases", type=_bounded_int(1, MAX_CASES, "about 7 kB of memory per "
                                                       "case"), default=10000,
                    help=f"number of random cases (default 10000, at most {MAX_CASES})")
+    _law_option(s, "the law the code was generated for")
     s.set_defaults(func=handlers["verify"])
 
     s = sub.add_parser("simulate", help="simulate the paper's experiments against rival laws",
@@ -223,6 +240,7 @@ def build_parser(handlers: Mapping[str, Callable[[argparse.Namespace], int]]
     s.add_argument("--no-cache", action="store_true",
                    help="run the checks even when their results for this design, generator "
                    "and checks' source are cached (designer cache dir, checks/)")
+    _law_option(s, "the design's law, flown beside the rivals")
     s.set_defaults(func=handlers["simulate"])
 
     s = sub.add_parser("tune", help="search the gains, every candidate passing the checks",
@@ -322,6 +340,7 @@ def build_parser(handlers: Mapping[str, Callable[[argparse.Namespace], int]]
     s.add_argument("--out", default="tune", metavar="DIR",
                    help="folder of the report, Pareto front and trials (default: tune)")
     s.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    _law_option(s, "the law tuned")
     s.set_defaults(func=handlers["tune"])
 
     s = sub.add_parser("report", help="one markdown/HTML page: checks, comparison, plots",
@@ -344,6 +363,7 @@ def build_parser(handlers: Mapping[str, Callable[[argparse.Namespace], int]]
                        "equal to the simulator's numpy classes; no C core or module yet), each "
                        "with its parameters: design key, range, PX4 name.")
     s.add_argument("--json", action="store_true", help="machine-readable output")
+    _law_option(s, "also list this law", replaces=False)
     s.set_defaults(func=handlers["laws"])
 
     s = sub.add_parser("log", help="read PX4 flight logs: phases, tracking, effort, oscillations",
