@@ -254,12 +254,26 @@ class Structs:
     Output: type[ctypes.Structure]
 
 
+@dataclass(frozen=True)
+class CoreLayouts:
+    """The flat layouts a generated core's structs follow: the paper's law's by default
+    (designer.law), or a law's behind the front end (designer.laws.frontend.CoreGraphs)."""
+
+    params: Layout = PARAMS
+    state: Layout = STATE
+    derived: Layout = DERIVED
+    outputs: Layout = OUTPUTS
+
+
+PAPER_LAYOUTS = CoreLayouts()
+
+
 def _layout_fields(layout: Layout, real: type) -> list[tuple[str, type]]:
     return [(n, real * s if s > 1 else real) for n, s, _ in layout.blocks]
 
 
 @cache
-def structures(precision: Precision) -> Structs:
+def structures(precision: Precision, layouts: CoreLayouts = PAPER_LAYOUTS) -> Structs:
     """ctypes Structure classes of ``P_params``, ``P_ctx``, ``P_input``, ``P_output``."""
     real = ctypes.c_float if precision == "f32" else ctypes.c_double
     tag = precision.upper()
@@ -269,14 +283,14 @@ def structures(precision: Precision) -> Structs:
 
     return Structs(
         real,
-        make("Params", _layout_fields(PARAMS, real)),
-        make("Ctx", [("x", real * STATE.size), ("derived", real * DERIVED.size),
+        make("Params", _layout_fields(layouts.params, real)),
+        make("Ctx", [("x", real * layouts.state.size), ("derived", real * layouts.derived.size),
                      ("initialized", ctypes.c_int), ("configured", ctypes.c_int)]),
         make("Input", [("q", real * 4), ("omega", real * 3), ("q_sp", real * 4), ("dt", real),
                        ("rate_ff", real * 3), ("acc_ff", real * 3), ("torque_applied", real * 3),
                        ("landed", ctypes.c_int), ("ff_mask", ctypes.c_int),
                        ("use_applied", ctypes.c_int)]),
-        make("Output", _layout_fields(OUTPUTS, real)),
+        make("Output", _layout_fields(layouts.outputs, real)),
     )
 
 
@@ -304,9 +318,11 @@ def _get_struct(s: ctypes.Structure, layout: Layout) -> list[float]:
 class CController:
     """One controller context of a compiled ``<prefix>_<precision>`` library."""
 
-    def __init__(self, lib_path: str | Path, precision: Precision, prefix: str = "ctsm") -> None:
+    def __init__(self, lib_path: str | Path, precision: Precision, prefix: str = "ctsm",
+                 layouts: CoreLayouts = PAPER_LAYOUTS) -> None:
         self.config = CConfig(precision, prefix)
-        self.structs = structures(precision)
+        self.layouts = layouts
+        self.structs = structures(precision, layouts)
         self.lib = ctypes.CDLL(str(Path(lib_path).absolute()))
         s, P = self.structs, self.config.symbol_prefix
         Pp, Cp = ctypes.POINTER(s.Params), ctypes.POINTER(s.Ctx)
@@ -335,12 +351,12 @@ class CController:
         if params is None:
             self._default(ctypes.byref(p))
         else:
-            _set_struct(p, PARAMS, params)
+            _set_struct(p, self.layouts.params, params)
         return p
 
     def params_default(self) -> list[float]:
         """``P_params_default`` as a flat PARAMS vector."""
-        return _get_struct(self._params(None), PARAMS)
+        return _get_struct(self._params(None), self.layouts.params)
 
     def validate(self, params: Sequence[float]) -> int:
         return int(self._validate(ctypes.byref(self._params(params))))
@@ -355,10 +371,9 @@ class CController:
     def reset(self) -> None:
         self._reset(ctypes.byref(self.ctx))
 
-    @staticmethod
-    def eparam(field: str) -> int:
-        """The ``P_EPARAM_<FIELD>`` code of a PARAMS field."""
-        return EPARAM_BASE + [n for n, _, _ in PARAMS.blocks].index(field)
+    def eparam(self, field: str) -> int:
+        """The ``P_EPARAM_<FIELD>`` code of a parameter field."""
+        return EPARAM_BASE + [n for n, _, _ in self.layouts.params.blocks].index(field)
 
     def status_name(self, status: int) -> str:
         return self._status_name(status).decode()
@@ -372,8 +387,8 @@ class CController:
 
     @x.setter
     def x(self, value: Sequence[float]) -> None:
-        if len(value) != STATE.size:
-            raise ValueError(f"state has {STATE.size} entries, got {len(value)}")
+        if len(value) != self.layouts.state.size:
+            raise ValueError(f"state has {self.layouts.state.size} entries, got {len(value)}")
         for i, v in enumerate(value):
             self.ctx.x[i] = float(v)
 
@@ -421,8 +436,8 @@ class CController:
         self.last_status = int(self._step(ctypes.byref(self.ctx), ctypes.byref(i),
                                           ctypes.byref(self._out)))
         return {n: np.array(getattr(self._out, n)[:] if s > 1 else [getattr(self._out, n)],
-                            dtype=float) for n, s, _ in OUTPUTS.blocks}
+                            dtype=float) for n, s, _ in self.layouts.outputs.blocks}
 
     def output_vector(self) -> np.ndarray:
         """Outputs of the last step as a flat OUTPUTS vector."""
-        return np.array(_get_struct(self._out, OUTPUTS), dtype=float)
+        return np.array(_get_struct(self._out, self.layouts.outputs), dtype=float)

@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from pathlib import PurePosixPath
 
 from designer.codegen.c_core import render_c
 from designer.codegen.config import MathMode
+from designer.codegen.law_core import render_law_c
 from designer.codegen.px4 import render_px4
 from designer.design import Design
+from designer.laws.base import Law
 
 
 def generate_files(
@@ -35,3 +38,13 @@ def generate_files(
             raise RuntimeError(f"two generators disagree on {path}")
         files[path] = text
     return dict(sorted(files.items()))
+
+
+def generate_law_files(
+    law: Law, design: Design, given: Mapping[str, Sequence[float]] | None = None,
+    math: MathMode = "exact",
+) -> dict[str, str]:
+    """Every generated file of a law written through :class:`designer.laws.base.Law`:
+    ``c/<prefix>_f32.{h,c}`` and ``c/<prefix>_f64.{h,c}`` (:mod:`designer.codegen.law_core`;
+    ``given``: the values a rule outside the law computes, e.g. the rivals' omega)."""
+    return dict(sorted(render_law_c(law, design, given, math=math).items()))
