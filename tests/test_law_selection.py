@@ -30,6 +30,7 @@ from designer.laws.loading import (
     LawError,
     builtin_names,
     init_toml,
+    law_of,
     law_tables,
     load,
     resolve,
@@ -330,6 +331,8 @@ def test_a_design_file_names_a_user_law_and_sets_its_section(tmp_path, monkeypat
     monkeypatch.chdir(ROOT)  # a file's law is relative to its folder, not the cwd
     design, law = load(path)
     assert law.name == "pd" and design.law == "../laws/pd_law.py"
+    assert law_of(design).name == "pd" and law_of(load(None, "tc")[0]) is LAWS["tc"]
+    assert law_of(default_design()) is None
     assert law.param_layout.split(law.param_vector(design))["kp"] == [25.0] * 3
     assert design.law_value("bssmc.k") == (3.0,) * 3
     # its section is only known while it is the law
@@ -353,7 +356,7 @@ def test_law_option_file_is_relative_to_the_cwd_and_stored_relative_to_the_desig
     again = write(tmp_path / "sub", design_to_toml(design), "again.toml")
     assert load(again)[1].name == "pd"
     design, law = load(None, "pd_law.py")
-    assert design.law == "pd_law.py" and law.name == "pd"
+    assert design.law == "pd_law.py" and law.name == "pd" and law_of(design).name == "pd"
 
 
 def _raises(spec: str, base: Path, *parts: str) -> str:

@@ -175,6 +175,14 @@ def load(design_path: str | Path | None,
     return dataclasses.replace(design, law=spec), law
 
 
+def law_of(design: Design) -> Law | None:
+    """The law ``design.law`` names, a file relative to the design file's folder (the working
+    directory for a design not read from a file), as :func:`load` returned it."""
+    source = Path(design.source)
+    base = source.parent if source.is_file() else Path.cwd()
+    return _resolve(design.law, base, f"{design.source}: {LAW_KEY} = {json.dumps(design.law)}")[0]
+
+
 def init_toml(target: str | Path | None, law_spec: str | None = None) -> str:
     """What ``designer init [--law SPEC] TARGET`` writes: the paper's design naming the law
     (a file relative to TARGET's folder; None or "-": the working directory), the law's own
