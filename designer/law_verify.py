@@ -160,9 +160,9 @@ def graph_step(g: CoreGraphs, params: np.ndarray, x: np.ndarray, initialized: np
     xn, y = evaluate(g.step, [xu, s.q, s.omega, s.q_sp, s.dt, *ff,
                               np.broadcast_to(derived, (n, derived.size))])
     xn = np.where(s.landed[:, None], x0, xn)
-    for name, size, _ in g.law.outputs.blocks:
+    for name, size, _ in g.outputs.blocks:
         if name in TORQUE_BLOCKS:
-            off = g.law.outputs.offset(name)
+            off = g.outputs.offset(name)
             y[s.landed, off:off + size] = 0.0
     return xn, y
 
@@ -247,7 +247,7 @@ class Flown:
 def fly(lib: Path, precision: Precision, prefix: str, g: CoreGraphs,
         seq: list[Step]) -> Flown:
     """Each flight in a context of its own through ``seq`` (ctypes, one P_step per call)."""
-    layouts = CoreLayouts(g.params, g.state, g.derived, g.law.outputs)
+    layouts = CoreLayouts(g.params, g.state, g.derived, g.outputs)
     ctrls = [CController(lib, precision, prefix, layouts) for _ in range(FLIGHTS)]
     params = np.array(ctrls[0].params_default())
     for c in ctrls:
@@ -324,7 +324,7 @@ def compare(design: Design, g: CoreGraphs, flown: Flown, seq: list[Step],
     X, Y = np.concatenate(xs), np.concatenate(ys)
     SX, SY = np.concatenate(spx), np.concatenate(spy)
     out = [Comparison(precision, "casadi graph", tol,
-                      block_errors(Y, np.concatenate(yr), SY, tol, g.law.outputs, cases, "")
+                      block_errors(Y, np.concatenate(yr), SY, tol, g.outputs, cases, "")
                       + block_errors(X, np.concatenate(xr), SX, tol, g.state, cases, "x."),
                       sum(bad))]
     if oracle is not None:

@@ -120,7 +120,7 @@ def render_context(design: Design, config: CConfig, core: LawCore) -> dict[str, 
         rules.append({"name": row.name, "upper": row.name.upper(), "code": EPARAM_BASE + i,
                       "text": row.rule, "check": check})
     f32 = config.precision == "f32"
-    outputs = g.law.outputs
+    outputs = g.outputs
     return {
         "preamble": file_preamble(design).rstrip("\n"),
         "P": P, "M": M, "real": config.ctype, "zero": config.literal(0.0),

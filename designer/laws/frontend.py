@@ -17,27 +17,32 @@ Per sample, with the inputs of the C API (docs/c_api.md, "Any law"):
   when dt was outside).
 
 The core's parameters are the law's rows followed by the front end's (:data:`FRONT_END`,
-gyro_max, dt_min, dt_max, from the one parameter table) unless the law lists them itself; its
-derived vector is the law's followed by those three.  A law with no state gets one unused
-real (C has no zero-length arrays).
+torque_authority, gyro_max, dt_min, dt_max, from the one parameter table) unless the law
+lists them itself; its derived vector is the law's followed by those four; its outputs the
+law's followed by ``torque_norm`` = torque / torque_authority (what PX4's allocator takes).
+A law with no state gets one unused real (C has no zero-length arrays).
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import casadi as ca
 
 from designer.backend import CasadiOps, clamp
 from designer.design import Design
+from designer.geometry import torque_authority
 from designer.law import Layout, euler_rates_trig, quat_to_euler, quat_to_euler_trig
 from designer.laws.base import Blocks, Law
 from designer.parameters import BY_NAME, Param
 
-FRONT_END: tuple[Param, ...] = (BY_NAME["gyro_max"], BY_NAME["dt_min"], BY_NAME["dt_max"])
+FRONT_END: tuple[Param, ...] = (BY_NAME["torque_authority"], BY_NAME["gyro_max"],
+                                BY_NAME["dt_min"], BY_NAME["dt_max"])
 FRONT_END_NAMES = tuple(p.name for p in FRONT_END)
+# What the front end adds to the law's outputs: the torque as PX4's allocator takes it.
+NORM_OUTPUT = ("torque_norm", 3, "torque / torque_authority (PX4 normalised torque)")
 
 # The inputs of the core's step graph, in order (the C API's input struct, less what only
 # the paper's law reads).
@@ -47,9 +52,21 @@ _NO_STATE = Layout((("unused", 1, "the law has no state (C has no zero-length ar
 
 
 def core_params(law: Law) -> tuple[Param, ...]:
-    """The core's parameter rows: the law's, then the front end's it does not list."""
+    """The core's parameter rows: the law's, then the front end's it does not list (the
+    torque authority's ">= torque_max" only where the law has a torque_max row)."""
     own = {p.name for p in law.params}
-    return law.params + tuple(p for p in FRONT_END if p.name not in own)
+    rows = [p for p in FRONT_END if p.name not in own]
+    if "torque_max" not in own:
+        rows = [replace(p, extra="", why="") if p.name == "torque_authority" else p
+                for p in rows]
+    return law.params + tuple(rows)
+
+
+def core_outputs(law: Law) -> Layout:
+    """The law's outputs, then torque_norm (unless the law gives it)."""
+    names = {n for n, _, _ in law.outputs.blocks}
+    return law.outputs if NORM_OUTPUT[0] in names else Layout(law.outputs.blocks
+                                                               + (NORM_OUTPUT,))
 
 
 def core_param_layout(law: Law) -> Layout:
@@ -64,7 +81,7 @@ def core_derived_layout(law: Law) -> Layout:
         raise ValueError(f"{law.name}: derived blocks {clash} are the front end's names")
     if law.derive is None:  # the law reads its parameters: the front end's may be among them
         blocks = tuple(b for b in blocks if b[0] not in FRONT_END_NAMES)
-    return Layout(blocks + tuple((p.name, 1, p.doc) for p in FRONT_END))
+    return Layout(blocks + tuple((p.name, p.size, p.doc) for p in FRONT_END))
 
 
 def core_state_layout(law: Law) -> Layout:
@@ -78,7 +95,8 @@ def core_param_vector(law: Law, design: Design,
     out = law.param_vector(design, given)
     for p in FRONT_END:
         if p.name not in own:
-            out += [float(v) for v in p.value(design)]
+            vals = p.value(design) if p.value is not None else torque_authority(design.vehicle)
+            out += [float(v) for v in vals]
     return out
 
 
@@ -90,6 +108,7 @@ class CoreGraphs:
     params: Layout
     derived: Layout
     state: Layout
+    outputs: Layout
     derive: ca.Function  # (params) -> (derived)
     init: ca.Function  # (q, omega, q_sp, ff_mask, rate_ff, acc_ff) -> (x)
     # (x, q, omega, q_sp, dt, ff_mask, rate_ff, acc_ff, derived) -> (x_next, outputs)
@@ -154,7 +173,11 @@ def core_graphs(law: Law, opts: dict[str, Any]) -> CoreGraphs:
                                              law.derived_layout.blocks})
     if law.state.size == 0:
         nxt = {"unused": [xv[0]]}
+    outputs = core_outputs(law)
+    if NORM_OUTPUT[0] not in out:
+        out = {**out, NORM_OUTPUT[0]: [out["torque"][i] / p["torque_authority"][i]
+                                       for i in range(3)]}
     f_step = ca.Function("step", [xv, q, om, qsp, dt, ffm, rff, aff, dv],
-                         [_flat(state, nxt), _flat(law.outputs, out)],
+                         [_flat(state, nxt), _flat(outputs, out)],
                          list(STEP_INPUTS), ["x_next", "outputs"])
-    return CoreGraphs(law, params, derived, state, f_derive, f_init, f_step)
+    return CoreGraphs(law, params, derived, state, outputs, f_derive, f_init, f_step)
