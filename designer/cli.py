@@ -22,7 +22,7 @@ from pathlib import Path
 
 from designer import cli_parser
 from designer.cache import write_text_atomic
-from designer.design import DesignError, default_design, design_to_toml, load_design
+from designer.design import DesignError, load_design
 
 # Each command imports the modules it runs on inside its ``cmd_*`` function (and the helpers
 # it calls): loading the checks, the code generators or the simulator takes seconds (sympy,
@@ -175,8 +175,29 @@ def check_table(rows: list[dict[str, str]], width: int = 100, verbose: bool = Fa
     return "\n".join(lines)
 
 
+def _load(args: argparse.Namespace):  # noqa: ANN202 - (Design, Law | None)
+    """The design file and the law it flies (``--law`` overrides the file's ``law``); the
+    law is None for the paper's, designer/law.py."""
+    from designer.laws import loading
+
+    return loading.load(args.design, getattr(args, "law", None))
+
+
+def _law_given(design, law) -> dict:  # noqa: ANN001
+    """The values a rule outside the law computes: a rival's bandwidth omega from the
+    equal-effort rule (designer.sim.rival_tuning), unless the design file sets it."""
+    from designer.sim.rival_tuning import RIVALS, tuned_omega
+
+    rows = {p.name for p in law.params}
+    if "omega" not in rows or law.name not in RIVALS or "omega" in law.design_values(design):
+        return {}
+    return {"omega": tuned_omega(design, law.name)}
+
+
 def cmd_init(args: argparse.Namespace) -> int:
-    text = design_to_toml(default_design())
+    from designer.laws import loading
+
+    text = loading.init_toml(args.path, getattr(args, "law", None))
     if args.path == "-":
         sys.stdout.write(text)
         return EXIT_OK
@@ -205,7 +226,13 @@ def cmd_check(args: argparse.Namespace) -> int:
     from designer.analysis.runner import cached_checks
     from designer.progress import wanted
 
-    design = load_design(args.design)
+    design, law = _load(args)
+    if law is not None:
+        _err(f"check: law {law.name}: the stability rows are derived for the paper's law "
+             "(ctsmbaadc) only; this law's generated core is checked by `designer generate --law "
+             "NAME -o DIR` then `designer verify DIR` (its C against its graph and its numpy "
+             "oracle)")
+        return EXIT_USAGE
     # always run (a bar on stderr while they run, on a terminal), and kept for `generate`
     results, _ = cached_checks(design, progress=wanted(), refresh=True)
     if args.json:
@@ -269,22 +296,26 @@ def _px4_api(api: str, tree: str | None) -> str | None:
 
 
 def cmd_generate(args: argparse.Namespace) -> int:
-    from designer.codegen import generate_files
+    from designer.codegen import generate_files, generate_law_files
     from designer.codegen.output import OutputError, resolve_target, write_tree
 
     api = _px4_api(args.px4_api, args.px4_tree)
     if api is None:
         return EXIT_USAGE
-    design = load_design(args.design)
+    design, law = _load(args)
     try:  # refuse an output that can never be replaced before running anything
         resolve_target(args.output)
     except OutputError as exc:
         _err(str(exc))
         return EXIT_USAGE
-    if _refuse_on_failure(design, args.ignore_checks, not args.no_cache):
+    if law is None and _refuse_on_failure(design, args.ignore_checks, not args.no_cache):
         return EXIT_FAIL
     try:
-        files = generate_files(design, px4_api=api, math=args.math, px4_layout=args.px4_layout)
+        if law is not None:
+            files = generate_law_files(law, design, _law_given(design, law), math=args.math)
+        else:
+            files = generate_files(design, px4_api=api, math=args.math,
+                                   px4_layout=args.px4_layout)
         result = write_tree(files, args.output, force=args.force)
     except (OutputError, ValueError) as exc:
         _err(str(exc))
@@ -301,10 +332,13 @@ def cmd_generate(args: argparse.Namespace) -> int:
 
 
 def cmd_verify(args: argparse.Namespace) -> int:
+    from designer.codegen.law_core import law_prefix
+    from designer.law_verify import verify_law
+    from designer.laws import loading
     from designer.progress import Steps, wanted
     from designer.verify import check_manifest, design_mismatch, inspect_output, main_verify
 
-    design = load_design(args.design)
+    design, law = _load(args)
     if not Path(args.dir).is_dir():
         if Path(args.dir).exists():
             _err(f"{args.dir}: not a directory; verify reads the folder `designer generate -o "
@@ -321,15 +355,43 @@ def cmd_verify(args: argparse.Namespace) -> int:
         _err(f"{args.dir}: holds no generated C core (c/<prefix>_f32.c); run "
              f"`designer generate -o {args.dir}` first")
         return EXIT_USAGE
+    named = _core_law(args.dir, info)
+    if law is None and named is not None and getattr(args, "law", None) is None and \
+            design.law == "ctsmbaadc":
+        # the tree names its law: verify it as that law, the design read as flying it
+        design, law = loading.load(args.design, named)
+    if (law.name if law is not None else None) != named:
+        _err(f"{args.dir}: its core is law {named or 'ctsmbaadc'}, not "
+             f"{law.name if law is not None else 'ctsmbaadc'}; pass --law "
+             f"{named or 'ctsmbaadc'} (or the design it was generated from)")
+        return EXIT_USAGE
     edited = info.manifest is not None and check_manifest(args.dir, info.manifest)[0]
-    mismatch = None if edited else design_mismatch(design, args.dir, info)
+    prefix = design.module.c_prefix if law is None else law_prefix(law, design)
+    mismatch = None if edited else design_mismatch(design, args.dir, info, prefix)
     if mismatch:  # (an edited file's design hash is not evidence: verify names the file)
         _err(mismatch)
         return EXIT_USAGE
-    with Steps(1 + len(info.cores_of(design.module.c_prefix)), "verify", wanted()) as bar:
-        ok, text = main_verify(design, args.dir, n=args.cases, on_step=bar.start)
+    if law is not None:
+        with Steps(1 + len(info.cores_of(prefix)), "verify", wanted()) as bar:
+            report = verify_law(design, law, args.dir, n=args.cases, on_step=bar.start)
+        ok, text = report.ok, report.table()
+    else:
+        with Steps(1 + len(info.cores_of(design.module.c_prefix)), "verify", wanted()) as bar:
+            ok, text = main_verify(design, args.dir, n=args.cases, on_step=bar.start)
     print(text)
     return EXIT_OK if ok else EXIT_FAIL
+
+
+def _core_law(gen_dir: str, info) -> str | None:  # noqa: ANN001 - verify.OutputInfo
+    """The law the first C header of a generated tree names (None: the paper's law)."""
+    from designer.law_verify import law_of_core
+
+    for rel in info.cores:
+        header = Path(gen_dir) / rel[:-2]
+        header = header.with_name(header.name + ".h")
+        if header.is_file():
+            return law_of_core(header)
+    return None
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
@@ -357,7 +419,12 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         except SchedulerError as exc:
             _err(f"--scheduler {exc}")
             return EXIT_USAGE
-    design = load_design(args.design)
+    design, law = _load(args)
+    if law is not None and law.name not in cli_parser.LAW_NAMES:
+        _err(f"simulate: law {law.name}: `designer simulate` flies the paper's law and every built-"
+             "in rival side by side already (Table II); a user law is not flown by the simulator "
+             "yet")
+        return EXIT_USAGE
     out = Path(args.out)
     progress = not args.quiet and sys.stderr.isatty()
     try:  # every argument before anything runs or is written
@@ -513,7 +580,12 @@ def cmd_tune(args: argparse.Namespace) -> int:
         except SchedulerError as exc:
             _err(f"--scheduler {exc}")
             return EXIT_USAGE
-    design = load_design(args.design)
+    design, law = _load(args)
+    if law is not None:
+        _err(f"tune: law {law.name}: the search tunes the paper's law's gains; the rivals' "
+             "bandwidths come from the equal-effort rule (`designer simulate` flies them all) or "
+             "from the design file's law section")
+        return EXIT_USAGE
     out = Path(args.out)
     try:
         objective = Objective.parse(args.objective, args.statistic)
@@ -601,7 +673,7 @@ def cmd_report(args: argparse.Namespace) -> int:
     from designer.progress import wanted
     from designer.sim.report import write_report
 
-    design = load_design(args.design)
+    design, law = _load(args)
     out = Path(args.out)
     results = out / "results.json"
     if not results.is_file():
@@ -678,13 +750,17 @@ def cmd_log(args: argparse.Namespace) -> int:
 
 
 def cmd_laws(args: argparse.Namespace) -> int:
-    from designer.laws import LAWS
+    from designer.laws import LAWS, loading
     from designer.parameters import CTSMBAADC_PARAMS
 
     rows = [("ctsmbaadc", "CTSMBAADC, the paper's law (designer/law.py)",
              "C core, PX4 module, checks, verify", CTSMBAADC_PARAMS)]
-    rows += [(law.name, law.title, "symbolic, equal to its numpy oracle; no C core yet",
-              law.params) for law in LAWS.values()]
+    rows += [(law.name, law.title, "C core (f32, f64), verify against its graph and its "
+              "numpy oracle; simulated", law.params) for law in LAWS.values()]
+    extra = loading.resolve(args.law) if getattr(args, "law", None) else None
+    if extra is not None and extra.name not in LAWS:
+        rows.append((extra.name, extra.title, "user law: C core, verify against its graph",
+                     extra.params))
     if args.json:
         print(json.dumps([{"name": n, "title": title, "status": status,
                            "parameters": [{"name": p.name, "size": p.size,

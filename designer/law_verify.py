@@ -216,8 +216,35 @@ def _rival(name: str) -> Oracle:
     return run
 
 
+def _px4(design: Design, g: CoreGraphs, params: np.ndarray, x: np.ndarray, s: Step,
+         fresh: np.ndarray) -> tuple[np.ndarray | None, np.ndarray]:
+    """One step of ctl.PX4Cascade from the parameters' values and state ``x``."""
+    p = _blocks(g.params, params)
+    t = lambda k: tuple(float(v) for v in p[k])  # noqa: E731
+    pp = ctl.PX4Params(att_p=t("att_p"), yaw_weight=float(p["yaw_weight"][0]),
+                       rate_max=t("rate_max"), rate_p=t("rate_p"), rate_i=t("rate_i"),
+                       rate_d=(*t("rate_d"), 0.0), rate_k=t("rate_k"), int_lim=t("int_lim"),
+                       dgyro_cutoff_hz=float(p["dgyro_cutoff"][0]),
+                       yaw_tq_cutoff_hz=float(p["yaw_tq_cutoff"][0]))
+    n = len(s.dt)
+    c = ctl.PX4Cascade(design, n, pp)
+    c.scale = np.array(p["torque_scale"])
+    meas, ref, h = _meas_ref(s, p["dt_min"][0], p["dt_max"][0])
+    (x0,) = evaluate(g.init, [s.q, s.omega, s.q_sp, s.mask3, s.rate_ff * s.mask3,
+                              s.acc_ff * s.mask3])
+    xb = _blocks(g.state, np.where(fresh[:, None], x0, x))
+    c.integ, c.prev_omega, c.acc_f = (xb[k].copy() for k in ("integ", "omega_prev", "acc_f"))
+    c.sat_pos, c.sat_neg = xb["sat_pos"] != 0.0, xb["sat_neg"] != 0.0
+    c.yaw_f = xb["yaw_f"][:, 0].copy()
+    torque = c.step(meas, ref, h)
+    xn = np.concatenate([c.integ, c.prev_omega, c.acc_f, c.sat_pos.astype(float),
+                         c.sat_neg.astype(float), c.yaw_f[:, None]], axis=1)
+    return xn, np.concatenate([torque, c.last["torque_cmd"]], axis=1)
+
+
 ORACLES: dict[str, Oracle] = {name: _rival(name) for name in
                               ("bssmc", "bssmc_sign", "tc", "tc_explicit", "anftsmc")}
+ORACLES["px4_cascade"] = _px4
 # Perturbed evaluations added, for a step whose C answer the first PERTURB_SAMPLES do not
 # explain, until they do: a sign or a clamp at its switching point flips under input noise only
 # on some draws (half of them for an argument at 0), so 8 draws miss a flip 1 time in 256.

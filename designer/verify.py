@@ -601,14 +601,18 @@ def inspect_output(gen_dir: str | Path) -> OutputInfo:
     return OutputInfo(manifest, tuple(rels), prefixes, digest)
 
 
-def design_mismatch(design: Design, gen_dir: str | Path, info: OutputInfo) -> str | None:
-    """Why ``gen_dir`` was not generated from ``design`` (and what to pass), or None."""
+def design_mismatch(design: Design, gen_dir: str | Path, info: OutputInfo,
+                    prefix: str | None = None) -> str | None:
+    """Why ``gen_dir`` was not generated from ``design`` (and what to pass), or None;
+    ``prefix``: the C prefix expected (default the design's ``module.c_prefix``; a law's
+    core has its own, designer.codegen.law_core.law_prefix)."""
     if not info.cores:
         return None
+    prefix = design.module.c_prefix if prefix is None else prefix
     here = f"{gen_dir} was generated from design hash {info.design_hash} with c_prefix " + \
         ", ".join(f'"{p}"' for p in info.prefixes)
-    ours = f'{design.source} (hash {design.digest()}, c_prefix "{design.module.c_prefix}")'
-    if design.module.c_prefix not in info.prefixes or info.design_hash != design.digest():
+    ours = f'{design.source} (hash {design.digest()}, c_prefix "{prefix}")'
+    if prefix not in info.prefixes or info.design_hash != design.digest():
         return (f"{here}, not from {ours}: pass the design it was generated from "
                 f"(designer verify {gen_dir} --design FILE), or regenerate it from this design "
                 f"(designer generate -o {gen_dir} --force)")
