@@ -81,6 +81,9 @@ class Law:
     values: Callable[[Design, Mapping[str, Sequence[float]]], dict[str, Sequence[float]]]
     derive: Callable[[Any, Blocks], Blocks] | None = None
     derived: Layout | None = None
+    # the PX4 parameter prefix of its module (1-5 of A-Z0-9); None: designer.codegen.px4's
+    # for a built-in law, else derived from the name
+    px4_prefix: str | None = None
 
     @property
     def param_layout(self) -> Layout:
