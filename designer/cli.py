@@ -228,11 +228,7 @@ def cmd_check(args: argparse.Namespace) -> int:
 
     design, law = _load(args)
     if law is not None:
-        _err(f"check: law {law.name}: the stability rows are derived for the paper's law "
-             "(ctsmbaadc) only; this law's generated core is checked by `designer generate --law "
-             "NAME -o DIR` then `designer verify DIR` (its C against its graph and its numpy "
-             "oracle)")
-        return EXIT_USAGE
+        return _check_law(args, design, law)
     # always run (a bar on stderr while they run, on a terminal), and kept for `generate`
     results, _ = cached_checks(design, progress=wanted(), refresh=True)
     if args.json:
@@ -252,6 +248,43 @@ def cmd_check(args: argparse.Namespace) -> int:
         more = "" if args.verbose else " (rules: --verbose or --json)"
         print(f"\n{len(results)} checks: {n_fail} FAIL, {n_warn} WARN{more}")
     return EXIT_FAIL if has_failure(results) else EXIT_OK
+
+
+def _check_law(args: argparse.Namespace, design, law) -> int:  # noqa: ANN001
+    """`designer check` of a law other than the paper's: the rows of any law
+    (designer.analysis.law_checks) on its graphs and the values it would be generated with."""
+    from designer.analysis import has_failure
+    from designer.analysis.law_checks import check_law
+
+    results = check_law(design, law, _law_given(design, law))
+    if args.json:
+        print(json.dumps({"design": design.source, "hash": design.digest(), "law": law.name,
+                          "ok": not has_failure(results),
+                          "checks": [r.to_dict() for r in results]}, indent=2))
+    else:
+        print(f"design: {design.source} ({design.digest()}), law {law.name}: {law.title}")
+        print(check_table([r.to_dict() for r in results], output_width(sys.stdout),
+                          args.verbose, use_colour(sys.stdout)))
+        n_fail = sum(r.verdict == "FAIL" for r in results)
+        n_warn = sum(r.verdict == "WARN" for r in results)
+        more = "" if args.verbose else " (rules: --verbose or --json)"
+        print(f"\n{len(results)} checks: {n_fail} FAIL, {n_warn} WARN{more}")
+    return EXIT_FAIL if has_failure(results) else EXIT_OK
+
+
+def _refuse_law_failure(design, law, given: dict, force: bool) -> bool:  # noqa: ANN001
+    """The law's check rows before generating it; True when generation must stop."""
+    from designer.analysis import has_failure
+    from designer.analysis.law_checks import check_law
+
+    results = check_law(design, law, given)
+    for r in results:
+        if r.verdict == "FAIL":
+            _err(f"check failed: {r.check}: {r.value} (rule: {r.rule}; fix: {r.fix})")
+    if has_failure(results) and not force:
+        _err("not generating a law that fails its checks (use --ignore-checks to override)")
+        return True
+    return False
 
 
 def _refuse_on_failure(design, force: bool, use_cache: bool = True) -> bool:
@@ -312,7 +345,10 @@ def cmd_generate(args: argparse.Namespace) -> int:
         return EXIT_FAIL
     try:
         if law is not None:
-            files = generate_law_files(law, design, _law_given(design, law), math=args.math)
+            given = _law_given(design, law)
+            if _refuse_law_failure(design, law, given, args.ignore_checks):
+                return EXIT_FAIL
+            files = generate_law_files(law, design, given, math=args.math)
         else:
             files = generate_files(design, px4_api=api, math=args.math,
                                    px4_layout=args.px4_layout)
