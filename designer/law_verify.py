@@ -242,9 +242,41 @@ def _px4(design: Design, g: CoreGraphs, params: np.ndarray, x: np.ndarray, s: St
     return xn, np.concatenate([torque, c.last["torque_cmd"]], axis=1)
 
 
+def _law_oracle(law: Law) -> Oracle:
+    """A law's own ``oracle`` (a user law's) as an :data:`Oracle`: the signals computed in
+    numpy from the inputs (designer.attitude), the state initialised by the graph where the
+    C initialises it."""
+
+    def run(design: Design, g: CoreGraphs, params: np.ndarray, x: np.ndarray, s: Step,
+            fresh: np.ndarray) -> tuple[np.ndarray | None, np.ndarray]:
+        p = _blocks(g.params, params[None, :].repeat(len(s.dt), axis=0))
+        meas, ref, h = _meas_ref(s, p["dt_min"][0, 0], p["dt_max"][0, 0])
+        sig = {"eta": meas.eta, "eta_dot": meas.eta_dot, "q": s.q, "omega": s.omega,
+               "eta_d": ref.eta_d, "eta_d_dot": ref.eta_d_dot, "eta_d_ddot": ref.eta_d_ddot,
+               "q_d": s.q_sp}
+        m = s.mask3
+        (x0,) = evaluate(g.init, [s.q, s.omega, s.q_sp, m, s.rate_ff * m, s.acc_ff * m])
+        xs = _blocks(g.state, np.where(fresh[:, None], x0, x))
+        nxt, out = law.oracle(p, xs if law.state.size else {}, sig, h)  # type: ignore[misc]
+        xn = (np.concatenate([np.asarray(nxt[b]) for b, _, _ in law.state.blocks], axis=1)
+              if law.state.size else None)
+        return xn, np.concatenate([np.asarray(out["torque"]), np.asarray(out["torque_cmd"])],
+                                  axis=1)
+
+    return run
+
+
+def oracle_of(law: Law) -> Oracle | None:
+    """The numpy oracle verify compares a law with: its own, or a built-in one."""
+    if law.oracle is not None:
+        return _law_oracle(law)
+    return ORACLES.get(law.name) if law.name in _BUILT_IN else None
+
+
 ORACLES: dict[str, Oracle] = {name: _rival(name) for name in
                               ("bssmc", "bssmc_sign", "tc", "tc_explicit", "anftsmc")}
 ORACLES["px4_cascade"] = _px4
+_BUILT_IN = frozenset(ORACLES)
 # Perturbed evaluations added, for a step whose C answer the first PERTURB_SAMPLES do not
 # explain, until they do: a sign or a clamp at its switching point flips under input noise only
 # on some draws (half of them for an argument at 0), so 8 draws miss a flip 1 time in 256.
@@ -312,7 +344,7 @@ def compare(design: Design, g: CoreGraphs, flown: Flown, seq: list[Step],
     rng = np.random.default_rng(seed)
     rel = PERTURB_ULPS * EPS[precision]
     tol = TOLERANCE[precision]
-    oracle = ORACLES.get(g.law.name)
+    oracle = oracle_of(g.law)
     xs, ys, xr, yr, spx, spy, xo, yo, cats, bad, badn = ([] for _ in range(11))
     for k, s0 in enumerate(seq):
         s = _rounded(s0, precision)
@@ -408,7 +440,7 @@ def verify_law(design: Design, law: Law, gen_dir: str | Path, n: int = 10000, se
     step("references")
     g = core_graphs(law, law.options(design))
     seq = sequences(design, steps, seed)
-    if law.name not in ORACLES:
+    if oracle_of(law) is None:
         report.notes.append(f"{law.name}: no independent numpy oracle; compared with its "
                             "casadi graph only")
     with tempfile.TemporaryDirectory(prefix="designer-verify-") as tmp:

@@ -84,6 +84,11 @@ class Law:
     # the PX4 parameter prefix of its module (1-5 of A-Z0-9); None: designer.codegen.px4's
     # for a built-in law, else derived from the name
     px4_prefix: str | None = None
+    # an independent numpy oracle of one step, written apart from ``step`` (designer verify
+    # compares the C with it): (p, x, sig, h) -> (x_next, outputs), every argument and result
+    # a dict of (n, size) arrays by block name (p: the parameter blocks, not derived; sig:
+    # SIGNALS), h a float; outputs hold at least torque and torque_cmd
+    oracle: Callable[[Blocks, Blocks, Blocks, float], tuple[Blocks, Blocks]] | None = None
 
     @property
     def param_layout(self) -> Layout:
