@@ -1,4 +1,5 @@
-"""Code generators: the C99 core (:mod:`.c_core`) and the PX4 module (:mod:`.px4`)."""
+"""Code generators: the C99 core (:mod:`.c_core`, any law's :mod:`.law_core`) and the PX4
+module (:mod:`.px4`)."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ from pathlib import PurePosixPath
 from designer.codegen.c_core import render_c
 from designer.codegen.config import MathMode
 from designer.codegen.law_core import render_law_c
-from designer.codegen.px4 import render_px4
+from designer.codegen.px4 import render_law_px4, render_px4
 from designer.design import Design
 from designer.laws.base import Law
 
@@ -42,9 +43,20 @@ def generate_files(
 
 def generate_law_files(
     law: Law, design: Design, given: Mapping[str, Sequence[float]] | None = None,
-    math: MathMode = "exact",
+    math: MathMode = "exact", px4_api: str = "main", px4_layout: str = "external",
 ) -> dict[str, str]:
     """Every generated file of a law written through :class:`designer.laws.base.Law`:
     ``c/<prefix>_f32.{h,c}`` and ``c/<prefix>_f64.{h,c}`` (:mod:`designer.codegen.law_core`;
-    ``given``: the values a rule outside the law computes, e.g. the rivals' omega)."""
-    return dict(sorted(render_law_c(law, design, given, math=math).items()))
+    ``given``: the values a rule outside the law computes, e.g. the rivals' omega) and its
+    PX4 module ``px4/<module>/...`` with a copy of the f32 core
+    (:func:`designer.codegen.px4.render_law_px4`; ``px4_api`` and ``px4_layout`` as for
+    :func:`generate_files`, names unique per law: :func:`designer.codegen.px4.law_module_names`)."""
+    if px4_layout not in ("external", "in-tree"):
+        raise ValueError(f"px4_layout = {px4_layout!r}: must be 'external' or 'in-tree'")
+    files = render_law_c(law, design, given, math=math)
+    px4 = render_law_px4(law, design, given, px4_api, core_files=files,
+                         external=px4_layout == "external")
+    clash = sorted(set(files) & set(px4))
+    if clash:  # pragma: no cover - disjoint by design
+        raise RuntimeError(f"two generators write {', '.join(clash)}")
+    return dict(sorted({**files, **px4}.items()))

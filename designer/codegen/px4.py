@@ -24,6 +24,22 @@ Two PX4 module APIs are supported (``api``):
 Every name that reaches C++/CMake/YAML comes from the design and is checked here against the
 identifier rules again (the design loader checks them too), so nothing can be injected into the
 generated sources.
+
+**Any law** (:func:`render_law_px4`, issue 21): the same templates wrap the f32 core of a law
+written through :class:`designer.laws.base.Law` (:mod:`designer.codegen.law_core`), its PX4
+parameters being the core's parameter rows (:func:`designer.laws.frontend.core_params`).  What
+only the paper's core offers is switched off by what the law's core reads: the yaw
+feed-forward (``rate_ff``/``acc_ff`` on yaw, when the law's graph depends on them; the yaw
+acceleration also needs ``J`` and ``torque_max`` rows for its clamp), the applied torque
+(``torque_applied``, the paper's observer), the statuses ``EINCONSISTENT``/``ESTATE`` and its
+reference filter.  Names are unique per law so that every module builds into one PX4 tree
+(:func:`law_module_names`): module ``<law>_att_control`` (unless the design sets
+``module.name``), C prefix :func:`designer.codegen.law_core.law_prefix`, PX4 parameter
+prefix (:data:`PX4_PREFIXES` for the built-in laws, else ``Law.px4_prefix``, else the first
+five letters and digits of the law's name; ``module.param_prefix`` when the design sets it),
+Kconfig symbol ``MODULES_<MODULE>``; the work item and its perf counters are named by
+``MODULE_NAME``, which PX4 sets to the module's ``MAIN``.  A name that another built-in law's
+module (or the paper's) already uses is refused.
 """
 
 from __future__ import annotations
@@ -31,15 +47,23 @@ from __future__ import annotations
 import json
 import math
 import re
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path, PurePath
 from typing import Any
 
+import casadi as ca
+
 from designer.codegen.c_core import render_c
+from designer.codegen.config import MathMode
+from designer.codegen.law_core import law_prefix, render_law_c
 from designer.codegen.render import GENERATOR_VERSION, environment, preamble
-from designer.design import Design
+from designer.design import Design, Module, default_design
 from designer.geometry import quad_x
-from designer.law import PARAMS, observer_motor_lag, params_vector
+from designer.law import OUTPUTS, PARAMS, Layout, observer_motor_lag, params_vector
+from designer.laws import LAWS
+from designer.laws.base import Law
+from designer.laws.frontend import NORM_OUTPUT, core_graphs, core_param_vector, core_params
 from designer.parameters import CTSMBAADC_PARAMS, STALE_TIMEOUT_RANGE, Param
 
 APIS = ("main", "v1.16")
@@ -51,8 +75,23 @@ MODULE_H = "platforms/common/include/px4_platform_common/module.h"
 
 PARAM_NAME_MAX = 16  # PX4 parameter names: at most 16 characters
 
-# Units accepted by PX4's validation/module_schema.yaml (the subset this generator uses).
-PX4_UNITS = frozenset({"s", "rad/s", "rad/s^2", "kg m^2", "Nm", "Hz"})
+PX4_SHORT_MAX = 70  # PX4's validation/module_schema.yaml: description.short maxlength
+
+# Units accepted by PX4's validation/module_schema.yaml (the subset the laws' tables use).
+PX4_UNITS = frozenset({"s", "rad", "rad/s", "rad/s^2", "deg/s", "1/s", "kg m^2", "Nm", "Hz"})
+
+# The PX4 parameter prefix of each built-in law's module (at most 5 characters, none a prefix
+# of PX4's own parameters): the paper's, then the rivals' of Table II.
+PX4_PREFIXES: dict[str, str] = {
+    "ctsmbaadc": Module().param_prefix,  # CTSM
+    "bssmc": "BSM",  # backstepping sliding mode, boundary layer
+    "bssmc_sign": "BSS",  # backstepping sliding mode, sign
+    "tc": "TCI",  # continuous twisting, implicit (backward Euler)
+    "tc_explicit": "TCE",  # continuous twisting, explicit (forward Euler)
+    "anftsmc": "ANF",  # adaptive non-singular fast terminal sliding mode
+    "px4_cascade": "PXC",  # PX4's attitude P + rate PID cascade
+}
+PAPER_LAW = "ctsmbaadc"
 
 _NAME_RE = re.compile(r"[a-z][a-z0-9_]{0,39}")
 _C_PREFIX_RE = re.compile(r"[a-z][a-z0-9_]{0,15}")
@@ -72,6 +111,14 @@ _ELEMENT_WORDS: dict[str, tuple[str, ...]] = {
     "1": ("1", "2", "3"),
     "XX": ("xx", "yy", "zz"),
 }
+
+
+def _element_words(suffixes: tuple[str, ...]) -> tuple[str, ...]:
+    """The word of each element in a short description ("roll", "xx", "1", ...)."""
+    words = _ELEMENT_WORDS.get(suffixes[0], ("",) * len(suffixes))
+    if len(words) < len(suffixes):  # e.g. four coefficients c1..c4
+        words = tuple(s.strip("_").lower() for s in suffixes)
+    return words
 
 
 @dataclass(frozen=True)
@@ -130,35 +177,25 @@ def _decimals_for(value: float, minimum: int) -> int:
     return 7
 
 
-def px4_params(design: Design) -> list[Px4Param]:
-    """The PX4 parameters of a design's module, in module.yaml order.
-
-    Raises ValueError for a name longer than 16 characters, a duplicate name, or a design
-    value outside the parameter's PX4 range.
-    """
-    prefix = _check(_PARAM_PREFIX_RE, design.module.param_prefix, "module.param_prefix")
-    blocks = [name for name, _, _ in PARAMS.blocks]
-    if blocks != [p.name for p in TABLE]:
-        raise ValueError(
-            f"designer.law.PARAMS blocks {blocks} do not match the parameter table "
-            f"{[p.name for p in TABLE]}: update designer/parameters.py"
-        )
-    values = params_vector(design)
+def _table_params(prefix: str, table: Sequence[Param], values: Sequence[float],
+                  source: str) -> list[Px4Param]:
+    """One PX4 parameter per element of the rows of ``table``, defaults ``values`` (flat, in
+    table order); ValueError naming the design key for a default outside its row's range."""
     out: list[Px4Param] = []
     off = 0
-    for meta in TABLE:
+    for meta in table:
         size = meta.size
         if len(meta.suffixes) != size:
             raise ValueError(f"PARAMS block {meta.name} has {size} elements, suffixes "
                              f"{meta.suffixes}")
-        words = _ELEMENT_WORDS.get(meta.suffixes[0], ("",) * size)
+        words = _element_words(meta.suffixes)
         for i, suffix in enumerate(meta.suffixes):
             value = values[off + i]
             name = f"{prefix}_{meta.px4}{suffix}"
             if not meta.lo <= value <= meta.hi:
                 key = meta.keys()[i]
                 raise ValueError(
-                    f"{design.source}: {key} = {value!r}: outside [{meta.lo!r}, {meta.hi!r}],"
+                    f"{source}: {key} = {value!r}: outside [{meta.lo!r}, {meta.hi!r}],"
                     f" the range of its PX4 parameter {name} (module.yaml); bring it into that "
                     "range"
                 )
@@ -181,34 +218,42 @@ def px4_params(design: Design) -> list[Px4Param]:
                 )
             )
         off += size
-    out.append(
+    return out
+
+
+def _module_params(prefix: str, module_name: str, stale_timeout: float) -> list[Px4Param]:
+    """The module's own parameters: enable and the stale-input timeout."""
+    return [
         Px4Param(
             name=f"{prefix}_EN",
             member=f"_param_{prefix.lower()}_en",
             cpp_type="ParamBool",
             yaml_type="boolean",
             default=1,
-            short=f"Enable {design.module.name}",
+            short=f"Enable {module_name}",
             long="If disabled the module publishes nothing (another controller may own "
             "vehicle_torque_setpoint and vehicle_thrust_setpoint) and keeps its state reset.",
             unit=None, min=None, max=None, decimal=None, increment=None, field=None,
-        )
-    )
-    out.append(
+        ),
         Px4Param(
             name=f"{prefix}_STALE_TMO",
             member=f"_param_{prefix.lower()}_stale_tmo",
             cpp_type="ParamFloat",
             yaml_type="float",
-            default=design.loop.stale_timeout,
+            default=stale_timeout,
             short="Stale input timeout",
             long="If vehicle_attitude or vehicle_attitude_setpoint is older than this, or no "
             "vehicle_angular_velocity sample arrived for this long, the module publishes zero "
             "torque and resets the controller.",
             unit="s", min=STALE_TIMEOUT_RANGE[0], max=STALE_TIMEOUT_RANGE[1],
-            decimal=_decimals_for(design.loop.stale_timeout, 3), increment=None, field=None,
-        )
-    )
+            decimal=_decimals_for(stale_timeout, 3), increment=None, field=None,
+        ),
+    ]
+
+
+def _checked(out: list[Px4Param], prefix: str) -> list[Px4Param]:
+    """``out`` after PX4's rules: name syntax and length, unit, short description, default
+    within the range, no duplicate."""
     for p in out:
         _check(_PARAM_NAME_RE, p.name, "parameter name")
         if len(p.name) > PARAM_NAME_MAX:
@@ -218,6 +263,9 @@ def px4_params(design: Design) -> list[Px4Param]:
             )
         if p.unit is not None and p.unit not in PX4_UNITS:
             raise ValueError(f"{p.name}: unit {p.unit!r} is not a PX4 unit")
+        if len(p.short) > PX4_SHORT_MAX or "\n" in p.short:
+            raise ValueError(f"{p.name}: short description {p.short!r} is not one line of at "
+                             f"most {PX4_SHORT_MAX} characters (PX4's module schema)")
         if p.min is not None and not p.min <= p.default <= (p.max if p.max is not None
                                                             else math.inf):
             raise ValueError(f"{p.name}: default {p.default!r} outside [{p.min!r}, {p.max!r}]")
@@ -226,6 +274,124 @@ def px4_params(design: Design) -> list[Px4Param]:
     if dupes:
         raise ValueError(f"duplicate PX4 parameter names: {', '.join(dupes)}")
     return out
+
+
+def px4_params(design: Design) -> list[Px4Param]:
+    """The PX4 parameters of a design's module, in module.yaml order.
+
+    Raises ValueError for a name longer than 16 characters, a duplicate name, or a design
+    value outside the parameter's PX4 range.
+    """
+    prefix = _check(_PARAM_PREFIX_RE, design.module.param_prefix, "module.param_prefix")
+    blocks = [name for name, _, _ in PARAMS.blocks]
+    if blocks != [p.name for p in TABLE]:
+        raise ValueError(
+            f"designer.law.PARAMS blocks {blocks} do not match the parameter table "
+            f"{[p.name for p in TABLE]}: update designer/parameters.py"
+        )
+    out = _table_params(prefix, TABLE, params_vector(design), design.source)
+    out += _module_params(prefix, design.module.name, design.loop.stale_timeout)
+    return _checked(out, prefix)
+
+
+# ----------------------------------------------------------------------------- law names
+
+
+@dataclass(frozen=True)
+class ModuleNames:
+    """The names a law's module defines in a PX4 tree (each unique per law)."""
+
+    law: str
+    module: str  # module, directory, CMake MAIN and shell command; MODULE_NAME of its work item
+    c_prefix: str  # prefix of the core's C symbols (<c_prefix>_f32_*)
+    param_prefix: str  # PX4 parameters <param_prefix>_*
+
+    @property
+    def cls(self) -> str:
+        """The module's C++ class."""
+        return class_name(self.module)
+
+    @property
+    def kconfig(self) -> str:
+        """The module's Kconfig symbol (CONFIG_MODULES_<NAME> in a board file)."""
+        return f"MODULES_{self.module.upper()}"
+
+
+def derived_px4_prefix(name: str) -> str:
+    """The PX4 parameter prefix of a law that names none: the first five letters and digits
+    of its name, upper case (``pd_attitude`` -> ``PDATT``)."""
+    return re.sub(r"[^a-z0-9]", "", name.lower()).upper()[:5]
+
+
+def _names(law: Law, design: Design) -> tuple[ModuleNames, str]:
+    """A law's module names and where its PX4 prefix comes from, unchecked."""
+    default, module = Module(), design.module
+    name = module.name if module.name != default.name else f"{law.name}_att_control"
+    c_prefix = law_prefix(law, design)
+    if module.param_prefix != default.param_prefix:
+        prefix, why = module.param_prefix, "module.param_prefix of the design"
+    elif law.px4_prefix is not None:
+        prefix, why = law.px4_prefix, "the law's px4_prefix"
+    elif law.name in LAWS and law.name in PX4_PREFIXES:
+        prefix, why = PX4_PREFIXES[law.name], "built in"
+    else:
+        prefix, why = derived_px4_prefix(law.name), "derived from the law's name"
+    return ModuleNames(law.name, name, c_prefix, prefix), why
+
+
+def builtin_module_names() -> dict[str, ModuleNames]:
+    """The names of every built-in law's module with the default ``[module]``, the paper's
+    first (what a law's names must differ from)."""
+    d = default_design()
+    m = d.module
+    out = {PAPER_LAW: ModuleNames(PAPER_LAW, m.name, m.c_prefix, m.param_prefix)}
+    for law in LAWS.values():
+        out[law.name] = _names(law, d)[0]
+    return out
+
+
+def law_module_names(law: Law, design: Design) -> ModuleNames:
+    """The names of ``law``'s module for ``design`` (see the module docstring); ValueError
+    for a name that is not a safe identifier or that another built-in law's module uses."""
+    names, why = _names(law, design)
+    _check(_NAME_RE, names.module, "module.name")
+    _check(_C_PREFIX_RE, names.c_prefix, "module.c_prefix")
+    if not isinstance(names.param_prefix, str) or not _PARAM_PREFIX_RE.fullmatch(
+            names.param_prefix):
+        raise ValueError(
+            f"law {law.name!r}: PX4 parameter prefix {names.param_prefix!r} ({why}) is not 1 to "
+            "5 upper-case letters and digits starting with a letter; set px4_prefix on the Law "
+            "or module.param_prefix in the design")
+    own = law.name in LAWS  # a user law never has a built-in law's name (designer.laws.loading)
+    for other, theirs in builtin_module_names().items():
+        if own and other == law.name:
+            continue
+        for what, ours, taken in (("module name", names.module, theirs.module),
+                                  ("C++ class", names.cls, theirs.cls),
+                                  ("C prefix", names.c_prefix, theirs.c_prefix),
+                                  ("PX4 parameter prefix", names.param_prefix,
+                                   theirs.param_prefix)):
+            if ours == taken:
+                source = f" ({why})" if what == "PX4 parameter prefix" else ""
+                raise ValueError(
+                    f"law {law.name!r}: its {what} {ours}{source} is the one of the built-in "
+                    f"law {other}'s PX4 module, so the two could not be built into one PX4 "
+                    "tree; choose another (px4_prefix on the Law, or module.name, "
+                    "module.c_prefix, module.param_prefix in the design)")
+    return names
+
+
+def law_px4_params(law: Law, design: Design,
+                   given: Mapping[str, Sequence[float]] | None = None) -> list[Px4Param]:
+    """The PX4 parameters of ``law``'s module, in module.yaml order: one per element of the
+    core's rows (:func:`designer.laws.frontend.core_params`, defaults the core's values),
+    then enable and the stale-input timeout.  ValueError as :func:`px4_params`."""
+    names = law_module_names(law, design)
+    prefix = names.param_prefix
+    out = _table_params(prefix, core_params(law), core_param_vector(law, design, given),
+                        design.source)
+    out += _module_params(prefix, names.module, design.loop.stale_timeout)
+    return _checked(out, prefix)
 
 
 def source_name(design: Design) -> str:
@@ -332,7 +498,11 @@ def _rotor_shape(design: Design) -> list[dict[str, str]]:
 def board_config(design: Design) -> str:
     """Body of ``px4/<module.name>.px4board``: the line that enables the module in a PX4
     board configuration (in-tree layout), with how to use it."""
-    name = _check(_NAME_RE, design.module.name, "module.name")
+    return _board_config(design.module.name)
+
+
+def _board_config(module_name: str) -> str:
+    name = _check(_NAME_RE, module_name, "module.name")
     return (
         f"# In-tree build of {name}: copy px4/{name}/ to PX4-Autopilot/src/modules/{name}/\n"
         "# (src/modules/Kconfig picks up its Kconfig) and append the line below to the board\n"
@@ -341,6 +511,91 @@ def board_config(design: Design) -> str:
         "# CONFIG_MODULES_MC_RATE_CONTROL: PX4 main needs them to build and boot; replace them\n"
         f"# at run time (docs/px4.md).\nCONFIG_MODULES_{name.upper()}=y\n"
     )
+
+
+# ----------------------------------------------------------------------------- what the core offers
+
+
+@dataclass(frozen=True)
+class CoreFeatures:
+    """What the wrapped core is and offers, which switches parts of the templates."""
+
+    law: str  # registry name (``ctsmbaadc`` for the paper's)
+    label: str  # in the module's descriptions: CTSMBAADC, BSSMC, ...
+    title: str  # the law's title
+    paper: bool  # the paper's core (its own descriptions)
+    yaw_ff: bool  # the core reads rate_ff (or acc_ff) on yaw: yaw_sp_move_rate is fed forward
+    yaw_acc_ff: bool  # ... and acc_ff on yaw, with acc_max its clamp
+    acc_max: str  # C expression of the largest yaw acceleration fed forward ("" if none)
+    reference_filter: bool  # the core filters the reference where nothing is fed forward
+    applied: bool  # the core reads torque_applied/use_applied (the observer's input)
+    inconsistent: bool  # the core has the status EINCONSISTENT
+    status_lines: tuple[tuple[str, tuple[str, ...]], ...]  # status: (format, C arguments)
+
+
+_ACC_MAX = "_params.torque_max[2] / _params.J[2]"  # what the yaw torque can give
+
+
+def _status_args(layout: Layout, fields: Sequence[str]) -> tuple[str, ...]:
+    out: list[str] = []
+    for name in fields:
+        n = next(size for b, size, _ in layout.blocks if b == name)
+        ref = [f"_output.{name}[{i}]" for i in range(n)] if n > 1 else [f"_output.{name}"]
+        out += [f"static_cast<double>({r})" for r in ref]
+    return tuple(out)
+
+
+def paper_features() -> CoreFeatures:
+    """The paper's core (designer.law): everything on."""
+    lines = (("last torque [Nm]: [% .4f % .4f % .4f], demand [% .4f % .4f % .4f]",
+              ("torque", "torque_cmd")),
+             ("attitude error [rad]: [% .4f % .4f % .4f], d_hat [rad/s^2]: [% .4f % .4f % .4f]",
+              ("e", "d_hat")))
+    return CoreFeatures(PAPER_LAW, "CTSMBAADC", "CTSMBAADC", True, True, True, _ACC_MAX, True,
+                        True, True,
+                        tuple((fmt, _status_args(OUTPUTS, f)) for fmt, f in lines))
+
+
+_UNIT_RE = re.compile(r"\(([A-Za-z0-9 /^*.-]+)\)$")
+
+
+def _block_text(name: str, size: int, doc: str) -> str:
+    """``name [unit]: [% .4f ...]``: one output block in a status line."""
+    unit = _UNIT_RE.search(doc.strip())
+    label = f"{name} [{unit.group(1)}]" if unit else name
+    values = " ".join(["% .4f"] * size)
+    return f"{label}: [{values}]" if size > 1 else f"{label}: {values}"
+
+
+def _reads(step: ca.Function, name: str) -> set[int]:
+    """The elements of the step graph's input ``name`` its outputs or next state depend on."""
+    ins = step.sx_in()
+    res = step.call(ins)
+    jac = ca.jacobian(ca.vertcat(*res), ins[step.index_in(name)])
+    return set(jac.sparsity().get_col())
+
+
+def law_features(law: Law, design: Design) -> CoreFeatures:
+    """What a law's generated core offers the module (read from its graphs and layouts)."""
+    title = law.title
+    if not isinstance(title, str) or not re.fullmatch(r"[ -~]{1,100}", title) or \
+            "DESCR_STR" in title:
+        raise ValueError(f"law {law.name!r}: title {title!r} must be one line of printable "
+                         "ASCII, at most 100 characters (it goes into the module's texts)")
+    g = core_graphs(law, law.options(design))
+    rows = {p.name: p.size for p in core_params(law)}
+    yaw_rate = 2 in _reads(g.step, "rate_ff")
+    yaw_acc = 2 in _reads(g.step, "acc_ff") and rows.get("J") == 3 and \
+        rows.get("torque_max") == 3
+    blocks = [b for b in g.outputs.blocks if b[0] != NORM_OUTPUT[0]]
+    lines = []
+    for i in range(0, len(blocks), 2):
+        pair = blocks[i:i + 2]
+        fmt = ", ".join(_block_text(*b) for b in pair)
+        lines.append((fmt, _status_args(g.outputs, [b[0] for b in pair])))
+    return CoreFeatures(law.name, law.name.upper(), title, False, yaw_rate or yaw_acc,
+                        yaw_acc, _ACC_MAX if yaw_acc else "", False, False, False,
+                        tuple(lines))
 
 
 # ----------------------------------------------------------------------------- render
@@ -370,14 +625,55 @@ def render_px4(
     False is the in-tree layout (the directory goes into PX4's ``src/modules``) and adds
     ``px4/<module.name>.px4board`` (:func:`board_config`).
     """
+    _check_api(api)
+    m = design.module
+    names = ModuleNames(PAPER_LAW, _check(_NAME_RE, m.name, "module.name"),
+                        _check(_C_PREFIX_RE, m.c_prefix, "module.c_prefix"),
+                        _check(_PARAM_PREFIX_RE, m.param_prefix, "module.param_prefix"))
+    core = _core_files(design) if include_core else {}
+    return _render(design, api, names, px4_params(design), paper_features(),
+                   _observer_motor_text(design), core, external)
+
+
+def render_law_px4(
+    law: Law,
+    design: Design,
+    given: Mapping[str, Sequence[float]] | None = None,
+    api: str = DEFAULT_API,
+    *,
+    core_files: Mapping[str, str] | None = None,
+    external: bool = True,
+    math_mode: MathMode = "exact",
+) -> dict[str, str]:
+    """Files of ``law``'s PX4 module, ``{"px4/<module>/<file>": text}`` (as
+    :func:`render_px4`; names :func:`law_module_names`).  The module carries the law's f32
+    core: ``core_files`` (``{"c/<prefix>_f32.h": text, ...}``, e.g. what
+    :func:`designer.codegen.law_core.render_law_c` returned), else rendered here in
+    ``math_mode``.  ``given``: as for the core (the rivals' omega)."""
+    _check_api(api)
+    names = law_module_names(law, design)
+    params = law_px4_params(law, design, given)
+    files = core_files if core_files is not None else render_law_c(law, design, given,
+                                                                   math=math_mode)
+    base = f"{names.c_prefix}_f32"
+    core = {PurePath(k).name: v for k, v in files.items()
+            if PurePath(k).name in (f"{base}.h", f"{base}.c")}
+    if len(core) != 2:
+        raise RuntimeError(f"the core files given hold no {base}.h and {base}.c")
+    return _render(design, api, names, params, law_features(law, design), "", core, external)
+
+
+def _check_api(api: str) -> None:
     if api not in APIS:
         raise ValueError(f"api = {api!r}: must be one of {', '.join(repr(a) for a in APIS)}")
-    name = _check(_NAME_RE, design.module.name, "module.name")
-    c_prefix = _check(_C_PREFIX_RE, design.module.c_prefix, "module.c_prefix")
-    param_prefix = _check(_PARAM_PREFIX_RE, design.module.param_prefix, "module.param_prefix")
-    cls = class_name(name)
-    core = f"{c_prefix}_f32"
-    params = px4_params(design)
+
+
+def _render(design: Design, api: str, names: ModuleNames, params: list[Px4Param],
+            features: CoreFeatures, observer_motor: str, core: Mapping[str, str],
+            external: bool) -> dict[str, str]:
+    """The module's files from the templates (one set for every core)."""
+    name, param_prefix, cls = names.module, names.param_prefix, names.cls
+    core_name = f"{names.c_prefix}_f32"
     source = source_name(design)
     digest = design.digest()
 
@@ -386,8 +682,8 @@ def render_px4(
         "name": name,
         "NAME": name.upper(),
         "cls": cls,
-        "core": core,
-        "CORE": core.upper(),
+        "core": core_name,
+        "CORE": core_name.upper(),
         "param_prefix": param_prefix,
         "params": params,
         "core_params": [p for p in params if p.field is not None],
@@ -399,10 +695,11 @@ def render_px4(
         "rotors": _rotor_shape(design),
         "nominal_dt": _c_float(design.dt),
         "rate_hz": design.loop.rate_hz,
-        "observer_motor": _observer_motor_text(design),
+        "observer_motor": observer_motor,
         "external": external,
         "generator_version": GENERATOR_VERSION,
         "digest": digest,
+        "f": features,
         "yaml_float": yaml_float,
         "yaml_str": lambda s: json.dumps(s, ensure_ascii=True),
     }
@@ -416,11 +713,10 @@ def render_px4(
         f"{cls}.hpp": cpp_comment + env.get_template("px4/module.hpp.j2").render(ctx),
         f"{cls}.cpp": cpp_comment + env.get_template("px4/module.cpp.j2").render(ctx),
     }
-    if include_core:
-        files.update(_core_files(design))
+    files.update(core)
     out = {f"px4/{name}/{fname}": text for fname, text in sorted(files.items())}
     if not external:
-        out[f"px4/{name}.px4board"] = hash_comment + board_config(design)
+        out[f"px4/{name}.px4board"] = hash_comment + _board_config(name)
     return out
 
 
