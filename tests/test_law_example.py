@@ -1,0 +1,72 @@
+"""docs/laws.md's worked example, run exactly as documented: the commands of its `sh` block,
+in a folder holding docs/examples/pd_law.py as pd_law.py, each exiting 0, and what the text
+says of their results; no file of the package is touched to add the law."""
+
+from __future__ import annotations
+
+import re
+import shlex
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from designer.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+DOC = ROOT / "docs" / "laws.md"
+EXAMPLE = ROOT / "docs" / "examples" / "pd_law.py"
+
+
+def documented_commands() -> list[str]:
+    """The designer commands of the worked example's sh block, in order."""
+    text = DOC.read_text()
+    part = text.split("## Worked example", 1)[1]
+    block = re.search(r"```sh\n(.*?)```", part, re.S)
+    assert block, "docs/laws.md: the worked example has no sh block"
+    lines = [ln.strip() for ln in block.group(1).splitlines() if ln.strip()]
+    assert lines and all(ln.startswith("designer ") for ln in lines), lines
+    return lines
+
+
+def test_the_worked_example_runs_as_documented(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                               capsys: pytest.CaptureFixture[str]) -> None:
+    shutil.copy(EXAMPLE, tmp_path / "pd_law.py")
+    monkeypatch.chdir(tmp_path)
+    outputs = {}
+    for line in documented_commands():
+        argv = shlex.split(line)[1:]
+        code = main(argv)
+        out = capsys.readouterr()
+        assert code == 0, (line, out.err[-2000:])
+        outputs[argv[0]] = out.out
+    assert "pd: PD attitude law" in outputs["laws"]
+    design = (tmp_path / "design.toml").read_text()
+    assert 'law = "pd_law.py"' in design and "[pd]" in design and "# kp = ..." in design
+    check = outputs["check"]
+    rho = re.search(r"Linear closed loop\s+PASS\s+spectral radius ([0-9.]+)", check)
+    assert rho and round(float(rho.group(1)), 2) == 0.98, check  # the doc's figure
+    assert re.search(r"Discrete closed loop\s+PASS.*settled at 0\.73 s", check), check
+    assert "0 FAIL" in check
+    for rel in ("c/pd_f32.c", "c/pd_f64.c", "px4/pd_att_control/pd_f32.c",
+                "px4/pd_att_control/module.yaml"):
+        assert (tmp_path / "out" / rel).is_file(), rel
+    assert "PDL_KP_R" in (tmp_path / "out" / "px4" / "pd_att_control" / "module.yaml").read_text()
+    ver = outputs["verify"]
+    assert "verify: PASSED" in ver
+    for rel in ("c/pd_f32.c (f32)", "c/pd_f64.c (f64)", "px4/pd_att_control/pd_f32.c (f32)"):
+        for ref in ("casadi graph", "numpy oracle"):
+            assert f"{rel} vs {ref}: PASS" in ver, (rel, ref)
+
+
+def test_adding_the_law_touches_no_file_of_the_package() -> None:
+    """The example is not registered anywhere in the package: no module names it."""
+    git = shutil.which("git")
+    if git is None or not (ROOT / ".git").exists():
+        pytest.skip("needs the git checkout to list the package's files")
+    files = subprocess.run([git, "ls-files", "designer", "templates"], cwd=ROOT,
+                           capture_output=True, text=True, check=True).stdout.split()
+    for rel in files:
+        text = (ROOT / rel).read_text(errors="replace")
+        assert "pd_law" not in text and '"pd"' not in text, rel
