@@ -583,6 +583,18 @@ _COMMENTS: dict[str, dict[str, str]] = {
 }
 
 
+_TABLE_ROWS = {p.design_key: p for p in CTSMBAADC_PARAMS}
+
+
+def key_comment(section: str, key: str) -> str:
+    """The comment ``designer init`` writes after a key: its meaning, and for a key of the
+    one parameter table (designer.parameters) that table's range, what the loader, the C
+    core and the PX4 parameter accept."""
+    text = _COMMENTS[section][key]
+    row = _TABLE_ROWS.get(f"{section}.{key}")
+    return text if row is None else f"{text}; within [{row.lo:g}, {row.hi:g}]"
+
+
 def _toml_value(v: Any) -> str:
     if isinstance(v, tuple):
         return "[" + ", ".join(_toml_value(x) for x in v) + "]"
@@ -609,7 +621,7 @@ def design_to_toml(design: Design, laws: LawTables | None = None) -> str:
         lines.append(f"# {_COMMENTS[sname]['_']}")
         lines.append(f"[{sname}]")
         for key, value in d[sname].items():
-            lines.append(f"{key} = {_toml_value(value)}  # {_COMMENTS[sname][key]}")
+            lines.append(f"{key} = {_toml_value(value)}  # {key_comment(sname, key)}")
         lines.append("")
     return "\n".join(lines + _law_sections_toml(design, laws or {}))
 
