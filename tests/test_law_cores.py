@@ -6,19 +6,22 @@ double-precision maths; verify fails on a core that is not its law's."""
 from __future__ import annotations
 
 import dataclasses
+import math
 import re
 import subprocess
 from pathlib import Path
 
+import numpy as np
 import pytest
 
-from designer.build import CC, undefined_symbols
+from designer.build import CC, CController, CoreLayouts, compile_shared, undefined_symbols
 from designer.cli import main
 from designer.codegen import generate_law_files
 from designer.codegen.output import write_tree
 from designer.design import default_design
 from designer.law_verify import law_of_core, verify_law
 from designer.laws import LAWS, get
+from designer.laws.frontend import core_graphs
 
 NAMES = tuple(LAWS)
 STRICT = ["-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", "-Wdouble-promotion",
@@ -94,3 +97,21 @@ def test_verify_fails_on_a_core_that_is_not_its_law(tmp_path: Path) -> None:
     assert not report.ok
     bad = {(c.precision, c.reference) for c in report.comparisons if not c.ok}
     assert bad == {(p, r) for p in ("f32", "f64") for r in ("casadi graph", "numpy oracle")}
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_landed_core_commands_no_torque(name: str, trees: dict[str, Path]) -> None:
+    """Landed at rest with a 0.1 rad roll set-point: every torque output is zero, the
+    normalised torque PX4's allocator takes included (and not before landing)."""
+    law = get(name)
+    g = core_graphs(law, law.options(default_design()))
+    lib = compile_shared(trees[name] / "c" / f"{name}_f64.c", trees[name] / f"lib{name}.so")
+    c = CController(lib, "f64", name, CoreLayouts(g.params, g.state, g.derived, g.outputs))
+    assert c.init(None) == 0
+    q, q_sp = (1.0, 0.0, 0.0, 0.0), (math.cos(0.05), math.sin(0.05), 0.0, 0.0)
+    flying = c.step(q, (0.0, 0.0, 0.0), q_sp, 0.0025)
+    assert abs(flying["torque_norm"][0]) > 1e-3  # the set-point asks for roll torque
+    out = c.step(q, (0.0, 0.0, 0.0), q_sp, 0.0025, landed=True)
+    assert c.last_status == 0
+    for block in ("torque", "torque_cmd", "torque_norm"):
+        assert np.all(out[block] == 0.0), (block, out[block])

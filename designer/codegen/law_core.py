@@ -38,8 +38,9 @@ from designer.design import Design, Module
 from designer.laws.base import Law
 from designer.laws.frontend import CoreGraphs, core_graphs, core_param_vector, core_params
 
-# The output blocks zeroed while landed (those of them the law has).
-TORQUE_BLOCKS = ("torque", "torque_cmd")
+# The output blocks zeroed while landed (those of them the core has): every torque, the
+# normalised one PX4's allocator takes included.
+TORQUE_BLOCKS = ("torque", "torque_cmd", "torque_norm")
 _DEFAULT_PREFIX = Module().c_prefix
 
 
