@@ -348,7 +348,8 @@ def cmd_generate(args: argparse.Namespace) -> int:
             given = _law_given(design, law)
             if _refuse_law_failure(design, law, given, args.ignore_checks):
                 return EXIT_FAIL
-            files = generate_law_files(law, design, given, math=args.math)
+            files = generate_law_files(law, design, given, math=args.math, px4_api=api,
+                                       px4_layout=args.px4_layout)
         else:
             files = generate_files(design, px4_api=api, math=args.math,
                                    px4_layout=args.px4_layout)
