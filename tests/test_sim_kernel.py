@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from designer.design import default_design
+from designer.sim.controllers import RIVALS
 from designer.sim.kernel import REC_FIELDS, simulate_compiled
 from designer.sim.montecarlo import MonteCarloSpec, run_montecarlo, sample_parameters
 from designer.sim.plants import PlantConfig
@@ -25,7 +26,8 @@ RIVAL_SETUP = ideal_setup()
 def _max_diffs(design, sc, cfg, n, seed, controller="ctsmbaadc", threads=1,
                precision="f64") -> dict[str, float]:
     """Max |compiled - numpy| per recorded signal and metric, same flights and seed (the
-    generated C core of CTSMBAADC in ``precision``, against the numpy oracle in double).
+    controller's generated C core in ``precision`` -- the paper's core, or the law core of a
+    rival or of PX4's cascade -- against its numpy oracle in double).
     The rivals fly the gains of the ideal-plant rule (``RIVAL_SETUP``): the judged rule's
     stiffer ANFTSMC (omega 13.5 / 24.8 rad/s on roll / yaw) amplifies the libm-vs-numpy
     rounding of the two paths to 1.1e-9 in 2 s, a conditioning effect, not a transcription
@@ -98,6 +100,29 @@ def test_kernel_matches_numpy_on_other_options(variant):
     diffs = _max_diffs(design, sc, cfg, n, seed=7, threads=3 if "threads3" in variant else 1)
     _report(variant, diffs)
     assert max(diffs.values()) < TOL, diffs
+
+
+def test_the_kernel_holds_no_controller_law():
+    # every controller is a generated C core: the kernel imports no law, no oracle and no
+    # numpy controller, and flies each through its C library
+    import ast
+    import inspect
+
+    import designer.sim.kernel as kernel
+
+    tree = ast.parse(inspect.getsource(kernel))
+    imported = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
+    imported |= {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+    for banned in ("designer.sim.controllers", "designer.reference", "designer.law",
+                   "designer.laws"):
+        assert not any(m == banned or m.startswith(banned + ".") for m in imported), banned
+    for gone in ("_rival_step", "_px4_step", "_rival_constants", "_sig", "_sign"):
+        assert not hasattr(kernel, gone), gone
+    sc = replace(stabilisation(), duration=0.05)
+    for c in kernel.COMPILED_CONTROLLERS:
+        r = simulate_compiled(D, sc, PlantConfig(), controller=c,
+                              rival_omega=np.ones(3) if c in RIVALS else None)
+        assert r.extra["c_library"].endswith(".so"), c
 
 
 def test_parallel_kernel_equals_serial_bit_for_bit():

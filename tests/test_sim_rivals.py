@@ -82,15 +82,37 @@ def test_implicit_tc_is_smooth_where_explicit_tc_chatters():
     assert np.all(du_i < 0.1 * du_e)  # measured 1e-3 vs 3e-2 N m per sample
 
 
-def test_implicit_tc_numpy_equals_kernel():
+def test_implicit_tc_numpy_equals_the_flown_c():
+    # the kernel flies TC's generated core (its 64-halving root search); in double it is
+    # the numpy oracle's tc_implicit (Newton and bisection) to rounding
     sc = replace(load_steps(), duration=1.0)
     from designer.sim.simulate import simulate
 
     rc = simulate_compiled(D, sc, PlantConfig(), n=2, seed=3, controller="tc",
-                           rival_omega=OMEGA, record=True)
+                           rival_omega=OMEGA, record=True, precision="f64")
     rn = simulate(D, sc, ctl.build_rival("tc", D, 2, OMEGA), PlantConfig(), n=2, seed=3,
                   record=True)
     assert np.max(np.abs(rc.extra["record"]["torque"] - rn.traj.torque)) < 1e-9
+
+
+@pytest.mark.parametrize("controller", ["bssmc_sign", "tc", "anftsmc"])
+def test_per_flight_gains_fly_as_each_flight_alone(controller):
+    # per-flight gains (the equal-effort grid): one C context per flight from its own vector;
+    # noise-free, each flight of the batch is the flight flown alone, bit for bit
+    sc = replace(load_steps(), duration=0.5)  # the load's torque from the start
+    cfg = replace(ideal_config("rigid"), load_mass=0.117, load_position=(0.2, 0.0, 0.0))
+    omega = OMEGA * np.array([[1.0], [2.0], [0.5]])
+    batch = simulate_compiled(D, sc, cfg, n=3, controller=controller, rival_omega=omega,
+                              record=True)
+    for f in range(3):
+        alone = simulate_compiled(D, sc, cfg, n=1, controller=controller,
+                                  rival_omega=omega[f:f + 1], record=True)
+        np.testing.assert_array_equal(batch.extra["record"]["torque"][:, f],
+                                      alone.extra["record"]["torque"][:, 0])
+        np.testing.assert_array_equal(batch.acc.ise[f], alone.acc.ise[0])
+    assert not np.array_equal(batch.acc.ise[0], batch.acc.ise[1])
+    with pytest.raises(ValueError, match="2 rows for 3 flights"):
+        simulate_compiled(D, sc, cfg, n=3, controller=controller, rival_omega=omega[:2])
 
 
 def test_both_bssmc_and_tc_rows_in_the_default_table():

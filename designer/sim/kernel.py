@@ -1,40 +1,47 @@
-"""Compiled (numba) closed loop: any controller of the comparison + the realistic rigid plant.
+"""Compiled (numba) closed loop: the generated C of any controller + the realistic rigid plant.
 
 One kernel (:func:`_run_block`) advances a group of flights through a range of controller
 samples, sample by sample: the sensors, the controller and the metrics flight by flight, then
 each plant sub-step as two loops over all the group's flights on a (rows, flights) array, which
 LLVM vectorises (AVX: 4 to 8 flights per instruction).  ``threads`` > 1 splits the flights into
-groups run in parallel threads (the kernel releases the GIL).  It is a line-by-line
-transcription of
+groups run in parallel threads (the kernel releases the GIL).
+
+The controller is no arithmetic of the kernel's: every controller of
+:data:`COMPILED_CONTROLLERS` is a generated C core (:mod:`designer.sim.cstep`) called per
+flight-step through :func:`designer.sim.cstep.call_step` with what the PX4 module gives it
+(the measured attitude quaternion, the filtered body rates, the set-point quaternion, dt and,
+on the axes of the core's ``ff_mask``, the scenario's reference rate and acceleration): the
+paper's core for CTSMBAADC (``ff_mask`` 0, its set-point filter, or 7, the reference fed
+forward), the law cores of :mod:`designer.laws` for BSSMC (boundary layer and sign), TC
+(implicit and explicit), ANFTSMC (``ff_mask`` 7, the exact reference the numpy rivals get,
+their gains from ``rival_omega``: the equal-effort rule's,
+:func:`designer.sim.rival_tuning.tuned_omega`, or per flight, one context per flight) and
+PX4's cascade (law ``px4_cascade``, ``ff_mask`` 7: its body-rate feed-forward from the
+reference rates).  The kernel keeps a line-by-line transcription of
 
 * :class:`designer.sim.plants.RigidBodyPlant` -- X allocation with per-motor clipping, motor lag
   (exact first-order step per sub-step, up/down constants), RK4 of ``J w' = tau - w x J w`` per
   sub-step with the torque held, quaternion exponential map, renormalisation, load gravity
   torque, external torque; gyro noise + first-order low-pass; attitude jitter + delay line;
-* :meth:`designer.reference.Reference.core` -- observer, manifold estimate, HCNTSMC control,
-  saturation, implicit or explicit reaching update with the anti-windup rule, observer fed the
-  saturated torque; or :meth:`designer.sim.controllers.PX4Cascade.step` (attitude P with the
-  yaw weighting, rate PID with the D low-pass, integrator factor, limit and anti-windup); or
-  the ``step`` of ``BSSMC``, ``ContinuousTwisting`` and ``ANFTSMC``;
 * the on-line metrics of :func:`designer.sim.simulate.simulate` (ISE, IADU, applied IADU, peak
   torque, time saturated, max error, late max error, last time outside the band, max rate), its
   divergence check every 50 samples and, with ``record``, its Trajectory (the same signals,
-  d_true and d_ext derived after the run by :func:`designer.sim.simulate.trajectory`).
+  d_true and d_ext derived after the run by :func:`designer.sim.simulate.trajectory`; d_hat
+  where the core has that output, the paper's).
 
 Random numbers are drawn from the same ``default_rng(seed)`` in the same order as the numpy
 plant (per sample: gyro (N, 3) then attitude (N, 3), each only if that noise is on), in blocks
 of samples, (samples, kinds, N, 3), so both paths see identical noise (the blocks are filled
 by numba's port of numpy's ``standard_normal``, which gives the same numbers, checked by the
 tests).
-Floating-point operations follow the numpy expressions' order; the remaining differences are
-the math library (numpy dispatches ``pow``/``arctan2``/``arcsin``/... to its own SIMD versions
-on AVX-512 machines, numba calls libm) and the summation order inside ``@`` (BLAS).
+Floating-point operations of the plant follow the numpy expressions' order; the remaining
+differences are the math library (numpy dispatches ``pow``/``arctan2``/``arcsin``/... to its
+own SIMD versions on AVX-512 machines, numba calls libm) and the summation order inside ``@``
+(BLAS).
 
 Only ``kind="rigid"`` plants are compiled (the Euler plant uses
-:func:`designer.sim.simulate.simulate`), for every controller of :data:`COMPILED_CONTROLLERS`:
-CTSMBAADC, PX4 and the rivals BSSMC (sat and sign), TC (backward and forward Euler) and ANFTSMC
-(:func:`_rival_step`, with the gains of ``rival_omega``: the equal-effort rule's,
-:func:`designer.sim.rival_tuning.tuned_omega`, or per-flight gains).
+:func:`designer.sim.simulate.simulate`, where :class:`designer.sim.cstep.CCoreController`
+flies the same C through ctypes).
 A flight's controller and metrics are frozen once the check flags it (its plant, a lane of the
 vectorised loop, runs on; the numpy path keeps integrating everything until every flight
 diverged); its metrics are then meaningless, and :class:`designer.sim.simulate.Unstable` is
@@ -56,16 +63,13 @@ import numpy as np
 from numba import njit
 
 from designer.attitude import (
-    body_from_euler_rates,
     euler_from_quaternion,
     euler_rates_from_body,
     quaternion_from_euler,
 )
 from designer.codegen.config import Precision
 from designer.design import Design
-from designer.sim import controllers as ctl
-from designer.sim.controllers import PX4Cascade, tc_implicit
-from designer.sim.cstep import LAYOUT_KEYS, CStep, call_step
+from designer.sim.cstep import CONTROLLERS, PAPER_FF, CStep, call_step
 from designer.sim.plants import (
     Allocation,
     G,
@@ -86,14 +90,10 @@ from designer.sim.simulate import (
     trajectory,
 )
 
-CTSM, PX4, BSSMC, TC, ANFTSMC, TC_IMPLICIT = 0, 1, 2, 3, 4, 5  # controller codes
-_CODES = {"ctsmbaadc": CTSM, "ctsmbaadc_ff": CTSM, "px4": PX4, "bssmc": BSSMC,
-          "bssmc_sign": BSSMC, "tc": TC_IMPLICIT, "tc_explicit": TC, "anftsmc": ANFTSMC}
-# the generated C step, and its ff_mask: the set-point filter, or the scenario's reference
-# rate and acceleration fed forward on every axis
-CTSM_VARIANTS = {"ctsmbaadc": 0, "ctsmbaadc_ff": 7}
-COMPILED_CONTROLLERS = tuple(_CODES)
-PX4_I_RANGE = 400.0 * (math.pi / 180.0)  # RateControl integrator factor range, as controllers.py
+# the generated C cores the kernel flies (designer.sim.cstep): the paper's core with its
+# ff_mask, the laws' cores (designer.laws) for the rivals and PX4's cascade
+CTSM_VARIANTS = PAPER_FF
+COMPILED_CONTROLLERS = CONTROLLERS
 # share of a flight-step's work the calling thread spends drawing one flight's noise, used to
 # size its own group smaller (31 / 330 ns measured alone; 0.05 gave the best 2-thread rate)
 DRAW_COST = 0.05
@@ -126,37 +126,6 @@ _ISE, _IADU, _IADU_APP, _PEAK, _TSAT, _MAXE, _MAXE_LATE, _LAST_OUT = range(8)
 def _wrap(x: float) -> float:
     two_pi = 2.0 * math.pi
     return x - two_pi * np.floor((x + math.pi) / two_pi)
-
-
-@njit(cache=True, fastmath=False, error_model="numpy", inline="always")
-def _sig(x: float, a: float) -> float:
-    """sign(x) |x|^a, with numpy's fast paths for a = 0.5 (sqrt) and 2 (square).
-
-    The general power is exp(a log|x|): about 20 % cheaper than libm's pow (9 calls per
-    flight-step), at a few ulp instead of < 1 ulp (|x| = 0, inf, nan give pow's 0, inf, nan)."""
-    ax = abs(x)
-    if a == 0.5:
-        p = math.sqrt(ax)
-    elif a == 2.0:
-        p = ax * ax
-    elif a == 1.0:
-        p = ax
-    else:
-        p = math.exp(a * math.log(ax))
-    if x > 0.0:
-        return p
-    if x < 0.0:
-        return -p
-    return x * p  # 0 (or nan)
-
-
-@njit(cache=True, fastmath=False, error_model="numpy", inline="always")
-def _sign(x: float) -> float:
-    if x > 0.0:
-        return 1.0
-    if x < 0.0:
-        return -1.0
-    return x  # 0 (or nan)
 
 
 @njit(cache=True, fastmath=False, error_model="numpy", inline="always")
@@ -239,125 +208,13 @@ def _motor_cmd(hover, u0, u1, u2, b0, b1, b2, b3, tmax):
     return _clip(c, 0.0, tmax)
 
 
-@njit(cache=True, fastmath=False, error_model="numpy", inline="always")
-def _px4_step(i, k, reset, mw, mx, my, mz, GS, CS, SC, qref, ffref, cvec, cscal, h):
-    """PX4Cascade.step for flight i: SC[i, 3] <- torque_cmd, SC[i, 4] <- saturated torque.
-
-    CS[i] = [integral, previous omega, filtered angular acceleration, sat+, sat-] (5 x 3) and
-    the yaw torque filter's state (CS[i, 15]); cvec rows: kp, rate_max, P, I, D, int_lim,
-    scale, torque_max; cscal: yaw weight, D low-pass factor, yaw torque time constant (0: none).
-    """
-    yaw_w, alp, tau_y = cscal[0], cscal[1], cscal[2]
-    if reset:
-        for a in range(3):
-            CS[i, a], CS[i, 3 + a], CS[i, 6 + a] = 0.0, GS[i, a], 0.0
-        CS[i, 15] = 0.0
-    qdw, qdx, qdy, qdz = qref[k, 0], qref[k, 1], qref[k, 2], qref[k, 3]
-    # AttitudeControl::update: e_z, e_z_d = dcm_z(q), dcm_z(qd)
-    a0 = 2 * (mw * my + mx * mz)
-    a1 = 2 * (my * mz - mw * mx)
-    a2 = mw * mw - mx * mx - my * my + mz * mz
-    b0 = 2 * (qdw * qdy + qdx * qdz)
-    b1 = 2 * (qdy * qdz - qdw * qdx)
-    b2 = qdw * qdw - qdx * qdx - qdy * qdy + qdz * qdz
-    # _quat_between(e_z, e_z_d)
-    dt = a0 * b0 + a1 * b1 + a2 * b2
-    cw, cx, cy, cz = 1.0 + dt, a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
-    if dt < -1.0 + 1e-6:  # antiparallel: pi about an axis orthogonal to e_z
-        t0, t1, t2 = (1.0, 0.0, 0.0) if abs(a0) < 0.9 else (0.0, 1.0, 0.0)
-        cw, cx, cy, cz = 0.0, a1 * t2 - a2 * t1, a2 * t0 - a0 * t2, a0 * t1 - a1 * t0
-    nc = math.sqrt(cw * cw + cx * cx + cy * cy + cz * cz)
-    cw, cx, cy, cz = cw / nc, cx / nc, cy / nc, cz / nc
-    if abs(cx) > 1.0 - 1e-5 or abs(cy) > 1.0 - 1e-5:  # tilt error near 180 deg: qd
-        rw, rx, ry, rz = qdw, qdx, qdy, qdz
-    else:
-        rw, rx, ry, rz = _qmul(cw, cx, cy, cz, mw, mx, my, mz)  # qd_red
-    pw, px, py, pz = _qmul(rw, -rx, -ry, -rz, qdw, qdx, qdy, qdz)  # q_mix
-    if pw < 0.0:
-        pw, pz = -pw, -pz
-    w0, w3 = _clip(pw, -1.0, 1.0), _clip(pz, -1.0, 1.0)
-    fw, fx, fy, fz = _qmul(rw, rx, ry, rz, math.cos(yaw_w * math.acos(w0)), 0.0, 0.0,
-                           math.sin(yaw_w * math.asin(w3)))
-    ew, ex, ey, ez = _qmul(mw, -mx, -my, -mz, fw, fx, fy, fz)
-    if ew < 0.0:
-        ex, ey, ez = -ex, -ey, -ez
-    att0, att1, att2 = 2.0 * ex * cvec[0, 0], 2.0 * ey * cvec[0, 1], 2.0 * ez * cvec[0, 2]
-    for a in range(3):
-        at = att0 if a == 0 else (att1 if a == 1 else att2)
-        rmax, kp_, ki_, kd_, lim = cvec[1, a], cvec[2, a], cvec[3, a], cvec[4, a], cvec[5, a]
-        scale, tm = cvec[6, a], cvec[7, a]
-        rate_sp = _clip(at + ffref[k, a], -rmax, rmax)
-        om = GS[i, a]
-        raw = (om - CS[i, 3 + a]) / h
-        CS[i, 6 + a] = CS[i, 6 + a] + alp * (raw - CS[i, 6 + a])
-        CS[i, 3 + a] = om
-        err = rate_sp - om
-        out = kp_ * err + CS[i, a] - kd_ * CS[i, 6 + a]
-        if a == 2 and tau_y > 0.0:  # MC_YAW_TQ_CUTOFF's AlphaFilter
-            CS[i, 15] = CS[i, 15] + h / (h + tau_y) * (out - CS[i, 15])
-            out = CS[i, 15]
-        err_i = 0.0 if (CS[i, 9 + a] != 0.0 and err > 0) or (CS[i, 12 + a] != 0.0 and err < 0) \
-            else err
-        x = err_i / PX4_I_RANGE
-        i_factor = max(0.0, 1.0 - x * x)
-        CS[i, a] = _clip(CS[i, a] + i_factor * ki_ * err_i * h, -lim, lim)
-        SC[i, 4, a] = _clip(_clip(out, -1.0, 1.0) * scale, -tm, tm)
-        SC[i, 3, a] = out * scale
-        CS[i, 9 + a] = 1.0 if out * scale >= tm else 0.0
-        CS[i, 12 + a] = 1.0 if out * scale <= -tm else 0.0
-
-
-@njit(cache=True, fastmath=False, error_model="numpy", inline="always")
-def _rival_step(i, k, ctrl, f0, f1, f2, CS, SC, ref, cvec, cscal, RG, h):
-    """BSSMC / ContinuousTwisting (explicit or implicit) / ANFTSMC.step of
-    designer.sim.controllers for flight i (same expressions, same order): SC[i, 3] <-
-    torque_cmd, SC[i, 4] <- saturated torque.
-
-    RG[i] (5 x 3), flight i's gains: BSSMC c1 (= c2), k, phi (0: sign); TC k1..k4; ANFTSMC
-    a2, ks, k_max, eps, beta.  cvec rows 5-7: J, gyro, torque_max.  CS[i, 0:3]: TC's
-    integrator v or ANFTSMC's gain K.  cscal (ANFTSMC): g1, g2, a1.  f0..f2: the gyroscopic
-    term f of the measured rates.
-    """
-    for a in range(3):
-        f = f0 if a == 0 else (f1 if a == 1 else f2)
-        e = _wrap(SC[i, 0, a] - ref[k, a])
-        r = SC[i, 1, a] - ref[k, 3 + a]
-        dv = 0.0
-        if ctrl == BSSMC:
-            c1, kk, phi = RG[i, 0, a], RG[i, 1, a], RG[i, 2, a]
-            z2 = r + c1 * e
-            sw = _sign(z2) if phi == 0.0 else _clip(z2 / phi, -1.0, 1.0)
-            acc = -c1 * r - e - c1 * z2 - kk * sw
-        elif ctrl == TC:
-            acc = -RG[i, 0, a] * _sig(e, 1.0 / 3.0) - RG[i, 1, a] * _sig(r, 0.5) + CS[i, a]
-            dv = -h * (RG[i, 2, a] * _sign(e) + RG[i, 3, a] * _sign(r))
-        elif ctrl == TC_IMPLICIT:
-            acc, w, _, _, _, _ = tc_implicit(e, r, CS[i, a], h, RG[i, 0, a], RG[i, 1, a],
-                                             RG[i, 2, a], RG[i, 3, a])
-            dv = w - CS[i, a]
-        else:
-            g1, g2, a1 = cscal[0], cscal[1], cscal[2]
-            a2, ks, eps = RG[i, 0, a], RG[i, 1, a], RG[i, 3, a]
-            s = e + a1 * _sig(e, g1) + a2 * _sig(r, g2)
-            acc = (-(1.0 + a1 * g1 * _sig(abs(e), g1 - 1.0)) * _sig(r, 2.0 - g2) / (a2 * g2)
-                   - ks * s - CS[i, a] * math.tanh(s / eps))
-        u = cvec[5, a] * (acc - f + ref[k, 6 + a])
-        us = _clip(u, -cvec[7, a], cvec[7, a])
-        if ctrl == TC or ctrl == TC_IMPLICIT:
-            if not (u - us) * dv > 0.0:  # conditional integration
-                CS[i, a] = CS[i, a] + dv
-        elif ctrl == ANFTSMC:
-            CS[i, a] = _clip(CS[i, a] + h * RG[i, 4, a] * abs(s), 0.0, RG[i, 2, a])
-        SC[i, 3, a], SC[i, 4, a] = u, us
-
-
 # ----------------------------------------------------------------------------- one block
 
 
 @njit(cache=True, fastmath=False, error_model="numpy", nogil=True)
-def _run_block(k0, k1, off, B, Binv, pconst, iconst, cvec, cscal, ref, qref, ffref, ext,
-               tk, flags, cfn, lay, band, P, GS, ATT, CS, UP, AP, ACC, MR, BAD, SC, CTX, INR,
-               INI, OUTR, STAT, RG, noise, rec, record):
+def _run_block(k0, k1, off, B, Binv, pconst, iconst, tmax, ref, qref, ext, tk, flags, cfn,
+               lay, band, P, GS, ATT, UP, AP, ACC, MR, BAD, SC, CTX, INR, INI, OUTR, STAT,
+               noise, rec, record):
     """Advance the group's flights over samples k0 .. k1-1 (see the module docstring).
 
     Per sample: (A) sensors, controller, truth metrics and motor commands, flight by flight;
@@ -371,7 +228,7 @@ def _run_block(k0, k1, off, B, Binv, pconst, iconst, cvec, cscal, ref, qref, ffr
     h, hs, galpha, tmax_motor = pconst[0], pconst[1], pconst[2], pconst[3]
     substeps, delay, alloc, has_load = iconst[0], iconst[1], iconst[2], iconst[3]
     gyro_on, att_on, K, kw0 = iconst[4], iconst[5], iconst[6], iconst[7]
-    ctrl, ffmask = iconst[9], iconst[10]
+    ffmask = iconst[8]
     ia = 1 if gyro_on else 0
     nbuf = delay + 1
     # the torque rows of B as a tuple of scalars: no array (no alias check) in the sub-step
@@ -402,59 +259,41 @@ def _run_block(k0, k1, off, B, Binv, pconst, iconst, cvec, cscal, ref, qref, ffr
                 ATT[i, s, 0], ATT[i, s, 1], ATT[i, s, 2], ATT[i, s, 3] = mw, mx, my, mz
                 s = (k - delay) % nbuf if k >= delay else 0
                 mw, mx, my, mz = ATT[i, s, 0], ATT[i, s, 1], ATT[i, s, 2], ATT[i, s, 3]
-            if ctrl != CTSM and ctrl != PX4:  # the rivals work on measured Euler angles
-                # euler_rates_from_body(eta, gyro_state), sin/cos of the angles from _euler
-                e0, e1, e2, sr, cr, sp, cp = _euler(mw, mx, my, mz)
-                SC[i, 0, 0], SC[i, 0, 1], SC[i, 0, 2] = e0, e1, e2
-                cp = max(cp, 0.05)
-                t_ = sr * GS[i, 1] + cr * GS[i, 2]
-                ed0 = GS[i, 0] + t_ * sp / cp
-                ed1 = cr * GS[i, 1] - sr * GS[i, 2]
-                ed2 = t_ / cp
-                SC[i, 1, 0], SC[i, 1, 1], SC[i, 1, 2] = ed0, ed1, ed2
-                # gyroscopic term f of the model-based laws (cvec row 6: their gyro coefficients)
-                f0 = cvec[6, 0] * (ed1 * ed2)
-                f1 = cvec[6, 1] * (ed0 * ed2)
-                f2 = cvec[6, 2] * (ed0 * ed1)
-                _rival_step(i, k, ctrl, f0, f1, f2, CS, SC, ref, cvec, cscal, RG, h)
-            elif ctrl == PX4:
-                _px4_step(i, k, k == 0, mw, mx, my, mz, GS, CS, SC, qref, ffref, cvec, cscal, h)
-            else:
-                # ---- the generated C step (designer.sim.cstep), inputs as the PX4 module's
-                INR[i, lay[0]], INR[i, lay[0] + 1] = mw, mx
-                INR[i, lay[0] + 2], INR[i, lay[0] + 3] = my, mz
+            # ---- the generated C step (designer.sim.cstep), inputs as the PX4 module's
+            INR[i, lay[0]], INR[i, lay[0] + 1] = mw, mx
+            INR[i, lay[0] + 2], INR[i, lay[0] + 3] = my, mz
+            for a in range(3):
+                INR[i, lay[1] + a] = GS[i, a]
+            for c4 in range(4):
+                INR[i, lay[2] + c4] = qref[k, c4]
+            INR[i, lay[3]] = h
+            if ffmask != 0:
                 for a in range(3):
-                    INR[i, lay[1] + a] = GS[i, a]
+                    INR[i, lay[4] + a] = ref[k, 3 + a]
+                    INR[i, lay[5] + a] = ref[k, 6 + a]
+            INI[i, lay[8]] = ffmask
+            status = call_step(cfn, CTX.ctypes.data + i * CTX.strides[0],
+                               INR.ctypes.data + i * INR.strides[0],
+                               OUTR.ctypes.data + i * OUTR.strides[0])
+            if status != 0:
+                STAT[i] += 1
+            if record:  # the C step's own inputs, as rounded into its struct
                 for c4 in range(4):
-                    INR[i, lay[2] + c4] = qref[k, c4]
-                INR[i, lay[3]] = h
-                if ffmask != 0:
-                    for a in range(3):
-                        INR[i, lay[4] + a] = ref[k, 3 + a]
-                        INR[i, lay[5] + a] = ref[k, 6 + a]
-                INI[i, lay[8]] = ffmask
-                status = call_step(cfn, CTX.ctypes.data + i * CTX.strides[0],
-                                   INR.ctypes.data + i * INR.strides[0],
-                                   OUTR.ctypes.data + i * OUTR.strides[0])
-                if status != 0:
-                    STAT[i] += 1
-                if record:  # the C step's own inputs, as rounded into its struct
-                    for c4 in range(4):
-                        rec[j, off + i, _REC_CIN + c4] = INR[i, lay[0] + c4]
-                    for a in range(3):
-                        rec[j, off + i, _REC_CIN + 4 + a] = INR[i, lay[1] + a]
+                    rec[j, off + i, _REC_CIN + c4] = INR[i, lay[0] + c4]
                 for a in range(3):
-                    SC[i, 3, a] = OUTR[i, lay[11] + a]
-                    SC[i, 4, a] = OUTR[i, lay[10] + a]
-                    if record:
-                        rec[j, off + i, 12 + a] = OUTR[i, lay[12] + a]
+                    rec[j, off + i, _REC_CIN + 4 + a] = INR[i, lay[1] + a]
+            for a in range(3):
+                SC[i, 1, a] = OUTR[i, lay[11] + a]
+                SC[i, 2, a] = OUTR[i, lay[10] + a]
+                if record and lay[12] >= 0:
+                    rec[j, off + i, 12 + a] = OUTR[i, lay[12] + a]
             # ---- truth and metrics (simulate)
             t0_, t1_, t2_, tsr, tcr, tsp, tcp = _euler(qw, qx, qy, qz)
-            SC[i, 2, 0], SC[i, 2, 1], SC[i, 2, 2] = t0_, t1_, t2_
+            SC[i, 0, 0], SC[i, 0, 1], SC[i, 0, 2] = t0_, t1_, t2_
             ae_max = 0.0
             for a in range(3):
-                ua, usa = SC[i, 3, a], SC[i, 4, a]
-                ea = _wrap(SC[i, 2, a] - ref[k, a])
+                ua, usa = SC[i, 1, a], SC[i, 2, a]
+                ea = _wrap(SC[i, 0, a] - ref[k, a])
                 ae = abs(ea)
                 ae_max = max(ae_max, ae)
                 if win:
@@ -464,7 +303,7 @@ def _run_block(k0, k1, off, B, Binv, pconst, iconst, cvec, cscal, ref, qref, ffr
                     au = abs(usa)
                     if not au <= ACC[i, _PEAK, a]:
                         ACC[i, _PEAK, a] = au
-                    if abs(ua) >= cvec[7, a] - 1e-12:
+                    if abs(ua) >= tmax[a] - 1e-12:
                         ACC[i, _TSAT, a] += h
                     if not ae <= ACC[i, _MAXE, a]:
                         ACC[i, _MAXE, a] = ae
@@ -479,9 +318,9 @@ def _run_block(k0, k1, off, B, Binv, pconst, iconst, cvec, cscal, ref, qref, ffr
                 MR[i] = rate_abs
             if record:
                 for a in range(3):
-                    rec[j, off + i, a] = SC[i, 2, a]
-                    rec[j, off + i, 3 + a] = SC[i, 4, a]
-                    rec[j, off + i, 6 + a] = SC[i, 3, a]
+                    rec[j, off + i, a] = SC[i, 0, a]
+                    rec[j, off + i, 3 + a] = SC[i, 2, a]
+                    rec[j, off + i, 6 + a] = SC[i, 1, a]
                 # true Euler rates (euler_rates_from_body of the truth)
                 tcp = max(tcp, 0.05)
                 tt = tsr * w1 + tcr * w2
@@ -489,7 +328,7 @@ def _run_block(k0, k1, off, B, Binv, pconst, iconst, cvec, cscal, ref, qref, ffr
                 rec[j, off + i, 16] = tcr * w1 - tsr * w2
                 rec[j, off + i, 17] = tt / tcp
             # ---- motor commands (or the held torque) for the plant
-            u0_, u1_, u2_ = SC[i, 4, 0], SC[i, 4, 1], SC[i, 4, 2]
+            u0_, u1_, u2_ = SC[i, 2, 0], SC[i, 2, 1], SC[i, 2, 2]
             if alloc:
                 hover = P[_HOVER, i]
                 for m in range(4):
@@ -501,7 +340,7 @@ def _run_block(k0, k1, off, B, Binv, pconst, iconst, cvec, cscal, ref, qref, ffr
             if k % 50 == 0 or k == K - 1:
                 ok = rate_abs <= OMEGA_LIMIT and ae_max <= ERROR_LIMIT
                 for a in range(3):
-                    ok = ok and math.isfinite(SC[i, 4, a]) and math.isfinite(SC[i, 2, a])
+                    ok = ok and math.isfinite(SC[i, 2, a]) and math.isfinite(SC[i, 0, a])
                 if not ok:
                     BAD[i] = True
         # ---------------------------------------------------------------- (B) plant
@@ -621,36 +460,6 @@ def _draw(rng, out):
 # ----------------------------------------------------------------------------- driver
 
 
-def _rival_constants(design: Design, name: str, n: int, omega: np.ndarray | None
-                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(cvec, cscal, RG) of a rival for _rival_step: the rival at bandwidths ``omega``
-    ((3,) or (n, 3): per-flight gains); RG (n, 5, 3) holds each flight's gain rows, cvec rows
-    5-7 the shared J, gyro and torque_max."""
-    if omega is None:
-        raise ValueError(f"controller {name!r}: a rival flies the gains it is given "
-                         "(rival_omega; the equal-effort rule's: "
-                         "designer.sim.rival_tuning.tuned_omega)")
-    c = ctl.build_rival(name, design, n, np.asarray(omega, dtype=float))
-    z = np.zeros(3)
-    if isinstance(c, ctl.BSSMC):
-        rows = [c.c1, c.k, z if c.phi is None else c.phi, z, z]
-        cscal = np.zeros(3)
-    elif isinstance(c, ctl.ContinuousTwisting):
-        rows = [c.k1, c.k2, c.k3, c.k4, z]
-        cscal = np.zeros(3)
-    elif isinstance(c, ctl.ANFTSMC):
-        rows = [c.a2, c.ks, c.k_max, c.eps, c.beta]
-        cscal = np.array([c.g1, c.g2, c.a1], dtype=float)
-    else:  # pragma: no cover - _CODES and build_rival name the same set
-        raise KeyError(name)
-    rg = np.stack([np.broadcast_to(np.asarray(x, dtype=float), (n, 3)) for x in rows], axis=1)
-    cvec = np.zeros((8, 3))
-    cvec[:5] = rg[0]
-    cvec[5:] = np.stack([np.broadcast_to(np.asarray(x, dtype=float), (3,))
-                         for x in (c.J, c.gyro, c.torque_max)])
-    return cvec, cscal, np.ascontiguousarray(rg)
-
-
 def warm_up(design: Design, notify: Callable[[str], None] | None = None,
             after: float = 1.0) -> float:
     """Compile the kernel (or load it from numba's cache) with a two-sample flight; return the
@@ -750,30 +559,20 @@ def simulate_compiled(
     kw0 = int(np.argmax(in_win)) if in_win.any() else K
     band = np.deg2rad(0.1) if settle_band is None else np.asarray(settle_band, dtype=float)
     band = np.broadcast_to(band, (n, 3)).astype(float, copy=True)
-    # ---- controller constants
-    qref, ffref = np.zeros((K, 4)), np.zeros((K, 3))
-    if controller == "px4":
-        px = PX4Cascade(design, 1)
-        cvec = np.stack([px.kp, px.rate_max, px.P, px.I, px.D, px.int_lim, px.scale,
-                         px.torque_max]).astype(float)
-        fy = px.p.yaw_tq_cutoff_hz
-        cscal = np.array([px.yaw_w, 1.0 - math.exp(-2.0 * math.pi * px.p.dgyro_cutoff_hz * h),
-                          1.0 / (2.0 * math.pi * fy) if fy > 0.0 else 0.0])
-        qref = np.ascontiguousarray(quaternion_from_euler(eta_d))
-        ffref = np.ascontiguousarray(body_from_euler_rates(eta_d, eta_d_dot))
-    elif controller not in CTSM_VARIANTS:
-        cvec, cscal, RG = _rival_constants(design, controller, n, rival_omega)
-    else:  # the generated C step: the set-point quaternion in, the module's own filter
-        cvec, cscal = np.zeros((8, 3)), np.zeros(1)
-        cvec[7] = v.torque_max  # the time-saturated metric's threshold
-        qref = np.ascontiguousarray(quaternion_from_euler(eta_d))
-    if controller in CTSM_VARIANTS or controller == "px4":
-        RG = np.zeros((n, 5, 3))
-    cstep = CStep.of(design, precision) if controller in CTSM_VARIANTS else None
+    # ---- the controller: its generated C core, one context per flight (its own gains
+    # where rival_omega is per flight), the set-point quaternion and the reference fed
+    # forward on the axes of the core's ff_mask
+    omega = None if rival_omega is None else np.asarray(rival_omega, dtype=float)
+    per_flight = omega is not None and omega.ndim == 2 and omega.shape[0] > 1
+    if per_flight and omega.shape[0] != n:
+        raise ValueError(f"rival_omega has {omega.shape[0]} rows for {n} flights")
+    cstep = CStep.of(design, precision, controller,
+                     None if omega is None else omega.reshape(-1, 3)[0])
+    qref = np.ascontiguousarray(quaternion_from_euler(eta_d))
+    tmax = np.array(v.torque_max, dtype=float)  # the time-saturated metric's threshold
     pconst = np.array([h, hs, galpha, v.max_motor_thrust], dtype=float)
     iconst = np.array([cfg.substeps, delay, bool(cfg.allocation), bool(np.any(load_mass)),
-                       gyro_on, att_on, K, kw0, 0, _CODES[controller],
-                       CTSM_VARIANTS.get(controller, 0)], dtype=np.int64)
+                       gyro_on, att_on, K, kw0, cstep.ff_mask], dtype=np.int64)
     # ---- state, as the numpy plant's constructor
     q0 = quaternion_from_euler(np.broadcast_to(np.asarray(scenario.initial_attitude, float),
                                                (n, 3)))
@@ -784,20 +583,14 @@ def simulate_compiled(
                              v.max_motor_thrust).T
     GS = np.zeros((n, 3))
     ATT = np.zeros((n, delay + 1, 4))
-    CS = np.zeros((n, 16))  # controller state (CTSMBAADC: 12 used, PX4: 16)
     UP, AP = np.zeros((n, 3)), np.zeros((n, 3))
     ACC = np.zeros((n, 8, 3))
     MR = np.zeros(n)
     BAD = np.zeros(n, dtype=np.bool_)
-    SC = np.zeros((n, 5, 3))  # per flight: measured eta, eta', true eta, torque_cmd, torque
+    SC = np.zeros((n, 3, 3))  # per flight: true eta, torque_cmd, torque
     STAT = np.zeros(n, dtype=np.int64)  # samples whose C step returned a status other than OK
-    if cstep is not None:
-        CTX, INR, INI, OUTR = cstep.buffers(n)
-        cfn, lay = cstep.address, cstep.layout_vector()
-    else:  # placeholders of the C step's buffers (one type for every controller)
-        CTX, INR, INI, OUTR = (np.zeros((n, 1), dtype=np.uint8), np.zeros((n, 1)),
-                               np.zeros((n, 1), dtype=np.int32), np.zeros((n, 1)))
-        cfn, lay = 0, np.zeros(len(LAYOUT_KEYS), dtype=np.int64)
+    CTX, INR, INI, OUTR = cstep.buffers(n, omega if per_flight else None)
+    cfn, lay = cstep.address, cstep.layout_vector()
     # ---- flight groups, one per thread: the (rows, flights) arrays are copied per group so
     # that each is contiguous; the per-flight arrays are views (results land in them)
     # the calling thread runs group 0 and then draws the next noise block for all flights:
@@ -811,8 +604,8 @@ def simulate_compiled(
     for lo, hi in zip(bounds[:-1], bounds[1:], strict=True):
         sl = slice(lo, hi)
         groups.append((int(lo), np.ascontiguousarray(P[:, sl]),
-                       GS[sl], ATT[sl], CS[sl], UP[sl], AP[sl], ACC[sl], MR[sl], BAD[sl],
-                       SC[sl], CTX[sl], INR[sl], INI[sl], OUTR[sl], STAT[sl], RG[sl]))
+                       GS[sl], ATT[sl], UP[sl], AP[sl], ACC[sl], MR[sl], BAD[sl],
+                       SC[sl], CTX[sl], INR[sl], INI[sl], OUTR[sl], STAT[sl]))
     # ---- noise blocks, drawn in the numpy plant's order: (samples, kinds, flights, 3)
     rng = np.random.default_rng(seed)
     nd = int(gyro_on) + int(att_on)
@@ -828,8 +621,7 @@ def simulate_compiled(
         return out
 
     rec_all = np.zeros((K if record else 0, n, _REC_CIN + 7))
-    consts = (alloc.B, alloc.B_inv, pconst, iconst, cvec, cscal, ref, qref, ffref, ext, t,
-              flags, cfn, lay)
+    consts = (alloc.B, alloc.B_inv, pconst, iconst, tmax, ref, qref, ext, t, flags, cfn, lay)
 
     def run(g: tuple, k0: int, k1: int, noise: np.ndarray, rec: np.ndarray) -> None:
         off, p, *state = g
@@ -857,9 +649,8 @@ def simulate_compiled(
     acc = Accumulated(*(ACC[:, r].copy() for r in range(8)), MR.copy())
     res = SimResult(scenario, controller, cfg, n, seed, acc)
     res.extra["unstable"] = np.flatnonzero(BAD)
-    if cstep is not None:
-        res.extra["c_status_samples"] = STAT.copy()
-        res.extra["c_library"] = str(cstep.lib)
+    res.extra["c_status_samples"] = STAT.copy()
+    res.extra["c_library"] = str(cstep.lib)
     if check and BAD.any():
         idx = np.flatnonzero(BAD)
         raise Unstable(
@@ -870,10 +661,9 @@ def simulate_compiled(
     if record:
         recs = {f: rec_all[:, :, 3 * c:3 * c + 3] for c, f in enumerate(REC_FIELDS)}
         res.extra["record"] = recs
-        if cstep is not None:
-            res.extra["c_inputs"] = {"q": rec_all[:, :, _REC_CIN:_REC_CIN + 4],
-                                     "omega": rec_all[:, :, _REC_CIN + 4:_REC_CIN + 7],
-                                     "q_sp": qref, "dt": h}
+        res.extra["c_inputs"] = {"q": rec_all[:, :, _REC_CIN:_REC_CIN + 4],
+                                 "omega": rec_all[:, :, _REC_CIN + 4:_REC_CIN + 7],
+                                 "q_sp": qref, "dt": h, "ff_mask": cstep.ff_mask}
         res.extra["t"] = t
         # the Trajectory, as the numpy path's (its plant only gives the load torque)
         q_end = np.concatenate([g[1][_Q:_Q + 4].T for g in groups])
@@ -882,6 +672,6 @@ def simulate_compiled(
         plant = make_plant(design, cfg, n, np.random.default_rng(0),
                            np.array(scenario.initial_attitude))
         res.traj = trajectory(design, scenario, plant, recs,
-                              recs["d_hat"] if controller in CTSM_VARIANTS else None,
+                              recs["d_hat"] if lay[12] >= 0 else None,
                               rate_end)
     return res
