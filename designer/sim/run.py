@@ -338,9 +338,10 @@ def run_simulation(
 
     ``backend="compiled"`` runs the flights on the rigid plant through the numba kernel
     (:func:`designer.sim.kernel.simulate_compiled`, about 50× faster for one flight), where
-    CTSMBAADC is the generated C core itself in ``precision`` (in f64 the same results as the
-    numpy oracle to ~1e-11); the Euler plant, and ``backend="numpy"``, use
-    :func:`designer.sim.simulate.simulate` with the numpy oracle.
+    every controller is its generated C core in ``precision`` (in f64 the same results as the
+    numpy oracles to ~1e-11); the Euler plant uses :func:`designer.sim.simulate.simulate`
+    with the same C through ctypes (:class:`designer.sim.cstep.CCoreController`), and
+    ``backend="numpy"`` the numpy oracles.
 
     The rivals are tuned by the equal-effort rule (:func:`designer.sim.rival_tuning.tune_rivals`)
     on each scenario's own plant and full window (``rival_tuning="judged"``), or by the former
@@ -384,9 +385,11 @@ def run_simulation(
                                                check=False, controller=c, precision=precision,
                                                rival_omega=tuned_omega(design, c, setups[name]))
             else:
-                ctrl = make_controller(c, design, 1, setups[name])
-                if backend == "compiled" and c in kernel.CTSM_VARIANTS:  # the C, on any plant
-                    ctrl = CCoreController(design, 1, kernel.CTSM_VARIANTS[c], precision)
+                if backend == "compiled" and c in kernel.COMPILED_CONTROLLERS:  # the C, any plant
+                    ctrl = CCoreController(design, 1, precision=precision, controller=c,
+                                           omega=tuned_omega(design, c, setups[name]))
+                else:
+                    ctrl = make_controller(c, design, 1, setups[name])
                 res = simulate(design, sc, ctrl, cfg, n=1, seed=seed, record=True,
                                check=False, progress=progress)
                 if isinstance(ctrl, CCoreController):
