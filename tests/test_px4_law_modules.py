@@ -329,16 +329,17 @@ def test_user_law_names() -> None:
 
 @pytest.mark.parametrize(("law", "design", "message"), [
     (_user("tci"), D, r"law 'tci': its PX4 parameter prefix TCI \(derived from the law's "
-     r"name\) is the one of the built-in law tc's PX4 module"),
+     r"name\) is already the built-in law tc's \(module tc_att_control\), so the two modules "
+     "could not be built into one PX4 tree"),
     (_user("my_law", px4_prefix="BSM"), D, r"PX4 parameter prefix BSM \(the law's px4_prefix\)"
-     r" is the one of the built-in law bssmc's"),
+     r" is already the built-in law bssmc's"),
     (_user("my_law", px4_prefix="CTSM"), D, "built-in law ctsmbaadc's"),
     (get("tc"), dataclasses.replace(D, module=Module(name="bssmc_att_control")),
-     "its module name bssmc_att_control is the one of the built-in law bssmc's"),
+     "its module name bssmc_att_control is already the built-in law bssmc's"),
     (get("tc"), dataclasses.replace(D, module=Module(param_prefix="BSS")),
      r"PX4 parameter prefix BSS \(module.param_prefix of the design\) .* bssmc_sign's"),
     (get("tc"), dataclasses.replace(D, module=Module(c_prefix="anftsmc")),
-     "its C prefix anftsmc is the one of the built-in law anftsmc's"),
+     "its C prefix anftsmc is already the built-in law anftsmc's"),
     (_user("my_law", px4_prefix="TOOLONG"), D, r"prefix 'TOOLONG' \(the law's px4_prefix\) "
      "is not 1 to 5 upper-case letters"),
     (_user("my_law", px4_prefix="A_B"), D, "is not 1 to 5"),

@@ -374,10 +374,10 @@ def law_module_names(law: Law, design: Design) -> ModuleNames:
             if ours == taken:
                 source = f" ({why})" if what == "PX4 parameter prefix" else ""
                 raise ValueError(
-                    f"law {law.name!r}: its {what} {ours}{source} is the one of the built-in "
-                    f"law {other}'s PX4 module, so the two could not be built into one PX4 "
-                    "tree; choose another (px4_prefix on the Law, or module.name, "
-                    "module.c_prefix, module.param_prefix in the design)")
+                    f"law {law.name!r}: its {what} {ours}{source} is already the built-in "
+                    f"law {other}'s (module {theirs.module}), so the two modules could not be "
+                    "built into one PX4 tree; choose another (px4_prefix on the Law, or "
+                    "module.name, module.c_prefix, module.param_prefix in the design)")
     return names
 
 
