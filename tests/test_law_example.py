@@ -11,8 +11,13 @@ import subprocess
 from pathlib import Path
 
 import pytest
+from test_px4_law_modules import _fields, _run_harness, _syntax_check
 
 from designer.cli import main
+from designer.codegen import generate_law_files
+from designer.codegen.px4 import APIS, law_module_names
+from designer.design import default_design
+from designer.laws.loading import resolve
 
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "laws.md"
@@ -70,3 +75,24 @@ def test_adding_the_law_touches_no_file_of_the_package() -> None:
     for rel in files:
         text = (ROOT / rel).read_text(errors="replace")
         assert "pd_law" not in text and '"pd"' not in text, rel
+
+
+def test_the_examples_px4_module_builds_and_runs_in_the_mock_px4(tmp_path: Path) -> None:
+    """The worked example's module, as `designer generate` writes it, compiled with PX4's
+    warnings as errors against tests/px4_mock (both PX4 APIs) and flown through the mock
+    scenario of every law's module: a roll set-point gives roll torque only, stale and
+    non-finite inputs and landing give zero torque, parameters are bounded by the table."""
+    law = resolve(str(EXAMPLE))
+    assert law is not None and law.name == "pd"
+    d = default_design()
+    n = law_module_names(law, d)
+    assert (n.module, n.param_prefix) == ("pd_att_control", "PDL")
+    for api in APIS:
+        files = generate_law_files(law, d, {}, px4_api=api)
+        _syntax_check(files, n.module, n.cls, f"{n.c_prefix}_f32", api, tmp_path / api)
+    out = _run_harness(law, tmp_path)
+    tx, ty, tz = _fields(out["ACTIVE"])["torque"]
+    assert 0.0 < tx <= 1.0 and ty == 0.0 and tz == 0.0
+    for key in ("STALE_ATTITUDE", "NONFINITE", "LANDED"):
+        assert _fields(out[key])["torque"] == [0.0, 0.0, 0.0], key
+    assert "ERROR PDL_TQ_MAX_R = -1 is below its minimum 0.0001" in out["_log"]
