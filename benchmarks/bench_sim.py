@@ -2,6 +2,7 @@
 
     python benchmarks/bench_sim.py                 # 1000 flights x 2 s at 1 kHz
     python benchmarks/bench_sim.py --duration 20   # the Monte-Carlo target size (20 M steps)
+    python benchmarks/bench_sim.py --repeat 3      # each controller's figure the best of 3
     python benchmarks/bench_sim.py --dask          # Dask LocalCluster, 1 vs 2 workers
     python benchmarks/bench_sim.py --quick         # CI: every section at small sizes
     python benchmarks/bench_sim.py --quick --no-dask   # the same without the Dask scaling
@@ -28,6 +29,13 @@ noise, 4 integration sub-steps per period):
 * compiled, 2 threads x chunks: what ``run_montecarlo(workers=2)`` does, two Python threads
   each running the serial kernel on half of the flights (both release the GIL).
 
+Then every controller the simulator flies, each its generated float32 C core (the paper's core
+for ctsmbaadc / ctsmbaadc_ff, the law cores of designer.laws for the rivals and PX4's cascade,
+designer.sim.cstep): 1 core and 2 threads x chunks each, and the Table II mix (the same number
+of flights of every controller, as a Monte-Carlo runs them).  The rivals fly the bandwidths
+:data:`BENCH_OMEGA` (of the order the equal-effort rule gives; the cost of a step does not
+depend on them: every core is branch-free arithmetic, TC's a fixed 64-halving root search).
+
 Compile time is excluded (one warm-up call; the kernel is cached on disk).
 
 Target (task brief): >= 5 M closed-loop steps/s, i.e. 1000 flights x 20 s x 1 kHz in < 4 s.
@@ -44,12 +52,20 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import replace
 from typing import Any
 
+import numpy as np
+
 from designer.design import default_design
 from designer.sim.controllers import CTSMBAADC
+from designer.sim.cstep import CONTROLLERS, core
 from designer.sim.kernel import simulate_compiled
 from designer.sim.plants import Allocation, PlantConfig
 from designer.sim.scenarios import stabilisation
 from designer.sim.simulate import simulate
+
+# rad/s per axis: the rivals' bandwidths here (the equal-effort rule's on the load scenario,
+# rounded; the throughput does not depend on them)
+BENCH_OMEGA = {"bssmc": (14.8, 3.8, 6.4), "bssmc_sign": (5.7, 3.9, 6.3), "tc": (1.1, 0.9, 0.9),
+               "tc_explicit": (1.1, 0.9, 1.1), "anftsmc": (13.6, 2.4, 24.5)}
 
 
 def _design(rate: float):
@@ -72,9 +88,50 @@ def _run_compiled(args: tuple, controller: str = "ctsmbaadc") -> float:
     d = _design(rate)
     sc = replace(stabilisation(), duration=duration)
     t0 = time.perf_counter()
+    omega = BENCH_OMEGA.get(controller)
     simulate_compiled(d, sc, PlantConfig(substeps=substeps), n=n, seed=seed, check=True,
-                      threads=threads, controller=controller)
+                      threads=threads, controller=controller,
+                      rival_omega=None if omega is None else np.array(omega))
     return time.perf_counter() - t0
+
+
+def _chunks(args: tuple, controller: str = "ctsmbaadc") -> float:
+    """What run_montecarlo(workers=2) does: two Python threads each running the serial
+    kernel on half of the flights (both release the GIL); wall seconds."""
+    n, duration, rate, substeps, seed = args
+    half = n // 2
+    with ThreadPoolExecutor(2) as ex:
+        t0 = time.perf_counter()
+        list(ex.map(lambda a: _run_compiled(a, controller),
+                    [(half, duration, rate, substeps, seed, 1),
+                     (n - half, duration, rate, substeps, seed + 1, 1)]))
+        return time.perf_counter() - t0
+
+
+def every_controller(flights: int, duration: float, rate: float, substeps: int,
+                     total: int, repeat: int = 1) -> tuple[dict[str, tuple[float, float]], float]:
+    """Each controller of the simulator as its generated f32 C: (seconds on 1 core, seconds
+    on 2 threads x chunks) by controller, each the fastest of ``repeat`` runs, printed as a
+    table; and the Table II mix's rate on 2 cores (the same flights of every controller)."""
+    d = _design(rate)
+    out = {}
+    print(f"every controller as generated f32 C (designer.sim.cstep), {flights} flights x "
+          f"{duration:g} s each (fastest of {repeat}); measured: {', '.join(CONTROLLERS)}")
+    print(f"{'controller':14s} {'C core':22s} {'ns/step 1c':>10s} {'M steps/s 1c':>12s} "
+          f"{'M steps/s 2c':>12s}")
+    for c in CONTROLLERS:
+        _run_compiled((8, 0.05, rate, substeps, 0, 1), c)  # compile or load the library
+        t1 = min(_run_compiled((flights, duration, rate, substeps, 0, 1), c)
+                 for _ in range(repeat))
+        t2 = min(_chunks((flights, duration, rate, substeps, 0), c) for _ in range(repeat))
+        out[c] = (t1, t2)
+        lib = core(c, d, "f32").lib.name.removeprefix("lib").removesuffix(".so")
+        print(f"{c:14s} {lib + '.c':22s} {t1 / total * 1e9:10.0f} {total / t1 / 1e6:12.3f} "
+              f"{total / t2 / 1e6:12.3f}")
+    mix = len(out) * total / sum(t2 for _, t2 in out.values())
+    print(f"Table II mix (the {len(out)} controllers, {flights} flights each), 2 threads x "
+          f"chunks: {mix / 1e6:.3f} M steps/s")
+    return out, mix
 
 
 # ----------------------------------------------------------------------------- plain Python
@@ -271,8 +328,6 @@ def scalar_agreement(rate: float, substeps: int, duration: float = 2.0,
     """Largest relative difference of ISE and IADU between :func:`scalar_flight` and the
     numpy path (simulate + the numpy oracle) on one noise-free flight (``options``: of
     :func:`every_option`'s design)."""
-    import numpy as np
-
     d = every_option(_design(rate)) if options else _design(rate)
     _, ise, iadu = scalar_flight(d, duration, substeps, 0, noise=False)
     sc = replace(stabilisation(), duration=duration)
@@ -335,6 +390,9 @@ def main() -> None:
     ap.add_argument("--rate", type=float, default=1000.0, help="controller rate, Hz")
     ap.add_argument("--substeps", type=int, default=4)
     ap.add_argument("--naive-flights", type=int, default=3)
+    ap.add_argument("--repeat", type=int, default=1,
+                    help="runs of each controller's measurement, the fastest kept (a shared "
+                    "machine: other processes only slow a run down)")
     ap.add_argument("--dask", action="store_true",
                     help="only the Dask scaling: LocalCluster of 1 vs 2 workers")
     ap.add_argument("--no-dask", action="store_true",
@@ -382,17 +440,13 @@ def main() -> None:
     _run_compiled((8, 0.05, a.rate, a.substeps, 0, 1))
     tc1 = _run_compiled((a.flights, a.duration, a.rate, a.substeps, 0, 1))
     tc2 = _run_compiled((a.flights, a.duration, a.rate, a.substeps, 0, 2))
-    with ThreadPoolExecutor(2) as ex:
-        t0 = time.perf_counter()
-        list(ex.map(_run_compiled, [(half, a.duration, a.rate, a.substeps, 0, 1),
-                                    (a.flights - half, a.duration, a.rate, a.substeps, 1, 1)]))
-        tct = time.perf_counter() - t0
-    # the generated C step's share: the same kernel and plant with PX4's cascade (no C call)
+    tct = _chunks((a.flights, a.duration, a.rate, a.substeps, 0))
+    # PX4's cascade: the same kernel and plant, its generated law core
     _run_compiled((8, 0.05, a.rate, a.substeps, 0, 1), "px4")
     tpx = _run_compiled((a.flights, a.duration, a.rate, a.substeps, 0, 1), "px4")
     print(f"kernel, 1 core: CTSMBAADC (the generated f32 C step, called per flight-step) "
-          f"{tc1 / total * 1e9:.0f} ns per flight-step, PX4 cascade (numba) "
-          f"{tpx / total * 1e9:.0f} ns")
+          f"{tc1 / total * 1e9:.0f} ns per flight-step, PX4 cascade (its generated f32 C "
+          f"too) {tpx / total * 1e9:.0f} ns")
     rows = [
         ("vectorised numpy, 1 core", t1), ("vectorised numpy, 2 workers", t2),
         ("compiled, 1 core", tc1), ("compiled, 2 threads (groups)", tc2),
@@ -409,11 +463,18 @@ def main() -> None:
         r = total / t
         print(f"{name:30s} {t:9.2f} {r / 1e6:10.3f} {r / python:9.0f} {r / naive:9.0f} "
               f"{r / one:11.2f}")
+    each, mix = every_controller(a.flights, a.duration, a.rate, a.substeps, total,
+                                 max(1, a.repeat))
     best = total / min(t for _, t in rows)
     target = 5e6
-    print(f"target 5 M steps/s: {'met' if best >= target else 'NOT met'} "
-          f"(best {best / 1e6:.2f} M steps/s = {best / target:.0%} of target; "
-          f"1000 x 20 s x 1 kHz would take {20e6 / best:.1f} s)")
+    rate2 = {c: total / t2 for c, (_, t2) in each.items()}
+    below = [f"{c} {r / 1e6:.2f} M" for c, r in rate2.items() if r < target]
+    met = best >= target and not below
+    print(f"target 5 M steps/s: {'met' if met else 'NOT met'} with every controller as "
+          f"generated C on 2 cores ({len(rate2) - len(below)} of {len(rate2)} at >= 5 M steps/s"
+          f"{'; below: ' + ', '.join(below) if below else ''}; the Table II mix "
+          f"{mix / 1e6:.2f} M steps/s; CTSMBAADC best {best / 1e6:.2f} M steps/s = "
+          f"{best / target:.0%} of target, 1000 x 20 s x 1 kHz in {20e6 / best:.1f} s)")
     if a.quick and not a.no_dask:
         dask_scaling(a.dask_flights, a.dask_candidates, quick=True)
 
