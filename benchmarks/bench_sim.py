@@ -109,17 +109,18 @@ def _chunks(args: tuple, controller: str = "ctsmbaadc") -> float:
 
 
 def every_controller(flights: int, duration: float, rate: float, substeps: int,
-                     total: int, repeat: int = 1) -> tuple[dict[str, tuple[float, float]], float]:
+                     total: int, repeat: int = 1, controllers: tuple[str, ...] = CONTROLLERS
+                     ) -> tuple[dict[str, tuple[float, float]], float]:
     """Each controller of the simulator as its generated f32 C: (seconds on 1 core, seconds
     on 2 threads x chunks) by controller, each the fastest of ``repeat`` runs, printed as a
     table; and the Table II mix's rate on 2 cores (the same flights of every controller)."""
     d = _design(rate)
     out = {}
     print(f"every controller as generated f32 C (designer.sim.cstep), {flights} flights x "
-          f"{duration:g} s each (fastest of {repeat}); measured: {', '.join(CONTROLLERS)}")
+          f"{duration:g} s each (fastest of {repeat}); measured: {', '.join(controllers)}")
     print(f"{'controller':14s} {'C core':22s} {'ns/step 1c':>10s} {'M steps/s 1c':>12s} "
           f"{'M steps/s 2c':>12s}")
-    for c in CONTROLLERS:
+    for c in controllers:
         _run_compiled((8, 0.05, rate, substeps, 0, 1), c)  # compile or load the library
         t1 = min(_run_compiled((flights, duration, rate, substeps, 0, 1), c)
                  for _ in range(repeat))
@@ -129,7 +130,7 @@ def every_controller(flights: int, duration: float, rate: float, substeps: int,
         print(f"{c:14s} {lib + '.c':22s} {t1 / total * 1e9:10.0f} {total / t1 / 1e6:12.3f} "
               f"{total / t2 / 1e6:12.3f}")
     mix = len(out) * total / sum(t2 for _, t2 in out.values())
-    print(f"Table II mix (the {len(out)} controllers, {flights} flights each), 2 threads x "
+    print(f"mix of the {len(out)} controllers ({flights} flights each), 2 threads x "
           f"chunks: {mix / 1e6:.3f} M steps/s")
     return out, mix
 
@@ -390,6 +391,9 @@ def main() -> None:
     ap.add_argument("--rate", type=float, default=1000.0, help="controller rate, Hz")
     ap.add_argument("--substeps", type=int, default=4)
     ap.add_argument("--naive-flights", type=int, default=3)
+    ap.add_argument("--controllers", default=",".join(CONTROLLERS),
+                    help="the controllers of the every-controller section (default: all, "
+                    "the Table II mix)")
     ap.add_argument("--repeat", type=int, default=1,
                     help="runs of each controller's measurement, the fastest kept (a shared "
                     "machine: other processes only slow a run down)")
@@ -405,6 +409,9 @@ def main() -> None:
     a = ap.parse_args()
     if a.dask and a.no_dask:
         ap.error("--dask and --no-dask exclude each other")
+    chosen = tuple(c.strip() for c in a.controllers.split(",") if c.strip())
+    if not chosen or any(c not in CONTROLLERS for c in chosen):
+        ap.error(f"--controllers: a comma-separated subset of {','.join(CONTROLLERS)}")
     if a.quick:
         a.flights, a.duration, a.naive_flights = 16, 0.2, 1
         a.dask_flights, a.dask_candidates = 16, 1
@@ -464,15 +471,16 @@ def main() -> None:
         print(f"{name:30s} {t:9.2f} {r / 1e6:10.3f} {r / python:9.0f} {r / naive:9.0f} "
               f"{r / one:11.2f}")
     each, mix = every_controller(a.flights, a.duration, a.rate, a.substeps, total,
-                                 max(1, a.repeat))
+                                 max(1, a.repeat), chosen)
     best = total / min(t for _, t in rows)
     target = 5e6
     rate2 = {c: total / t2 for c, (_, t2) in each.items()}
     below = [f"{c} {r / 1e6:.2f} M" for c, r in rate2.items() if r < target]
     met = best >= target and not below
-    print(f"target 5 M steps/s: {'met' if met else 'NOT met'} with every controller as "
+    which = "every controller" if chosen == CONTROLLERS else ", ".join(chosen)
+    print(f"target 5 M steps/s: {'met' if met else 'NOT met'} with {which} as "
           f"generated C on 2 cores ({len(rate2) - len(below)} of {len(rate2)} at >= 5 M steps/s"
-          f"{'; below: ' + ', '.join(below) if below else ''}; the Table II mix "
+          f"{'; below: ' + ', '.join(below) if below else ''}; their mix "
           f"{mix / 1e6:.2f} M steps/s; CTSMBAADC best {best / 1e6:.2f} M steps/s = "
           f"{best / target:.0%} of target, 1000 x 20 s x 1 kHz in {20e6 / best:.1f} s)")
     if a.quick and not a.no_dask:
