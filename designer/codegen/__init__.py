@@ -10,6 +10,7 @@ from designer.codegen.c_core import render_c
 from designer.codegen.config import MathMode
 from designer.codegen.law_core import render_law_c
 from designer.codegen.px4 import render_law_px4, render_px4
+from designer.codegen.sih import render_sih
 from designer.design import Design
 from designer.laws.base import Law
 
@@ -38,6 +39,7 @@ def generate_files(
         if path in files and files[path] != text:  # pragma: no cover - disjoint by design
             raise RuntimeError(f"two generators disagree on {path}")
         files[path] = text
+    files.update(render_sih(design))  # px4/<module>/sih/: the design's vehicle in PX4's SIH
     return dict(sorted(files.items()))
 
 
@@ -56,6 +58,7 @@ def generate_law_files(
     files = render_law_c(law, design, given, math=math)
     px4 = render_law_px4(law, design, given, px4_api, core_files=files,
                          external=px4_layout == "external")
+    px4.update(render_sih(design, law))  # px4/<module>/sih/: the design's vehicle in SIH
     clash = sorted(set(files) & set(px4))
     if clash:  # pragma: no cover - disjoint by design
         raise RuntimeError(f"two generators write {', '.join(clash)}")
