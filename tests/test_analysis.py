@@ -24,6 +24,9 @@ def test_builtin_design_all_pass_but_the_inert_reaching_law_and_the_yaw_cycle(bu
     # the paper's yaw gains against 20 ms motors: a 9 Hz cycle of 7 % of torque_max
     deployed = next(r for r in results if r.check == "Deployed closed loop")
     assert verdicts.pop("Deployed closed loop") is Verdict.WARN and "yaw" in deployed.fix
+    # which the harmonic balance predicts
+    cycle = next(r for r in results if r.check == "Limit cycle")
+    assert verdicts.pop("Limit cycle") is Verdict.WARN and "yaw" in cycle.fix
     # and the rate gain of sig^0.7 at the gyro noise level against those motors
     assert verdicts.pop("Small-signal gain") is Verdict.WARN
     assert set(verdicts.values()) == {Verdict.PASS}, results

@@ -9,6 +9,7 @@ from designer.analysis.deployed import check_deployed
 from designer.analysis.discrete import check_discrete
 from designer.analysis.hurwitz import check_hurwitz
 from designer.analysis.lemma1 import check_lemma1
+from designer.analysis.limit_cycle import check_limit_cycle
 from designer.analysis.linear_zone import check_small_signal
 from designer.analysis.loop_timing import check_loop_timing
 from designer.analysis.observer import check_observer
@@ -29,6 +30,7 @@ CHECKS: tuple[Callable[[Design], CheckResult], ...] = (
     check_discrete,
     check_small_signal,
     check_deployed,
+    check_limit_cycle,
     check_loop_timing,
     check_px4_names,
 )
