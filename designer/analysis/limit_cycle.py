@@ -39,7 +39,7 @@ input (the dual-input describing function) the sinusoid's gain is N_A(A, s) = (2
 int_0^pi g(A sin p) sin p dp and the noise's N_R(A, s) = (1 / pi) int_0^pi g'(A sin p) dp, g =
 E f(x + s n) (closed form by Kummer's function for sig^a, Gauss-Hermite with a zone).  N_A is
 bounded by N_R(0, s) = k a s^(a-1) 2^((a-1)/2) Gamma(a/2) / sqrt(pi): noise lowers the gain
-a small cycle needs, and a cycle needing more is quenched.  The dither s is the sensor noise
+a small sinusoid sees, and a cycle that needs more is quenched.  The dither s is the sensor noise
 as it reaches the nonlinearity with the loop opened plus the loop's own response to the noise
 below half the cycle's frequency (a slowly moving offset, which lowers the gain the cycle
 sees), the loop linearised at the noise's gains N_R with the cycle, a fixed point; the loop's
@@ -61,9 +61,9 @@ WARN row); between the floor and those it is reported and PASSes.
 one sample of attitude delay, no noise (the Deployed closed loop row's plant).
 
 Measured against the simulator (the generated C on the rigid plant, noise-free, the paper's
-design at 12.5 / 20 / 50 ms motors): frequencies 1.3-3.0 % below, torque amplitudes 1.06-1.11x
-(tests/test_limit_cycle.py); the simulator's four-sub-step motor update is itself 2-3 % above
-the exact lag.
+design at 12.5 / 20 / 50 ms motors): frequencies 1.3-3.0 % below, torque amplitudes 1.06-1.11x,
+attitude 1.09-1.19x (tests/test_limit_cycle.py); the simulator's four-sub-step motor update
+puts its cycle 2-3 % above that of the exact lag.
 """
 
 from __future__ import annotations
@@ -591,9 +591,9 @@ def _noise_response(ax: Axis, gains: tuple[float, ...], f: np.ndarray) -> np.nda
 
 def dither(ax: Axis) -> tuple[float, float, float]:
     """The sensor noise as it reaches each nonlinearity with the loop open at the torque (the
-    attitude noise at e, the low-passed gyro noise at r or the observer's rate, the latter's
-    gamma0 - eta'): the wide-band part that dithers them.  The loop's own response to the
-    noise is left out: it is near the cycle's frequency, where it adds to the oscillation."""
+    attitude noise at e, the low-passed gyro noise at r or the observer's rate, and at the
+    observer's gamma0 - eta'): the part of the dither that does not go round the loop
+    (:func:`_through_noise` adds the loop's slow wander)."""
     if ax.sigma_g <= 0 and ax.sigma_a <= 0:
         return 0.0, 0.0, 0.0
     a = ax.alpha_g
