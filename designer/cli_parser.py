@@ -222,9 +222,9 @@ def build_parser(handlers: Mapping[str, Callable[[argparse.Namespace], int]]
                    "process); connected to before anything runs, a wrong address refused in "
                    "seconds")
     s.add_argument("--backend", choices=("compiled", "numpy"), default="compiled",
-                   help="rigid-plant flights in the compiled kernel, CTSMBAADC being the "
-                   "generated C core (default), or the numpy model and oracle they are checked "
-                   "against (slower)")
+                   help="rigid-plant flights in the compiled kernel, every controller being "
+                   "its generated C core (default), or the numpy model and oracles they are "
+                   "checked against (slower)")
     s.add_argument("--precision", choices=("f32", "f64"), default="f32",
                    help="of the generated C core flown by the compiled kernel: f32 (what the "
                    "PX4 module runs, default) or f64 (equal to the numpy oracle to ~1e-11)")
