@@ -1,0 +1,787 @@
+"""``designer fly``: the paper's Section IV experiments flown in a running PX4 SITL over MAVLink.
+
+Connects with pymavlink (default ``udpin:127.0.0.1:14540``, SITL's offboard port), checks the
+expected controller (its ``<P>_EN`` parameter, its ``status`` through the MAVLink shell), sets
+``SDLOG_PROFILE``'s high-rate bit, arms, takes off to 5 m and flies one experiment: the
+offboard attitude set-points of ``stabilisation`` (IV.B, [20, -20, 15] deg, then a step to 0),
+``tracking`` (IV.C, the yaw rate fed forward as ``body_yaw_rate``) or ``load`` (IV.D's 10 deg
+steps; SIH has no payload, the 117 g load is left out), sent at ``--setpoint-rate`` with a
+thrust that holds the altitude; or the ``mission`` (hover 15 s, 5 m north with a +90 deg yaw
+turn, hover 10 s).  Then it lands and prints the ULog files of the flight (the logger's
+``[logger] <file>`` message, the ``LOG_ENTRY`` list, new files of ``--log-dir``).  It never
+builds or changes PX4's software (it sets ``SDLOG_PROFILE`` only); every wait is bounded, and
+an error after arming lands the vehicle.  The experiments are :mod:`designer.sim.scenarios`'
+built-ins (held by tests/test_fly.py).  docs/sih_vehicle.md: the vehicle and the flights.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import io
+import math
+import os
+import re
+import struct
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+DEFAULT_URL = "udpin:127.0.0.1:14540"
+EXPERIMENTS = ("stabilisation", "tracking", "load", "mission")
+# the built-in modules' <P>_EN parameters (designer.codegen.px4.builtin_module_names(), held
+# equal by tests/test_fly.py; this module stays light: `designer --help` imports it)
+MODULE_PREFIXES = {"ctsm_att_control": "CTSM", "bssmc_att_control": "BSM",
+                   "bssmc_sign_att_control": "BSS", "tc_att_control": "TCI",
+                   "tc_explicit_att_control": "TCE", "anftsmc_att_control": "ANF",
+                   "px4_cascade_att_control": "PXC"}
+STOCK = "stock"  # PX4's own mc_att_control + mc_rate_control
+FULL_RATE_BIT = 1 << 4  # SDLOG_PROFILE bit 4, "High rate" (logger/module.yaml)
+TAKEOFF_ALT = 5.0  # m
+MIN_RATE = 20.0  # Hz, the least set-point rate accepted
+PRESTREAM = 1.0  # s of set-points before asking for offboard (PX4: COM_OF_LOSS_T)
+LEAD = 2.0  # s at the experiment's initial attitude before its t = 0
+SETTLE = 2.0  # s level after the experiment, before Hold
+OUR_SYSID, OUR_COMPID = 245, 190
+PX4_MAIN = {"POSCTL": 3, "AUTO": 4, "OFFBOARD": 6}
+AUTO_SUB = {"TAKEOFF": 2, "LOITER": 3, "LAND": 6}
+DEG = math.pi / 180.0
+EARTH_RADIUS = 6371000.0  # m, for the 5 m reposition
+
+
+class FlyError(RuntimeError):
+    """The flight cannot go on; the message says what did not answer or what was wrong."""
+
+
+class UsageError(FlyError):
+    """A bad option value (exit 2)."""
+
+
+# ----------------------------------------------------------------------------- experiments
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """An attitude set-point profile (the simulator's scenario without plant and load)."""
+
+    name: str
+    description: str
+    duration: float  # s
+    initial: tuple[float, float, float] = (0.0, 0.0, 0.0)  # rad, held before t = 0
+    steps: tuple[tuple[float, int, float], ...] = ()  # (time s, axis, absolute value rad)
+    sinusoids: tuple[tuple[int, float, float, float], ...] = ()  # (axis, amp rad, Hz, phase)
+    note: str = ""
+
+    def target(self, t: float) -> tuple[tuple[float, float, float], float | None]:
+        """(roll, pitch, yaw) set-point in rad at time ``t`` (yaw relative to the start
+        heading; before 0 the initial attitude), and the yaw rate fed forward (rad/s, None
+        where the yaw has no sinusoid)."""
+        if t < 0.0:
+            return self.initial, self._yaw_rate(0.0)
+        eta = [0.0, 0.0, 0.0]
+        for time_s, axis, value in sorted(self.steps):
+            if t >= time_s - 1e-12:
+                eta[axis] = value
+        for axis, amp, freq, phase in self.sinusoids:
+            eta[axis] += amp * math.sin(2.0 * math.pi * freq * t + phase)
+        return (eta[0], eta[1], eta[2]), self._yaw_rate(t)
+
+    def _yaw_rate(self, t: float) -> float | None:
+        yaw = [(a, f, p) for axis, a, f, p in self.sinusoids if axis == 2]
+        if not yaw:
+            return None
+        return sum(a * 2.0 * math.pi * f * math.cos(2.0 * math.pi * f * t + p) for a, f, p in yaw)
+
+
+def experiments() -> dict[str, Experiment]:
+    """The offboard experiments of Section IV (the simulator's stabilisation, tracking, load)."""
+    f = 0.05  # Hz: 0.1 pi rad/s
+    steps = []
+    for axis in range(3):
+        t0 = 5.0 + 10.0 * axis
+        steps += [(t0, axis, 10 * DEG), (t0 + 5.0, axis, 0.0)]
+    return {
+        "stabilisation": Experiment(
+            "stabilisation", "from [20, -20, 15] deg to [0, 0, 0] (raw step)", 10.0,
+            (20 * DEG, -20 * DEG, 15 * DEG)),
+        "tracking": Experiment(
+            "tracking", "[-10 sin(0.1 pi t), 10 sin(0.1 pi t), 15 cos(0.1 pi t)] deg", 40.0,
+            (0.0, 0.0, 15 * DEG),
+            sinusoids=((0, -10 * DEG, f, 0.0), (1, 10 * DEG, f, 0.0),
+                       (2, 15 * DEG, f, math.pi / 2))),
+        "load": Experiment(
+            "load", "raw 10 deg steps: roll 5-10 s, pitch 15-20 s, yaw 25-30 s", 35.0,
+            steps=tuple(steps),
+            note="SIH models no payload: the 117 g load of Section IV.D is left out, only its "
+                 "set-point steps are flown"),
+    }
+
+
+def euler_to_quat(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:
+    """(w, x, y, z) of the ZYX Euler angles (PX4's ``Quatf(Eulerf(roll, pitch, yaw))``)."""
+    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
+    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
+    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+    return (cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy)
+
+
+def wrap(angle: float) -> float:
+    """The angle in [-pi, pi)."""
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+
+
+# ----------------------------------------------------------------------------- the link
+
+
+def _mavutil():
+    """pymavlink's mavutil with the common dialect over MAVLink 2 (PX4's)."""
+    os.environ.setdefault("MAVLINK20", "1")
+    try:
+        from pymavlink import mavutil
+    except ImportError:  # pragma: no cover - the [fly] extra
+        raise UsageError("designer fly needs pymavlink: pip install 'designer[fly]'") from None
+    mavutil.set_dialect("common")
+    return mavutil
+
+
+def connection_string(url: str) -> str:
+    """pymavlink's connection string for ``url``: its own forms (``udpin:``, ``udpout:``,
+    ``tcp:``, ...) as they are, MAVSDK's ``udp://[host]:port`` (listen) and
+    ``tcp://host:port``; UsageError otherwise."""
+    m = re.fullmatch(r"(udp|udpin|tcp)://([^:/]*):(\d+)", url)
+    if m:
+        kind, host, port = m.groups()
+        if kind == "tcp":
+            return f"tcp:{host or '127.0.0.1'}:{port}"
+        return f"udpin:{host or '0.0.0.0'}:{port}"
+    if re.fullmatch(r"(udpin|udpout|udp|tcp|tcpin):[^:]+:\d+", url):
+        return url
+    raise UsageError(f"--connect {url!r}: expected udpin:HOST:PORT, udpout:HOST:PORT, "
+                     f"tcp:HOST:PORT or udp://[HOST]:PORT (default {DEFAULT_URL})")
+
+
+@dataclass
+class State:
+    """What the vehicle last told us."""
+
+    heartbeat: object | None = None
+    heartbeat_at: float = 0.0
+    attitude: object | None = None
+    local: object | None = None
+    glob: object | None = None
+    acks: dict[int, int] = field(default_factory=dict)
+    params: dict[str, float | int] = field(default_factory=dict)
+    param_errors: dict[str, int] = field(default_factory=dict)
+    texts: list[str] = field(default_factory=list)
+    ulogs: list[str] = field(default_factory=list)
+    shell: bytearray = field(default_factory=bytearray)
+    shell_at: float = 0.0
+    log_entries: dict[int, tuple[int, int]] = field(default_factory=dict)
+    num_logs: int | None = None
+
+
+class Link:
+    """A MAVLink connection to PX4: our heartbeat at 1 Hz, an optional set-point stream,
+    every wait bounded."""
+
+    def __init__(self, url: str, timeout: float, say: Callable[[str], None]):
+        self.mavutil = _mavutil()
+        self.mavlink = self.mavutil.mavlink
+        self.timeout, self.say = timeout, say
+        self.url = connection_string(url)
+        try:
+            with contextlib.redirect_stdout(io.StringIO()):  # pymavlink prints its retries
+                self.conn = self.mavutil.mavlink_connection(
+                    self.url, source_system=OUR_SYSID, source_component=OUR_COMPID,
+                    dialect="common", retries=0, reconnect_delay=0.2)
+        except (OSError, ValueError) as exc:
+            reason = getattr(exc, "strerror", None) or str(exc)
+            raise FlyError(f"cannot open {self.url}: {reason} (is PX4 SITL running, and is "
+                           "the port free?)") from None
+        self.s = State()
+        self.target = (1, 1)
+        self.stream: Callable[[], None] | None = None
+        self.stream_period = 0.02
+        self._next_hb = self._next_sp = 0.0
+        self.no_shell = False
+
+    def close(self) -> None:
+        self.conn.close()
+
+    # -- receiving
+    def _handle(self, msg) -> None:
+        kind = msg.get_type()
+        s = self.s
+        if kind == "HEARTBEAT":
+            if msg.get_srcComponent() == 1 and msg.autopilot != self.mavlink.MAV_AUTOPILOT_INVALID \
+                    and msg.type != self.mavlink.MAV_TYPE_GCS:
+                s.heartbeat, s.heartbeat_at = msg, time.monotonic()
+                self.target = (msg.get_srcSystem(), msg.get_srcComponent())
+        elif s.heartbeat is not None and msg.get_srcSystem() != self.target[0]:
+            return
+        elif kind == "ATTITUDE":
+            s.attitude = msg
+        elif kind == "LOCAL_POSITION_NED":
+            s.local = msg
+        elif kind == "GLOBAL_POSITION_INT":
+            s.glob = msg
+        elif kind == "COMMAND_ACK":
+            s.acks[msg.command] = msg.result
+        elif kind == "PARAM_VALUE":
+            value = msg.param_value
+            if msg.param_type == self.mavlink.MAV_PARAM_TYPE_INT32:  # PX4: bytewise
+                value = struct.unpack("<i", struct.pack("<f", value))[0]
+            s.params[msg.param_id] = value
+        elif kind == "PARAM_ERROR":
+            s.param_errors[msg.param_id] = msg.error
+        elif kind == "STATUSTEXT":
+            text = msg.text.strip()
+            s.texts.append(text)
+            if text.startswith("[logger] "):
+                s.ulogs.append(text[len("[logger] "):].strip())
+            self.say(f"px4: {text}")
+        elif kind == "SERIAL_CONTROL" and msg.flags & self.mavlink.SERIAL_CONTROL_FLAG_REPLY:
+            s.shell += bytes(msg.data[:msg.count])
+            s.shell_at = time.monotonic()
+        elif kind == "LOG_ENTRY":
+            s.num_logs = msg.num_logs
+            if msg.num_logs:
+                s.log_entries[msg.id] = (msg.time_utc, msg.size)
+
+    def _service(self) -> None:
+        now = time.monotonic()
+        if now >= self._next_hb:
+            self.conn.mav.heartbeat_send(self.mavlink.MAV_TYPE_GCS,
+                                         self.mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
+                                         self.mavlink.MAV_STATE_ACTIVE)
+            self._next_hb = now + 1.0
+        if self.stream is not None and now >= self._next_sp:
+            self.stream()
+            # next slot on the grid, not after a late one: the rate holds on average
+            self._next_sp = max(self._next_sp + self.stream_period, now - self.stream_period)
+        if self.s.heartbeat is not None and now - self.s.heartbeat_at > max(self.timeout, 3.0):
+            raise FlyError(f"PX4 stopped answering: no heartbeat for "
+                           f"{now - self.s.heartbeat_at:.1f} s on {self.url}")
+
+    def spin(self, done: Callable[[], bool], timeout: float) -> bool:
+        """Receive and service until ``done()`` (True) or ``timeout`` s passed (False)."""
+        end = time.monotonic() + timeout
+        while True:
+            self._service()
+            if done():
+                return True
+            now = time.monotonic()
+            if now >= end:
+                return False
+            wake = min(end, self._next_hb, self._next_sp if self.stream else end)
+            try:
+                msg = self.conn.recv_match(blocking=True, timeout=max(wake - now, 0.0005))
+                while msg is not None:
+                    if msg.get_type() != "BAD_DATA":
+                        self._handle(msg)
+                    msg = self.conn.recv_match(blocking=False)
+            except OSError as exc:
+                raise FlyError(f"{self.url}: {exc.strerror or exc} (is PX4 SITL running?)") \
+                    from None
+
+    def wait(self, done: Callable[[], bool], timeout: float, what: str) -> None:
+        if not self.spin(done, timeout):
+            raise FlyError(f"{what}: nothing within {timeout:g} s{self._recent()}")
+
+    def _recent(self) -> str:
+        texts = self.s.texts[-3:]
+        return f" (PX4 said: {' | '.join(texts)})" if texts else ""
+
+    # -- requests
+    def connect(self) -> None:
+        self.say(f"fly: waiting for PX4's heartbeat on {self.url}")
+        if not self.spin(lambda: self.s.heartbeat is not None, self.timeout):
+            raise FlyError(f"no heartbeat from PX4 on {self.url} within {self.timeout:g} s: is "
+                           "PX4 SITL running, and is this its offboard port (14540)?")
+        hb = self.s.heartbeat
+        if hb.autopilot != self.mavlink.MAV_AUTOPILOT_PX4:
+            raise FlyError(f"the autopilot on {self.url} is not PX4 (MAV_AUTOPILOT {hb.autopilot})")
+        self.say(f"fly: PX4 system {self.target[0]}, mode {self.mode_name()}")
+
+    def _retry(self, send: Callable[[], None], done: Callable[[], bool], period: float) -> None:
+        """``send()`` every ``period`` s until ``done()`` or ``self.timeout`` s passed."""
+        end = time.monotonic() + self.timeout
+        while time.monotonic() < end:
+            send()
+            if self.spin(done, min(period, end - time.monotonic())):
+                return
+
+    def command(self, cmd: int, *params: float, what: str) -> None:
+        """COMMAND_LONG, resent every second until acknowledged; FlyError unless accepted."""
+        p = (list(params) + [0.0] * 7)[:7]
+        self.s.acks.pop(cmd, None)
+        self._retry(lambda: self.conn.mav.command_long_send(*self.target, cmd, 0, *p),
+                    lambda: cmd in self.s.acks, 1.0)
+        self._check_ack(cmd, what)
+
+    def command_int(self, cmd: int, frame: int, params: tuple[float, float, float, float],
+                    x: int, y: int, z: float, what: str) -> None:
+        self.s.acks.pop(cmd, None)
+        self._retry(lambda: self.conn.mav.command_int_send(*self.target, frame, cmd, 0, 0,
+                                                           *params, x, y, z),
+                    lambda: cmd in self.s.acks, 1.0)
+        self._check_ack(cmd, what)
+
+    def _check_ack(self, cmd: int, what: str) -> None:
+        result = self.s.acks.get(cmd)
+        if result is None:
+            raise FlyError(f"{what}: no COMMAND_ACK within {self.timeout:g} s{self._recent()}")
+        if result not in (self.mavlink.MAV_RESULT_ACCEPTED, self.mavlink.MAV_RESULT_IN_PROGRESS):
+            name = self.mavlink.enums["MAV_RESULT"].get(result)
+            raise FlyError(f"{what}: PX4 answered {name.name if name else result}"
+                           f"{self._recent()}")
+
+    def param(self, name: str) -> float | int:
+        """The vehicle's value of parameter ``name`` (FlyError if unknown or unanswered)."""
+        s = self.s
+        s.params.pop(name, None)
+        s.param_errors.pop(name, None)
+        self._retry(lambda: self.conn.mav.param_request_read_send(*self.target, name.encode(), -1),
+                    lambda: name in s.params or name in s.param_errors, 0.5)
+        if name in s.param_errors:
+            raise FlyError(f"parameter {name} not found on the vehicle (PARAM_ERROR "
+                           f"{s.param_errors[name]})")
+        if name not in s.params:
+            raise FlyError(f"parameter {name}: no PARAM_VALUE within {self.timeout:g} s (not "
+                           "in this PX4 build, or PX4 does not answer parameter requests)")
+        return s.params[name]
+
+    def set_param(self, name: str, value: int) -> None:
+        """Set an int32 parameter; FlyError unless PX4 echoes the value."""
+        as_float = struct.unpack("<f", struct.pack("<i", value))[0]
+        self.s.params.pop(name, None)
+        self._retry(lambda: self.conn.mav.param_set_send(*self.target, name.encode(), as_float,
+                                                         self.mavlink.MAV_PARAM_TYPE_INT32),
+                    lambda: self.s.params.get(name) == value or name in self.s.param_errors, 0.5)
+        if self.s.params.get(name) != value:
+            raise FlyError(f"setting {name} = {value}: PX4 did not confirm it within "
+                           f"{self.timeout:g} s")
+
+    def shell(self, command: str, timeout: float = 3.0) -> str | None:
+        """Run ``command`` in PX4's MAVLink shell; its output, or None without a shell (then
+        not asked again)."""
+        m = self.mavlink
+        if self.no_shell:
+            return None
+        self.s.shell = bytearray()
+        data = (command + "\n").encode()
+        flags = m.SERIAL_CONTROL_FLAG_RESPOND | m.SERIAL_CONTROL_FLAG_EXCLUSIVE
+        for i in range(0, len(data), 70):
+            chunk = data[i:i + 70]
+            self.conn.mav.serial_control_send(m.SERIAL_CONTROL_DEV_SHELL, flags, 0, 0,
+                                              len(chunk), list(chunk.ljust(70, b"\0")))
+
+        def answered() -> bool:  # the prompt after the command's output, or 0.5 s quiet
+            text = self.s.shell.decode(errors="replace")
+            at = text.find(command)
+            return bool(self.s.shell) and (time.monotonic() - self.s.shell_at > 0.5 or (
+                at >= 0 and re.search(r"(pxh|nsh)> $", text[at:]) is not None))
+
+        self.spin(answered, timeout)
+        self.conn.mav.serial_control_send(m.SERIAL_CONTROL_DEV_SHELL, 0, 0, 0, 0, [0] * 70)
+        if not self.s.shell:
+            self.no_shell = True
+            return None
+        text = self.s.shell.decode(errors="replace").replace("\r", "")
+        return re.sub(r"\x1b\[[0-9;]*[A-Za-z]", "", text)
+
+    def log_list(self) -> dict[int, tuple[int, int]] | None:
+        """The vehicle's ULog list, {id: (time_utc, size)}, or None if it does not answer."""
+        self.s.log_entries, self.s.num_logs = {}, None
+        self.conn.mav.log_request_list_send(*self.target, 0, 0xFFFF)
+        done = self.spin(lambda: self.s.num_logs is not None
+                         and len(self.s.log_entries) >= self.s.num_logs, min(self.timeout, 5.0))
+        self.conn.mav.log_request_end_send(*self.target)
+        return dict(self.s.log_entries) if done or self.s.log_entries else None
+
+    # -- vehicle state
+    def mode(self) -> tuple[int, int]:
+        hb = self.s.heartbeat
+        return ((hb.custom_mode >> 16) & 0xFF, (hb.custom_mode >> 24) & 0xFF) if hb else (0, 0)
+
+    def mode_name(self) -> str:
+        main, sub = self.mode()
+        names = {v: k for k, v in PX4_MAIN.items()}
+        subs = {v: k for k, v in AUTO_SUB.items()}
+        name = names.get(main, f"main {main}")
+        return f"{name}.{subs.get(sub, sub)}" if main == PX4_MAIN["AUTO"] else name
+
+    def armed(self) -> bool:
+        hb = self.s.heartbeat
+        return bool(hb and hb.base_mode & self.mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+
+    def set_mode(self, main: str, sub: str | None = None) -> None:
+        want = (PX4_MAIN[main], AUTO_SUB[sub] if sub else 0)
+        label = f"{main}.{sub}" if sub else main
+        self.command(self.mavlink.MAV_CMD_DO_SET_MODE,
+                     self.mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, *want,
+                     what=f"mode {label}")
+        self.wait(lambda: self.mode() == want, self.timeout, f"mode {label} (heartbeat)")
+        self.say(f"fly: mode {label}")
+
+
+# ----------------------------------------------------------------------------- the flight
+
+
+@dataclass
+class Options:
+    url: str = DEFAULT_URL
+    experiment: str = "stabilisation"
+    module: str = "ctsm_att_control"
+    en_param: str | None = None
+    timeout: float = 10.0
+    rate: float = 50.0
+    time_scale: float = 1.0
+    params_file: str | None = None
+    log_dir: str | None = None
+
+
+def read_params_file(path: str) -> dict[str, float | int]:
+    """{name: value} of a QGroundControl parameter file (``designer generate``'s
+    ``sih/<module>.params``); UsageError naming the line of a malformed one."""
+    try:
+        lines = Path(path).read_text(encoding="utf-8").splitlines()
+    except OSError as exc:
+        raise UsageError(f"--params {path}: {exc.strerror or exc}") from None
+    out: dict[str, float | int] = {}
+    for n, line in enumerate(lines, 1):
+        if not line.strip() or line.startswith("#"):
+            continue
+        cols = line.split("\t")
+        try:
+            if len(cols) != 5 or cols[4] not in ("6", "9"):
+                raise ValueError
+            out[cols[2]] = int(cols[3]) if cols[4] == "6" else float(cols[3])
+        except ValueError:
+            raise UsageError(f"--params {path}:{n}: not a QGroundControl parameter line "
+                             "(vehicle-id, component-id, name, value, type 6 or 9, tab "
+                             "separated)") from None
+    return out
+
+
+class Flight:
+    """One experiment flown through a :class:`Link`."""
+
+    def __init__(self, link: Link, opts: Options):
+        self.link, self.o, self.say = link, opts, link.say
+        self.m = link.mavlink
+        self.hover = 0.5
+        self.sp = ((0.0, 0.0, 0.0), None)  # (roll, pitch, yaw absolute), yaw rate
+        self.z0 = 0.0  # m, NED z the thrust holds during the offboard experiments
+        self.z_int = 0.0
+        self.sp_times: list[float] = []
+        self.started = time.time()
+
+    def hold(self, seconds: float) -> None:
+        self.link.spin(lambda: False, seconds * self.o.time_scale)
+
+    # -- before arming
+    def preflight(self) -> None:
+        link, o = self.link, self.o
+        if o.module == STOCK:
+            self._check_shell("mc_rate_control status", stock=True)
+        else:
+            en = o.en_param or f"{MODULE_PREFIXES[o.module]}_EN"
+            value = link.param(en)
+            if value != 1:
+                raise FlyError(f"{en} = {value}: {o.module} is disabled; `param set {en} 1`")
+            self.say(f"fly: {en} = 1")
+            self._check_shell(f"{o.module} status", stock=False)
+        profile = int(link.param("SDLOG_PROFILE"))
+        if profile & FULL_RATE_BIT:
+            self.say(f"fly: SDLOG_PROFILE = {profile} (high-rate bit set)")
+        else:
+            link.set_param("SDLOG_PROFILE", profile | FULL_RATE_BIT)
+            self.say(f"fly: WARNING SDLOG_PROFILE was {profile}, set to "
+                     f"{profile | FULL_RATE_BIT}; the logger reads it when it starts, so this "
+                     f"flight's log keeps the old rates: restart PX4 (or start it with "
+                     f"PX4_PARAM_SDLOG_PROFILE={profile | FULL_RATE_BIT}) for a full-rate log")
+        try:
+            self.hover = float(link.param("MPC_THR_HOVER"))
+        except FlyError as exc:
+            self.say(f"fly: {exc}; hover thrust 0.5 assumed")
+        if o.params_file:
+            self._compare_params(read_params_file(o.params_file))
+
+    def _check_shell(self, command: str, stock: bool) -> None:
+        out = self.link.shell(command)
+        if out is None:
+            self.say(f"fly: no answer from PX4's MAVLink shell: `{command}` not read")
+            return
+        if "not running" in out:
+            what = "PX4's mc_rate_control" if stock else self.o.module
+            raise FlyError(f"{what} is not running (`{command}`: not running)")
+        if not stock:
+            geometry = [ln.strip() for ln in out.splitlines() if "allocator geometry" in ln]
+            if geometry and "differ" in geometry[0]:
+                self.say(f"fly: WARNING {geometry[0]}: CA_ROTOR* are not the design's (use "
+                         "the generated sih/airframe lines)")
+            if not any(ln.strip().startswith("state:") for ln in out.splitlines()):
+                raise FlyError(f"`{command}` printed no state line: is {self.o.module} a "
+                               f"designer module? It said: {out.strip()[:200]}")
+        self.say(f"fly: `{command}`: running")
+
+    def _compare_params(self, want: dict[str, float | int]) -> None:
+        bad = []
+        for name, value in want.items():
+            got = self.link.param(name)
+            same = got == value if isinstance(value, int) else \
+                math.isclose(float(got), value, rel_tol=1e-6, abs_tol=1e-9)
+            if not same:
+                bad.append(f"{name} = {got:g} (file {value:g})")
+        if bad:
+            raise FlyError(f"the vehicle is not the one of {self.o.params_file}: "
+                           + ", ".join(bad) + "; use the generated sih/airframe lines")
+        self.say(f"fly: {len(want)} parameters equal {self.o.params_file}")
+
+    # -- flying
+    def run(self) -> list[str]:
+        link = self.link
+        self.preflight()
+        before = link.log_list()
+        m = self.m
+        for msg_id, hz in ((m.MAVLINK_MSG_ID_ATTITUDE, 50),
+                           (m.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 30),
+                           (m.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 10)):
+            try:
+                link.command(self.m.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / hz,
+                             what=f"message interval of {msg_id}")
+            except FlyError as exc:
+                self.say(f"fly: {exc} (the stream's default rate is used)")
+        link.wait(lambda: link.s.glob is not None and link.s.local is not None
+                  and link.s.attitude is not None, self.o.timeout, "position and attitude")
+        try:
+            self.takeoff()
+            if self.o.experiment == "mission":
+                self.mission()
+            else:
+                self.attitude_experiment(experiments()[self.o.experiment])
+            self.land()
+        except BaseException:
+            if link.armed():
+                self._emergency_land()
+            raise
+        self.hold(SETTLE)
+        return self.ulogs(before)
+
+    def takeoff(self) -> None:
+        link, m = self.link, self.m
+        link.command(m.MAV_CMD_COMPONENT_ARM_DISARM, 1, what="arm")
+        link.wait(link.armed, self.o.timeout, "armed (heartbeat)")
+        self.say("fly: armed")
+        alt = link.s.glob.alt / 1000.0 + TAKEOFF_ALT
+        z_top = link.s.local.z - TAKEOFF_ALT
+        link.command(m.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, alt,
+                     what="takeoff")
+        link.wait(lambda: link.s.local.z <= z_top + 0.5 and link.mode()
+                  == (PX4_MAIN["AUTO"], AUTO_SUB["LOITER"]), max(self.o.timeout, 60.0),
+                  f"takeoff to {TAKEOFF_ALT:g} m and Hold")
+        self.say(f"fly: airborne at {-link.s.local.z:.1f} m")
+        if self.o.module != STOCK:
+            out = link.shell(f"{self.o.module} status")
+            if out is not None and "state: active" not in out:
+                raise FlyError(f"{self.o.module} is not the controller flying: its status "
+                               f"says {out.strip()[:200]!r}")
+
+    def _setpoint(self) -> None:
+        (roll, pitch, yaw), yaw_rate = self.sp
+        local = self.link.s.local
+        thrust = self.hover / max(math.cos(roll) * math.cos(pitch), 0.5)
+        if local is not None:  # NED: below the target (z > z0) or sinking (vz > 0) -> more
+            err = local.z - self.z0
+            self.z_int = min(max(self.z_int + err * self.link.stream_period, -5.0), 5.0)
+            thrust += 0.08 * err + 0.08 * local.vz + 0.02 * self.z_int
+        thrust = min(max(thrust, 0.05), 0.95)
+        mask = self.m.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE | \
+            self.m.ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE
+        if yaw_rate is None:
+            mask |= self.m.ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE
+        boot_ms = int(time.monotonic() * 1000) & 0xFFFFFFFF
+        self.link.conn.mav.set_attitude_target_send(
+            boot_ms, *self.link.target, mask, euler_to_quat(roll, pitch, yaw), 0.0, 0.0,
+            yaw_rate or 0.0, thrust)
+        self.sp_times.append(time.monotonic())
+
+    def attitude_experiment(self, exp: Experiment) -> None:
+        link, scale = self.link, self.o.time_scale
+        self.hold(5.0)
+        yaw0 = link.s.attitude.yaw
+        self.say(f"fly: {exp.name}: {exp.description}, yaw relative to {yaw0 / DEG:.1f} deg")
+        if exp.note:
+            self.say(f"fly: {exp.note}")
+        self.sp, self.z0 = ((0.0, 0.0, yaw0), None), link.s.local.z  # the altitude held
+        link.stream, link.stream_period = self._setpoint, 1.0 / self.o.rate
+        link._next_sp = time.monotonic()
+        link.spin(lambda: False, PRESTREAM)
+        link.set_mode("OFFBOARD")
+        t0 = time.monotonic() + LEAD * scale
+
+        def step() -> bool:
+            if link.mode() != (PX4_MAIN["OFFBOARD"], 0):
+                raise FlyError(f"PX4 left offboard mode during {exp.name} (now "
+                               f"{link.mode_name()}){link._recent()}")
+            t = (time.monotonic() - t0) / scale
+            (r, p, y), rate = exp.target(t)
+            self.sp = ((r, p, wrap(yaw0 + y)), None if rate is None else rate / scale)
+            return t >= exp.duration
+
+        link.wait(step, (LEAD + exp.duration) * scale + self.o.timeout, exp.name)
+        self.sp = ((0.0, 0.0, yaw0), None)
+        self.hold(SETTLE)
+        link.set_mode("AUTO", "LOITER")
+        link.stream = None
+        self.say(f"fly: {exp.name} flown, {len(self.sp_times)} set-points")
+
+    def mission(self) -> None:
+        link, m = self.link, self.m
+        self.hold(15.0)
+        g, yaw0 = link.s.glob, link.s.attitude.yaw
+        x0 = link.s.local.x
+        lat = g.lat + round(5.0 / EARTH_RADIUS / DEG * 1e7)
+        yaw = wrap(yaw0 + math.pi / 2)  # radians: PX4 main reads param 4 so (docs/px4.md)
+        self.say(f"fly: 5 m north, yaw {yaw0 / DEG:.1f} -> {yaw / DEG:.1f} deg")
+        link.command_int(m.MAV_CMD_DO_REPOSITION, m.MAV_FRAME_GLOBAL,
+                         (-1.0, m.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE, 0.0, yaw),
+                         lat, g.lon, g.alt / 1000.0, what="reposition")
+        link.wait(lambda: abs(link.s.local.x - x0 - 5.0) < 0.3
+                  and abs(wrap(link.s.attitude.yaw - yaw)) < 5 * DEG,
+                  max(self.o.timeout, 30.0), "the 5 m move and the yaw turn")
+        self.hold(10.0)
+
+    def land(self) -> None:
+        link = self.link
+        link.command(self.m.MAV_CMD_NAV_LAND, 0, 0, 0, math.nan, math.nan, math.nan, math.nan,
+                     what="land")
+        self.say("fly: landing")
+        link.wait(lambda: not link.armed(), max(self.o.timeout, 90.0), "landing and disarm")
+        self.say("fly: landed and disarmed")
+
+    def _emergency_land(self) -> None:
+        self.link.stream = None
+        try:
+            self.link.command(self.m.MAV_CMD_NAV_LAND, 0, 0, 0, math.nan, math.nan, math.nan,
+                              math.nan, what="land after the error")
+            self.say("fly: landing after the error")
+        except FlyError as exc:
+            self.say(f"fly: could not command a landing: {exc}")
+
+    def ulogs(self, before: dict[int, tuple[int, int]] | None) -> list[str]:
+        """The names of the ULog files this flight produced, as far as PX4 tells them."""
+        out = [f"{name} (logger)" for name in self.link.s.ulogs]
+        after = self.link.log_list()
+        if after is not None:
+            for i, (t_utc, size) in sorted(after.items()):
+                # new, or written during the flight (SITL logs from boot until disarm)
+                if t_utc >= self.started - 60 if before is None else \
+                        before.get(i) != (t_utc, size):
+                    stamp = time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime(t_utc))
+                    out.append(f"log id {i}: {stamp} UTC, {size / 1e6:.1f} MB (LOG_ENTRY)")
+        if self.o.log_dir:
+            start = self.started
+            for p in sorted(Path(self.o.log_dir).rglob("*.ulg")):
+                if p.stat().st_mtime >= start:
+                    out.append(str(p))
+        return out
+
+
+def fly(opts: Options, say: Callable[[str], None] = print) -> list[str]:
+    """Fly ``opts.experiment``; the ULog names.  FlyError (UsageError for bad options)."""
+    if opts.experiment not in EXPERIMENTS:
+        raise UsageError(f"--experiment {opts.experiment!r}: one of {', '.join(EXPERIMENTS)}")
+    if opts.module != STOCK and opts.en_param is None and opts.module not in MODULE_PREFIXES:
+        raise UsageError(f"--module {opts.module}: not a built-in law's module; name its "
+                         "enable parameter with --en-param <PREFIX>_EN (or --module stock)")
+    if not opts.rate >= MIN_RATE:
+        raise UsageError(f"--setpoint-rate {opts.rate:g}: must be >= {MIN_RATE:g} Hz")
+    if opts.params_file:
+        read_params_file(opts.params_file)  # a bad file fails before connecting
+    link = Link(opts.url, opts.timeout, say)
+    try:
+        link.connect()
+        return Flight(link, opts).run()
+    finally:
+        link.close()
+
+
+# ----------------------------------------------------------------------------- CLI
+
+
+def _positive(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: must be a number > 0") from None
+    if not 0 < value < math.inf:
+        raise argparse.ArgumentTypeError(f"{text!r}: must be a finite number > 0")
+    return value
+
+
+def add_parser(sub) -> argparse.ArgumentParser:
+    """``designer fly``'s sub-parser (the caller binds its function with set_defaults)."""
+    s = sub.add_parser(
+        "fly", help="fly the paper's experiments in a running PX4 SITL over MAVLink",
+        description="Drive a running PX4 SITL over MAVLink: check the controller module, set "
+        "the full-rate logging profile, arm, take off to 5 m, fly one experiment, land, and "
+        "print the ULog files. Never builds or changes PX4's software. docs/sih_vehicle.md "
+        "gives the vehicle, docs/px4.md the module.")
+    s.add_argument("--connect", default=DEFAULT_URL, metavar="URL",
+                   help=f"pymavlink connection (udpin:HOST:PORT listens, udpout:HOST:PORT, "
+                   f"tcp:HOST:PORT, or udp://[HOST]:PORT); default {DEFAULT_URL}, PX4 SITL's "
+                   "offboard port")
+    s.add_argument("--experiment", choices=EXPERIMENTS, default="stabilisation",
+                   help="stabilisation, tracking, load (offboard attitude set-points, Section "
+                   "IV) or mission (takeoff, hover, 5 m with +90 deg yaw, land)")
+    s.add_argument("--module", default="ctsm_att_control", metavar="NAME",
+                   help="the controller module expected to fly (checked by <PREFIX>_EN and its "
+                   "status), or 'stock' for PX4's mc_att_control + mc_rate_control")
+    s.add_argument("--en-param", metavar="NAME",
+                   help="the module's enable parameter when it is not a built-in law's")
+    s.add_argument("--timeout", type=_positive, default=10.0, metavar="S",
+                   help="longest wait for any answer (heartbeat, acknowledgement, parameter, "
+                   "mode change); takeoff and landing get at least 60 and 90 s")
+    s.add_argument("--setpoint-rate", type=_positive, default=50.0, metavar="HZ",
+                   help=f"SET_ATTITUDE_TARGET rate (>= {MIN_RATE:g} Hz; default 50)")
+    s.add_argument("--params", metavar="FILE",
+                   help="a QGroundControl parameter file (designer generate's "
+                   "sih/<module>.params): refuse to fly unless the vehicle has these values")
+    s.add_argument("--log-dir", metavar="DIR",
+                   help="PX4's log folder (e.g. build/px4_sitl_default/rootfs/log): also name "
+                   "the .ulg files written there during the flight")
+    s.add_argument("--time-scale", type=_positive, default=1.0, metavar="F",
+                   help="multiply every hold and the experiment's time axis by F (tests, dry "
+                   "runs; 1 is the paper's timing)")
+    return s
+
+
+def main_fly(args: argparse.Namespace) -> int:
+    """``designer fly``: 0 flown, 1 the flight failed or PX4 did not answer, 2 bad options."""
+    opts = Options(url=args.connect, experiment=args.experiment, module=args.module,
+                   en_param=args.en_param, timeout=args.timeout, rate=args.setpoint_rate,
+                   time_scale=args.time_scale, params_file=args.params, log_dir=args.log_dir)
+
+    def say(text: str) -> None:
+        print(text, flush=True)
+
+    try:
+        names = fly(opts, say)
+    except UsageError as exc:
+        print(f"designer fly: {exc}", file=sys.stderr)
+        return 2
+    except FlyError as exc:
+        print(f"designer fly: {exc}", file=sys.stderr)
+        return 1
+    if names:
+        say("fly: ULog files of this flight:")
+        for name in names:
+            say(f"  {name}")
+    else:
+        say("fly: no ULog file was announced or listed (give PX4's log folder with --log-dir)")
+    return 0
