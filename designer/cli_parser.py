@@ -63,7 +63,8 @@ def _axes_list(text: str) -> tuple[str, ...]:
 # designer.analysis.CHECKS and designer.sim.scenarios.BUILTIN, which take seconds to import)
 CHECK_ROWS = ("Lemma 1 exponents", "Hurwitz (manifold)", "Positivity", "Nonsingularity",
               "Actuators", "FTDO convergence", "Reaching time", "Discrete closed loop",
-              "Small-signal gain", "Deployed closed loop", "Loop timing", "PX4 names")
+              "Small-signal gain", "Deployed closed loop", "Limit cycle", "Loop timing",
+              "PX4 names")
 SCENARIOS = ("stabilisation", "tracking", "load", "hover")
 # the built-in laws (tests/test_law_selection.py holds it equal to
 # designer.laws.loading.builtin_names(), whose import builds every law)

@@ -113,7 +113,7 @@ def test_files_and_names(name: str, trees: dict[str, dict[str, str]]) -> None:
     core = f"{name}_f32"
     assert {k[len(base):] for k in files if k.startswith(base)} == {
         "CMakeLists.txt", "Kconfig", "module.yaml", f"{names.cls}.hpp", f"{names.cls}.cpp",
-        f"{core}.h", f"{core}.c"}
+        f"{core}.h", f"{core}.c", f"sih/{names.module}.params", "sih/airframe"}
     assert {k for k in files if not k.startswith(base)} == {
         f"c/{name}_{p}.{e}" for p in ("f32", "f64") for e in ("c", "h")}
     for ext in ("c", "h"):  # the module carries the core generated beside it
@@ -540,6 +540,7 @@ def _run_harness(law: Law, tmp: Path) -> dict[str, str]:
     base = f"px4/{n.module}/"
     for rel, text in files.items():
         if rel.startswith(base):
+            (tmp / rel[len(base):]).parent.mkdir(parents=True, exist_ok=True)
             (tmp / rel[len(base):]).write_text(text)
     defs = _definitions(files[base + "module.yaml"])
     (tmp / "px4_parameters.hpp").write_text(

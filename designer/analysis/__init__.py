@@ -44,6 +44,8 @@ _NEEDS = {
                                               "Lemma 1 exponents")),
     check_deployed: ("Deployed closed loop", ("Positivity", "Hurwitz (manifold)",
                                               "Lemma 1 exponents", "Actuators")),
+    check_limit_cycle: ("Limit cycle", ("Positivity", "Hurwitz (manifold)",
+                                        "Lemma 1 exponents")),
 }
 
 
