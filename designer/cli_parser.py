@@ -7,7 +7,7 @@ import argparse
 import os
 from collections.abc import Callable, Mapping
 
-from designer import __version__
+from designer import __version__, fly
 from designer.design import AXES
 
 
@@ -359,10 +359,10 @@ def build_parser(handlers: Mapping[str, Callable[[argparse.Namespace], int]]
 
     s = sub.add_parser("laws", help="list the attitude laws and their run-time parameters",
                        description="The control laws designer knows: the paper's CTSMBAADC "
-                       "(C core, PX4 module, checks and verify) and the rivals of Table II and "
-                       "PX4's cascade written once through the law seam (designer/laws/, held "
-                       "equal to the simulator's numpy classes; no C core or module yet), each "
-                       "with its parameters: design key, range, PX4 name.")
+                       "and the rivals of Table II and PX4's cascade written once through the "
+                       "law seam (designer/laws/, docs/laws.md), each with its C core, PX4 "
+                       "module, check rows, verify against its numpy oracle, and its parameters: "
+                       "design key, range, PX4 name.")
     s.add_argument("--json", action="store_true", help="machine-readable output")
     _law_option(s, "also list this law", replaces=False)
     s.set_defaults(func=handlers["laws"])
@@ -379,4 +379,8 @@ def build_parser(handlers: Mapping[str, Callable[[argparse.Namespace], int]]
     s.add_argument("--out", metavar="DIR",
                    help="also write DIR/summary.md and DIR/<log>/ (CSV, PNG plots)")
     s.set_defaults(func=handlers["log"])
+
+    if "fly" in handlers:
+        s = fly.add_parser(sub)
+        s.set_defaults(func=handlers["fly"])
     return p
