@@ -42,8 +42,10 @@ import numpy as np
 from numba import njit
 
 from designer.attitude import body_from_euler_rates, quat_mul, quaternion_from_euler, wrap_angle
+from designer.backend import NumpyOps
 from designer.design import Design
-from designer.laws.base import SWITCH_BANDWIDTH, disturbance_bound
+from designer.laws.base import SWITCH_BANDWIDTH, Law, disturbance_bound
+from designer.laws.frontend import core_param_layout
 from designer.reference import Reference, sig
 from designer.sim.plants import (
     Allocation,
@@ -463,6 +465,52 @@ class PX4Cascade(Controller):
         self.sat_neg = out * self.scale <= -self.torque_max
         self.last = {"torque_cmd": out * self.scale, "rate_sp": rate_sp}
         return u_sat
+
+
+# ----------------------------------------------------------------------------- a law's oracle
+
+
+class LawOracle(Controller):
+    """A law's own numpy ``oracle`` (:class:`designer.laws.base.Law`, a user's law) as a
+    controller of the numpy path: it is given the signals the law core's front end computes
+    (the measured angles, rates, quaternion and body rates; the reference angles, rate and
+    acceleration on every axis, as the simulator feeds every law core; the reference
+    quaternion), h = the sample interval clamped to [dt_min, dt_max], and the core's parameter
+    blocks of ``vector`` ((size,), or (n, size) per flight); its state is the law's ``init``
+    (numpy ops) at the first step."""
+
+    def __init__(self, design: Design, n: int, law: Law, vector: np.ndarray) -> None:
+        super().__init__(design, n)
+        if law.oracle is None:
+            raise ValueError(f"law {law.name}: has no numpy oracle")
+        self.name, self.law = law.name, law
+        layout = core_param_layout(law)
+        v = np.broadcast_to(np.asarray(vector, dtype=float), (n, layout.size))
+        self.p = {b: v[:, layout.offset(b):layout.offset(b) + size]
+                  for b, size, _ in layout.blocks}
+        self.opts = law.options(design)
+        self.x: dict[str, np.ndarray] | None = None
+
+    def reset(self, meas: Measurement) -> None:
+        self.x = None
+
+    def step(self, meas: Measurement, ref: RefSample, h: float) -> np.ndarray:
+        shape = meas.eta.shape
+        eta_d = np.broadcast_to(ref.eta_d, shape)
+        sig = {"eta": meas.eta, "eta_dot": meas.eta_dot, "q": meas.q, "omega": meas.omega,
+               "eta_d": eta_d, "eta_d_dot": np.broadcast_to(ref.eta_d_dot, shape),
+               "eta_d_ddot": np.broadcast_to(ref.eta_d_ddot, shape),
+               "q_d": quaternion_from_euler(eta_d)}
+        if self.x is None:
+            cols = {k: [v[:, i] for i in range(v.shape[1])] for k, v in sig.items()}
+            x0 = self.law.init(NumpyOps, self.opts, cols)
+            self.x = {k: np.stack([np.broadcast_to(c, (self.n,)) for c in v], axis=1)
+                      for k, v in x0.items()}
+        hh = float(np.clip(h, self.p["dt_min"][0, 0], self.p["dt_max"][0, 0]))
+        nxt, out = self.law.oracle(self.p, self.x, sig, hh)  # type: ignore[misc]
+        self.x = {k: np.asarray(v, dtype=float) for k, v in nxt.items()}
+        self.last = {"torque_cmd": np.asarray(out["torque_cmd"], dtype=float)}
+        return np.asarray(out["torque"], dtype=float)
 
 
 # ----------------------------------------------------------------------------- rival families

@@ -3,11 +3,13 @@
 What flies is generated C: the paper's core (``<prefix>_f32.c``, the PX4 module's) for
 ``ctsmbaadc`` and ``ctsmbaadc_ff``, and the core of each law of :mod:`designer.laws` behind the
 front end every law shares (:mod:`designer.codegen.law_core`) for the rivals and PX4's cascade
-(:data:`LAW_OF`: the simulator's name -> the law's).  :func:`library` and :func:`law_library`
-render a core with the generator and compile it once per content (source, header, flags) into
-a shared library kept in a cache folder; :class:`CStep` gives the compiled kernel
-(:mod:`designer.sim.kernel`) the address of ``<prefix>_step``, the byte layouts of its structs
-(the outputs by name) and one initialised context per flight, each from that flight's
+(:data:`LAW_OF`: the simulator's name -> the law's) and for a user's law (a file or an
+installed law the design names, :func:`design_law`, flown under its own name once registered
+with :func:`designer.laws.register`; :func:`law_of` finds either).  :func:`library` and
+:func:`law_library` render a core with the generator and compile it once per content (source,
+header, flags) into a shared library kept in a cache folder; :class:`CStep` gives the compiled
+kernel (:mod:`designer.sim.kernel`) the address of ``<prefix>_step``, the byte layouts of its
+structs (the outputs by name) and one initialised context per flight, each from that flight's
 parameter vector (per-flight gains: one ``P_init`` per distinct vector).  The kernel calls the
 step from nopython code through :func:`call_step`, an intrinsic that calls a C function
 pointer (so numba's cache of the kernel stays valid: the address is an argument, not a
@@ -18,6 +20,8 @@ A law's library is rendered with the bandwidth :data:`BUILD_OMEGA` in its ``P_pa
 (the only part of the C that depends on the gains): every context is initialised with its own
 vector through ``P_init``, as the PX4 module's parameters are, so one library serves every
 gain set (the equal-effort rule flies hundreds) and the code flown is the generated code.
+What is built from a law (graphs, library, steps) is cached on the :class:`Law` object, not
+its name, so a user law registered again under the same name is built afresh.
 
 The numpy classes (:class:`designer.reference.Reference`, :mod:`designer.sim.controllers`) are
 *not* used here: they stay the independent oracles the tests hold this C to.
@@ -28,6 +32,7 @@ from __future__ import annotations
 import ctypes
 import hashlib
 import os
+import sys
 import tempfile
 import threading
 from collections.abc import Sequence
@@ -47,8 +52,10 @@ from designer.cache import folder
 from designer.codegen.c_core import render_c
 from designer.codegen.config import CConfig, Precision
 from designer.codegen.law_core import law_prefix, render_law_c
-from designer.design import Design
+from designer.design import DEFAULT_LAW, Design
 from designer.law import params_vector
+from designer.laws import loading
+from designer.laws.base import Law
 from designer.laws.frontend import core_graphs, core_param_vector
 
 SIM_OPT = "-O2"  # the library is built with the project's strict flags and this level
@@ -92,22 +99,101 @@ def library(design: Design, precision: Precision = "f32") -> Path:
     return _compiled(files[f"c/{base}.h"], files[f"c/{base}.c"], base)
 
 
+def law_library(law: str | Law, design: Design, precision: Precision = "f32") -> Path:
+    """Shared library of the generated core of the law ``law`` (a :class:`Law`, or the name
+    of a built-in or registered one) for the design (its defaults at :data:`BUILD_OMEGA`)."""
+    return _law_library(law if isinstance(law, Law) else laws.get(law), design, precision)
+
+
 @cache
-def law_library(law_name: str, design: Design, precision: Precision = "f32") -> Path:
-    """Shared library of the generated core of the registered law ``law_name`` for the design
-    (its defaults at :data:`BUILD_OMEGA`)."""
-    law = laws.get(law_name)
+def _law_library(law: Law, design: Design, precision: Precision) -> Path:
     files = render_law_c(law, design, {"omega": BUILD_OMEGA})
     base = CConfig(precision, law_prefix(law, design)).basename
     return _compiled(files[f"c/{base}.h"], files[f"c/{base}.c"], base)
 
 
+def law_of(controller: str) -> Law:
+    """The law a controller's core is built from: a built-in one (:data:`LAW_OF`) or the user
+    law registered under the controller's name (KeyError for the paper's core and the rest)."""
+    if controller in LAW_OF:
+        return laws.get(LAW_OF[controller])
+    law = laws.USER_LAWS.get(controller)
+    if law is None:
+        raise KeyError(f"no law core for controller {controller!r} (choose from "
+                       f"{', '.join(flown_names())})")
+    return law
+
+
+def flies(controller: str) -> bool:
+    """Whether the simulator has a generated core for ``controller``: one of
+    :data:`CONTROLLERS` or a registered user law."""
+    return controller in CONTROLLERS or controller in laws.USER_LAWS
+
+
+def flown_names() -> tuple[str, ...]:
+    """Every controller the simulator can fly now: :data:`CONTROLLERS`, then the registered
+    user laws."""
+    return CONTROLLERS + tuple(n for n in laws.USER_LAWS if n not in CONTROLLERS)
+
+
+def law_file(law: Law) -> Path | None:
+    """The file a user law was loaded from (the module whose ``LAW`` it is), else None."""
+    for mod in list(sys.modules.values()):
+        names = getattr(mod, "__dict__", None) or {}  # not getattr: no module __getattr__
+        if names.get("LAW") is law and names.get("__file__"):
+            return Path(names["__file__"]).resolve()
+    return None
+
+
+def design_law(design: Design) -> Law | None:
+    """The user law the design names (``design.law``: a .py file relative to the design's
+    folder, or an installed law's name; :mod:`designer.laws.loading`), registered under its
+    name so that the simulator flies it beside the built-in controllers (its core is
+    :func:`core` of that name); None for the paper's law and the built-in ones.  The law
+    registered already from the same file or entry point is reused (``designer simulate``
+    registers the law it loaded), else the file is loaded (a LawError, a DesignError, when it
+    cannot be).  A user law named as one of the simulator's own controllers (:data:`CONTROLLERS`:
+    ``ctsmbaadc_ff``, ``px4``) is refused (ValueError)."""
+    spec = design.law
+    if spec == DEFAULT_LAW or spec in laws.LAWS:
+        return None
+    law = _registered(design)
+    if law is None:
+        law = loading.law_of(design)
+        if law is None:
+            return None
+    if law.name in CONTROLLERS:
+        raise ValueError(f"{design.source}: law {law.name!r}: the simulator has a controller of "
+                         f"that name already ({', '.join(CONTROLLERS)}): give the law a name of "
+                         "its own")
+    return laws.register(law)
+
+
+def _registered(design: Design) -> Law | None:
+    """The registered user law ``design.law`` names: by its file, or by name (an entry
+    point's law is named as its entry point)."""
+    spec = design.law
+    if not spec.endswith(".py"):
+        return laws.USER_LAWS.get(spec)
+    source = Path(design.source)
+    path = Path(spec).expanduser()
+    if not path.is_absolute():
+        path = (source.parent if source.is_file() else Path.cwd()) / path
+    path = path.resolve()
+    return next((law for law in laws.USER_LAWS.values() if law_file(law) == path), None)
+
+
 def needs_omega(controller: str, design: Design) -> bool:
-    """Whether a controller's core needs the equal-effort rule's bandwidth (a rival whose
-    omega the design's law section does not set)."""
-    if controller not in LAW_OF:
+    """Whether a controller's core needs a bandwidth from outside the law (a rival, or a user
+    law with an ``omega`` row, whose omega the design's law section does not set)."""
+    if controller in PAPER_FF:
         return False
-    law = laws.get(LAW_OF[controller])
+    return law_needs_omega(law_of(controller), design)
+
+
+def law_needs_omega(law: Law, design: Design) -> bool:
+    """Whether ``law`` has an ``omega`` row computed from outside the law (no ``value``) that
+    the design's section of the law does not set."""
     return (any(p.name == "omega" and p.value is None for p in law.params)
             and "omega" not in law.design_values(design))
 
@@ -118,8 +204,12 @@ def param_vector(controller: str, design: Design,
     law's behind the front end at bandwidth ``omega`` (3,)."""
     if controller in PAPER_FF:
         return params_vector(design)
+    return _law_vector(law_of(controller), design, omega)
+
+
+def _law_vector(law: Law, design: Design, omega: Sequence[float] | None) -> list[float]:
     given = {} if omega is None else {"omega": tuple(float(x) for x in omega)}
-    return core_param_vector(laws.get(LAW_OF[controller]), design, given)
+    return core_param_vector(law, design, given)
 
 
 @intrinsic
@@ -150,6 +240,7 @@ class Core:
     prefix: str
     layouts: CoreLayouts
     ff_mask: int
+    law: Law | None = None  # the law of a law core (None: the paper's core)
 
     @property
     def outputs(self) -> tuple[str, ...]:
@@ -160,20 +251,30 @@ class Core:
         return CController(self.lib, self.precision, self.prefix, self.layouts)
 
 
-@cache
 def core(controller: str, design: Design, precision: Precision = "f32") -> Core:
-    """The compiled core the simulator flies for ``controller`` (:data:`CONTROLLERS`)."""
+    """The compiled core the simulator flies for ``controller`` (:data:`CONTROLLERS` or a
+    registered user law, :func:`flown_names`)."""
+    return _core(controller, _law_or_none(controller), design, precision)
+
+
+def _law_or_none(controller: str) -> Law | None:
     if controller in PAPER_FF:
+        return None
+    if not flies(controller):
+        raise KeyError(f"no generated core for controller {controller!r} "
+                       f"(choose from {', '.join(flown_names())})")
+    return law_of(controller)
+
+
+@cache
+def _core(controller: str, law: Law | None, design: Design, precision: Precision) -> Core:
+    if law is None:
         return Core(controller, design, precision, library(design, precision),
                     design.module.c_prefix, PAPER_LAYOUTS, PAPER_FF[controller])
-    if controller not in LAW_OF:
-        raise KeyError(f"no generated core for controller {controller!r} "
-                       f"(choose from {', '.join(CONTROLLERS)})")
-    law = laws.get(LAW_OF[controller])
     g = core_graphs(law, law.options(design))
-    return Core(controller, design, precision, law_library(law.name, design, precision),
+    return Core(controller, design, precision, _law_library(law, design, precision),
                 law_prefix(law, design), CoreLayouts(g.params, g.state, g.derived, g.outputs),
-                LAW_FF)
+                LAW_FF, law)
 
 
 def _init(ctrl: CController, vector: Sequence[float], core_: Core) -> None:
@@ -188,19 +289,27 @@ def _bytes(c: ctypes.Structure) -> np.ndarray:
                          dtype=np.uint8).copy()
 
 
+def core_vector(core_: Core, omega: Sequence[float] | None = None) -> list[float]:
+    """The parameter vector of a core's flight at bandwidth ``omega`` (3,) (see
+    :func:`param_vector`), from the core's own law."""
+    if core_.law is None:
+        return params_vector(core_.design)
+    return _law_vector(core_.law, core_.design, omega)
+
+
 def flight_vectors(core_: Core, n: int, omega: np.ndarray | None) -> list[list[float]]:
     """Each flight's parameter vector: ``omega`` None or (3,) for one shared gain set, (n, 3)
     for a gain set per flight (computed once per distinct row)."""
     if omega is None or np.ndim(omega) == 1 or np.shape(omega)[0] == 1:
         w = None if omega is None else np.reshape(omega, (-1, 3))[0]
-        return [param_vector(core_.controller, core_.design, w)] * n
+        return [core_vector(core_, w)] * n
     rows = np.broadcast_to(np.asarray(omega, dtype=float), (n, 3))
     memo: dict[tuple[float, ...], list[float]] = {}
     out = []
     for r in rows:
         key = tuple(float(x) for x in r)
         if key not in memo:
-            memo[key] = param_vector(core_.controller, core_.design, key)
+            memo[key] = core_vector(core_, key)
         out.append(memo[key])
     return out
 
@@ -238,7 +347,7 @@ class CStep:
         required where :func:`needs_omega`), built once per (controller, design, precision,
         gains) in this process."""
         w = None if omega is None else tuple(float(x) for x in np.reshape(omega, (-1, 3))[0])
-        return _cstep(controller, design, precision, w)
+        return _cstep(controller, _law_or_none(controller), design, precision, w)
 
     def _context(self, vector: Sequence[float]) -> np.ndarray:
         with self._lock:  # one ctypes context, shared by the threads of a Monte-Carlo
@@ -278,15 +387,16 @@ class CStep:
 
 
 @lru_cache(maxsize=64)
-def _cstep(controller: str, design: Design, precision: Precision,
+def _cstep(controller: str, law: Law | None, design: Design, precision: Precision,
            omega: tuple[float, ...] | None) -> CStep:
-    c = core(controller, design, precision)
-    if omega is None and needs_omega(controller, design):
-        raise ValueError(f"controller {controller!r}: a rival flies the gains it is given "
-                         "(rival_omega; the equal-effort rule's: "
-                         "designer.sim.rival_tuning.tuned_omega)")
+    c = _core(controller, law, design, precision)
+    if omega is None and law is not None and law_needs_omega(law, design):
+        raise ValueError(f"controller {controller!r}: its bandwidth omega is given from "
+                         "outside the law (rival_omega; the equal-effort rule's: "
+                         "designer.sim.rival_tuning.tuned_omega) unless the design's "
+                         f"[{law.name}] section sets it")
     ctrl = c.controller_context()
-    _init(ctrl, param_vector(controller, design, omega), c)
+    _init(ctrl, core_vector(c, omega), c)
     s = structures(precision, c.layouts)
     real = np.float32 if precision == "f32" else np.float64
     rs = np.dtype(real).itemsize
@@ -318,7 +428,7 @@ class CCoreController:
     module gives it (attitude quaternion, body rates, set-point quaternion, dt, and the
     reference's rate and acceleration on the axes of the core's ff_mask).
 
-    ``controller`` (:data:`CONTROLLERS`; default: the paper's core, the reference filter on
+    ``controller`` (:func:`flown_names`; default: the paper's core, the reference filter on
     with ``ff_mask`` 0 or the reference fed forward with 7) and, for a rival, its bandwidth
     ``omega`` ((3,) or (n, 3): per flight)."""
 

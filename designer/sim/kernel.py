@@ -17,7 +17,9 @@ forward), the law cores of :mod:`designer.laws` for BSSMC (boundary layer and si
 their gains from ``rival_omega``: the equal-effort rule's,
 :func:`designer.sim.rival_tuning.tuned_omega`, or per flight, one context per flight) and
 PX4's cascade (law ``px4_cascade``, ``ff_mask`` 7: its body-rate feed-forward from the
-reference rates).  The kernel keeps a line-by-line transcription of
+reference rates), and a user's law the design names (:func:`designer.sim.cstep.design_law`,
+under its own name, ``ff_mask`` 7, its gains the design's or the law's own).  The kernel
+keeps a line-by-line transcription of
 
 * :class:`designer.sim.plants.RigidBodyPlant` -- X allocation with per-motor clipping, motor lag
   (exact first-order step per sub-step, up/down constants), RK4 of ``J w' = tau - w x J w`` per
@@ -69,7 +71,7 @@ from designer.attitude import (
 )
 from designer.codegen.config import Precision
 from designer.design import Design
-from designer.sim.cstep import CONTROLLERS, PAPER_FF, CStep, call_step
+from designer.sim.cstep import CONTROLLERS, PAPER_FF, CStep, call_step, flies, flown_names
 from designer.sim.plants import (
     Allocation,
     G,
@@ -482,8 +484,9 @@ def warm_up(design: Design, notify: Callable[[str], None] | None = None,
 
 
 def supported(controller: str, config: PlantConfig) -> bool:
-    """Whether the compiled path covers this controller and plant."""
-    return controller in COMPILED_CONTROLLERS and config.kind == "rigid"
+    """Whether the compiled path covers this controller (:data:`COMPILED_CONTROLLERS` or a
+    user law registered with :func:`designer.laws.register`) and plant."""
+    return flies(controller) and config.kind == "rigid"
 
 
 def simulate_compiled(
@@ -500,8 +503,8 @@ def simulate_compiled(
     precision: Precision = "f32",
     rival_omega: np.ndarray | None = None,
 ) -> SimResult:
-    """:func:`designer.sim.simulate.simulate` for any controller of COMPILED_CONTROLLERS on the
-    rigid plant, compiled.
+    """:func:`designer.sim.simulate.simulate` for any controller of COMPILED_CONTROLLERS (or a
+    registered user law) on the rigid plant, compiled.
 
     ``threads`` > 1 splits the flights into that many groups advanced in parallel threads,
     block by block, the calling thread running the first (smaller) group and then drawing the
@@ -514,7 +517,7 @@ def simulate_compiled(
     cfg = effective_config(scenario, config)
     if not supported(controller, cfg):
         raise ValueError(f"no compiled path for controller {controller!r} on a "
-                         f"{cfg.kind!r} plant (compiled: {COMPILED_CONTROLLERS}, rigid)")
+                         f"{cfg.kind!r} plant (compiled: {flown_names()}, rigid)")
     if cfg.substeps < 1:
         raise ValueError(f"substeps = {cfg.substeps}: must be >= 1")
     h = design.dt

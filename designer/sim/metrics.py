@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from designer import laws
 from designer.design import AXES
 
 # Mechali et al., Table II (load experiment): ISE (rad^2 s) and IADU per axis.
@@ -38,6 +39,17 @@ LABELS = {
     "bssmc": "BSSMC (boundary layer)", "bssmc_sign": "BSSMC (sign)", "tc": "TC (implicit)",
     "tc_explicit": "TC (explicit)", "anftsmc": "ANFTSMC", "px4": "PX4 cascade",
 }
+
+
+def label(controller: str) -> str:
+    """How tables, figures and reports name a controller: :data:`LABELS`, a user law's title
+    and name (registered with :func:`designer.laws.register`: ``"PD law (pd)"``), else the
+    name itself."""
+    if controller in LABELS:
+        return LABELS[controller]
+    law = laws.USER_LAWS.get(controller)
+    title = " ".join(str(law.title).split()) if law is not None else ""
+    return f"{title} ({controller})" if title else controller
 
 
 def ise(e: np.ndarray, h: float) -> np.ndarray:
@@ -128,7 +140,7 @@ def table2_rows(results: Mapping[str, Mapping[str, np.ndarray]], paper: bool = T
         for m in ("ise", "iadu") for ax in range(3)
     }
     for c, r in results.items():
-        row: dict = {"controller": c, "label": LABELS.get(c, c)}
+        row: dict = {"controller": c, "label": label(c)}
         for m in metrics:
             for ax, name in enumerate(AXES):
                 key = f"{m}_{name}"

@@ -53,18 +53,18 @@ from tqdm import tqdm
 
 from designer.design import AXES, Design
 from designer.sim import kernel
-from designer.sim.controllers import RIVALS
-from designer.sim.metrics import LABELS, write_csv
+from designer.sim.controllers import NAMES
+from designer.sim.cstep import design_law
+from designer.sim.metrics import label, write_csv
 from designer.sim.plants import PlantConfig
 from designer.sim.rival_tuning import (
     TuningSetup,
     ideal_setup,
     judged_setup,
     make_controller,
-    tune_rivals,
     tuned_omega,
 )
-from designer.sim.run import plant_config
+from designer.sim.run import plant_config, with_design_law
 from designer.sim.scenarios import LOAD_MASS, get_scenario
 from designer.sim.simulate import ERROR_LIMIT, OMEGA_LIMIT, Unstable, simulate
 
@@ -162,7 +162,9 @@ def _compiled(backend: str, controller: str, spec: MonteCarloSpec) -> bool:
 
 
 def _chunk_job(args) -> dict:
-    design, spec, params, controller, seed, idx, compiled = args
+    design, spec, params, controller, seed, idx, compiled, omega = args
+    if controller not in NAMES:  # a user law: registered here too (a Dask worker loads it)
+        design_law(design)
     n = idx.size
     cfg = replace(spec.base, **{k: v[idx] for k, v in params.items()})
     sc = get_scenario(spec.scenario)
@@ -172,10 +174,10 @@ def _chunk_job(args) -> dict:
     if compiled:
         res = kernel.simulate_compiled(design, sc, cfg, n=n, seed=seed, check=False,
                                        controller=controller, precision=spec.precision,
-                                       rival_omega=tuned_omega(design, controller, setup))
+                                       rival_omega=omega)
     else:
-        res = simulate(design, sc, make_controller(controller, design, n, setup), cfg, n=n,
-                       seed=seed, record=False, check=False)
+        ctrl = make_controller(controller, design, n, setup, omega=omega)
+        res = simulate(design, sc, ctrl, cfg, n=n, seed=seed, record=False, check=False)
     a = res.acc
     return {
         "idx": idx, "unstable": res.extra["unstable"], "ise": a.ise, "iadu": a.iadu,
@@ -380,18 +382,19 @@ def run_montecarlo(
     if backend not in BACKENDS:
         raise ValueError(f"backend = {backend!r}: must be one of {', '.join(BACKENDS)}")
     params = sample_parameters(design, spec, n, seed)
-    if any(c in RIVALS for c in spec.controllers):
-        tune_rivals(design, tuning_setup(spec))  # once, before forking workers
+    controllers = with_design_law(design, spec.controllers)  # and the design's user law
+    setup = tuning_setup(spec)  # the rivals' gains (and a user law's omega by their rule):
+    omegas = {c: tuned_omega(design, c, setup) for c in controllers}  # once, before forking
     chunks = [np.arange(i, min(i + CHUNK, n)) for i in range(0, n, CHUNK)]
     seeds = np.random.SeedSequence(seed).spawn(len(chunks) + 1)[1:]
     jobs = [(design, spec, params, c, int(seeds[j].generate_state(1)[0]), idx,
-             _compiled(backend, c, spec))
-            for c in spec.controllers for j, idx in enumerate(chunks)]
+             _compiled(backend, c, spec), omegas[c])
+            for c in controllers for j, idx in enumerate(chunks)]
     bar = tqdm(total=len(jobs), desc="monte-carlo", unit="batch", file=sys.stderr,
                disable=not (progress and sys.stderr.isatty()))
     outs: list[dict | None] = [None] * len(jobs)
-    slow = [i for i, j in enumerate(jobs) if not j[-1]]
-    fast = [i for i, j in enumerate(jobs) if j[-1]]
+    slow = [i for i, j in enumerate(jobs) if not j[6]]
+    fast = [i for i, j in enumerate(jobs) if j[6]]
 
     def collect(idx: list[int], mapper) -> None:
         for i, o in zip(idx, mapper(_chunk_job, [jobs[i] for i in idx]), strict=True):
@@ -415,7 +418,7 @@ def run_montecarlo(
     bar.close()
     per: dict[str, dict[str, np.ndarray]] = {}
     bad: dict[str, np.ndarray] = {}
-    for c_i, c in enumerate(spec.controllers):
+    for c_i, c in enumerate(controllers):
         part = outs[c_i * len(chunks):(c_i + 1) * len(chunks)]
         per[c] = {k: np.concatenate([p[k] for p in part]) for k in part[0] if k not in
                   ("idx", "unstable")}
@@ -436,7 +439,7 @@ def run_montecarlo(
         raise Unstable(f"Monte-Carlo ({spec.scenario}, seed {seed}): {msg}")
     summary = _summarise(per, params, spec, n, seed)
     if drop_diverged:
-        summary["diverged"] = {c: bad[c].tolist() for c in spec.controllers}
+        summary["diverged"] = {c: bad[c].tolist() for c in controllers}
     if out_dir is not None:
         _write(Path(out_dir), summary, stem)
     return summary
@@ -493,11 +496,11 @@ def _write(out_dir: Path, summary: dict, stem: str = "montecarlo") -> None:
                 continue
             cells = [" / ".join(f"{cm[k][ax][q]:.3g}" for q in ("p50", "p95", "max"))
                      for ax in AXES]
-            lines.append(f"| {LABELS.get(c, c)} | {k} | " + " | ".join(cells) + " |")
+            lines.append(f"| {label(c)} | {k} | " + " | ".join(cells) + " |")
     gone = {c: b for c, b in summary.get("diverged", {}).items() if b}
     if gone:
         lines += ["", "Diverged (left out of the statistics): " + "; ".join(
-            f"{LABELS.get(c, c)} {len(b)} of {summary['n']} (flights "
+            f"{label(c)} {len(b)} of {summary['n']} (flights "
             f"{', '.join(map(str, b[:10]))}{', ...' if len(b) > 10 else ''})"
             for c, b in gone.items()) + "."]
     (out_dir / f"{stem}.md").write_text("\n".join(lines) + "\n", encoding="utf-8")

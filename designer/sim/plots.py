@@ -16,7 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from designer.sim.metrics import LABELS
+from designer import laws
+from designer.sim.metrics import label
 from designer.sim.simulate import Trajectory
 
 AXIS_LABELS = ("roll φ", "pitch θ", "yaw ψ")
@@ -25,6 +26,7 @@ COLORS = {
     "bssmc_sign": "#17becf", "tc": "#2ca02c",
     "anftsmc": "#9467bd", "px4": "#ff7f0e",
 }
+USER_COLORS = ("#e377c2", "#bcbd22", "#7f7f7f")  # user laws, in the order they were registered
 MAX_POINTS = 6000
 
 
@@ -38,6 +40,15 @@ def _pyplot():  # noqa: ANN202 - the matplotlib.pyplot module
     import matplotlib.pyplot as plt
 
     return plt
+
+
+def color(name: str) -> str | None:
+    """A controller's line colour: :data:`COLORS`, a registered user law's from
+    :data:`USER_COLORS`, else None (matplotlib's cycle)."""
+    if name in COLORS:
+        return COLORS[name]
+    users = [n for n in laws.USER_LAWS if n not in COLORS]
+    return USER_COLORS[users.index(name) % len(USER_COLORS)] if name in users else None
 
 
 def _dec(n: int) -> slice:
@@ -87,16 +98,16 @@ def write_figures(
     for i, ax in enumerate(axs):
         ax.plot(t[sl], deg(first.eta_d[sl, i]), "k--", lw=1.2, label="reference")
         for name, tr in trajs.items():
-            ax.plot(t[sl], deg(tr.eta[sl, 0, i]), lw=1.0, color=COLORS.get(name),
-                    label=LABELS.get(name, name))
+            ax.plot(t[sl], deg(tr.eta[sl, 0, i]), lw=1.0, color=color(name),
+                    label=label(name))
     axs[0].legend(loc="upper right", fontsize=8, ncol=3)
     paths += _save(fig, out_dir, f"{scenario}_states", formats)
 
     fig, axs = _axes(f"{scenario}: attitude error e = η − η_d", "(deg)")
     for i, ax in enumerate(axs):
         for name, tr in trajs.items():
-            ax.plot(t[sl], deg(tr.error[sl, 0, i]), lw=1.0, color=COLORS.get(name),
-                    label=LABELS.get(name, name))
+            ax.plot(t[sl], deg(tr.error[sl, 0, i]), lw=1.0, color=color(name),
+                    label=label(name))
     axs[0].legend(loc="upper right", fontsize=8, ncol=3)
     paths += _save(fig, out_dir, f"{scenario}_errors", formats)
 
@@ -123,8 +134,8 @@ def write_figures(
     fig, axs = _axes(f"{scenario}: control torque u (after saturation)", "(N m)")
     for i, ax in enumerate(axs):
         for name, tr in trajs.items():
-            ax.plot(t[sl], tr.torque[sl, 0, i], lw=0.8, color=COLORS.get(name),
-                    label=LABELS.get(name, name), alpha=0.85)
+            ax.plot(t[sl], tr.torque[sl, 0, i], lw=0.8, color=color(name),
+                    label=label(name), alpha=0.85)
     axs[0].legend(loc="upper right", fontsize=8, ncol=3)
     paths += _save(fig, out_dir, f"{scenario}_controls", formats)
     return paths

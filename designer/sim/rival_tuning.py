@@ -5,6 +5,13 @@ The rival families themselves (one bandwidth parameter omega per axis) are
 :func:`designer.sim.controllers.build_rival`'s; tuning flies them, on the compiled kernel
 (rigid plants) or the numpy path (the Euler plant), so this module sits above both.  Results
 are cached in this process and on disk (``<cache dir>/rivals/``, :mod:`designer.cache`).
+
+A user's law (registered, :func:`designer.sim.cstep.design_law`) flies its own gains: the
+design's section of the law, else the law's ``values`` (given nothing).  Only a user law with
+an ``omega`` row left to a rule outside the law (no ``value``) and not set by the design is
+tuned, by the same rule as a rival (:func:`tune_user_law`: its generated C flown over the same
+grid of omega against the same target), in this process only: its source is not the
+package's, so no disk cache key covers it.
 """
 
 from __future__ import annotations
@@ -21,9 +28,11 @@ from designer.sim.controllers import (
     RIVALS,
     Controller,
     CTSMBAADCFeedForward,
+    LawOracle,
     PX4Cascade,
     build_rival,
 )
+from designer.sim.cstep import CCoreController, flies, law_of, needs_omega, param_vector
 from designer.sim.kernel import simulate_compiled
 from designer.sim.plants import PlantConfig, ideal_config
 from designer.sim.scenarios import Disturbance, Scenario, load_steps, stabilisation
@@ -79,20 +88,34 @@ class RivalGains:
     plant: str = "rigid"  # PlantConfig.kind here; run_simulation records the preset's label
 
 
-def make_controller(name: str, design: Design, n: int,
-                    setup: TuningSetup | None = None) -> Controller:
-    """A controller by name (see :data:`NAMES`) for N flights, rivals tuned by the rule on
-    ``setup`` (default :func:`judged_setup`)."""
+def make_controller(name: str, design: Design, n: int, setup: TuningSetup | None = None,
+                    omega: np.ndarray | None = None) -> Controller:
+    """A controller by name (see :data:`NAMES`, or a registered user law: its numpy oracle,
+    else its C core in double) for N flights, rivals tuned by the rule on ``setup`` (default
+    :func:`judged_setup`); a user law's ``omega`` (3,), when given, in place of its
+    :func:`tuned_omega`."""
     if name == "ctsmbaadc":
         return CTSMBAADC(design, n)
     if name == "ctsmbaadc_ff":
         return CTSMBAADCFeedForward(design, n)
     if name == "px4":
         return PX4Cascade(design, n)
+    if is_user_law(name):
+        law = law_of(name)
+        omega = tuned_omega(design, name, setup) if omega is None else omega
+        if law.oracle is not None:
+            return LawOracle(design, n, law, np.array(param_vector(name, design, omega)))
+        return CCoreController(design, n, precision="f64", controller=name, omega=omega)
     if name not in NAMES:
         raise KeyError(f"unknown controller {name!r}: choose from {', '.join(NAMES)}")
     gains = tune_rivals(design, setup)
     return build_rival(name, design, n, np.array(gains.omega[name]))
+
+
+def is_user_law(name: str) -> bool:
+    """Whether ``name`` is a registered user law the simulator flies (not a built-in
+    controller)."""
+    return name not in NAMES and flies(name)
 
 
 def tuning_scores(design: Design, name: str, setup: TuningSetup,
@@ -121,8 +144,12 @@ def tuning_scores(design: Design, name: str, setup: TuningSetup,
         bad = np.array([p.extra["unstable"].size > 0 for p in parts])
         return np.where(bad[:, None], np.inf, ise), np.where(bad[:, None], np.inf, ts)
     else:
-        ctrl = (CTSMBAADCFeedForward(design, n) if omega is None
-                else build_rival(name, design, n, omega))
+        if omega is None:
+            ctrl = CTSMBAADCFeedForward(design, n)
+        elif is_user_law(name):  # its generated C, as the rigid plant's tuning flies it
+            ctrl = CCoreController(design, n, controller=name, omega=omega)
+        else:
+            ctrl = build_rival(name, design, n, omega)
         res = simulate(design, sc, ctrl, setup.plant, n=n, seed=setup.seed, record=False,
                        check=False, settle_band=band)
     diverged = np.zeros((n, 1), dtype=bool)
@@ -182,10 +209,45 @@ def tuned_omega(design: Design, name: str, setup: TuningSetup | None = None
                 ) -> np.ndarray | None:
     """The bandwidths (3,) the equal-effort rule gives the rival ``name`` on ``setup``
     (default :func:`judged_setup`), what :func:`designer.sim.kernel.simulate_compiled` takes as
-    ``rival_omega``; None for a controller the rule does not tune (CTSMBAADC, PX4)."""
-    if name not in RIVALS:
-        return None
-    return np.array(tune_rivals(design, setup).omega[name])
+    ``rival_omega``; for a user law, its :func:`tune_user_law` where :func:`law_tuned`; None
+    for a controller the rule does not tune (CTSMBAADC, PX4, a user law with its own gains)."""
+    if name in RIVALS:
+        return np.array(tune_rivals(design, setup).omega[name])
+    if law_tuned(design, name):
+        return np.array(tune_user_law(design, name, setup).omega[name])
+    return None
+
+
+def law_tuned(design: Design, name: str) -> bool:
+    """Whether the user law ``name`` is tuned by the equal-effort rule: it has an ``omega``
+    row left to a rule outside the law that the design's section of the law does not set
+    (:func:`designer.sim.cstep.needs_omega`)."""
+    return is_user_law(name) and needs_omega(name, design)
+
+
+_LAW_TUNED: dict[tuple, RivalGains] = {}
+
+
+def tune_user_law(design: Design, name: str, setup: TuningSetup | None = None) -> RivalGains:
+    """The equal-effort rule of :func:`tune_rivals` for the registered user law ``name``
+    whose ``omega`` the design leaves out (:func:`law_tuned`): its generated C core flown
+    over the same grids of omega on the same setup (default :func:`judged_setup`) against
+    the same target, the smallest omega per axis whose ISE is no larger than CTSMBAADC's
+    (fed the exact reference).  Cached in this process, on the law object and the setup."""
+    setup = judged_setup() if setup is None else setup
+    key = (law_of(name), *_setup_key(design, setup))
+    if key not in _LAW_TUNED:
+        _LAW_TUNED[key] = _tune_rivals(design, setup, (name,))
+    return _LAW_TUNED[key]
+
+
+def merged_gains(first: RivalGains | None, more: RivalGains) -> RivalGains:
+    """``first``'s tuned controllers and ``more``'s in one record (the same setup's)."""
+    if first is None:
+        return more
+    return replace(first, omega={**first.omega, **more.omega},
+                   achieved_ise={**first.achieved_ise, **more.achieved_ise},
+                   achieved_settling={**first.achieved_settling, **more.achieved_settling})
 
 
 def _gains_from_json(doc: dict | None) -> RivalGains | None:
@@ -202,13 +264,14 @@ def _gains_from_json(doc: dict | None) -> RivalGains | None:
     return out if set(out.omega) == set(RIVALS) else None
 
 
-def _tune_rivals(design: Design, setup: TuningSetup) -> RivalGains:
-    """:func:`tune_rivals` without its caches: the grid search itself."""
+def _tune_rivals(design: Design, setup: TuningSetup,
+                 names: tuple[str, ...] = RIVALS) -> RivalGains:
+    """:func:`tune_rivals` without its caches: the grid search itself (of ``names``)."""
     target, target_ts = tuning_scores(design, "ctsmbaadc_ff", setup)
     target, target_ts = target[0], target_ts[0]
     out, achieved, achieved_ts = {}, {}, {}
     m = 24
-    for name in RIVALS:
+    for name in names:
         lo, hi = np.full(3, OMEGA_RANGE[0]), np.full(3, OMEGA_RANGE[1])
         for _ in range(2):
             grid = lo[None, :] * (hi / lo)[None, :] ** np.linspace(0.0, 1.0, m)[:, None]

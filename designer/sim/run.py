@@ -3,6 +3,11 @@
 ``run_simulation`` is what the CLI calls; every controller of a scenario sees the same plant,
 the same reference and the same noise sequence (common random numbers: one seed, draws in a
 fixed order that does not depend on the controller).
+
+A design that names a user law (``law = "my_law.py"``, or ``--law``) flies that law's
+generated C core too, under the law's name (:func:`designer.sim.cstep.design_law` registers
+it), beside the controllers asked for: one more row of every table, line of every figure and
+Monte-Carlo entry, labelled by the law's title (:func:`designer.sim.metrics.label`).
 """
 
 from __future__ import annotations
@@ -21,16 +26,20 @@ from designer.signals import spectrum, total_variation
 from designer.sim import kernel
 from designer.sim import metrics as M
 from designer.sim.controllers import NAMES, RIVALS
-from designer.sim.cstep import CCoreController
+from designer.sim.cstep import CCoreController, design_law, flies, law_of
 from designer.sim.plants import PlantConfig, ideal_config
 from designer.sim.plots import write_figures
 from designer.sim.rival_tuning import (
     RivalGains,
     TuningSetup,
     ideal_setup,
+    is_user_law,
     judged_setup,
+    law_tuned,
     make_controller,
+    merged_gains,
     tune_rivals,
+    tune_user_law,
     tuned_omega,
 )
 from designer.sim.scenarios import Scenario, ScenarioError, get_scenario
@@ -150,7 +159,7 @@ def oscillation_markdown(runs: dict[str, dict[str, SimResult]]) -> str:
             else:
                 cells = ["none" if p is None else f"{p.freq:.2f} Hz, {p.amp:.3g} N m"
                          for p in peaks]
-            lines.append(f"| {name} | {M.LABELS.get(c, c)} | " + " | ".join(cells) + " |")
+            lines.append(f"| {name} | {M.label(c)} | " + " | ".join(cells) + " |")
     return ("Dominant torque oscillation above 1 Hz (the `designer log` detector), after "
             f"{SPECTRUM_SKIP:g} s:\n\n" + "\n".join(lines) + "\n")
 
@@ -188,7 +197,7 @@ def log_comparable_markdown(runs: dict[str, dict[str, SimResult]], design: Desig
             v = log_comparable(r, design)
             if v is None:
                 continue
-            lines.append(f"| {name} | {M.LABELS.get(c, c)} | "
+            lines.append(f"| {name} | {M.label(c)} | "
                          + " / ".join(f"{x:.3g}" for x in v["err_rms_deg"]) + " | "
                          + " / ".join(f"{x:.3g}" for x in v["torque_tv"]) + " | "
                          + f"{v['motor_tv']:.3g} |")
@@ -298,13 +307,17 @@ def resolve_arguments(
     plant_overrides: dict | None = None,
 ) -> tuple[dict[str, Scenario], list[str], PlantConfig]:
     """Validate the arguments of :func:`run_simulation` before anything runs or is written:
-    (scenarios by name, controllers, plant config).  KeyError for an unknown controller,
-    ScenarioError for a bad scenario, ValueError for the rest."""
+    (scenarios by name, controllers, plant config).  The user law the design names
+    (:func:`designer.sim.cstep.design_law`) is added to the controllers, last, unless they
+    name it.  KeyError for an unknown controller, ScenarioError for a bad scenario,
+    ValueError for the rest (a LawError, a ValueError, for a law file that cannot be loaded)."""
     scenarios = list(DEFAULT_SCENARIOS) if not scenarios else scenarios
     controllers = list(DEFAULT_CONTROLLERS) if not controllers else list(controllers)
+    names = with_design_law(design, NAMES)
     for c in controllers:
-        if c not in NAMES:
-            raise KeyError(f"unknown controller {c!r}: choose from {', '.join(NAMES)}")
+        if c not in names:
+            raise KeyError(f"unknown controller {c!r}: choose from {', '.join(names)}")
+    controllers = list(with_design_law(design, controllers))
     if backend not in ("compiled", "numpy"):
         raise ValueError(f"backend = {backend!r}: must be 'compiled' or 'numpy'")
     cfg = plant_config(plant, **(plant_overrides or {}))
@@ -317,6 +330,15 @@ def resolve_arguments(
                                 "names its output files, so the names must differ")
         scs[sc.name] = sc
     return scs, controllers, cfg
+
+
+def with_design_law(design: Design, controllers: list[str] | tuple[str, ...]
+                    ) -> tuple[str, ...]:
+    """``controllers`` and, last, the user law the design names (its name) unless they hold
+    it already."""
+    law = design_law(design)
+    extra = (law.name,) if law is not None and law.name not in controllers else ()
+    return (*controllers, *extra)
 
 
 def run_simulation(
@@ -347,8 +369,13 @@ def run_simulation(
     on each scenario's own plant and full window (``rival_tuning="judged"``), or by the former
     rule on the ideal Euler plant (``"ideal"``).
 
-    ``None`` or empty lists mean DEFAULT_SCENARIOS / DEFAULT_CONTROLLERS.  Raises Unstable if a
-    flight diverges, KeyError for an unknown controller, ScenarioError for a bad scenario.
+    ``None`` or empty lists mean DEFAULT_SCENARIOS / DEFAULT_CONTROLLERS; a user law the
+    design names is flown too (:func:`resolve_arguments`), with the gains of the design's
+    section of the law, else the law's own (a law with an ``omega`` row the design leaves out
+    is tuned by the rivals' rule, :func:`designer.sim.rival_tuning.tune_user_law`); on the
+    numpy backend it flies its own numpy ``oracle`` (its C in double when it has none).
+    Raises Unstable if a flight diverges, KeyError for an unknown controller, ScenarioError
+    for a bad scenario.
 
     Writes into ``out_dir``: ``metrics.csv`` (long form), ``table2_<scenario>.md/.csv``,
     ``tuning.md``, ``results.json`` and (``plots``) ``figures/<scenario>_*.png|svg``.
@@ -361,7 +388,9 @@ def run_simulation(
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)  # only once every argument is known good
     label = preset_label(plant, plant_overrides)
-    tuned = any(c in RIVALS for c in controllers)
+    rivals = any(c in RIVALS for c in controllers)
+    law_rule = [c for c in controllers if law_tuned(design, c)]  # a user law's omega by the rule
+    tuned = rivals or bool(law_rule)
     bars = bool(progress) and wanted()  # a bar per scenario over its flights, on a terminal
     setups: dict[str, TuningSetup] = {
         name: ideal_setup() if rival_tuning == "ideal" else judged_setup(cfg, sc)
@@ -372,7 +401,10 @@ def run_simulation(
             bar.start(f"tuning the rivals (equal-effort rule, {name})")
             if tuned:  # recorded with the preset tuned on, not its model type (gains.plant)
                 where = label if rival_tuning == "judged" else preset_label("euler")
-                tuning[name] = replace(tune_rivals(design, setups[name]), plant=where)
+                gains = tune_rivals(design, setups[name]) if rivals else None
+                for c in law_rule:
+                    gains = merged_gains(gains, tune_user_law(design, c, setups[name]))
+                tuning[name] = replace(gains, plant=where)
     runs: dict[str, dict[str, SimResult]] = {}
     mets: dict[str, dict[str, dict[str, list[float]]]] = {}
     tables: dict[str, list[dict]] = {}
@@ -385,7 +417,7 @@ def run_simulation(
                                                check=False, controller=c, precision=precision,
                                                rival_omega=tuned_omega(design, c, setups[name]))
             else:
-                if backend == "compiled" and c in kernel.COMPILED_CONTROLLERS:  # the C, any plant
+                if backend == "compiled" and flies(c):  # the C, any plant
                     ctrl = CCoreController(design, 1, precision=precision, controller=c,
                                            omega=tuned_omega(design, c, setups[name]))
                 else:
@@ -417,14 +449,33 @@ def run_simulation(
     osc.write_text(oscillation_markdown(runs) + "\n" + log_comparable_markdown(runs, design),
                    encoding="utf-8")
     files.append(osc)
-    files.append(_write_tuning(out_dir / "tuning.md", tuning, label))
+    own = [c for c in controllers if is_user_law(c) and not law_tuned(design, c)]
+    files.append(_write_tuning(out_dir / "tuning.md", tuning, label,
+                               {c: own_gains(design, c) for c in own}))
     res = SimulationResults(design, cfg, seed, scs, runs, mets, tables, tuning, files, label)
     files.append(_write_json(out_dir / "results.json", res))
     return res
 
 
-def _write_tuning(path: Path, tunings: dict[str, RivalGains], label: str) -> Path:
+def own_gains(design: Design, controller: str) -> dict[str, list[float]]:
+    """The gains a user law flies (its rows of its own section: the design's values, else
+    the law's ``values`` given nothing), by row name."""
+    law = law_of(controller)
+    vec = law.param_vector(design, {})
+    blocks = law.param_layout.split(vec)
+    return {p.name: [float(x) for x in blocks[p.name]] for p in law.params if p.value is None}
+
+
+def _write_tuning(path: Path, tunings: dict[str, RivalGains], label: str,
+                  own: dict[str, dict[str, list[float]]] | None = None) -> Path:
     lines = ["# Rival tuning (equal-effort rule)", ""]
+    if own:
+        lines += ["User laws flown with their own gains (the design's section of the law, "
+                  "else the law's own values), not tuned:", ""]
+        lines += [f"* {M.label(c)}: " + "; ".join(
+            f"{k} = [{', '.join(f'{x:.4g}' for x in v)}]" for k, v in g.items())
+            for c, g in own.items()]
+        lines.append("")
     if not tunings:
         lines.append("No tuned rival in this run.")
     for scenario, tuning in tunings.items():
@@ -450,7 +501,7 @@ def _write_tuning(path: Path, tunings: dict[str, RivalGains], label: str) -> Pat
         ]
         for c, w in tuning.omega.items():
             lines.append(
-                f"| {M.LABELS.get(c, c)} | " + " | ".join(f"{x:.4g}" for x in w) + " | "
+                f"| {M.label(c)} | " + " | ".join(f"{x:.4g}" for x in w) + " | "
                 + " | ".join(f"{x:.4g}" for x in tuning.achieved_ise[c]) + " | "
                 + ", ".join(f"{x:.3g}" for x in tuning.achieved_settling[c]) + " |"
             )
