@@ -457,11 +457,10 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             _err(f"--scheduler {exc}")
             return EXIT_USAGE
     design, law = _load(args)
-    if law is not None and law.name not in cli_parser.LAW_NAMES:
-        _err(f"simulate: law {law.name}: `designer simulate` flies the paper's law and every built-"
-             "in rival side by side already (Table II); a user law is not flown by the simulator "
-             "yet")
-        return EXIT_USAGE
+    if law is not None and law.name not in cli_parser.LAW_NAMES:  # a user law: flown too
+        from designer import laws
+
+        laws.register(law)  # the simulator flies it by name (designer.sim.cstep.design_law)
     out = Path(args.out)
     progress = not args.quiet and sys.stderr.isatty()
     try:  # every argument before anything runs or is written

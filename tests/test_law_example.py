@@ -4,6 +4,7 @@ says of their results; no file of the package is touched to add the law."""
 
 from __future__ import annotations
 
+import json
 import re
 import shlex
 import shutil
@@ -13,11 +14,14 @@ from pathlib import Path
 import pytest
 from test_px4_law_modules import _fields, _run_harness, _syntax_check
 
+from designer import laws
 from designer.cli import main
 from designer.codegen import generate_law_files
+from designer.codegen.law_core import render_law_c
 from designer.codegen.px4 import APIS, law_module_names
 from designer.design import default_design
-from designer.laws.loading import resolve
+from designer.laws.loading import load, resolve
+from designer.sim.cstep import BUILD_OMEGA
 
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "laws.md"
@@ -39,6 +43,7 @@ def test_the_worked_example_runs_as_documented(tmp_path: Path, monkeypatch: pyte
                                                capsys: pytest.CaptureFixture[str]) -> None:
     shutil.copy(EXAMPLE, tmp_path / "pd_law.py")
     monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(laws, "USER_LAWS", {})  # what `simulate` registers stays here
     outputs = {}
     for line in documented_commands():
         argv = shlex.split(line)[1:]
@@ -63,6 +68,25 @@ def test_the_worked_example_runs_as_documented(tmp_path: Path, monkeypatch: pyte
     for rel in ("c/pd_f32.c (f32)", "c/pd_f64.c (f64)", "px4/pd_att_control/pd_f32.c (f32)"):
         for ref in ("casadi graph", "numpy oracle"):
             assert f"{rel} vs {ref}: PASS" in ver, (rel, ref)
+    # simulate: the law's row beside the paper's, its error settled as the doc says
+    sim = outputs["simulate"]
+    label = "PD attitude law with model feed-forward (pd)"
+    row = re.search(rf"^\| {re.escape(label)} \| ([0-9.e-]+) \(\d\) \| ([0-9.e-]+) \(\d\) "
+                    rf"\| ([0-9.e-]+) \(\d\) \|", sim, re.M)
+    assert row and "| CTSMBAADC | " in sim, sim
+    assert [round(float(x), 3) for x in row.groups()] == [0.018, 0.017, 0.015]  # the doc's ISE
+    rms = re.search(rf"^\| stabilisation \| {re.escape(label)} \| ([0-9.e-]+) / ([0-9.e-]+) / "
+                    r"([0-9.e-]+) \|", sim, re.M)
+    assert rms and all(float(x) < 0.01 for x in rms.groups()), sim  # after 2 s, the doc's
+    flown = json.loads((tmp_path / "sim" / "results.json").read_text())["metrics"]
+    settled = flown["stabilisation"]["pd"]["settling_time"]  # last time outside 0.1 deg
+    assert list(flown["stabilisation"]) == ["ctsmbaadc", "pd"]
+    assert max(settled) < 1.0 and round(max(settled), 1) == 0.7, settled
+    # what it flew is the float core `generate` wrote (the simulator's source of its library)
+    d, law = load(tmp_path / "design.toml")
+    flown_c = render_law_c(law, d, {"omega": BUILD_OMEGA})
+    for rel in ("c/pd_f32.c", "c/pd_f32.h"):
+        assert flown_c[rel] == (tmp_path / "out" / rel).read_text(), rel
 
 
 def test_adding_the_law_touches_no_file_of_the_package() -> None:
