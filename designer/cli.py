@@ -474,6 +474,9 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         return EXIT_USAGE
     if args.montecarlo:
         n_mc = len(controllers) if args.controllers else len(MonteCarloSpec().controllers)
+        if law is not None and law.name not in cli_parser.LAW_NAMES and law.name not in \
+                controllers:
+            n_mc += 1  # the design's user law flies beside them
         if args.montecarlo > max_montecarlo(n_mc):
             _err(f"--montecarlo {args.montecarlo}: at most {max_montecarlo(n_mc)} flights for "
                  f"{n_mc} controller(s) (their per-flight results must fit 1 GiB)")
@@ -815,11 +818,18 @@ def cmd_laws(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_fly(args: argparse.Namespace) -> int:
+    from designer.fly import main_fly
+
+    return main_fly(args)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser, each command bound to its ``cmd_*`` function."""
     return cli_parser.build_parser({"init": cmd_init, "check": cmd_check, "generate": cmd_generate,
                    "verify": cmd_verify, "simulate": cmd_simulate, "tune": cmd_tune,
-                   "report": cmd_report, "laws": cmd_laws, "log": cmd_log})
+                   "report": cmd_report, "laws": cmd_laws, "log": cmd_log,
+                   "fly": cmd_fly})
 
 
 def main(argv: list[str] | None = None) -> int:

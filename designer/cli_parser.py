@@ -195,7 +195,8 @@ def build_parser(handlers: Mapping[str, Callable[[argparse.Namespace], int]]
                    "(repeatable; default: the paper's stabilisation, tracking and load)")
     s.add_argument("--controllers", type=_controller_list, metavar="LIST",
                    help="comma-separated: ctsmbaadc,ctsmbaadc_ff,bssmc,bssmc_sign,tc,"
-                   "tc_explicit,anftsmc,px4 (default: all)")
+                   "tc_explicit,anftsmc,px4 (default: all); a user law the design names flies "
+                   "beside them (or name it here, e.g. ctsmbaadc,pd)")
     s.add_argument("--plant", choices=("rigid", "euler", "ideal-rigid", "sih"),
                    default="rigid",
                    help="rigid: realistic (motors, noise, delay; default); euler: the paper's "
@@ -380,7 +381,6 @@ def build_parser(handlers: Mapping[str, Callable[[argparse.Namespace], int]]
                    help="also write DIR/summary.md and DIR/<log>/ (CSV, PNG plots)")
     s.set_defaults(func=handlers["log"])
 
-    if "fly" in handlers:
-        s = fly.add_parser(sub)
-        s.set_defaults(func=handlers["fly"])
+    s = fly.add_parser(sub)
+    s.set_defaults(func=handlers["fly"])
     return p

@@ -738,15 +738,17 @@ def add_parser(sub) -> argparse.ArgumentParser:
                    "offboard port")
     s.add_argument("--experiment", choices=EXPERIMENTS, default="stabilisation",
                    help="stabilisation, tracking, load (offboard attitude set-points, Section "
-                   "IV) or mission (takeoff, hover, 5 m with +90 deg yaw, land)")
+                   "IV) or mission (takeoff, hover, 5 m with +90 deg yaw, land); default "
+                   "stabilisation")
     s.add_argument("--module", default="ctsm_att_control", metavar="NAME",
                    help="the controller module expected to fly (checked by <PREFIX>_EN and its "
-                   "status), or 'stock' for PX4's mc_att_control + mc_rate_control")
+                   "status), or 'stock' for PX4's mc_att_control + mc_rate_control; default "
+                   "ctsm_att_control")
     s.add_argument("--en-param", metavar="NAME",
                    help="the module's enable parameter when it is not a built-in law's")
     s.add_argument("--timeout", type=_positive, default=10.0, metavar="S",
                    help="longest wait for any answer (heartbeat, acknowledgement, parameter, "
-                   "mode change); takeoff and landing get at least 60 and 90 s")
+                   "mode change; default 10 s); takeoff and landing get at least 60 and 90 s")
     s.add_argument("--setpoint-rate", type=_positive, default=50.0, metavar="HZ",
                    help=f"SET_ATTITUDE_TARGET rate (>= {MIN_RATE:g} Hz; default 50)")
     s.add_argument("--params", metavar="FILE",
@@ -757,7 +759,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
                    "the .ulg files written there during the flight")
     s.add_argument("--time-scale", type=_positive, default=1.0, metavar="F",
                    help="multiply every hold and the experiment's time axis by F (tests, dry "
-                   "runs; 1 is the paper's timing)")
+                   "runs; default 1, the paper's timing)")
     return s
 
 

@@ -494,7 +494,7 @@ def test_the_parsers_law_names_are_the_builtin_laws():
 ])
 def test_every_command_takes_law(argv):
     parser = cli_parser.build_parser({k: (lambda a: 0) for k in (
-        "init", "check", "generate", "verify", "simulate", "tune", "report", "laws", "log")})
+        "init", "check", "generate", "verify", "simulate", "tune", "report", "laws", "log", "fly")})
     assert parser.parse_args(argv).law is None
     assert parser.parse_args([*argv, "--law", "my_law.py"]).law == "my_law.py"
     sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
