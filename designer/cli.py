@@ -222,7 +222,6 @@ def cmd_init(args: argparse.Namespace) -> int:
 
 
 def cmd_check(args: argparse.Namespace) -> int:
-    from designer.analysis import has_failure
     from designer.analysis.runner import cached_checks
     from designer.progress import wanted
 
@@ -231,16 +230,23 @@ def cmd_check(args: argparse.Namespace) -> int:
         return _check_law(args, design, law)
     # always run (a bar on stderr while they run, on a terminal), and kept for `generate`
     results, _ = cached_checks(design, progress=wanted(), refresh=True)
+    return _print_checks(args, design, results)
+
+
+def _print_checks(args: argparse.Namespace, design, results: list,  # noqa: ANN001
+                  law=None) -> int:  # noqa: ANN001
+    """`designer check`'s output (the table or --json) and exit status, for either law."""
+    from designer.analysis import has_failure
+
     if args.json:
-        doc = {
-            "design": design.source,
-            "hash": design.digest(),
-            "ok": not has_failure(results),
-            "checks": [r.to_dict() for r in results],
-        }
+        doc = {"design": design.source, "hash": design.digest()}
+        if law is not None:
+            doc["law"] = law.name
+        doc |= {"ok": not has_failure(results), "checks": [r.to_dict() for r in results]}
         print(json.dumps(doc, indent=2))
     else:
-        print(f"design: {design.source} ({design.digest()})")
+        head = f"design: {design.source} ({design.digest()})"
+        print(head if law is None else f"{head}, law {law.name}: {law.title}")
         print(check_table([r.to_dict() for r in results], output_width(sys.stdout),
                           args.verbose, use_colour(sys.stdout)))
         n_fail = sum(r.verdict == "FAIL" for r in results)
@@ -253,23 +259,9 @@ def cmd_check(args: argparse.Namespace) -> int:
 def _check_law(args: argparse.Namespace, design, law) -> int:  # noqa: ANN001
     """`designer check` of a law other than the paper's: the rows of any law
     (designer.analysis.law_checks) on its graphs and the values it would be generated with."""
-    from designer.analysis import has_failure
     from designer.analysis.law_checks import check_law
 
-    results = check_law(design, law, _law_given(design, law))
-    if args.json:
-        print(json.dumps({"design": design.source, "hash": design.digest(), "law": law.name,
-                          "ok": not has_failure(results),
-                          "checks": [r.to_dict() for r in results]}, indent=2))
-    else:
-        print(f"design: {design.source} ({design.digest()}), law {law.name}: {law.title}")
-        print(check_table([r.to_dict() for r in results], output_width(sys.stdout),
-                          args.verbose, use_colour(sys.stdout)))
-        n_fail = sum(r.verdict == "FAIL" for r in results)
-        n_warn = sum(r.verdict == "WARN" for r in results)
-        more = "" if args.verbose else " (rules: --verbose or --json)"
-        print(f"\n{len(results)} checks: {n_fail} FAIL, {n_warn} WARN{more}")
-    return EXIT_FAIL if has_failure(results) else EXIT_OK
+    return _print_checks(args, design, check_law(design, law, _law_given(design, law)), law)
 
 
 def _refuse_law_failure(design, law, given: dict, force: bool) -> bool:  # noqa: ANN001
