@@ -612,6 +612,9 @@ def test_module_behaviour(name: str, tmp_path: Path) -> None:
         assert _fields(out[key])["rc"] == [-1.0], key
     assert _fields(out["START_ALLOW_ATT"])["rc"] == [0.0]
     assert _fields(out["START"])["rc"] == [0.0]
+    # advertised at start (a second generated module is refused before this one arms), gone
+    # after stop
+    assert out["TORQUE_ADVERTISED_AT_START"] == "1" and out["TORQUE_ADVERTISED_AFTER_STOP"] == "0"
     assert "allocator geometry: CA_ROTOR* match the design's X quad" in _section(log, "scenario")
     assert _fields(out["DISARMED_START"])["pubs"] == [0.0]
     active = _fields(out["ACTIVE"])

@@ -565,13 +565,18 @@ def test_start_refused_while_stock_controllers_run(harness: dict[str, str]) -> N
     refusals = _section(log, "refusals")
     for key in ("START_RATE_CONTROL", "START_TORQUE", "START_ATT_CONTROL", "START_BAD_FLAG"):
         assert _fields(out[key])["rc"] == [-1.0], key
-    assert "ERROR not started: mc_rate_control is running (rate_ctrl_status is advertised); " \
-        "run 'mc_rate_control stop' first" in refusals
-    assert "ERROR not started: another module publishes vehicle_torque_setpoint" in refusals
-    assert "ERROR not started: mc_att_control is running (vehicle_rates_setpoint is " \
-        "advertised); run 'mc_att_control stop' first, or start with -a" in refusals
+    msgs = ["mc_rate_control is running: 'mc_rate_control stop' first",
+            "another module publishes vehicle_torque_setpoint: stop it first",
+            "mc_att_control is running: 'mc_att_control stop' first, or start -a"]
+    for msg in msgs:
+        assert f"ERROR not started: {msg}" in refusals, msg
+        # PX4 cuts a log line at 127 characters: the longest module name (40) fits the whole
+        assert len(f"[{'m' * 40}] not started: {msg}") <= 127, msg
     assert "WARN unrecognized flag" in refusals and "USAGE_FLAG -a" in refusals
     assert _fields(out["START_ALLOW_ATT"])["rc"] == [0.0]
+    # every generated module advertises vehicle_torque_setpoint at start, before it arms: a
+    # second one (of any law) is refused by the check above; unadvertised at stop
+    assert out["TORQUE_ADVERTISED_AT_START"] == "1" and out["TORQUE_ADVERTISED_AFTER_STOP"] == "0"
     started = _section(log, "rate_control_started")
     assert started.count("ERROR mc_rate_control started: two controllers publish "
                          "vehicle_torque_setpoint") == 1

@@ -228,6 +228,9 @@ int main()
 	mark("sih");
 	set_rotors(4, SIH_QUAD);
 	std::printf("START rc=%d\n", module("start"));
+	// advertised at start, before any publish: a second generated module is refused
+	std::printf("TORQUE_ADVERTISED_AT_START %d\n",
+		    orb_exists(ORB_ID(vehicle_torque_setpoint), 0) == 0 ? 1 : 0);
 	mark("scenario");
 
 	vehicle_land_detected_s land{};
@@ -465,5 +468,7 @@ int main()
 	module("stop");
 	step();
 	std::printf("STOPPED rc=%d\n", module("status"));
+	std::printf("TORQUE_ADVERTISED_AFTER_STOP %d\n",
+		    orb_exists(ORB_ID(vehicle_torque_setpoint), 0) == 0 ? 1 : 0);
 	return 0;
 }

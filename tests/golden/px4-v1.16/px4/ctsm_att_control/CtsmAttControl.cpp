@@ -86,6 +86,9 @@ bool CtsmAttControl::init()
 	}
 
 	check_allocator_geometry();
+	// advertised now, not at the first publish: another generated module started before this
+	// one arms sees it and refuses to start (other_controller)
+	_vehicle_torque_setpoint_pub.advertise();
 	return true;
 }
 
@@ -200,19 +203,20 @@ bool CtsmAttControl::param_in_range(const char *name, float value, float min, fl
 const char *CtsmAttControl::other_controller(bool allow_att_control)
 {
 	// A module's publications are unadvertised when it stops (uORB::PublicationBase destructor).
-	// mc_rate_control advertises rate_ctrl_status in its constructor; mc_att_control publishes
-	// vehicle_rates_setpoint whenever attitude control is enabled, armed or not.
+	// mc_rate_control advertises rate_ctrl_status in its constructor; every generated module
+	// advertises vehicle_torque_setpoint in init(), before it first publishes; mc_att_control
+	// publishes vehicle_rates_setpoint whenever attitude control is enabled, armed or not.
+	// The messages stay short: PX4 cuts a log line at 127 characters (log_message_s::text).
 	if (orb_exists(ORB_ID(rate_ctrl_status), 0) == PX4_OK) {
-		return "mc_rate_control is running (rate_ctrl_status is advertised); run 'mc_rate_control stop' first";
+		return "mc_rate_control is running: 'mc_rate_control stop' first";
 	}
 
 	if (orb_exists(ORB_ID(vehicle_torque_setpoint), 0) == PX4_OK) {
-		return "another module publishes vehicle_torque_setpoint; stop it first";
+		return "another module publishes vehicle_torque_setpoint: stop it first";
 	}
 
 	if (!allow_att_control && orb_exists(ORB_ID(vehicle_rates_setpoint), 0) == PX4_OK) {
-		return "mc_att_control is running (vehicle_rates_setpoint is advertised); run 'mc_att_control stop' "
-		       "first, or start with -a to keep it for the Stabilized-mode attitude setpoint";
+		return "mc_att_control is running: 'mc_att_control stop' first, or start -a";
 	}
 
 	return nullptr;
