@@ -229,12 +229,23 @@ def cmd_check(args: argparse.Namespace) -> int:
     if law is not None:
         return _check_law(args, design, law)
     # always run (a bar on stderr while they run, on a terminal), and kept for `generate`
-    results, _ = cached_checks(design, progress=wanted(), refresh=True)
-    return _print_checks(args, design, results)
+    results, _ = cached_checks(design, progress=wanted(), refresh=True,
+                               plant=_plant(args))
+    return _print_checks(args, design, results, plant=getattr(args, "plant", None))
+
+
+def _plant(args: argparse.Namespace):  # noqa: ANN202 - a designer.sim.plants.PlantConfig
+    """The simulator preset ``--plant`` names (None: the design's own motors)."""
+    name = getattr(args, "plant", None)
+    if name is None:
+        return None
+    from designer.sim.run import plant_config
+
+    return plant_config(name)
 
 
 def _print_checks(args: argparse.Namespace, design, results: list,  # noqa: ANN001
-                  law=None) -> int:  # noqa: ANN001
+                  law=None, plant: str | None = None) -> int:  # noqa: ANN001
     """`designer check`'s output (the table or --json) and exit status, for either law."""
     from designer.analysis import has_failure
 
@@ -242,11 +253,14 @@ def _print_checks(args: argparse.Namespace, design, results: list,  # noqa: ANN0
         doc = {"design": design.source, "hash": design.digest()}
         if law is not None:
             doc["law"] = law.name
+        if plant is not None:
+            doc["plant"] = plant
         doc |= {"ok": not has_failure(results), "checks": [r.to_dict() for r in results]}
         print(json.dumps(doc, indent=2))
     else:
         head = f"design: {design.source} ({design.digest()})"
-        print(head if law is None else f"{head}, law {law.name}: {law.title}")
+        head = head if law is None else f"{head}, law {law.name}: {law.title}"
+        print(head if plant is None else f"{head}; plant {plant}")
         print(check_table([r.to_dict() for r in results], output_width(sys.stdout),
                           args.verbose, use_colour(sys.stdout)))
         n_fail = sum(r.verdict == "FAIL" for r in results)
@@ -279,14 +293,15 @@ def _refuse_law_failure(design, law, given: dict, force: bool) -> bool:  # noqa:
     return False
 
 
-def _refuse_on_failure(design, force: bool, use_cache: bool = True) -> bool:
+def _refuse_on_failure(design, force: bool, use_cache: bool = True,  # noqa: ANN001
+                       plant=None) -> bool:  # noqa: ANN001
     """Run the checks (or read them from the check cache, designer.analysis.runner) before
     generating; True when generation must stop."""
     from designer.analysis import has_failure
     from designer.analysis.runner import cached_checks
     from designer.progress import wanted
 
-    results, _ = cached_checks(design, use_cache, wanted())
+    results, _ = cached_checks(design, use_cache, wanted(), plant=plant)
     failed = [r for r in results if r.verdict == "FAIL"]
     for r in failed:
         _err(f"check failed: {r.check}: {r.value} (rule: {r.rule}; fix: {r.fix})")
@@ -333,7 +348,8 @@ def cmd_generate(args: argparse.Namespace) -> int:
     except OutputError as exc:
         _err(str(exc))
         return EXIT_USAGE
-    if law is None and _refuse_on_failure(design, args.ignore_checks, not args.no_cache):
+    if law is None and _refuse_on_failure(design, args.ignore_checks, not args.no_cache,
+                                          _plant(args)):
         return EXIT_FAIL
     try:
         if law is not None:

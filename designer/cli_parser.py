@@ -96,6 +96,17 @@ def _law_option(s: argparse.ArgumentParser, what: str, replaces: bool = True) ->
                    "the file's, else ctsmbaadc)" if replaces else ""))
 
 
+PLANTS = ("rigid", "euler", "ideal-rigid", "sih")  # designer.sim.run.plant_config's presets
+
+
+def _plant_option(s: argparse.ArgumentParser) -> None:
+    s.add_argument("--plant", choices=PLANTS, metavar="NAME",
+                   help="judge the plant-dependent rows (Deployed closed loop, Limit cycle) on "
+                   "this simulator preset, " + ", ".join(PLANTS) + ": its motor lag, gyro "
+                   "filter and delay (and its sensor noise in the Limit cycle row); default: "
+                   "the design's own motor_time_constant, noise-free")
+
+
 def build_parser(handlers: Mapping[str, Callable[[argparse.Namespace], int]]
                  ) -> argparse.ArgumentParser:
     """The argument parser; ``handlers`` maps each command name to the function it runs."""
@@ -136,6 +147,7 @@ def build_parser(handlers: Mapping[str, Callable[[argparse.Namespace], int]]
     s.add_argument("--json", action="store_true", help="machine-readable output")
     s.add_argument("-v", "--verbose", action="store_true",
                    help="also every check's rule (and fix) in the table")
+    _plant_option(s)
     _law_option(s, "the law checked")
     s.set_defaults(func=handlers["check"])
 
@@ -167,6 +179,7 @@ def build_parser(handlers: Mapping[str, Callable[[argparse.Namespace], int]]
     s.add_argument("--force", action="store_true",
                    help="also replace generated files that were edited by hand (a file "
                    "designer did not write is never touched)")
+    _plant_option(s)
     _law_option(s, "the law generated")
     s.set_defaults(func=handlers["generate"])
 

@@ -18,6 +18,7 @@ from designer.analysis.px4_names import check_px4_names
 from designer.analysis.reaching import check_reaching
 from designer.analysis.result import CheckResult, Verdict
 from designer.design import Design
+from designer.sim.plants import PlantConfig
 
 CHECKS: tuple[Callable[[Design], CheckResult], ...] = (
     check_lemma1,
@@ -49,12 +50,18 @@ _NEEDS = {
 }
 
 
+# the rows that depend on the plant flown: given ``plant`` (designer check --plant), they
+# judge the design on that plant's motor lag, filters and delay (and noise, where they model it)
+PLANT_ROWS = (check_deployed, check_limit_cycle)
+
+
 def run_checks(design: Design,
                on_check: Callable[[Callable[[Design], CheckResult]], None] | None = None,
-               ) -> list[CheckResult]:
+               plant: PlantConfig | None = None) -> list[CheckResult]:
     """Every check, in order.  A closed-loop check is skipped (FAIL, said so) when a condition
     it relies on fails, since the simulation would be meaningless.  ``on_check(check)`` is
-    called before each check (a progress bar)."""
+    called before each check (a progress bar); ``plant``: the plant the rows of
+    :data:`PLANT_ROWS` judge the design on (None: the design's own motors, noise-free)."""
     results = []
     for check in CHECKS:
         if on_check is not None:
@@ -68,7 +75,8 @@ def run_checks(design: Design,
                     f"runs only on designs that pass {', '.join(needs)}",
                     "fix the failures above first"))
                 continue
-        results.append(check(design))
+        results.append(check(design, plant) if plant is not None and check in PLANT_ROWS
+                       else check(design))
     return results
 
 

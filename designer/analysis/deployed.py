@@ -48,9 +48,16 @@ CYCLE_TORQUE_FRACTION = 0.05
 CYCLE_ATTITUDE_DEG = 0.1
 
 
-def _rule(design: Design) -> str:
-    return (f"generated f32 C with its filter, rigid plant, {design.loop.rate_hz:g} Hz, motors "
-            f"{design.vehicle.motor_time_constant * 1e3:g} ms, 1-sample delay: [20, -20, 15] deg "
+def _rule(design: Design, plant: PlantConfig | None = None) -> str:
+    if plant is None:
+        where = (f"rigid plant, {design.loop.rate_hz:g} Hz, motors "
+                 f"{design.vehicle.motor_time_constant * 1e3:g} ms, 1-sample delay")
+    else:
+        where = (f"the given plant noise-free, {design.loop.rate_hz:g} Hz, motors "
+                 f"{float(np.mean(plant.motor_tau_up)) * 1e3:g}/"
+                 f"{float(np.mean(plant.motor_tau_down)) * 1e3:g} ms, "
+                 f"{plant.att_delay}-sample delay")
+    return (f"generated f32 C with its filter, {where}: [20, -20, 15] deg "
             f"settles within {SETTLE_DEG:g} deg; hover limit cycle <= "
             f"{CYCLE_TORQUE_FRACTION:.0%} torque_max and {CYCLE_ATTITUDE_DEG:g} deg (WARN)")
 
@@ -86,15 +93,17 @@ def float32_overflows(design: Design) -> list[tuple[str, str]]:
     return out
 
 
-def check_deployed(design: Design) -> CheckResult:
+def check_deployed(design: Design, plant: PlantConfig | None = None) -> CheckResult:
     """Deployed closed loop: the generated f32 C with its set-point filter on the rigid plant with
     the design's `motor_time_constant`, one-sample delay, loop rate: must settle; WARN on a
     hover limit cycle above 5 % of `torque_max` or 0.1 deg (the paper design WARNs: yaw 9.2 Hz
     at 20 ms motors; the SIH design with 50 ms motors: yaw 4.36 Hz, as its SIH flight)."""
-    rule = _rule(design)
+    rule = _rule(design, plant)
     tau = design.vehicle.motor_time_constant
     cfg = PlantConfig(motor_tau_up=tau, motor_tau_down=tau, gyro_noise=0.0, att_noise=0.0,
                       att_delay=1)
+    if plant is not None:  # that plant's motors, filters and delay; noise-free, so that a
+        cfg = replace(plant, gyro_noise=0.0, att_noise=0.0)  # cycle is the loop's own
     overflows = float32_overflows(design)
     if overflows:
         return CheckResult(NAME, Verdict.FAIL,

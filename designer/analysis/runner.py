@@ -24,6 +24,7 @@ from designer.analysis.result import CheckResult, Verdict
 from designer.codegen import render
 from designer.design import Design
 from designer.progress import Steps
+from designer.sim.plants import PlantConfig
 
 
 def check_label(check: Callable) -> str:
@@ -31,17 +32,24 @@ def check_label(check: Callable) -> str:
     return check.__name__.removeprefix("check_").replace("_", " ")
 
 
-def run_checks(design: Design, enabled: bool) -> list[CheckResult]:
-    """:func:`designer.analysis.run_checks` with a bar over the checks when ``enabled``."""
+def run_checks(design: Design, enabled: bool,
+               plant: PlantConfig | None = None) -> list[CheckResult]:
+    """:func:`designer.analysis.run_checks` with a bar over the checks when ``enabled``
+    (``plant``: the plant of its plant-dependent rows)."""
+    extra = {} if plant is None else {"plant": plant}  # (a stand-in may not take plant)
     if not enabled:
-        return analysis.run_checks(design)
+        return analysis.run_checks(design, **extra)
     with Steps(len(analysis.CHECKS), "checks", enabled) as bar:
-        return analysis.run_checks(design, on_check=lambda check: bar.start(check_label(check)))
+        return analysis.run_checks(design, on_check=lambda check: bar.start(check_label(check)),
+                                   **extra)
 
 
-def check_key(design: Design) -> str:
-    """The cache key of ``design``'s check results (see the module docstring)."""
-    return cache.entry_key({"design": design.to_dict(), "generator": render.GENERATOR_VERSION})
+def check_key(design: Design, plant: PlantConfig | None = None) -> str:
+    """The cache key of ``design``'s check results (see the module docstring), on ``plant``."""
+    doc: dict = {"design": design.to_dict(), "generator": render.GENERATOR_VERSION}
+    if plant is not None:
+        doc["plant"] = repr(plant)
+    return cache.entry_key(doc)
 
 
 def checks_dir() -> Path:
@@ -63,17 +71,19 @@ def _write(path: Path, design: Design, rows: list[CheckResult]) -> None:
 
 
 def cached_checks(design: Design, use_cache: bool = True, progress: bool = False,
-                  refresh: bool = False) -> tuple[list[CheckResult], bool]:
+                  refresh: bool = False, plant: PlantConfig | None = None,
+                  ) -> tuple[list[CheckResult], bool]:
     """(the rows of ``run_checks(design)``, whether they came from the cache); ``progress``:
     a bar on stderr while the checks run (see :mod:`designer.progress`); ``refresh``: run
     them whatever the cache holds and keep the rows (``designer check``, which always runs
-    them, so that a ``generate`` after it reads them)."""
+    them, so that a ``generate`` after it reads them); ``plant``: the plant of the
+    plant-dependent rows (``--plant``; None: the design's own motors), part of the key."""
     if not use_cache:
-        return run_checks(design, progress), False
-    path = checks_dir() / f"{check_key(design)}.json"
+        return run_checks(design, progress, plant), False
+    path = checks_dir() / f"{check_key(design, plant)}.json"
     rows = None if refresh else _read(path)  # None when missing or malformed
     if rows is not None:
         return rows, True
-    rows = run_checks(design, progress)
+    rows = run_checks(design, progress, plant)
     _write(path, design, rows)
     return rows, False
