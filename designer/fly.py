@@ -51,6 +51,21 @@ DEG = math.pi / 180.0
 EARTH_RADIUS = 6371000.0  # m, for the 5 m reposition
 
 
+# MAV_RESULT values an older pymavlink names MAV_RESULT_ENUM_END or not at all
+MAV_RESULT_NAMES = {6: "MAV_RESULT_CANCELLED", 7: "MAV_RESULT_COMMAND_LONG_ONLY",
+                    8: "MAV_RESULT_COMMAND_INT_ONLY", 9: "MAV_RESULT_UNSUPPORTED_MAV_FRAME",
+                    10: "MAV_RESULT_PERMISSION_DENIED"}
+
+
+def result_name(result: int) -> str:
+    """MAV_RESULT's name of ``result`` (the number itself if unknown)."""
+    if result in MAV_RESULT_NAMES:
+        return MAV_RESULT_NAMES[result]
+    entry = _mavutil().mavlink.enums["MAV_RESULT"].get(result)
+    return entry.name if entry is not None and not entry.name.endswith("ENUM_END") \
+        else f"MAV_RESULT {result}"
+
+
 class FlyError(RuntimeError):
     """The flight cannot go on; the message says what did not answer or what was wrong."""
 
@@ -126,6 +141,25 @@ def euler_to_quat(roll: float, pitch: float, yaw: float) -> tuple[float, float, 
     cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
     return (cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
             cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy)
+
+
+_LOG_PREFIX = re.compile(r"^(?:(?:INFO|WARN|ERROR|DEBUG|PANIC)\s+\[[^\]]*\]\s*)?")
+
+
+def status_lines(out: str) -> list[str]:
+    """The lines of a shell answer without PX4's ``INFO  [module] `` log prefix (a module's
+    ``status`` prints through PX4_INFO, so every line has it)."""
+    return [_LOG_PREFIX.sub("", ln.strip(), count=1) for ln in out.splitlines()]
+
+
+def module_state(out: str) -> str | None:
+    """The word after ``state:`` in a generated module's ``status`` (``active``,
+    ``inactive``, ...), None without a state line."""
+    for ln in status_lines(out):
+        m = re.match(r"state:\s*([A-Za-z_]+)", ln)
+        if m:
+            return m.group(1)
+    return None
 
 
 def wrap(angle: float) -> float:
@@ -335,9 +369,7 @@ class Link:
         if result is None:
             raise FlyError(f"{what}: no COMMAND_ACK within {self.timeout:g} s{self._recent()}")
         if result not in (self.mavlink.MAV_RESULT_ACCEPTED, self.mavlink.MAV_RESULT_IN_PROGRESS):
-            name = self.mavlink.enums["MAV_RESULT"].get(result)
-            raise FlyError(f"{what}: PX4 answered {name.name if name else result}"
-                           f"{self._recent()}")
+            raise FlyError(f"{what}: PX4 answered {result_name(result)}{self._recent()}")
 
     def param(self, name: str) -> float | int:
         """The vehicle's value of parameter ``name`` (FlyError if unknown or unanswered)."""
@@ -479,6 +511,17 @@ class Flight:
         self.z_int = 0.0
         self.sp_times: list[float] = []
         self.started = time.time()
+        self.shell_logs: list[str] = []  # the logger's files named by `logger status`
+
+    def logger_file(self) -> None:
+        """Note the file the logger writes, from ``logger status`` (the ``[logger] <file>``
+        message is sent when the file opens: at PX4's boot in SITL, before we listen)."""
+        out = self.link.shell("logger status")
+        for ln in status_lines(out or ""):
+            if ln.startswith("Log file:"):
+                name = ln[len("Log file:"):].strip()
+                if name and name not in self.shell_logs:
+                    self.shell_logs.append(name)
 
     def hold(self, seconds: float) -> None:
         self.link.spin(lambda: False, seconds * self.o.time_scale)
@@ -510,6 +553,7 @@ class Flight:
             self.say(f"fly: {exc}; hover thrust 0.5 assumed")
         if o.params_file:
             self._compare_params(read_params_file(o.params_file))
+        self.logger_file()
 
     def _check_shell(self, command: str, stock: bool) -> None:
         out = self.link.shell(command)
@@ -520,11 +564,12 @@ class Flight:
             what = "PX4's mc_rate_control" if stock else self.o.module
             raise FlyError(f"{what} is not running (`{command}`: not running)")
         if not stock:
-            geometry = [ln.strip() for ln in out.splitlines() if "allocator geometry" in ln]
+            lines = status_lines(out)
+            geometry = [ln for ln in lines if ln.startswith("allocator geometry")]
             if geometry and "differ" in geometry[0]:
                 self.say(f"fly: WARNING {geometry[0]}: CA_ROTOR* are not the design's (use "
                          "the generated sih/airframe lines)")
-            if not any(ln.strip().startswith("state:") for ln in out.splitlines()):
+            if module_state(out) is None:
                 raise FlyError(f"`{command}` printed no state line: is {self.o.module} a "
                                f"designer module? It said: {out.strip()[:200]}")
         self.say(f"fly: `{command}`: running")
@@ -570,6 +615,7 @@ class Flight:
                 self._emergency_land()
             raise
         self.hold(SETTLE)
+        self.logger_file()
         return self.ulogs(before)
 
     def takeoff(self) -> None:
@@ -584,10 +630,11 @@ class Flight:
         link.wait(lambda: link.s.local.z <= z_top + 0.5 and link.mode()
                   == (PX4_MAIN["AUTO"], AUTO_SUB["LOITER"]), max(self.o.timeout, 60.0),
                   f"takeoff to {TAKEOFF_ALT:g} m and Hold")
-        self.say(f"fly: airborne at {-link.s.local.z:.1f} m")
+        self.say(f"fly: airborne, {z_top + TAKEOFF_ALT - link.s.local.z:.1f} m above the "
+                 "take-off point")
         if self.o.module != STOCK:
             out = link.shell(f"{self.o.module} status")
-            if out is not None and "state: active" not in out:
+            if out is not None and module_state(out) != "active":
                 raise FlyError(f"{self.o.module} is not the controller flying: its status "
                                f"says {out.strip()[:200]!r}")
 
@@ -648,7 +695,8 @@ class Flight:
         lat = g.lat + round(5.0 / EARTH_RADIUS / DEG * 1e7)
         yaw = wrap(yaw0 + math.pi / 2)  # radians: PX4 main reads param 4 so (docs/px4.md)
         self.say(f"fly: 5 m north, yaw {yaw0 / DEG:.1f} -> {yaw / DEG:.1f} deg")
-        link.command_int(m.MAV_CMD_DO_REPOSITION, m.MAV_FRAME_GLOBAL,
+        # PX4 takes COMMAND_INT in MAV_FRAME_GLOBAL_INT only (else UNSUPPORTED_MAV_FRAME); z AMSL
+        link.command_int(m.MAV_CMD_DO_REPOSITION, m.MAV_FRAME_GLOBAL_INT,
                          (-1.0, m.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE, 0.0, yaw),
                          lat, g.lon, g.alt / 1000.0, what="reposition")
         link.wait(lambda: abs(link.s.local.x - x0 - 5.0) < 0.3
@@ -676,6 +724,8 @@ class Flight:
     def ulogs(self, before: dict[int, tuple[int, int]] | None) -> list[str]:
         """The names of the ULog files this flight produced, as far as PX4 tells them."""
         out = [f"{name} (logger)" for name in self.link.s.ulogs]
+        out += [f"{name} (logger status)" for name in self.shell_logs
+                if name not in self.link.s.ulogs]
         after = self.link.log_list()
         if after is not None:
             for i, (t_utc, size) in sorted(after.items()):

@@ -30,8 +30,17 @@ from designer.sim.scenarios import BUILTIN  # noqa: E402
 mavutil.set_dialect("common")
 M = mavutil.mavlink
 SCALE = "0.05"  # --time-scale of the flights: every hold and experiment 20x shorter
-STATUS = ("state: inactive; core ctsm_f32, design hash f7dfca8e045c75b5, api main\n"
-          "allocator geometry: CA_ROTOR* match the design's X quad\npxh> ")
+# as PX4 main's shell prints a generated module's status: every line through PX4_INFO
+STATUS = ("INFO  [ctsm_att_control] state: inactive; core ctsm_f32, design hash "
+          "f7dfca8e045c75b5, api main\n"
+          "INFO  [ctsm_att_control] armed: 0, attitude control: 1, rate control: 1, landed: 1\n"
+          "INFO  [ctsm_att_control] allocator geometry: CA_ROTOR* match the design's X quad\n"
+          "ctsm_att_control: cycle: 3814 events, 0us elapsed, 0.00us avg, min 0us max 0us "
+          "0.000us rms\npxh> ")
+LOGGER_ON = ("INFO  [logger] Running in mode: all\nINFO  [logger] Full File Logging Running:\n"
+             "INFO  [logger] Log file: ./log/2026-01-01/00_00_00.ulg\n"
+             "INFO  [logger] Wrote 5.68 MiB (avg 265.00 KiB/s)\npxh> ")
+LOGGER_OFF = "INFO  [logger] Running in mode: all\nINFO  [logger] Not logging\npxh> "
 ACTIVE = STATUS.replace("state: inactive", "state: active")
 
 
@@ -47,7 +56,8 @@ class FakePX4(threading.Thread):
     def __init__(self, port: int, *, answer: bool = True, shell: bool = True,
                  params: dict | None = None, reject: dict | None = None,
                  status: str | None = STATUS, leave_offboard_after: float | None = None,
-                 active: bool = True, boot_log: bool = False, log_dir=None):
+                 active: bool = True, boot_log: bool = False, log_dir=None,
+                 ground_z: float = 0.0):
         super().__init__(daemon=True)
         self.conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=1,
                                                source_component=1, dialect="common")
@@ -58,7 +68,10 @@ class FakePX4(threading.Thread):
         self.params = {"CTSM_EN": (1, 6), "SDLOG_PROFILE": (131, 6), "MPC_THR_HOVER": (0.5, 9)}
         self.params.update(params or {})
         self.mode, self.armed = (4, 3), False  # AUTO.LOITER on the ground
-        self.x, self.z, self.yaw, self.roll, self.pitch = 0.0, 0.0, 0.3, 0.0, 0.0
+        self.landed = False  # True after the flight's landing (the boot log closed)
+        # ground_z: the local z on the ground (PX4's EKF starts off the origin)
+        self.ground_z = ground_z
+        self.x, self.z, self.yaw, self.roll, self.pitch = 0.0, ground_z, 0.3, 0.0, 0.0
         self.lat, self.lon, self.alt = 473977420, 85455940, 488.0
         self.logs = [(1767225600, 1_000_000)]
         self.events: list[tuple[float, object]] = []
@@ -67,6 +80,7 @@ class FakePX4(threading.Thread):
         self.param_sets: list[tuple[str, float]] = []
         self.shell_lines: list[str] = []
         self.mode_log: list[tuple[float, tuple[int, int]]] = []
+        self.frames: list[tuple[int, int]] = []  # (command, frame) of each COMMAND_INT
         self._buf = b""
         self._quit = threading.Event()
         self._offboard_since: float | None = None
@@ -113,14 +127,14 @@ class FakePX4(threading.Thread):
             self.set_mode((4, 2))
 
             def up():
-                self.z = -(p[6] - self.alt)
+                self.z = self.ground_z - (p[6] - self.alt)
                 self.set_mode((4, 3))
             self._later(0.2, up)
         elif cmd == M.MAV_CMD_NAV_LAND:
             self.set_mode((4, 6))
 
             def down():
-                self.z, self.armed = 0.0, False
+                self.z, self.armed, self.landed = self.ground_z, False, True
                 t_utc, size = self.logs[-1]
                 self.logs[-1] = (t_utc, size + 2_000_000)  # written during the flight
                 if self.log_dir is not None:
@@ -148,6 +162,9 @@ class FakePX4(threading.Thread):
                 name = cmd[:-len(" status")]
                 if name == "ctsm_att_control" and self.status is not None:
                     out = ACTIVE if self.armed and self.active else self.status
+                elif name == "logger":  # SITL logs from boot (or arming) to disarm
+                    out = LOGGER_ON if self.armed or (self.boot_log and not self.landed) \
+                        else LOGGER_OFF
                 elif name == "mc_rate_control":
                     out = "INFO  [mc_rate_control] Running\npxh> "
                 elif name.endswith("_att_control"):
@@ -177,6 +194,11 @@ class FakePX4(threading.Thread):
             self._command(msg.command, (msg.param1, msg.param2, msg.param3, msg.param4,
                                         msg.param5, msg.param6, msg.param7))
         elif kind == "COMMAND_INT":
+            self.frames.append((msg.command, msg.frame))
+            if msg.frame != M.MAV_FRAME_GLOBAL_INT:  # PX4 main: "frame invalid for command"
+                self.commands.append((time.monotonic(), msg.command, ()))
+                self._ack(msg.command, 9)  # MAV_RESULT_UNSUPPORTED_MAV_FRAME
+                return
             self._command(msg.command, (msg.param1, msg.param2, msg.param3, msg.param4,
                                         msg.x, msg.y, msg.z))
         elif kind == "PARAM_REQUEST_READ":
@@ -372,6 +394,41 @@ def test_mission(px4, capsys):
     north = (p[4] - fake.lat) * 1e-7 * math.pi / 180 * 6371000.0
     assert north == pytest.approx(5.0, abs=0.02) and p[5] == fake.lon
     assert not fake.setpoints  # no offboard in the mission
+    # PX4 main takes COMMAND_INT in MAV_FRAME_GLOBAL_INT only (UNSUPPORTED_MAV_FRAME else)
+    assert fake.frames == [(M.MAV_CMD_DO_REPOSITION, M.MAV_FRAME_GLOBAL_INT)]
+
+
+def test_px4s_refusal_of_a_frame_is_named():
+    """pymavlink 2.4 calls MAV_RESULT 9 MAV_RESULT_ENUM_END: PX4 main's answer to a
+    COMMAND_INT in another frame than GLOBAL_INT must be named as what it is."""
+    assert fly.result_name(9) == "MAV_RESULT_UNSUPPORTED_MAV_FRAME"
+    assert fly.result_name(M.MAV_RESULT_DENIED) == "MAV_RESULT_DENIED"
+    assert fly.result_name(77) == "MAV_RESULT 77"
+
+
+def test_refused_reposition_lands_and_names_the_result(px4, capsys):
+    fake, url = px4(reject={M.MAV_CMD_DO_REPOSITION: 9})
+    code, out, err = flown(fake, url, "mission", capsys)
+    assert code == 1 and "reposition: PX4 answered MAV_RESULT_UNSUPPORTED_MAV_FRAME" in err, err
+    assert commands(fake)[-1] == M.MAV_CMD_NAV_LAND and "landing after the error" in out
+
+
+def test_takeoff_height_from_the_ground_not_the_origin(px4, capsys):
+    """PX4's EKF puts the vehicle on the ground off z = 0 after boot (0.7 m in SITL): the
+    height is said from the take-off point, and the takeoff waited for 5 m above it."""
+    fake, url = px4(ground_z=0.7)
+    code, out, err = flown(fake, url, "stabilisation", capsys)
+    assert code == 0, err
+    assert "fly: airborne, 5.0 m above the take-off point" in out
+
+
+def test_module_status_as_px4_prints_it():
+    """The real `status` lines carry PX4's `INFO  [module] ` prefix (PX4 SITL main)."""
+    assert fly.module_state(STATUS) == "inactive"
+    assert fly.module_state(STATUS.replace("state: inactive", "state: active")) == "active"
+    assert fly.module_state("state: active; core x\n") == "active"  # without the prefix
+    assert fly.module_state("INFO  [ctsm_att_control] not running\npxh> ") is None
+    assert "allocator geometry: CA_ROTOR* match the design's X quad" in fly.status_lines(STATUS)
 
 
 # ----------------------------------------------------------------------------- refusals
@@ -400,7 +457,8 @@ def test_stock_controllers(px4, capsys):
     fake, url = px4()
     code, out, err = flown(fake, url, "mission", capsys, "--module", "stock")
     assert code == 0, err
-    assert fake.shell_lines == ["mc_rate_control status"]  # no <P>_EN, no status in flight
+    # no <P>_EN, no module status in flight; the logger's file before and after
+    assert fake.shell_lines == ["mc_rate_control status", "logger status", "logger status"]
 
 
 def test_a_module_that_is_not_flying_is_caught_in_the_hover(px4, capsys):
@@ -421,6 +479,9 @@ def test_the_log_written_from_boot_and_the_log_folder(px4, capsys, tmp_path):
     assert "log id 0: 2026-01-01 00:00:00 UTC, 3.0 MB (LOG_ENTRY)" in out  # it grew
     assert str(tmp_path / "00_00_00.ulg") in out and "old.ulg" not in out
     assert "(logger)" not in out
+    # the logger's message went out at boot, before the driver listened: `logger status`
+    # names the file (real SITL: SDLOG_MODE 1, the file from boot to disarm)
+    assert "./log/2026-01-01/00_00_00.ulg (logger status)" in out
 
 
 def test_without_a_shell_the_parameter_check_still_runs(px4, capsys):
