@@ -32,7 +32,7 @@ from designer.laws.px4_cascade import (
     full_differential_torque,
     quat_between,
 )
-from designer.laws.tc import EXP_RANGE, ITERATIONS, implicit_step
+from designer.laws.tc import ITERATIONS, implicit_step
 from designer.sim import controllers as ctl
 from designer.sim.controllers import tc_implicit
 from designer.sim.plants import Allocation, Measurement
@@ -462,18 +462,34 @@ def test_tc_implicit_root_against_tc_implicit_and_the_exact_solution() -> None:
     assert exact_checked > 500 and min(regimes.values()) > 100, regimes
 
 
+def _newton_bound(p: tuple[float, ...], C: float, steps: int) -> float:
+    """implicit_step's docstring bound on t / t* - 1 after ``steps`` Newton steps: the start
+    within 1 / lam of t* (sum lam^p_i = 1, p_i the terms' least elasticities), then
+    eps' <= phi_C(eps) = eps - ((1 + eps)^(C+1) - 1) / ((C + 1) (1 + eps)^C)."""
+    mpmath.mp.dps = 80
+    lam = mpmath.findroot(lambda x: sum(x ** mpmath.mpf(q) for q in p) - 1, 0.5)
+    eps, c = 1 / lam - 1, mpmath.mpf(C)
+    for _ in range(steps):
+        eps = eps - ((1 + eps) ** (c + 1) - 1) / ((c + 1) * (1 + eps) ** c)
+    return float(eps)
+
+
 def test_tc_implicit_root_needs_its_iterations() -> None:
-    """Fewer halvings than ITERATIONS leave d (and a) visibly off the exact root: the count
-    is what the bound needs, not a margin."""
-    assert EXP_RANGE * 2.0 ** -(ITERATIONS + 1) * math.log(2.0) < EPS / 8
+    """ITERATIONS Newton steps bring the docstring's worst cases (A and B: elasticities 1,
+    3/2, 3 and C = 2; C: 1, 3, 3 and C = 3.5, or 3/2, 3, 3 and C = 4) below 1e-22 of t*, one
+    fewer does not (the count is what the bound needs, not a margin); and fewer steps leave a
+    visibly off the exact root."""
+    cases = (((1.0, 1.5, 3.0), 2.0), ((1.0, 3.0, 3.0), 3.5), ((1.5, 3.0, 3.0), 4.0))
+    assert max(_newton_bound(p, C, ITERATIONS) for p, C in cases) < 1e-22
+    assert max(_newton_bound(p, C, ITERATIONS - 1) for p, C in cases) > 1e-12
     syms = [ca.SX.sym(s) for s in ("x1", "x2", "v", "h", "k1", "k2", "k3", "k4")]
-    f = ca.Function("tc", syms, [ca.vertcat(*implicit_step(CasadiOps, *syms, iterations=40))])
+    f = ca.Function("tc", syms, [ca.vertcat(*implicit_step(CasadiOps, *syms, iterations=3))])
     L = 20.0**3
     k = [25.0 * L ** (2 / 3), 15.0 * L**0.5, 2.3 * L, 1.1 * L]
     res = tc_implicit(0.3, 2.0, 5.0, 0.0025, *k)
     assert _regime(res) != "D"
-    a40 = float(np.array(f(0.3, 2.0, 5.0, 0.0025, *k))[0, 0])
-    assert abs(a40 - res[0]) > 1e-9
+    a3 = float(np.array(f(0.3, 2.0, 5.0, 0.0025, *k))[0, 0])
+    assert abs(a3 - res[0]) > 1e-3
 
 
 # ----------------------------------------------------------------------------- sympy

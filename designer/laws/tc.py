@@ -40,11 +40,9 @@ from designer.parameters import Param
 
 COEF = (25.0, 15.0, 2.3, 1.1)  # c1..c4 (designer.sim.controllers.TC_COEF)
 
-# implicit_step's root search: ITERATIONS halvings of the exponent s in d = D 2^-s, s in
-# [0, EXP_RANGE]; the exponent's bracket ends EXP_RANGE 2^-ITERATIONS wide, so d (the root's
-# distance to its breakpoint) is known to EXP_RANGE 2^-(ITERATIONS+1) ln 2 = 2.1e-17 relative.
-ITERATIONS = 64
-EXP_RANGE = 1100.0  # D 2^-1100 is below the smallest double for any D < 2^26
+# implicit_step's root search: ITERATIONS Newton steps in t, d = t^3 / hz, from an upper bound
+# within a factor 1.97 of the root (see implicit_step's docstring for the proof and the bound)
+ITERATIONS = 7
 
 _STATE = Layout((("v", 3, "integrator v of the twisting term (rad/s^2)"),))
 _OUTPUTS = Layout(TORQUE_OUTPUTS)
@@ -138,31 +136,51 @@ def implicit_step(B: Any, x1: Any, x2: Any, v: Any, h: Any, k1: Any, k2: Any, k3
     right of both (B), between them (C), or on a breakpoint (D, where the Sign values are the
     residual's projection onto [-1, 1], closed form).
 
-    In A, B and C the root is found by a fixed search: it lies at y2 = bp + sigma d, d in
-    (0, D], from a breakpoint bp (A: the lower one, D = G(bp-) - c; B: the upper one, D =
-    c - G(bp+); C: the nearer one, told by G at the midpoint, D half their distance) -- the
-    bracket is proven as G's slope is >= 1 -- and d = D 2^-s is found by ``iterations``
-    halvings of s in [0, EXP_RANGE] (64 by default, ITERATIONS).  Where bp = b1, y1 = sigma
-    h d is computed from d itself, not as x1 + h y2 (which cancels).
+    **Root (A, B, C)**: y2 = bp + sigma d, d in (0, W], from a breakpoint bp (A: the lower
+    one, B: the upper one, C: the nearer one, told by G at the midpoint, W half their
+    distance; in A and B, W = R) where F(d) = sigma (G(bp + sigma d) - c) rises from -R < 0
+    with slope >= 1.  d = t^3 / hz (hz = h where bp = b1, so y1 = sigma t^3 and the cube
+    root is t itself; hz = 1 where bp = 0): in t the term singular at bp becomes h k1 t or
+    h k2 t^1.5, and F(t) is **convex** on [0, W^(1/3)]: each term f has f(0) = 0 and
+    t f''/f' <= C, C = 2 in A and B (t^3: 2, t: 0, t^1.5: 1/2, the other breakpoint's term
+    (e + q d)^p: 2 + 3(p - 1) q d / (e + q d) <= 2), C = 2 + 3(1 - p) d / (2W - d) <= 4 in C
+    (that term is then (e - q d)^p, p = 1/2 or 1/3, its breakpoint at d = 2W).  Each term's
+    elasticity t f'/f is >= 1 (t), 3/2 (t^1.5), 3 p (away from its breakpoint), 3 (t^3; the
+    term toward its breakpoint), so t0 = min over the terms of where that term alone reaches
+    R (and W^(1/3)), closed forms under one cube root, is >= t* and <= t* / lam, lam the root
+    of sum lam^p_i = 1: lam = 0.5076 (p = 1, 3/2, 3: ratio 1.97), 0.590 (1, 3, 3), 0.630
+    (3/2, 3, 3).  Newton from t0 then stays in [t*, t0] (convex: never passes the root, the
+    step clamped to [0, t0] all the same) and, as F'(s) / F'(t) >= (s / t)^C for s <= t,
+    eps = t / t* - 1 obeys eps' <= phi_C(eps) = eps - ((1 + eps)^(C+1) - 1) /
+    ((C + 1)(1 + eps)^C) (about C/2 eps^2): from 0.97 (C = 2): 0.40, 0.10, 9.3e-3, 8.6e-5,
+    7.4e-9, 5.5e-17, 3.0e-33; from 0.70 (C = 3.5): ..., 4.3e-12, 3.2e-23; from 0.59 (C = 4):
+    ..., 2.8e-12, 1.6e-23.  Where bp = b1, y1 = sigma t^3 is computed from t itself, not as
+    x1 + h y2 (which cancels).
 
-    **Error bound** (64 iterations): d is within EXP_RANGE 2^-65 ln 2 = 2.1e-17 of its true
-    value relative (plus the rounding of 2^-s; d* below D 2^-1100, i.e. none for D < 2^26
-    since no double is that small, is returned as D 2^-1100), so y1 (and y2 near 0) to a
-    relative 2.1e-17, and each term of a to within a few rounding errors of its size.  Cases
-    and breakpoint values (D) are tc_implicit's, operation for operation, hence s1, s2 and w
-    exactly.  tc_implicit forms y1 = x1 + h y2 after its root, which cancels near y1 = 0: its
-    a is off the exact solution by up to a few k1 (eps |x1|)^(1/3) there (measured: 1e-6 of
-    |a|), this step's by a few rounding errors of its terms (measured: 5e-16 of their sum
-    against 60-digit solutions; tests/test_laws_symbolic.py).
+    **Error bound** (7 iterations, ITERATIONS): before rounding t is within 3.2e-23 of t*
+    relative, so d (y1, and y2 near 0) within 1e-22 relative: the returned root is limited
+    by the rounding of F alone (as a bisection to the last bit is), and each term of a is
+    within a few rounding errors of its size.  Cases and breakpoint values (R) are
+    tc_implicit's, operation for operation, hence s1, s2 and w exactly.  tc_implicit forms
+    y1 = x1 + h y2 after its root, which cancels near y1 = 0: its a is off the exact solution
+    by up to a few k1 (eps |x1|)^(1/3) there (measured: 1e-6 of |a|), this step's by a few
+    rounding errors of its terms (tests/test_laws_symbolic.py, against 60-digit solutions).
 
     Returns (a, w, y1, y2, s1, s2).  Every branch is computed and selected (``select``), all
-    of them finite for finite inputs with h, k3, k4 > 0.
+    of them finite for finite inputs with h, k1, k2, k3, k4 > 0.  Libm calls per axis:
+    3 + iterations cube roots (powers 1/3), 4 + iterations square roots.
     """
     c = x2 + h * v
     a3, a4 = h * h * k3, h * h * k4
     b1 = -x1 / h
     neg = B.gt(0.0, b1)  # b1 < 0: the breakpoints are (b1, 0), else (0, b1)
     lo_b, hi_b = select(neg, b1, 0.0), select(neg, 0.0, b1)
+    # Phi at the breakpoints, tc_implicit's operations: at b1 the cube root term is 0, at 0
+    # the square root term is
+    u1 = _cbrt_sig(B, x1)
+    rb1 = B.sqrt(B.fabs(b1))
+    phi_b1 = b1 + h * k2 * (B.sign(b1) * rb1)
+    phi_0 = h * k1 * u1
 
     def side_values(yb: Any, side: float) -> tuple[Any, Any, Any]:
         """Sign values just beside breakpoint yb (side -1 left, +1 right) and whether yb is
@@ -172,13 +190,13 @@ def implicit_step(B: Any, x1: Any, x2: Any, v: Any, h: Any, k1: Any, k2: Any, k3
         s2 = select(at0, side, _pm(B, B.gt(yb, 0.0)))
         return s1, s2, at1
 
-    def phi_at(yb: Any, at1: Any) -> Any:
-        return _phi(B, yb, select(at1, 0.0, x1 + h * yb), h, k1, k2)
+    def phi_at(at1: Any) -> Any:
+        return select(at1, phi_b1, phi_0)
 
     lim = []
     for yb, side in ((lo_b, -1.0), (lo_b, 1.0), (hi_b, -1.0), (hi_b, 1.0)):
         s1, s2, at1 = side_values(yb, side)
-        lim.append(phi_at(yb, at1) + a3 * s1 + a4 * s2)
+        lim.append(phi_at(at1) + a3 * s1 + a4 * s2)
 
     m_a = B.gt(lim[0], c)  # left of both: s1 = s2 = -1
     m_b = B.gt(c, lim[3])  # right of both: s1 = s2 = 1
@@ -193,32 +211,58 @@ def implicit_step(B: Any, x1: Any, x2: Any, v: Any, h: Any, k1: Any, k2: Any, k3
     below = B.gt(_phi(B, mid, x1 + h * mid, h, k1, k2) + jump_c - c, 0.0)
     bp_c, sg_c = select(below, lo_b, hi_b), _pm(B, below)
     width_c = select(below, mid - lo_b, hi_b - mid)
+    r_c = select(below, c - lim[1], lim[2] - c)
     bp = m_a * lo_b + m_b * hi_b + m_c * bp_c + m_d * lo_b
     sg = -m_a + m_b + m_c * sg_c + m_d
-    width = m_a * (lim[0] - c) + m_b * (c - lim[3]) + m_c * width_c + m_d
+    res0 = m_a * (lim[0] - c) + m_b * (c - lim[3]) + m_c * r_c + m_d  # R = -F(0+) > 0
+    width = select(m_c, width_c, res0)  # W: d* <= W
     jump = m_a * (-a3 - a4) + m_b * (a3 + a4) + m_c * jump_c
-    bp_is_b1 = eq(B, bp, b1)
+    z1, z2 = eq(B, bp, b1), eq(B, bp, 0.0)  # the cube root / the square root vanishes at bp
+    iz = select(z1, 1.0 / h, 1.0)  # d = t^3 iz
+    ish = select(z1, 1.0 / B.sqrt(h), 1.0)  # sqrt(iz)
 
-    def point(d: Any) -> tuple[Any, Any]:
-        y2 = bp + sg * d
-        return select(bp_is_b1, sg * (h * d), x1 + h * y2), y2
+    # t0: where each term alone reaches R (d-units, the singular cube root in t), and W
+    rho1, rho2 = res0 / (h * k1), res0 / (h * k2)
+    ub = B.fabs(u1)  # |x1|^(1/3): the cube root term's argument at bp = 0
+    sb = select(z2, 0.0, rb1)  # |y2|^(1/2) at bp
+    d2 = select(m_c * (1 - z2),
+                select(B.gt(sb, rho2), rho2 * (2.0 * sb - rho2), width),
+                rho2 * (rho2 + 2.0 * sb))
+    d1 = select(z1, width,
+                select(m_c, select(B.gt(ub, rho1),
+                                   rho1 * (3.0 * ub * ub - 3.0 * ub * rho1 + rho1 * rho1) / h,
+                                   width),
+                       rho1 * (3.0 * ub * ub + 3.0 * ub * rho1 + rho1 * rho1) / h))
+    t_cube = (B.fmin(B.fmin(B.fmin(res0, width), d1), d2) / iz) ** (1.0 / 3.0)
+    t0 = B.fmin(select(z1, rho1, t_cube), t_cube)
 
-    two = B.const(2.0)
-    s_lo, s_hi = 0.0, EXP_RANGE
+    def evaluate(t: Any) -> tuple[Any, Any, Any, Any, Any]:
+        """y1, y2, sig^(1/3)(y1), sig^(1/2)(y2) and F'(t) at t."""
+        t3 = t * t * t
+        y2 = bp + sg * (t3 * iz)
+        y1 = select(z1, sg * t3, x1 + h * y2)
+        r1 = select(z1, t, B.fabs(y1) ** (1.0 / 3.0))
+        q1 = select(z1, sg, B.sign(y1)) * r1
+        s = B.sqrt(select(z2, t, B.fabs(y2)))
+        q2 = select(z2, sg, B.sign(y2)) * select(z2, t * s * ish, s)
+        ddt = 3.0 * t * t * iz
+        slope1 = select(z1, h * k1, h * k1 * h * (t * t * iz) / (r1 * r1 + eq(B, r1, 0.0)))
+        slope2 = select(z2, 1.5 * h * k2 * s * ish, h * k2 * ddt / (2.0 * s + eq(B, s, 0.0)))
+        return y1, y2, q1, q2, ddt + slope1 + slope2
+
+    t = t0
     for _ in range(iterations):
-        s_m = 0.5 * (s_lo + s_hi)
-        y1, y2 = point(width * two ** (-s_m))
-        g = _phi(B, y2, y1, h, k1, k2) + jump - c
-        big = B.gt(sg * g, 0.0)  # d too large
-        s_lo, s_hi = select(big, s_m, s_lo), select(big, s_hi, s_m)
-    y1_r, y2_r = point(width * two ** (-(0.5 * (s_lo + s_hi))))
+        _, y2, q1, q2, fp = evaluate(t)
+        f = sg * (y2 + h * k1 * q1 + h * k2 * q2 + jump - c)
+        t = B.fmin(B.fmax(t - f / (fp + eq(B, fp, 0.0)), 0.0), t0)
+    y1_r, y2_r, q1_r, q2_r, _ = evaluate(t)
     s1_r = -m_a + m_b + m_c * s1_c
     s2_r = -m_a + m_b + m_c * s2_c
 
     # D: on a breakpoint, the Sign values there absorb the residual
     y2_d = select(B.gt(c, lim[1]), hi_b, lo_b)
     at1, at0 = eq(B, y2_d, b1), eq(B, y2_d, 0.0)
-    res = c - phi_at(y2_d, at1)
+    res = c - phi_at(at1)
 
     def proj(x: Any) -> Any:
         return B.fmin(B.fmax(x, -1.0), 1.0)
@@ -235,7 +279,10 @@ def implicit_step(B: Any, x1: Any, x2: Any, v: Any, h: Any, k1: Any, k2: Any, k3
     s1 = select(m_d, s1_d, s1_r)
     s2 = select(m_d, s2_d, s2_r)
     w = v - h * (k3 * s1 + k4 * s2)
-    a = -k1 * _cbrt_sig(B, y1) - k2 * sign_sqrt(B, y2) + w
+    # on a breakpoint y1 is 0 or x1, y2 is b1 or 0: their roots are u1 and sig^(1/2)(b1)
+    q1 = select(m_d, select(at1, 0.0, u1), q1_r)
+    q2 = select(m_d, select(at0, 0.0, B.sign(b1) * rb1), q2_r)
+    a = -k1 * q1 - k2 * q2 + w
     return a, w, y1, y2, s1, s2
 
 
