@@ -722,10 +722,17 @@ class Flight:
             self.say(f"fly: could not command a landing: {exc}")
 
     def ulogs(self, before: dict[int, tuple[int, int]] | None) -> list[str]:
-        """The names of the ULog files this flight produced, as far as PX4 tells them."""
-        out = [f"{name} (logger)" for name in self.link.s.ulogs]
-        out += [f"{name} (logger status)" for name in self.shell_logs
-                if name not in self.link.s.ulogs]
+        """The names of the ULog files this flight produced, as far as PX4 tells them (a name
+        the logger gave, relative to PX4's rootfs, as the file of ``--log-dir`` it is)."""
+        named = [(n, "logger") for n in self.link.s.ulogs]
+        named += [(n, "logger status") for n in self.shell_logs if n not in self.link.s.ulogs]
+        shown: set[Path] = set()
+        out = []
+        for name, source in named:
+            path = self._in_log_dir(name)
+            if path is not None:
+                shown.add(path)
+            out.append(f"{path or name} ({source})")
         after = self.link.log_list()
         if after is not None:
             for i, (t_utc, size) in sorted(after.items()):
@@ -735,11 +742,18 @@ class Flight:
                     stamp = time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime(t_utc))
                     out.append(f"log id {i}: {stamp} UTC, {size / 1e6:.1f} MB (LOG_ENTRY)")
         if self.o.log_dir:
-            start = self.started
             for p in sorted(Path(self.o.log_dir).rglob("*.ulg")):
-                if p.stat().st_mtime >= start:
+                if p.stat().st_mtime >= self.started and p not in shown:
                     out.append(str(p))
         return out
+
+    def _in_log_dir(self, name: str) -> Path | None:
+        """``--log-dir``'s file for the logger's ``./log/<day>/<file>.ulg``, if it is there."""
+        parts = Path(name).parts
+        if not self.o.log_dir or "log" not in parts:
+            return None
+        path = Path(self.o.log_dir).joinpath(*parts[parts.index("log") + 1:])
+        return path if path.is_file() else None
 
 
 def fly(opts: Options, say: Callable[[str], None] = print) -> list[str]:

@@ -137,8 +137,9 @@ class FakePX4(threading.Thread):
                 self.z, self.armed, self.landed = self.ground_z, False, True
                 t_utc, size = self.logs[-1]
                 self.logs[-1] = (t_utc, size + 2_000_000)  # written during the flight
-                if self.log_dir is not None:
-                    (self.log_dir / "00_00_00.ulg").write_bytes(b"ULog")
+                if self.log_dir is not None:  # PX4: <rootfs>/log/<day>/<time>.ulg
+                    (self.log_dir / "2026-01-01").mkdir(exist_ok=True)
+                    (self.log_dir / "2026-01-01" / "00_00_00.ulg").write_bytes(b"ULog")
             self._later(0.2, down)
         elif cmd == M.MAV_CMD_DO_REPOSITION:
             def move():
@@ -477,11 +478,15 @@ def test_the_log_written_from_boot_and_the_log_folder(px4, capsys, tmp_path):
     code, out, err = flown(fake, url, "mission", capsys, "--log-dir", str(tmp_path))
     assert code == 0, err
     assert "log id 0: 2026-01-01 00:00:00 UTC, 3.0 MB (LOG_ENTRY)" in out  # it grew
-    assert str(tmp_path / "00_00_00.ulg") in out and "old.ulg" not in out
-    assert "(logger)" not in out
+    assert "old.ulg" not in out and "(logger)" not in out
     # the logger's message went out at boot, before the driver listened: `logger status`
-    # names the file (real SITL: SDLOG_MODE 1, the file from boot to disarm)
-    assert "./log/2026-01-01/00_00_00.ulg (logger status)" in out
+    # names the file (real SITL: SDLOG_MODE 1, the file from boot to disarm), relative to
+    # PX4's rootfs: said once, as the file of --log-dir
+    path = tmp_path / "2026-01-01" / "00_00_00.ulg"
+    assert f"  {path} (logger status)\n" in out and out.count(str(path)) == 1, out
+    fake, url = px4(boot_log=True)
+    code, out, err = flown(fake, url, "mission", capsys)
+    assert code == 0 and "  ./log/2026-01-01/00_00_00.ulg (logger status)\n" in out, err
 
 
 def test_without_a_shell_the_parameter_check_still_runs(px4, capsys):
