@@ -171,10 +171,13 @@ def implicit_step(B: Any, x1: Any, x2: Any, v: Any, h: Any, k1: Any, k2: Any, k3
     3 + iterations cube roots (powers 1/3), 4 + iterations square roots.
     """
     c = x2 + h * v
+    hk1, hk2 = h * k1, h * k2
     a3, a4 = h * h * k3, h * h * k4
     b1 = -x1 / h
     neg = B.gt(0.0, b1)  # b1 < 0: the breakpoints are (b1, 0), else (0, b1)
+    zb = eq(B, b1, 0.0)  # both at 0 (x1 = 0)
     lo_b, hi_b = select(neg, b1, 0.0), select(neg, 0.0, b1)
+    lo_is_b1, hi_is_b1 = neg + zb, 1 - neg  # and lo_b is 0 unless neg, hi_b unless not
     # Phi at the breakpoints, tc_implicit's operations: at b1 the cube root term is 0, at 0
     # the square root term is
     u1 = _cbrt_sig(B, x1)
@@ -182,47 +185,42 @@ def implicit_step(B: Any, x1: Any, x2: Any, v: Any, h: Any, k1: Any, k2: Any, k3
     phi_b1 = b1 + h * k2 * (B.sign(b1) * rb1)
     phi_0 = h * k1 * u1
 
-    def side_values(yb: Any, side: float) -> tuple[Any, Any, Any]:
-        """Sign values just beside breakpoint yb (side -1 left, +1 right) and whether yb is
-        b1 (then y1 = 0 there)."""
-        at1, at0 = eq(B, yb, b1), eq(B, yb, 0.0)
-        s1 = select(at1, side, _pm(B, B.gt(yb, b1)))
-        s2 = select(at0, side, _pm(B, B.gt(yb, 0.0)))
-        return s1, s2, at1
-
     def phi_at(at1: Any) -> Any:
         return select(at1, phi_b1, phi_0)
 
-    lim = []
-    for yb, side in ((lo_b, -1.0), (lo_b, 1.0), (hi_b, -1.0), (hi_b, 1.0)):
-        s1, s2, at1 = side_values(yb, side)
-        lim.append(phi_at(at1) + a3 * s1 + a4 * s2)
+    # G's limits beside lo_b and hi_b, tc_implicit's (Phi + a3 s1 + a4 s2, the Sign values
+    # there: left of lo_b both -1, right of hi_b both +1; between them s1 = +1 right of b1,
+    # s2 = +1 right of 0)
+    p_lo, p_hi = phi_at(lo_is_b1), phi_at(hi_is_b1)
+    s1_c, s2_c = _pm(B, lo_is_b1), _pm(B, 1 - neg)
+    lim = [p_lo + a3 * -1.0 + a4 * -1.0, p_lo + a3 * s1_c + a4 * s2_c,
+           p_hi + a3 * _pm(B, neg) + a4 * _pm(B, 1 - neg - zb), p_hi + a3 * 1.0 + a4 * 1.0]
 
     m_a = B.gt(lim[0], c)  # left of both: s1 = s2 = -1
     m_b = B.gt(c, lim[3])  # right of both: s1 = s2 = 1
-    m_c = ((1 - m_a) * (1 - m_b) * B.gt(hi_b, lo_b) * B.gt(c, lim[1]) * B.gt(lim[2], c))
+    m_c = (1 - m_a) * (1 - m_b) * (1 - zb) * B.gt(c, lim[1]) * B.gt(lim[2], c)
     m_d = 1 - m_a - m_b - m_c  # on a breakpoint
-    lo_is_b1 = eq(B, lo_b, b1)
-    s1_c, s2_c = _pm(B, lo_is_b1), _pm(B, eq(B, lo_b, 0.0))
     jump_c = a3 * s1_c + a4 * s2_c
 
-    # C: the half that holds the root, told by G at the midpoint
-    mid = 0.5 * (lo_b + hi_b)
-    below = B.gt(_phi(B, mid, x1 + h * mid, h, k1, k2) + jump_c - c, 0.0)
+    # C: the half that holds the root, told by G at the midpoint b1 / 2 (y1 = x1 / 2 there);
+    # a rounding error in that choice only leaves the root within its rounding of the middle
+    # (where the iteration then stops: it is clamped to the half)
+    g_mid = (0.5 * b1 + hk1 * (u1 * 2.0 ** (-1.0 / 3.0))
+             + hk2 * (B.sign(b1) * (rb1 * 0.5 ** 0.5)) + jump_c - c)
+    below = B.gt(g_mid, 0.0)
     bp_c, sg_c = select(below, lo_b, hi_b), _pm(B, below)
-    width_c = select(below, mid - lo_b, hi_b - mid)
     r_c = select(below, c - lim[1], lim[2] - c)
     bp = m_a * lo_b + m_b * hi_b + m_c * bp_c + m_d * lo_b
     sg = -m_a + m_b + m_c * sg_c + m_d
     res0 = m_a * (lim[0] - c) + m_b * (c - lim[3]) + m_c * r_c + m_d  # R = -F(0+) > 0
-    width = select(m_c, width_c, res0)  # W: d* <= W
+    width = select(m_c, 0.5 * B.fabs(b1), res0)  # W: d* <= W
     jump = m_a * (-a3 - a4) + m_b * (a3 + a4) + m_c * jump_c
     z1, z2 = eq(B, bp, b1), eq(B, bp, 0.0)  # the cube root / the square root vanishes at bp
     iz = select(z1, 1.0 / h, 1.0)  # d = t^3 iz
     ish = select(z1, 1.0 / B.sqrt(h), 1.0)  # sqrt(iz)
 
     # t0: where each term alone reaches R (d-units, the singular cube root in t), and W
-    rho1, rho2 = res0 / (h * k1), res0 / (h * k2)
+    rho1, rho2 = res0 / hk1, res0 / hk2
     ub = B.fabs(u1)  # |x1|^(1/3): the cube root term's argument at bp = 0
     sb = select(z2, 0.0, rb1)  # |y2|^(1/2) at bp
     d2 = select(m_c * (1 - z2),
@@ -236,40 +234,61 @@ def implicit_step(B: Any, x1: Any, x2: Any, v: Any, h: Any, k1: Any, k2: Any, k3
     t_cube = (B.fmin(B.fmin(B.fmin(res0, width), d1), d2) / iz) ** (1.0 / 3.0)
     t0 = B.fmin(select(z1, rho1, t_cube), t_cube)
 
-    def evaluate(t: Any) -> tuple[Any, Any, Any, Any, Any]:
-        """y1, y2, sig^(1/3)(y1), sig^(1/2)(y2) and F'(t) at t."""
-        t3 = t * t * t
-        y2 = bp + sg * (t3 * iz)
-        y1 = select(z1, sg * t3, x1 + h * y2)
-        r1 = select(z1, t, B.fabs(y1) ** (1.0 / 3.0))
-        q1 = select(z1, sg, B.sign(y1)) * r1
-        s = B.sqrt(select(z2, t, B.fabs(y2)))
-        q2 = select(z2, sg, B.sign(y2)) * select(z2, t * s * ish, s)
-        ddt = 3.0 * t * t * iz
-        slope1 = select(z1, h * k1, h * k1 * h * (t * t * iz) / (r1 * r1 + eq(B, r1, 0.0)))
-        slope2 = select(z2, 1.5 * h * k2 * s * ish, h * k2 * ddt / (2.0 * s + eq(B, s, 0.0)))
-        return y1, y2, q1, q2, ddt + slope1 + slope2
+    # loop invariants: y2 = bp + sg iz t^3, y1 = e1 + f1 t^3 (sg t^3 where bp = b1, else
+    # x1 + h y2 with bp = 0); sig^(1/3)(y1) = sg t where bp = b1, else sign(x1) |y1|^(1/3)
+    # (y1 keeps x1's sign: d <= W); sig^(1/2)(y2) = sg t^1.5 ish where bp = 0, else sign(b1)
+    # |y2|^(1/2) (the same, about b1)
+    nz1, nz2 = 1 - z1, 1 - z2
+    f2 = sg * iz
+    e1, f1 = nz1 * x1, sg * (z1 + nz1 * h)
+    sign1 = z1 * sg + nz1 * B.sign(x1)
+    sign2 = z2 * sg + nz2 * B.sign(b1)
+    # F(t) = sg (y2 + h k1 q1 + h k2 q2 + jump - c) = k0 + iz t^3 + a1 t + b1c r1c + s (a2 t + b2)
+    k0 = sg * (bp + (jump - c))
+    a1, b1c = hk1 * (sg * sign1) * z1, hk1 * (sg * sign1) * nz1
+    a2, b2 = hk2 * (sg * sign2) * z2 * ish, hk2 * (sg * sign2) * nz2
+    # F'(t) = 3 iz t^2 + h k1 z1 + h^2 k1 t^2 / r1c^2 (bp = 0) + 1.5 h k2 ish s (bp = 0)
+    #         + 1.5 h k2 iz t^2 / s (bp = b1); each denominator is > 0 where its term counts
+    iz3, hk1z, hk1h = 3.0 * iz, hk1 * z1, hk1 * h * nz1
+    hk2z, hk2n = 1.5 * hk2 * ish * z2, 1.5 * hk2 * iz * nz2
+
+    def evaluate(t: Any) -> tuple[Any, Any, Any, Any, Any, Any]:
+        """y1, y2, |y1|^(1/3) (where bp = 0), s, F(t), F'(t) at t."""
+        tt = t * t
+        t3 = tt * t
+        y2 = bp + f2 * t3
+        y1 = e1 + f1 * t3
+        r1c = B.fabs(y1) ** (1.0 / 3.0)
+        s = B.sqrt(z2 * t + nz2 * B.fabs(y2))  # sqrt(t) where bp = 0, else |y2|^(1/2)
+        f = k0 + iz * t3 + a1 * t + b1c * r1c + s * (a2 * t + b2)
+        fp = (iz3 * tt + hk1z + hk1h * tt / (z1 + r1c * r1c) + hk2z * s
+              + hk2n * tt / (z2 + s))
+        return y1, y2, r1c, s, f, fp
 
     t = t0
     for _ in range(iterations):
-        _, y2, q1, q2, fp = evaluate(t)
-        f = sg * (y2 + h * k1 * q1 + h * k2 * q2 + jump - c)
+        *_, f, fp = evaluate(t)
         t = B.fmin(B.fmax(t - f / (fp + eq(B, fp, 0.0)), 0.0), t0)
-    y1_r, y2_r, q1_r, q2_r, _ = evaluate(t)
+    y1_r, y2_r, r1c, s, _, _ = evaluate(t)
+    q1_r = sign1 * (z1 * t + nz1 * r1c)
+    q2_r = sign2 * (z2 * (t * s * ish) + nz2 * s)
     s1_r = -m_a + m_b + m_c * s1_c
     s2_r = -m_a + m_b + m_c * s2_c
 
-    # D: on a breakpoint, the Sign values there absorb the residual
-    y2_d = select(B.gt(c, lim[1]), hi_b, lo_b)
-    at1, at0 = eq(B, y2_d, b1), eq(B, y2_d, 0.0)
+    # D: on a breakpoint (hi_b if c is past G's right limit at lo_b), the Sign values there
+    # absorb the residual
+    up = B.gt(c, lim[1])
+    y2_d = select(up, hi_b, lo_b)
+    at1 = select(up, hi_is_b1, lo_is_b1)  # y2_d is b1
+    at0 = select(up, neg + zb, 1 - neg)  # y2_d is 0
     res = c - phi_at(at1)
 
     def proj(x: Any) -> Any:
         return B.fmin(B.fmax(x, -1.0), 1.0)
 
     both = proj(res / (a3 + a4))
-    s2_only1 = _pm(B, B.gt(y2_d, 0.0))
-    s1_only0 = _pm(B, B.gt(y2_d, b1))
+    s2_only1 = _pm(B, up * (1 - neg - zb))  # sign(y2_d) where y2_d = b1
+    s1_only0 = _pm(B, up * neg)  # sign(y1) where y2_d = 0
     s1_d = select(at1, select(at0, both, proj((res - a4 * s2_only1) / a3)), s1_only0)
     s2_d = select(at1, select(at0, both, s2_only1), proj((res - a3 * s1_only0) / a4))
     y1_d = select(at1, 0.0, x1 + h * y2_d)
