@@ -138,13 +138,16 @@ def implicit_step(B: Any, x1: Any, x2: Any, v: Any, h: Any, k1: Any, k2: Any, k3
 
     **Root (A, B, C)**: y2 = bp + sigma d, d in (0, W], from a breakpoint bp (A: the lower
     one, B: the upper one, C: the nearer one, told by G at the midpoint, W half their
-    distance; in A and B, W = R) where F(d) = sigma (G(bp + sigma d) - c) rises from -R < 0
-    with slope >= 1.  d = t^3 / hz (hz = h where bp = b1, so y1 = sigma t^3 and the cube
-    root is t itself; hz = 1 where bp = 0): in t the term singular at bp becomes h k1 t or
-    h k2 t^1.5, and F(t) is **convex** on [0, W^(1/3)]: each term f has f(0) = 0 and
-    t f''/f' <= C, C = 2 in A and B (t^3: 2, t: 0, t^1.5: 1/2, the other breakpoint's term
-    (e + q d)^p: 2 + 3(p - 1) q d / (e + q d) <= 2), C = 2 + 3(1 - p) d / (2W - d) <= 4 in C
-    (that term is then (e - q d)^p, p = 1/2 or 1/3, its breakpoint at d = 2W).  Each term's
+    distance: a rounding error in that choice leaves the root within it of the middle, where
+    the clamped iteration stops; in A and B, W = R) where F(d) = sigma (G(bp + sigma d) - c)
+    rises from -R < 0 with slope >= 1.  d = t^3 / hz (hz = h where bp = b1, so y1 =
+    sigma t^3 and the cube root is t itself; hz = 1 where bp = 0): in t the term singular at
+    bp becomes h k1 t or h k2 t^1.5 (times h^-1/2 where both breakpoints coincide), and F(t)
+    is **convex** on [0, W^(1/3)]: each term f of F + R has f(0) = 0 and 0 <= t f''/f' <= C,
+    C = 2 in A and B (t^3: 2, t: 0, t^1.5: 1/2, the other breakpoint's term (e + q d)^p, p =
+    1/2 or 1/3: 2 + 3(p - 1) q d / (e + q d) in [3p - 1, 2]), C = 2 + 3(1 - p) d / (2W - d)
+    <= 3.5 (p = 1/2) or 4 (p = 1/3) in C, where that term is -(e - q d)^p, its breakpoint at
+    d = 2W, and d <= W.  Each term's
     elasticity t f'/f is >= 1 (t), 3/2 (t^1.5), 3 p (away from its breakpoint), 3 (t^3; the
     term toward its breakpoint), so t0 = min over the terms of where that term alone reaches
     R (and W^(1/3)), closed forms under one cube root, is >= t* and <= t* / lam, lam the root
@@ -168,7 +171,8 @@ def implicit_step(B: Any, x1: Any, x2: Any, v: Any, h: Any, k1: Any, k2: Any, k3
 
     Returns (a, w, y1, y2, s1, s2).  Every branch is computed and selected (``select``), all
     of them finite for finite inputs with h, k1, k2, k3, k4 > 0.  Libm calls per axis:
-    3 + iterations cube roots (powers 1/3), 4 + iterations square roots.
+    3 + iterations cube roots (powers 1/3: x1, t0, each iterate, the root) and as many square
+    roots (|b1|, h, each iterate, the root); no data-dependent loop.
     """
     c = x2 + h * v
     hk1, hk2 = h * k1, h * k2
