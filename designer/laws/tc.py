@@ -17,7 +17,7 @@ operations (no data-dependent loop): see its docstring for the iteration count a
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 from designer.design import Design
@@ -86,17 +86,17 @@ def _init(B: Any, opts: dict[str, Any], sig: Blocks) -> Blocks:
 def _step(B: Any, opts: dict[str, Any], x: Blocks, sig: Blocks, h: Any,
           p: Blocks) -> tuple[Blocks, Blocks]:
     e, r = tracking_errors(B, sig)
-    acc, dv = [], []
-    for i in range(3):
-        v = x["v"][i]
-        k1, k2, k3, k4 = p["k1"][i], p["k2"][i], p["k3"][i], p["k4"][i]
-        if opts["implicit"]:
-            a, w, *_ = implicit_step(B, e[i], r[i], v, h, k1, k2, k3, k4, opts["iterations"])
-            acc.append(a)
-            dv.append(w - v)
-        else:
-            acc.append(-k1 * B.sig(e[i], 1 / 3) - k2 * sign_sqrt(B, r[i]) + v)
-            dv.append(-h * (k3 * B.sign(e[i]) + k4 * B.sign(r[i])))
+    v = x["v"]
+    k1, k2, k3, k4 = p["k1"], p["k2"], p["k3"], p["k4"]
+    if opts["implicit"]:
+        axes = [(e[i], r[i], v[i], h, k1[i], k2[i], k3[i], k4[i]) for i in range(3)]
+        res = implicit_steps(B, axes, opts["iterations"])
+        acc = [a for a, *_ in res]
+        dv = [res[i][1] - v[i] for i in range(3)]
+    else:
+        acc = [-k1[i] * B.sig(e[i], 1 / 3) - k2[i] * sign_sqrt(B, r[i]) + v[i]
+               for i in range(3)]
+        dv = [-h * (k3[i] * B.sign(e[i]) + k4[i] * B.sign(r[i])) for i in range(3)]
     u, u_sat = model_torque(B, acc, sig, p)
     # conditional integration: do not push the integrator further into saturation
     v_next = [x["v"][i] + (1 - B.gt((u[i] - u_sat[i]) * dv[i], 0.0)) * dv[i] for i in range(3)]
@@ -174,6 +174,29 @@ def implicit_step(B: Any, x1: Any, x2: Any, v: Any, h: Any, k1: Any, k2: Any, k3
     3 + iterations cube roots (powers 1/3: x1, t0, each iterate, the root) and as many square
     roots (|b1|, h, each iterate, the root); no data-dependent loop.
     """
+    return implicit_steps(B, [(x1, x2, v, h, k1, k2, k3, k4)], iterations)[0]
+
+
+def implicit_steps(B: Any, axes: Sequence[Sequence[Any]],
+                   iterations: int = ITERATIONS) -> list[tuple[Any, ...]]:
+    """:func:`implicit_step` of several axes ((x1, x2, v, h, k1, k2, k3, k4) each), their
+    Newton steps taken in turn: the lower clamp of an axis's step n is fmin(0, the previous
+    axis's iterate n - 1), which is 0 (every iterate is >= 0), so the values are
+    implicit_step's, but the graph, printed depth first, then computes the axes' chains side
+    by side and the processor overlaps them instead of running one after the other."""
+    parts = [_implicit_parts(B, *ax) for ax in axes]
+    ts = [p[0] for p in parts]
+    for _ in range(iterations):
+        ts = [p[1](ts[i], B.fmin(0.0, ts[i - 1]) if len(ts) > 1 else 0.0)
+              for i, p in enumerate(parts)]
+    return [p[2](t) for p, t in zip(parts, ts, strict=True)]
+
+
+def _implicit_parts(B: Any, x1: Any, x2: Any, v: Any, h: Any, k1: Any, k2: Any, k3: Any,
+                    k4: Any) -> tuple[Any, Callable[[Any, Any], Any],
+                                      Callable[[Any], tuple[Any, ...]]]:
+    """implicit_step's setup: the start t0, one Newton step (t, lo) -> t' and the finish
+    t -> (a, w, y1, y2, s1, s2)."""
     c = x2 + h * v
     hk1, hk2 = h * k1, h * k2
     a3, a4 = h * h * k3, h * h * k4
@@ -269,44 +292,49 @@ def implicit_step(B: Any, x1: Any, x2: Any, v: Any, h: Any, k1: Any, k2: Any, k3
               + hk2n * tt / (z2 + s))
         return y1, y2, r1c, s, f, fp
 
-    t = t0
-    for _ in range(iterations):
+    def newton(t: Any, lo: Any) -> Any:
+        """One Newton step from t, clamped to [lo, t0] (lo is 0)."""
         *_, f, fp = evaluate(t)
-        t = B.fmin(B.fmax(t - f / (fp + eq(B, fp, 0.0)), 0.0), t0)
-    y1_r, y2_r, r1c, s, _, _ = evaluate(t)
-    q1_r = sign1 * (z1 * t + nz1 * r1c)
-    q2_r = sign2 * (z2 * (t * s * ish) + nz2 * s)
-    s1_r = -m_a + m_b + m_c * s1_c
-    s2_r = -m_a + m_b + m_c * s2_c
+        return B.fmin(B.fmax(t - f / (fp + eq(B, fp, 0.0)), lo), t0)
 
-    # D: on a breakpoint (hi_b if c is past G's right limit at lo_b), the Sign values there
-    # absorb the residual
-    up = B.gt(c, lim[1])
-    y2_d = select(up, hi_b, lo_b)
-    at1 = select(up, hi_is_b1, lo_is_b1)  # y2_d is b1
-    at0 = select(up, neg + zb, 1 - neg)  # y2_d is 0
-    res = c - phi_at(at1)
+    def finish(t: Any) -> tuple[Any, ...]:
+        """(a, w, y1, y2, s1, s2) with the root at t."""
+        y1_r, y2_r, r1c, s, _, _ = evaluate(t)
+        q1_r = sign1 * (z1 * t + nz1 * r1c)
+        q2_r = sign2 * (z2 * (t * s * ish) + nz2 * s)
+        s1_r = -m_a + m_b + m_c * s1_c
+        s2_r = -m_a + m_b + m_c * s2_c
 
-    def proj(x: Any) -> Any:
-        return B.fmin(B.fmax(x, -1.0), 1.0)
+        # D: on a breakpoint (hi_b if c is past G's right limit at lo_b), the Sign values there
+        # absorb the residual
+        up = B.gt(c, lim[1])
+        y2_d = select(up, hi_b, lo_b)
+        at1 = select(up, hi_is_b1, lo_is_b1)  # y2_d is b1
+        at0 = select(up, neg + zb, 1 - neg)  # y2_d is 0
+        res = c - phi_at(at1)
 
-    both = proj(res / (a3 + a4))
-    s2_only1 = _pm(B, up * (1 - neg - zb))  # sign(y2_d) where y2_d = b1
-    s1_only0 = _pm(B, up * neg)  # sign(y1) where y2_d = 0
-    s1_d = select(at1, select(at0, both, proj((res - a4 * s2_only1) / a3)), s1_only0)
-    s2_d = select(at1, select(at0, both, s2_only1), proj((res - a3 * s1_only0) / a4))
-    y1_d = select(at1, 0.0, x1 + h * y2_d)
+        def proj(x: Any) -> Any:
+            return B.fmin(B.fmax(x, -1.0), 1.0)
 
-    y1 = select(m_d, y1_d, y1_r)
-    y2 = select(m_d, y2_d, y2_r)
-    s1 = select(m_d, s1_d, s1_r)
-    s2 = select(m_d, s2_d, s2_r)
-    w = v - h * (k3 * s1 + k4 * s2)
-    # on a breakpoint y1 is 0 or x1, y2 is b1 or 0: their roots are u1 and sig^(1/2)(b1)
-    q1 = select(m_d, select(at1, 0.0, u1), q1_r)
-    q2 = select(m_d, select(at0, 0.0, B.sign(b1) * rb1), q2_r)
-    a = -k1 * q1 - k2 * q2 + w
-    return a, w, y1, y2, s1, s2
+        both = proj(res / (a3 + a4))
+        s2_only1 = _pm(B, up * (1 - neg - zb))  # sign(y2_d) where y2_d = b1
+        s1_only0 = _pm(B, up * neg)  # sign(y1) where y2_d = 0
+        s1_d = select(at1, select(at0, both, proj((res - a4 * s2_only1) / a3)), s1_only0)
+        s2_d = select(at1, select(at0, both, s2_only1), proj((res - a3 * s1_only0) / a4))
+        y1_d = select(at1, 0.0, x1 + h * y2_d)
+
+        y1 = select(m_d, y1_d, y1_r)
+        y2 = select(m_d, y2_d, y2_r)
+        s1 = select(m_d, s1_d, s1_r)
+        s2 = select(m_d, s2_d, s2_r)
+        w = v - h * (k3 * s1 + k4 * s2)
+        # on a breakpoint y1 is 0 or x1, y2 is b1 or 0: their roots are u1 and sig^(1/2)(b1)
+        q1 = select(m_d, select(at1, 0.0, u1), q1_r)
+        q2 = select(m_d, select(at0, 0.0, B.sign(b1) * rb1), q2_r)
+        a = -k1 * q1 - k2 * q2 + w
+        return a, w, y1, y2, s1, s2
+
+    return t0, newton, finish
 
 
 def _make(name: str, title: str, implicit: bool) -> Law:
