@@ -274,10 +274,11 @@ def _implicit_parts(B: Any, x1: Any, x2: Any, v: Any, h: Any, k1: Any, k2: Any, 
     k0 = sg * (bp + (jump - c))
     a1, b1c = hk1 * (sg * sign1) * z1, hk1 * (sg * sign1) * nz1
     a2, b2 = hk2 * (sg * sign2) * z2 * ish, hk2 * (sg * sign2) * nz2
-    # F'(t) = 3 iz t^2 + h k1 z1 + h^2 k1 t^2 / r1c^2 (bp = 0) + 1.5 h k2 ish s (bp = 0)
-    #         + 1.5 h k2 iz t^2 / s (bp = b1); each denominator is > 0 where its term counts
-    iz3, hk1z, hk1h = 3.0 * iz, hk1 * z1, hk1 * h * nz1
-    hk2z, hk2n = 1.5 * hk2 * ish * z2, 1.5 * hk2 * iz * nz2
+    # F'(t) = 3 iz t^2 + h k1 z1 + 1.5 h k2 ish s z2 + t^2 n / den: the one smooth term's
+    # slope, h^2 k1 t^2 / r1c^2 where bp = 0, 1.5 h k2 iz t^2 / s where bp = b1 (both 0, and
+    # den >= 1, where both breakpoints are at 0); den > 0 where n is not 0
+    iz3, hk1z, hk2z = 3.0 * iz, hk1 * z1, 1.5 * hk2 * ish * z2
+    n_sm = hk1 * h * nz1 + 1.5 * hk2 * iz * nz2 * z1
 
     def evaluate(t: Any) -> tuple[Any, Any, Any, Any, Any, Any]:
         """y1, y2, |y1|^(1/3) (where bp = 0), s, F(t), F'(t) at t."""
@@ -288,8 +289,8 @@ def _implicit_parts(B: Any, x1: Any, x2: Any, v: Any, h: Any, k1: Any, k2: Any, 
         r1c = B.fabs(y1) ** (1.0 / 3.0)
         s = B.sqrt(z2 * t + nz2 * B.fabs(y2))  # sqrt(t) where bp = 0, else |y2|^(1/2)
         f = k0 + iz * t3 + a1 * t + b1c * r1c + s * (a2 * t + b2)
-        fp = (iz3 * tt + hk1z + hk1h * tt / (z1 + r1c * r1c) + hk2z * s
-              + hk2n * tt / (z2 + s))
+        den = z1 * (z2 + s) + nz1 * (r1c * r1c)
+        fp = iz3 * tt + hk1z + hk2z * s + n_sm * tt / den
         return y1, y2, r1c, s, f, fp
 
     def newton(t: Any, lo: Any) -> Any:
