@@ -161,7 +161,10 @@ def implicit_step(B: Any, x1: Any, x2: Any, v: Any, h: Any, k1: Any, k2: Any, k3
     x1 + h y2 (which cancels).
 
     **Error bound** (7 iterations, ITERATIONS): before rounding t is within 3.2e-23 of t*
-    relative, so d (y1, and y2 near 0) within 1e-22 relative: the returned root is limited
+    relative, so d (y1, and y2 near 0) within 1e-22 relative, and |y1|^(1/3) where bp = 0,
+    taken by its tangent at the last iterate, within 2 (4.3e-12)^2 = 4e-23 more (the last
+    step is at most the sixth iterate's error; t^2 |r''| / r <= 4 for r = (e + q t^3)^(1/3),
+    e + q t^3 >= e / 2): the returned root is limited
     by the rounding of F alone (as a bisection to the last bit is), and each term of a is
     within a few rounding errors of its size.  Cases and breakpoint values (R) are
     tc_implicit's, operation for operation, hence s1, s2 and w exactly.  tc_implicit forms
@@ -171,7 +174,7 @@ def implicit_step(B: Any, x1: Any, x2: Any, v: Any, h: Any, k1: Any, k2: Any, k3
 
     Returns (a, w, y1, y2, s1, s2).  Every branch is computed and selected (``select``), all
     of them finite for finite inputs with h, k1, k2, k3, k4 > 0.  Libm calls per axis:
-    3 + iterations cube roots (powers 1/3: x1, t0, each iterate, the root) and as many square
+    2 + iterations cube roots (powers 1/3: x1, t0, each iterate) and 3 + iterations square
     roots (|b1|, h, each iterate, the root); no data-dependent loop.
     """
     return implicit_steps(B, [(x1, x2, v, h, k1, k2, k3, k4)], iterations)[0]
@@ -186,6 +189,8 @@ def implicit_steps(B: Any, axes: Sequence[Sequence[Any]],
     by side and the processor overlaps them instead of running one after the other."""
     parts = [_implicit_parts(B, *ax) for ax in axes]
     ts = [p[0] for p in parts]
+    if iterations < 1:
+        raise ValueError("implicit_steps: at least one Newton step")
     for _ in range(iterations):
         ts = [p[1](ts[i], B.fmin(0.0, ts[i - 1]) if len(ts) > 1 else 0.0)
               for i, p in enumerate(parts)]
@@ -280,27 +285,36 @@ def _implicit_parts(B: Any, x1: Any, x2: Any, v: Any, h: Any, k1: Any, k2: Any, 
     iz3, hk1z, hk2z = 3.0 * iz, hk1 * z1, 1.5 * hk2 * ish * z2
     n_sm = hk1 * h * nz1 + 1.5 * hk2 * iz * nz2 * z1
 
-    def evaluate(t: Any) -> tuple[Any, Any, Any, Any, Any, Any]:
-        """y1, y2, |y1|^(1/3) (where bp = 0), s, F(t), F'(t) at t."""
+    def cube(t: Any) -> tuple[Any, Any, Any]:
+        """t^3, y1 and y2 at t."""
+        t3 = t * t * t
+        return t3, e1 + f1 * t3, bp + f2 * t3
+
+    def newton(t: Any, lo: Any) -> Any:
+        """One Newton step from t, clamped to [lo, t0] (lo is 0); keeps |y1|^(1/3) at t and
+        its slope for :func:`finish`."""
+        t3, y1, y2 = cube(t)
         tt = t * t
-        t3 = tt * t
-        y2 = bp + f2 * t3
-        y1 = e1 + f1 * t3
         r1c = B.fabs(y1) ** (1.0 / 3.0)
         s = B.sqrt(z2 * t + nz2 * B.fabs(y2))  # sqrt(t) where bp = 0, else |y2|^(1/2)
         f = k0 + iz * t3 + a1 * t + b1c * r1c + s * (a2 * t + b2)
         den = z1 * (z2 + s) + nz1 * (r1c * r1c)
         fp = iz3 * tt + hk1z + hk2z * s + n_sm * tt / den
-        return y1, y2, r1c, s, f, fp
+        t_next = B.fmin(B.fmax(t - f / (fp + eq(B, fp, 0.0)), lo), t0)
+        last[:] = [t, r1c, dr1 * tt / den]
+        return t_next
 
-    def newton(t: Any, lo: Any) -> Any:
-        """One Newton step from t, clamped to [lo, t0] (lo is 0)."""
-        *_, f, fp = evaluate(t)
-        return B.fmin(B.fmax(t - f / (fp + eq(B, fp, 0.0)), lo), t0)
+    last: list[Any] = []
+    dr1 = nz1 * f1 * sign1  # d|y1|^(1/3)/dt = sign(x1) f1 t^2 / |y1|^(2/3) where bp = 0
 
     def finish(t: Any) -> tuple[Any, ...]:
-        """(a, w, y1, y2, s1, s2) with the root at t."""
-        y1_r, y2_r, r1c, s, _, _ = evaluate(t)
+        """(a, w, y1, y2, s1, s2) with the root at t: |y1|^(1/3) there by the tangent at the
+        last iterate (second order in the last step: within 2 (dt / t)^2 of it relative, as
+        t^2 |r''| / r <= 4 for r = (e +- q t^3)^(1/3), e +- q t^3 >= e / 2)."""
+        _, y1_r, y2_r = cube(t)
+        t_l, r1_l, dr1_l = last
+        r1c = r1_l + dr1_l * (t - t_l)
+        s = B.sqrt(z2 * t + nz2 * B.fabs(y2_r))
         q1_r = sign1 * (z1 * t + nz1 * r1c)
         q2_r = sign2 * (z2 * (t * s * ish) + nz2 * s)
         s1_r = -m_a + m_b + m_c * s1_c
