@@ -152,8 +152,9 @@ def implicit_step(B: Any, x1: Any, x2: Any, v: Any, h: Any, k1: Any, k2: Any, k3
     term toward its breakpoint), so t0 = min over the terms of where that term alone reaches
     R (and W^(1/3)), closed forms under one cube root, is >= t* and <= t* / lam, lam the root
     of sum lam^p_i = 1: lam = 0.5076 (p = 1, 3/2, 3: ratio 1.97), 0.590 (1, 3, 3), 0.630
-    (3/2, 3, 3).  Newton from t0 then stays in [t*, t0] (convex: never passes the root, the
-    step clamped to [0, t0] all the same) and, as F'(s) / F'(t) >= (s / t)^C for s <= t,
+    (3/2, 3, 3), so t* is in [t0 / 2, t0].  Newton from t0 then stays in [t*, t0] (convex:
+    never passes the root; the step is clamped to [t0 / 2, t0] all the same, where F' > 0)
+    and, as F'(s) / F'(t) >= (s / t)^C for s <= t,
     eps = t / t* - 1 obeys eps' <= phi_C(eps) = eps - ((1 + eps)^(C+1) - 1) /
     ((C + 1)(1 + eps)^C) (about C/2 eps^2): from 0.97 (C = 2): 0.40, 0.10, 9.3e-3, 8.6e-5,
     7.4e-9, 5.5e-17, 3.0e-33; from 0.70 (C = 3.5): ..., 4.3e-12, 3.2e-23; from 0.59 (C = 4):
@@ -183,8 +184,8 @@ def implicit_step(B: Any, x1: Any, x2: Any, v: Any, h: Any, k1: Any, k2: Any, k3
 def implicit_steps(B: Any, axes: Sequence[Sequence[Any]],
                    iterations: int = ITERATIONS) -> list[tuple[Any, ...]]:
     """:func:`implicit_step` of several axes ((x1, x2, v, h, k1, k2, k3, k4) each), their
-    Newton steps taken in turn: the lower clamp of an axis's step n is fmin(0, the previous
-    axis's iterate n - 1), which is 0 (every iterate is >= 0), so the values are
+    Newton steps taken in turn: the lower clamp of an axis's step n is t0 / 2 + fmin(0, the
+    previous axis's iterate n - 1), which is t0 / 2 (every iterate is >= 0), so the values are
     implicit_step's, but the graph, printed depth first, then computes the axes' chains side
     by side and the processor overlaps them instead of running one after the other."""
     parts = [_implicit_parts(B, *ax) for ax in axes]
@@ -192,7 +193,7 @@ def implicit_steps(B: Any, axes: Sequence[Sequence[Any]],
     if iterations < 1:
         raise ValueError("implicit_steps: at least one Newton step")
     for _ in range(iterations):
-        ts = [p[1](ts[i], B.fmin(0.0, ts[i - 1]) if len(ts) > 1 else 0.0)
+        ts = [p[1](ts[i], 0.5 * p[0] + B.fmin(0.0, ts[i - 1]) if len(ts) > 1 else 0.5 * p[0])
               for i, p in enumerate(parts)]
     return [p[2](t) for p, t in zip(parts, ts, strict=True)]
 
@@ -291,8 +292,8 @@ def _implicit_parts(B: Any, x1: Any, x2: Any, v: Any, h: Any, k1: Any, k2: Any, 
         return t3, e1 + f1 * t3, bp + f2 * t3
 
     def newton(t: Any, lo: Any) -> Any:
-        """One Newton step from t, clamped to [lo, t0] (lo is 0); keeps |y1|^(1/3) at t and
-        its slope for :func:`finish`."""
+        """One Newton step from t, clamped to [lo, t0] (lo is t0 / 2 <= t*, so F' > 0);
+        keeps |y1|^(1/3) at t and its slope for :func:`finish`."""
         t3, y1, y2 = cube(t)
         tt = t * t
         r1c = B.fabs(y1) ** (1.0 / 3.0)
@@ -300,7 +301,7 @@ def _implicit_parts(B: Any, x1: Any, x2: Any, v: Any, h: Any, k1: Any, k2: Any, 
         f = k0 + iz * t3 + a1 * t + b1c * r1c + s * (a2 * t + b2)
         den = z1 * (z2 + s) + nz1 * (r1c * r1c)
         fp = iz3 * tt + hk1z + hk2z * s + n_sm * tt / den
-        t_next = B.fmin(B.fmax(t - f / (fp + eq(B, fp, 0.0)), lo), t0)
+        t_next = B.fmin(B.fmax(t - f / fp, lo), t0)
         last[:] = [t, r1c, dr1 * tt / den]
         return t_next
 
