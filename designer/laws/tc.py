@@ -136,42 +136,40 @@ def implicit_step(B: Any, x1: Any, x2: Any, v: Any, h: Any, k1: Any, k2: Any, k3
     right of both (B), between them (C), or on a breakpoint (D, where the Sign values are the
     residual's projection onto [-1, 1], closed form).
 
-    **Root (A, B, C)**: y2 = bp + sigma d, d in (0, W], from a breakpoint bp (A: the lower
-    one, B: the upper one, C: the nearer one, told by G at the midpoint, W half their
-    distance: a rounding error in that choice leaves the root within it of the middle, where
-    the clamped iteration stops; in A and B, W = R) where F(d) = sigma (G(bp + sigma d) - c)
-    rises from -R < 0 with slope >= 1.  d = t^3 / hz (hz = h where bp = b1, so y1 =
-    sigma t^3 and the cube root is t itself; hz = 1 where bp = 0): in t the term singular at
-    bp becomes h k1 t or h k2 t^1.5 (times h^-1/2 where both breakpoints coincide), and F(t)
-    is **convex** on [0, W^(1/3)]: each term f of F + R has f(0) = 0 and 0 <= t f''/f' <= C,
-    C = 2 in A and B (t^3: 2, t: 0, t^1.5: 1/2, the other breakpoint's term (e + q d)^p, p =
-    1/2 or 1/3: 2 + 3(p - 1) q d / (e + q d) in [3p - 1, 2]), C = 2 + 3(1 - p) d / (2W - d)
-    <= 3.5 (p = 1/2) or 4 (p = 1/3) in C, where that term is -(e - q d)^p, its breakpoint at
-    d = 2W, and d <= W.  Each term's
-    elasticity t f'/f is >= 1 (t), 3/2 (t^1.5), 3 p (away from its breakpoint), 3 (t^3; the
-    term toward its breakpoint), so t0 = min over the terms of where that term alone reaches
-    R (and W^(1/3)), closed forms under one cube root, is >= t* and <= t* / lam, lam the root
-    of sum lam^p_i = 1: lam = 0.5076 (p = 1, 3/2, 3: ratio 1.97), 0.590 (1, 3, 3), 0.630
-    (3/2, 3, 3), so t* is in [t0 / 2, t0].  Newton from t0 then stays in [t*, t0] (convex:
-    never passes the root; the step is clamped to [t0 / 2, t0] all the same, where F' > 0)
-    and, as F'(s) / F'(t) >= (s / t)^C for s <= t,
-    eps = t / t* - 1 obeys eps' <= phi_C(eps) = eps - ((1 + eps)^(C+1) - 1) /
-    ((C + 1)(1 + eps)^C) (about C/2 eps^2): from 0.97 (C = 2): 0.40, 0.10, 9.3e-3, 8.6e-5,
-    7.4e-9, 5.5e-17, 3.0e-33; from 0.70 (C = 3.5): ..., 4.3e-12, 3.2e-23; from 0.59 (C = 4):
-    ..., 2.8e-12, 1.6e-23.  Where bp = b1, y1 = sigma t^3 is computed from t itself, not as
-    x1 + h y2 (which cancels).
+    **Root (A, B, C)**: y2 = bp + sigma d, d in (0, W], from a breakpoint bp (A: the lower one,
+    B: the upper one, C: the nearer one, told by G at the midpoint, W half their distance: a
+    rounding error in that choice leaves the root within it of the middle, where the clamped
+    iteration stops; in A and B, W = R) where F(d) = sigma (G(bp + sigma d) - c) rises from -R <
+    0 with slope >= 1. d = t^3 / hz (hz = h where bp = b1, so y1 = sigma t^3 and the cube root
+    is t itself; hz = 1 where bp = 0): in t the term singular at bp becomes h k1 t or h k2 t^1.5
+    (times h^-1/2 where both breakpoints coincide), and F(t) is **convex** on [0, W^(1/3)]: each
+    term f of F + R has f(0) = 0 and 0 <= t f''/f' <= C, C = 2 in A and B (t^3: 2, t: 0, t^1.5:
+    1/2, the other breakpoint's term (e + q d)^p, p = 1/2 or 1/3: 2 + 3(p - 1) q d / (e + q d)
+    in [3p - 1, 2]), C = 2 + 3(1 - p) d / (2W - d) <= 3.5 (p = 1/2) or 4 (p = 1/3) in C, where
+    that term is -(e - q d)^p, its breakpoint at d = 2W, and d <= W. Each term's elasticity t
+    f'/f is >= 1 (t), 3/2 (t^1.5), 3 p (away from its breakpoint), 3 (t^3; the term toward its
+    breakpoint), so t0 = min over the terms of where that term alone reaches R (and W^(1/3)),
+    closed forms under one cube root, is >= t* and <= t* / lam, lam the root of sum lam^p_i = 1:
+    lam = 0.5076 (p = 1, 3/2, 3: ratio 1.97), 0.590 (1, 3, 3), 0.630 (3/2, 3, 3), so t* is in
+    [t0 / 2, t0]. Newton from t0 then stays in [t*, t0] (convex: never passes the root; the step
+    is clamped to [t0 / 2, t0] all the same, where F' > 0) and, as F'(s) / F'(t) >= (s / t)^C
+    for s <= t, eps = t / t* - 1 obeys eps' <= phi_C(eps) = eps - ((1 + eps)^(C+1) - 1) / ((C +
+    1)(1 + eps)^C) (about C/2 eps^2): from 0.97 (C = 2): 0.40, 0.10, 9.3e-3, 8.6e-5, 7.4e-9,
+    5.5e-17, 3.0e-33; from 0.70 (C = 3.5): ..., 4.3e-12, 3.2e-23; from 0.59 (C = 4): ...,
+    2.8e-12, 1.6e-23. Where bp = b1, y1 = sigma t^3 is computed from t itself, not as x1 + h y2
+    (which cancels).
 
     **Error bound** (7 iterations, ITERATIONS): before rounding t is within 3.2e-23 of t*
-    relative, so d (y1, and y2 near 0) within 1e-22 relative, and |y1|^(1/3) where bp = 0,
-    taken by its tangent at the last iterate, within 2 (4.3e-12)^2 = 4e-23 more (the last
-    step is at most the sixth iterate's error; t^2 |r''| / r <= 4 for r = (e + q t^3)^(1/3),
-    e + q t^3 >= e / 2): the returned root is limited
-    by the rounding of F alone (as a bisection to the last bit is), and each term of a is
-    within a few rounding errors of its size.  Cases and breakpoint values (R) are
-    tc_implicit's, operation for operation, hence s1, s2 and w exactly.  tc_implicit forms
-    y1 = x1 + h y2 after its root, which cancels near y1 = 0: its a is off the exact solution
-    by up to a few k1 (eps |x1|)^(1/3) there (measured: 1e-6 of |a|), this step's by a few
-    rounding errors of its terms (tests/test_laws_symbolic.py, against 60-digit solutions).
+    relative, so d (y1, and y2 near 0) within 1e-22 relative, and |y1|^(1/3) where bp = 0, taken
+    by its tangent at the last iterate, within 2 (4.3e-12)^2 = 4e-23 more (the last step is at
+    most the sixth iterate's error; t^2 |r''| / r <= 4 for r = (e + q t^3)^(1/3), e + q t^3 >= e
+    / 2): the returned root is limited by the rounding of F alone (as a bisection to the last
+    bit is), and each term of a is within a few rounding errors of its size. Cases and
+    breakpoint values (R) are tc_implicit's, operation for operation, hence s1, s2 and w
+    exactly. tc_implicit forms y1 = x1 + h y2 after its root, which cancels near y1 = 0: its a
+    is off the exact solution by up to a few k1 (eps |x1|)^(1/3) there (measured: 1e-6 of |a|),
+    this step's by a few rounding errors of its terms (tests/test_laws_symbolic.py, against
+    60-digit solutions).
 
     Returns (a, w, y1, y2, s1, s2).  Every branch is computed and selected (``select``), all
     of them finite for finite inputs with h, k1, k2, k3, k4 > 0.  Libm calls per axis:
