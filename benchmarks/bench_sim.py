@@ -34,7 +34,7 @@ for ctsmbaadc / ctsmbaadc_ff, the law cores of designer.laws for the rivals and 
 designer.sim.cstep): 1 core and 2 threads x chunks each, and the Table II mix (the same number
 of flights of every controller, as a Monte-Carlo runs them).  The rivals fly the bandwidths
 :data:`BENCH_OMEGA` (of the order the equal-effort rule gives; the cost of a step does not
-depend on them: every core is branch-free arithmetic, TC's a fixed 64-halving root search).
+depend on them: every core is branch-free arithmetic, TC's a fixed 7-step safeguarded Newton root).
 
 Compile time is excluded (one warm-up call; the kernel is cached on disk).
 

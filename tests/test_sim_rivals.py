@@ -83,7 +83,7 @@ def test_implicit_tc_is_smooth_where_explicit_tc_chatters():
 
 
 def test_implicit_tc_numpy_equals_the_flown_c():
-    # the kernel flies TC's generated core (its 64-halving root search); in double it is
+    # the kernel flies TC's generated core (a fixed 7-step Newton root); in double it is
     # the numpy oracle's tc_implicit (Newton and bisection) to rounding
     sc = replace(load_steps(), duration=1.0)
     from designer.sim.simulate import simulate
