@@ -24,6 +24,8 @@ from designer.laws import LAWS, get
 from designer.laws.frontend import core_graphs
 
 NAMES = tuple(LAWS)
+# one worker: the module fixture (every law generated, the rivals' bandwidths tuned) is paid once
+pytestmark = pytest.mark.xdist_group("law_cores")
 STRICT = ["-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", "-Wdouble-promotion",
           "-Wfloat-equal", "-Wshadow", "-Wconversion", "-Wcast-align", "-Wundef", "-O2", "-c"]
 # math.h functions of double precision: none may be called by a float32 core
