@@ -32,7 +32,7 @@ from designer.law import (
     build_graphs,
     params_vector,
 )
-from designer.parameters import BY_NAME
+from designer.parameters import BY_NAME, Param
 
 PRECISIONS: tuple[Precision, ...] = ("f32", "f64")
 
@@ -319,15 +319,25 @@ def render_helpers(config: CConfig, used: set[str], exponents: dict[str, float])
 # ----------------------------------------------------------------------------- context
 
 
-def render_context(
-    design: Design, config: CConfig, graphs: Graphs, pow_hooks: Sequence[PowHook] = ()
-) -> dict[str, Any]:
-    """Template variables of one precision (``pow_hooks``: see :class:`CPrinter`).
+@dataclass
+class Printers:
+    """The printers of one core: ``step`` for ``init`` and ``step`` (the fast helpers when
+    ``config.fast``), ``exact`` for ``derive`` (always libm), and the fast powers' exponents."""
 
-    ``derive`` (once per parameter set) is always printed with libm; ``init`` and ``step`` use
-    the fast helpers when ``config.fast``.
-    """
-    P, M = config.symbol_prefix, config.macro_prefix
+    step: CPrinter
+    exact: CPrinter
+    exponents: dict[str, float]
+
+    def helpers(self) -> str:
+        """C definitions of every helper either printer called."""
+        return render_helpers(self.step.config, self.step.used | self.exact.used, self.exponents)
+
+
+def printers(config: CConfig, pow_hooks: Sequence[PowHook] = (),
+             nonnegative: Sequence[str] = ()) -> Printers:
+    """:class:`Printers` of one precision (``pow_hooks``: see :class:`CPrinter`, tried before
+    the fast helpers; ``nonnegative``: entries known >= +0, for the fast clamp)."""
+    P = config.symbol_prefix
     helpers = helper_names(config)
     exponents: dict[str, float] = {}
     fast_pow = FastPow(P, exponents)
@@ -336,31 +346,19 @@ def render_context(
     sig_hooks = [fast_pow.sig, fast_sig_sqrt] if config.fast and not pow_hooks else []
     wrap_hooks = [fast_wrap] if config.fast else []
     clamp_hooks = [fast_clamp] if config.fast else []
-    printer = CPrinter(config, real=f"{P}_real", pow_hooks=hooks, helpers=helpers,
-                       sig_hooks=sig_hooks, wrap_hooks=wrap_hooks, schedule=config.fast,
-                       clamp_hooks=clamp_hooks,
-                       nonnegative=nonnegative_derived(graphs) if config.fast else ())
+    step = CPrinter(config, real=f"{P}_real", pow_hooks=hooks, helpers=helpers,
+                    sig_hooks=sig_hooks, wrap_hooks=wrap_hooks, schedule=config.fast,
+                    clamp_hooks=clamp_hooks, nonnegative=nonnegative if config.fast else ())
     exact = CPrinter(config, real=f"{P}_real", pow_hooks=pow_hooks,
                      helpers={k: v for k, v in helpers.items()
                               if k in ("fmin", "fmax", "sign", "floor")})
-    graph_derive = exact.function(graphs.derive, f"{P}_graph_derive")
-    # fast mode stores each output as soon as it is computed: P_step passes c->x as both x and
-    # x_next of the step, a disjoint x to init, and local or disjoint arrays for the rest
-    graph_init = printer.function(graphs.init, f"{P}_graph_init", inplace={})
-    graph_step = printer.function(graphs.step, f"{P}_graph_step", inplace={"x_next": "x"})
-    # the reals step_finite tests (the others flow into one of them, see nonfinite_cover)
-    arrays = {"x_next": "x", "outputs": "y"}
-    step_checks = [f"{arrays[graphs.step.name_out(oi)]}[{row}]"
-                   for oi, row in CPrinter.nonfinite_cover(graphs.step)]
-    # in flight the observer states that ESTATE bounds are left to that test: above() flags an
-    # infinity or a NaN too, and its failing branch tells ENONFINITE from ESTATE
-    bounded = {f"x[{STATE.offset('gamma0') + i}]" for i in range(ESTATE_REALS)}
-    step_checks = [c for c in step_checks if c.startswith("y")] + \
-        [c for c in step_checks if c.startswith("x") and c not in bounded]
-    input_reals = [*(f"q[{i}]" for i in range(4)), *(f"omega[{i}]" for i in range(3)),
-                   *(f"q_sp[{i}]" for i in range(4)), "dt"]
-    values = params_vector(design)
-    params = _fields(PARAMS, "p")
+    return Printers(step, exact, exponents)
+
+
+def param_fields(layout: Layout, values: Sequence[float], config: CConfig) -> list[dict]:
+    """The ``P_params`` members of a parameter layout, each with its ``assign`` rows (the
+    struct member, its flat index, the design's value as a literal of this precision)."""
+    params = _fields(layout, "p")
     for f in params:
         off, n = f["offset"], f["size"]
         f["assign"] = [
@@ -371,37 +369,84 @@ def render_context(
             }
             for i in range(n)
         ]
+    return params
+
+
+def param_rules(rows: Sequence[Param], config: CConfig) -> list[dict[str, Any]]:
+    """``P_params_validate``'s rule of each parameter row, in struct order: its range (and
+    cross-field condition) from the one parameter table, code EPARAM_BASE + i."""
+    P = config.symbol_prefix
     rules = []
-    for i, (name, size, _) in enumerate(PARAMS.blocks):
-        rule = PARAM_RULES[name]
-        ref = f"p->{name}" if size > 1 else f"&p->{name}"
-        check = (f"{P}_all_within({ref}, {size}, {config.literal(rule.lo)}, "
-                 f"{config.literal(rule.hi)})")
-        if rule.extra:
-            check += f" && {rule.extra}"
-        rules.append({
-            "name": name, "upper": name.upper(), "code": EPARAM_BASE + i, "text": rule.rule,
-            "check": check,
-        })
+    for i, row in enumerate(rows):
+        ref = f"p->{row.name}" if row.size > 1 else f"&p->{row.name}"
+        check = (f"{P}_all_within({ref}, {row.size}, {config.literal(row.lo)}, "
+                 f"{config.literal(row.hi)})")
+        if row.extra:
+            check += f" && {row.extra}"
+        rules.append({"name": row.name, "upper": row.name.upper(), "code": EPARAM_BASE + i,
+                      "text": row.rule, "check": check})
+    return rules
+
+
+INPUT_REALS = [*(f"q[{i}]" for i in range(4)), *(f"omega[{i}]" for i in range(3)),
+               *(f"q_sp[{i}]" for i in range(4)), "dt"]
+
+
+def guard_context(config: CConfig) -> dict[str, Any]:
+    """The variables of the pieces every core shares (templates/c/finite.c.j2, guards.c.j2):
+    the real's bit patterns, literals, the input reals tested for finiteness, the maths mode."""
+    f32 = config.precision == "f32"
+    return {
+        "P": config.symbol_prefix, "M": config.macro_prefix, "real": config.ctype,
+        "zero": config.literal(0.0), "one": config.literal(1.0),
+        "bits_type": "uint32_t" if f32 else "uint64_t",
+        "exp_mask": "0x7f800000u" if f32 else "0x7ff0000000000000u",
+        "abs_mask": "0x7fffffffu" if f32 else "0x7fffffffffffffffu",
+        "sign_shift": 31 if f32 else 63,
+        "fabs_fn": config.math("fabs"),
+        "quat_tol": f"{QUAT_TOL:g}", "quat_tol_lit": config.literal(QUAT_TOL),
+        "input_reals": INPUT_REALS,
+        "fma_fn": "fmaf" if f32 else "fma",
+        "fast_fma_macro": "__FP_FAST_FMAF" if f32 else "__FP_FAST_FMA",
+        "math_mode": config.math_mode if f32 else "exact",
+        "generator_version": GENERATOR_VERSION,
+    }
+
+
+def render_context(
+    design: Design, config: CConfig, graphs: Graphs, pow_hooks: Sequence[PowHook] = ()
+) -> dict[str, Any]:
+    """Template variables of one precision (``pow_hooks``: see :class:`CPrinter`).
+
+    ``derive`` (once per parameter set) is always printed with libm; ``init`` and ``step`` use
+    the fast helpers when ``config.fast``.
+    """
+    P = config.symbol_prefix
+    pr = printers(config, pow_hooks, nonnegative_derived(graphs) if config.fast else ())
+    graph_derive = pr.exact.function(graphs.derive, f"{P}_graph_derive")
+    # fast mode stores each output as soon as it is computed: P_step passes c->x as both x and
+    # x_next of the step, a disjoint x to init, and local or disjoint arrays for the rest
+    graph_init = pr.step.function(graphs.init, f"{P}_graph_init", inplace={})
+    graph_step = pr.step.function(graphs.step, f"{P}_graph_step", inplace={"x_next": "x"})
+    # the reals step_finite tests (the others flow into one of them, see nonfinite_cover)
+    arrays = {"x_next": "x", "outputs": "y"}
+    step_checks = [f"{arrays[graphs.step.name_out(oi)]}[{row}]"
+                   for oi, row in CPrinter.nonfinite_cover(graphs.step)]
+    # in flight the observer states that ESTATE bounds are left to that test: above() flags an
+    # infinity or a NaN too, and its failing branch tells ENONFINITE from ESTATE
+    bounded = {f"x[{STATE.offset('gamma0') + i}]" for i in range(ESTATE_REALS)}
+    step_checks = [c for c in step_checks if c.startswith("y")] + \
+        [c for c in step_checks if c.startswith("x") and c not in bounded]
     c = design.controller
     return {
+        **guard_context(config),
         "preamble": file_preamble(design).rstrip("\n"),
-        "P": P,
-        "M": M,
-        "real": config.ctype,
-        "zero": config.literal(0.0),
-        "bits_type": "uint32_t" if config.precision == "f32" else "uint64_t",
-        "exp_mask": "0x7f800000u" if config.precision == "f32" else "0x7ff0000000000000u",
-        "abs_mask": "0x7fffffffu" if config.precision == "f32" else "0x7fffffffffffffffu",
-        "sign_shift": 31 if config.precision == "f32" else 63,
-        "fabs_fn": config.math("fabs"),
         "design_hash": design.digest(),
-        "generator_version": GENERATOR_VERSION,
         "alpha1": repr(c.alpha1),
         "alpha2": repr(c.alpha2),
         "reaching_update": c.reaching_update,
-        "rules": rules,
-        "params": params,
+        "rules": param_rules([PARAM_RULES[n] for n, _, _ in PARAMS.blocks], config),
+        "params": param_fields(PARAMS, params_vector(design), config),
         "outputs": _fields(OUTPUTS, "out"),
         "state": _blocks(STATE),
         "derived": _blocks(DERIVED),
@@ -412,15 +457,8 @@ def render_context(
         "output_size": OUTPUTS.size,
         "step_checks": step_checks,
         "estate_reals": ESTATE_REALS,
-        "one": config.literal(1.0),
-        "quat_tol": f"{QUAT_TOL:g}",
-        "quat_tol_lit": config.literal(QUAT_TOL),
         "torque_offsets": [OUTPUTS.offset(n) for n in TORQUE_OUTPUTS],
-        "input_reals": input_reals,
-        "fma_fn": "fmaf" if config.precision == "f32" else "fma",
-        "fast_fma_macro": "__FP_FAST_FMAF" if config.precision == "f32" else "__FP_FAST_FMA",
-        "math_mode": config.math_mode if config.precision == "f32" else "exact",
-        "helpers": render_helpers(config, printer.used | exact.used, exponents),
+        "helpers": pr.helpers(),
         "graph_derive": graph_derive,
         "graph_init": graph_init,
         "graph_step": graph_step,

@@ -13,27 +13,23 @@ from __future__ import annotations
 
 import re
 import sys
+import textwrap
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 from designer.codegen.c_core import (
-    EPARAM_BASE,
     PRECISIONS,
-    QUAT_TOL,
-    FastPow,
     _blocks,
     _fields,
-    fast_clamp,
-    fast_sig_sqrt,
-    fast_wrap,
     file_preamble,
-    helper_names,
-    render_helpers,
+    guard_context,
+    param_fields,
+    param_rules,
+    printers,
 )
 from designer.codegen.config import MATH_MODES, CConfig, MathMode
-from designer.codegen.printer import CPrinter
-from designer.codegen.render import GENERATOR_VERSION, environment
+from designer.codegen.render import environment
 from designer.design import Design, Module
 from designer.laws.base import Law
 from designer.laws.frontend import CoreGraphs, core_graphs, core_param_vector, core_params
@@ -55,17 +51,9 @@ def law_prefix(law: Law, design: Design) -> str:
 def _doc_lines(law: Law) -> list[str]:
     """The first paragraph of the law module's docstring, wrapped for the header."""
     mod = sys.modules.get(law.step.__module__)
-    doc = (mod.__doc__ or "") if mod is not None else ""
-    para = doc.strip().split("\n\n")[0] if doc.strip() else law.title
-    words = " ".join(para.split()).replace("*/", "* /")
-    lines, line = [], ""
-    for w in words.split(" "):
-        if line and len(line) + 1 + len(w) > 92:
-            lines.append(line)
-            line = w
-        else:
-            line = f"{line} {w}" if line else w
-    return lines + [line] if line else lines
+    doc = (mod.__doc__ or "").strip() if mod is not None else ""
+    para = doc.split("\n\n")[0] if doc else law.title
+    return textwrap.wrap(" ".join(para.split()).replace("*/", "* /"), 92)
 
 
 def _options_doc(opts: Mapping[str, Any]) -> str:
@@ -77,6 +65,7 @@ class LawCore:
     """What a generated core of a law is made of: the law, its graphs and its values."""
 
     law: Law
+    options: dict[str, Any]
     graphs: CoreGraphs
     values: list[float]
     prefix: str
@@ -84,71 +73,37 @@ class LawCore:
     @classmethod
     def of(cls, law: Law, design: Design,
            given: Mapping[str, Sequence[float]] | None = None) -> LawCore:
-        return cls(law, core_graphs(law, law.options(design)),
-                   core_param_vector(law, design, given), law_prefix(law, design))
+        opts = law.options(design)
+        return cls(law, opts, core_graphs(law, opts), core_param_vector(law, design, given),
+                   law_prefix(law, design))
 
 
 def render_context(design: Design, config: CConfig, core: LawCore) -> dict[str, Any]:
     """Template variables of ``templates/c/law.{h,c}.j2`` for one precision."""
-    P, M = config.symbol_prefix, config.macro_prefix
+    P = config.symbol_prefix
     g = core.graphs
-    helpers = helper_names(config)
-    exponents: dict[str, float] = {}
-    fast_pow = FastPow(P, exponents)
-    printer = CPrinter(config, real=f"{P}_real",
-                       pow_hooks=[fast_pow] if config.fast else [], helpers=helpers,
-                       sig_hooks=[fast_pow.sig, fast_sig_sqrt] if config.fast else [],
-                       wrap_hooks=[fast_wrap] if config.fast else [], schedule=config.fast,
-                       clamp_hooks=[fast_clamp] if config.fast else [])
-    exact = CPrinter(config, real=f"{P}_real",
-                     helpers={k: v for k, v in helpers.items()
-                              if k in ("fmin", "fmax", "sign", "floor")})
-    graph_derive = exact.function(g.derive, f"{P}_graph_derive")
-    graph_init = printer.function(g.init, f"{P}_graph_init", inplace={})
-    graph_step = printer.function(g.step, f"{P}_graph_step", inplace={"x_next": "x"})
-    params = _fields(g.params, "p")
-    for f in params:
-        off, n = f["offset"], f["size"]
-        f["assign"] = [{"lhs": f"{f['name']}[{i}]" if n > 1 else f["name"], "flat": off + i,
-                        "value": config.literal(core.values[off + i])} for i in range(n)]
-    rules = []
-    for i, row in enumerate(core_params(core.law)):
-        ref = f"p->{row.name}" if row.size > 1 else f"&p->{row.name}"
-        check = (f"{P}_all_within({ref}, {row.size}, {config.literal(row.lo)}, "
-                 f"{config.literal(row.hi)})")
-        if row.extra:
-            check += f" && {row.extra}"
-        rules.append({"name": row.name, "upper": row.name.upper(), "code": EPARAM_BASE + i,
-                      "text": row.rule, "check": check})
-    f32 = config.precision == "f32"
+    pr = printers(config)
     outputs = g.outputs
     return {
+        **guard_context(config),
         "preamble": file_preamble(design).rstrip("\n"),
-        "P": P, "M": M, "real": config.ctype, "zero": config.literal(0.0),
-        "one": config.literal(1.0),
         "law_name": core.law.name, "title": core.law.title, "law_doc": _doc_lines(core.law),
-        "options_doc": _options_doc(core.law.options(design)),
-        "bits_type": "uint32_t" if f32 else "uint64_t",
-        "exp_mask": "0x7f800000u" if f32 else "0x7ff0000000000000u",
-        "abs_mask": "0x7fffffffu" if f32 else "0x7fffffffffffffffu",
-        "sign_shift": 31 if f32 else 63,
-        "fabs_fn": config.math("fabs"),
-        "design_hash": design.digest(), "generator_version": GENERATOR_VERSION,
-        "rules": rules, "params": params, "outputs": _fields(outputs, "out"),
+        "options_doc": _options_doc(core.options),
+        "design_hash": design.digest(),
+        "rules": param_rules(core_params(core.law), config),
+        "params": param_fields(g.params, core.values, config),
+        "outputs": _fields(outputs, "out"),
         "state": _blocks(g.state), "derived": _blocks(g.derived),
         "state_doc": " ".join(f"{n}[{s}]" for n, s, _ in g.state.blocks),
         "params_size": g.params.size, "state_size": g.state.size,
         "derived_size": g.derived.size, "output_size": outputs.size,
-        "quat_tol": f"{QUAT_TOL:g}", "quat_tol_lit": config.literal(QUAT_TOL),
         "torque_offsets": [outputs.offset(n) for n, _, _ in outputs.blocks
                            if n in TORQUE_BLOCKS],
-        "input_reals": [*(f"q[{i}]" for i in range(4)), *(f"omega[{i}]" for i in range(3)),
-                        *(f"q_sp[{i}]" for i in range(4)), "dt"],
-        "fma_fn": "fmaf" if f32 else "fma",
-        "fast_fma_macro": "__FP_FAST_FMAF" if f32 else "__FP_FAST_FMA",
-        "math_mode": config.math_mode if f32 else "exact",
-        "helpers": render_helpers(config, printer.used | exact.used, exponents),
-        "graph_derive": graph_derive, "graph_init": graph_init, "graph_step": graph_step,
+        # derive (once per parameter set) always with libm, init and step as config says
+        "graph_derive": pr.exact.function(g.derive, f"{P}_graph_derive"),
+        "graph_init": pr.step.function(g.init, f"{P}_graph_init", inplace={}),
+        "graph_step": pr.step.function(g.step, f"{P}_graph_step", inplace={"x_next": "x"}),
+        "helpers": pr.helpers(),  # after the graphs: the helpers they called
     }
 
 
