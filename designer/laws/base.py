@@ -148,7 +148,8 @@ class LawGraphs:
     step: ca.Function  # (x, signals, h, derived) -> (x_next, outputs)
 
 
-def _flat(layout: Layout, d: Blocks) -> Any:
+def flat(layout: Layout, d: Blocks) -> Any:
+    """The blocks ``d`` as one casadi column in ``layout``'s order (0 x 1 when empty)."""
     parts = [x for name, _, _ in layout.blocks for x in d[name]]
     return ca.vertcat(*parts) if parts else ca.SX(0, 1)
 
@@ -168,7 +169,7 @@ def build_graphs(law: Law, opts: dict[str, Any]) -> LawGraphs:
     if law.derive is not None:
         der = law.derive(B, law.param_layout.split(pv))
         _check_blocks(law, "derived", law.derived_layout, der)
-        dout = _flat(law.derived_layout, der)
+        dout = flat(law.derived_layout, der)
     else:
         dout = pv
     f_derive = ca.Function("derive", [pv], [dout], ["params"], ["derived"])
@@ -177,7 +178,7 @@ def build_graphs(law: Law, opts: dict[str, Any]) -> LawGraphs:
     sig = SIGNALS.split(sv)
     x0 = law.init(B, opts, sig)
     _check_blocks(law, "state", law.state, x0)
-    f_init = ca.Function("init", [sv], [_flat(law.state, x0)], ["signals"], ["x"])
+    f_init = ca.Function("init", [sv], [flat(law.state, x0)], ["signals"], ["x"])
 
     xv = ca.SX.sym("x", law.state.size)
     h = ca.SX.sym("h")
@@ -186,7 +187,7 @@ def build_graphs(law: Law, opts: dict[str, Any]) -> LawGraphs:
     _check_blocks(law, "state", law.state, nxt)
     _check_blocks(law, "output", law.outputs, out)
     f_step = ca.Function("step", [xv, sv, h, dv],
-                         [_flat(law.state, nxt), _flat(law.outputs, out)],
+                         [flat(law.state, nxt), flat(law.outputs, out)],
                          ["x", "signals", "h", "derived"], ["x_next", "outputs"])
     return LawGraphs(f_derive, f_init, f_step)
 

@@ -35,7 +35,7 @@ from designer.backend import CasadiOps, clamp
 from designer.design import Design
 from designer.geometry import torque_authority
 from designer.law import Layout, euler_rates_trig, quat_to_euler, quat_to_euler_trig
-from designer.laws.base import Blocks, Law
+from designer.laws.base import Blocks, Law, flat
 from designer.parameters import BY_NAME, Param
 
 FRONT_END: tuple[Param, ...] = (BY_NAME["torque_authority"], BY_NAME["gyro_max"],
@@ -74,7 +74,8 @@ def core_param_layout(law: Law) -> Layout:
 
 
 def core_derived_layout(law: Law) -> Layout:
-    """The law's derived blocks, then gyro_max, dt_min, dt_max for the front end."""
+    """The law's derived blocks, then the front end's (torque_authority, gyro_max, dt_min,
+    dt_max)."""
     blocks = law.derived_layout.blocks
     clash = [n for n, _, _ in blocks if n in FRONT_END_NAMES]
     if clash and law.derive is not None:
@@ -115,10 +116,6 @@ class CoreGraphs:
     step: ca.Function
 
 
-def _flat(layout: Layout, d: Blocks) -> Any:
-    return ca.vertcat(*[x for name, _, _ in layout.blocks for x in d[name]])
-
-
 def _vec(sym: Any, n: int) -> list[Any]:
     return [sym[i] for i in range(n)]
 
@@ -152,25 +149,23 @@ def core_graphs(law: Law, opts: dict[str, Any]) -> CoreGraphs:
     else:
         der = {n: law_p[n] for n, _, _ in law.derived_layout.blocks}
     der = {**der, **{n: pb[n] for n in FRONT_END_NAMES}}
-    f_derive = ca.Function("derive", [pv], [_flat(derived, der)], ["params"], ["derived"])
+    f_derive = ca.Function("derive", [pv], [flat(derived, der)], ["params"], ["derived"])
 
     q, om, qsp = ca.SX.sym("q", 4), ca.SX.sym("omega", 3), ca.SX.sym("q_sp", 4)
     ffm, rff, aff = (ca.SX.sym(n, 3) for n in ("ff_mask", "rate_ff", "acc_ff"))
     sig = signals(B, _vec(q, 4), _vec(om, 3), _vec(qsp, 4), _vec(ffm, 3), _vec(rff, 3),
                   _vec(aff, 3))
     x0 = law.init(B, opts, sig) if law.state.size > 0 else {"unused": [ca.SX(0)]}
-    f_init = ca.Function("init", [q, om, qsp, ffm, rff, aff], [_flat(state, x0)],
+    f_init = ca.Function("init", [q, om, qsp, ffm, rff, aff], [flat(state, x0)],
                          list(INIT_INPUTS), ["x"])
 
     xv, dt, dv = ca.SX.sym("x", state.size), ca.SX.sym("dt"), ca.SX.sym("derived", derived.size)
     p = derived.split(dv)
     h = clamp(B, dt, p["dt_min"][0], p["dt_max"][0])
     xs = law.state.split(xv) if law.state.size > 0 else {}
-    law_d = {n: p[n] for n, _, _ in law.derived_layout.blocks if n in p}
-    for n in FRONT_END_NAMES:  # a law that reads its parameters may read these too
-        law_d.setdefault(n, p[n])
-    nxt, out = law.step(B, opts, xs, sig, h, {n: law_d[n] for n, _, _ in
-                                             law.derived_layout.blocks})
+    # every block of the law's own derived layout is in the core's (a front-end row the law
+    # lists among its parameters moved to the end, by the same name)
+    nxt, out = law.step(B, opts, xs, sig, h, {n: p[n] for n, _, _ in law.derived_layout.blocks})
     if law.state.size == 0:
         nxt = {"unused": [xv[0]]}
     outputs = core_outputs(law)
@@ -178,6 +173,6 @@ def core_graphs(law: Law, opts: dict[str, Any]) -> CoreGraphs:
         out = {**out, NORM_OUTPUT[0]: [out["torque"][i] / p["torque_authority"][i]
                                        for i in range(3)]}
     f_step = ca.Function("step", [xv, q, om, qsp, dt, ffm, rff, aff, dv],
-                         [_flat(state, nxt), _flat(outputs, out)],
+                         [flat(state, nxt), flat(outputs, out)],
                          list(STEP_INPUTS), ["x_next", "outputs"])
     return CoreGraphs(law, params, derived, state, outputs, f_derive, f_init, f_step)
