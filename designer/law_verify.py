@@ -7,9 +7,9 @@ itself, so a law needs no hand-written state generator.  Each step is compared w
 
 * the law's casadi graph behind the front end (:func:`designer.laws.frontend.core_graphs`),
   evaluated in double from the C's own state and inputs, and
-* the law's independent numpy oracle (the classes of :mod:`designer.sim.controllers`) where it
-  has one (:data:`ORACLES`; a user law has none, and the report says so), set to the same
-  state.
+* the law's independent numpy oracle where it has one, set to the same state: a built-in
+  law's class of :mod:`designer.sim.controllers` (:data:`ORACLES`), a user law's own
+  ``Law.oracle``; a law with neither is compared with its graph only, and the report says so.
 
 The parameters are the core's own ``P_params_default`` (what flies), read back through ctypes.
 Pass criterion as :mod:`designer.verify`: ``|c - ref| <= tol max(1, |ref|) + 2 spread`` per
@@ -44,6 +44,7 @@ from designer.build import EDT, OK, BuildError, CController, CoreLayouts, cached
 from designer.codegen.config import CConfig, Precision
 from designer.codegen.law_core import TORQUE_BLOCKS, law_prefix
 from designer.design import Design
+from designer.law import Layout
 from designer.laws.base import Law
 from designer.laws.frontend import CoreGraphs, core_graphs
 from designer.sim import controllers as ctl
@@ -270,13 +271,12 @@ def oracle_of(law: Law) -> Oracle | None:
     """The numpy oracle verify compares a law with: its own, or a built-in one."""
     if law.oracle is not None:
         return _law_oracle(law)
-    return ORACLES.get(law.name) if law.name in _BUILT_IN else None
+    return ORACLES.get(law.name)
 
 
 ORACLES: dict[str, Oracle] = {name: _rival(name) for name in
                               ("bssmc", "bssmc_sign", "tc", "tc_explicit", "anftsmc")}
 ORACLES["px4_cascade"] = _px4
-_BUILT_IN = frozenset(ORACLES)
 # Perturbed evaluations added, for a step whose C answer the first PERTURB_SAMPLES do not
 # explain, until they do: a sign or a clamp at its switching point flips under input noise only
 # on some draws (half of them for an argument at 0), so 8 draws miss a flip 1 time in 256.
@@ -390,8 +390,9 @@ def compare(design: Design, g: CoreGraphs, flown: Flown, seq: list[Step],
         otol = max(tol, ORACLE_TOLERANCE.get(g.law.name, 0.0))
         keep = ~np.concatenate(badn)  # landed: zero torque by P_step, not the oracle's
         kc = _Cases(cases.category[keep])
-        blocks = block_errors(Y[keep, :6], np.concatenate(yo)[keep], SY[keep, :6], otol, _TWO,
-                              kc, "")
+        n = _TORQUES.size
+        blocks = block_errors(Y[keep, :n], np.concatenate(yo)[keep], SY[keep, :n], otol,
+                              _TORQUES, kc, "")
         if g.state.blocks[0][0] != "unused":
             blocks += block_errors(X[keep], np.concatenate(xo)[keep], SX[keep], otol, g.state,
                                    kc, "x.")
@@ -406,18 +407,13 @@ def _exceeds(c: np.ndarray, ref: np.ndarray, spread: np.ndarray, tol: float) -> 
 
 @dataclass
 class _Cases:
+    """What :func:`designer.verify.block_errors` reads of the cases: their categories."""
+
     category: np.ndarray
 
 
-class _Two:
-    blocks = (("torque", 3, ""), ("torque_cmd", 3, ""))
-
-    @staticmethod
-    def offset(name: str) -> int:
-        return 0 if name == "torque" else 3
-
-
-_TWO = _Two()
+# what every oracle returns, the first two output blocks of every law core
+_TORQUES = Layout((("torque", 3, ""), ("torque_cmd", 3, "")))
 
 
 def verify_law(design: Design, law: Law, gen_dir: str | Path, n: int = 10000, seed: int = 0,
