@@ -278,37 +278,16 @@ def _check_law(args: argparse.Namespace, design, law) -> int:  # noqa: ANN001
     return _print_checks(args, design, check_law(design, law, _law_given(design, law)), law)
 
 
-def _refuse_law_failure(design, law, given: dict, force: bool) -> bool:  # noqa: ANN001
-    """The law's check rows before generating it; True when generation must stop."""
-    from designer.analysis import has_failure
-    from designer.analysis.law_checks import check_law
-
-    results = check_law(design, law, given)
-    for r in results:
-        if r.verdict == "FAIL":
-            _err(f"check failed: {r.check}: {r.value} (rule: {r.rule}; fix: {r.fix})")
-    if has_failure(results) and not force:
-        _err("not generating a law that fails its checks (use --ignore-checks to override)")
-        return True
-    return False
-
-
-def _refuse_on_failure(design, force: bool, use_cache: bool = True,  # noqa: ANN001
-                       plant=None) -> bool:  # noqa: ANN001
-    """Run the checks (or read them from the check cache, designer.analysis.runner) before
-    generating; True when generation must stop."""
-    from designer.analysis import has_failure
-    from designer.analysis.runner import cached_checks
-    from designer.progress import wanted
-
-    results, _ = cached_checks(design, use_cache, wanted(), plant=plant)
+def _refuse_on_failure(results: list, force: bool, what: str) -> bool:
+    """Name every FAIL of the check rows ``results`` on stderr; True when generation must stop
+    (a FAIL and no ``force``).  ``what``: "a design", "a law"."""
     failed = [r for r in results if r.verdict == "FAIL"]
     for r in failed:
         _err(f"check failed: {r.check}: {r.value} (rule: {r.rule}; fix: {r.fix})")
     if failed and not force:
-        _err("not generating a design that fails its checks (use --ignore-checks to override)")
+        _err(f"not generating {what} that fails its checks (use --ignore-checks to override)")
         return True
-    return has_failure(results) and not force
+    return False
 
 
 def _px4_api(api: str, tree: str | None) -> str | None:
@@ -336,8 +315,11 @@ def _px4_api(api: str, tree: str | None) -> str | None:
 
 
 def cmd_generate(args: argparse.Namespace) -> int:
+    from designer.analysis.law_checks import check_law
+    from designer.analysis.runner import cached_checks
     from designer.codegen import generate_files, generate_law_files
     from designer.codegen.output import OutputError, resolve_target, write_tree
+    from designer.progress import wanted
 
     api = _px4_api(args.px4_api, args.px4_tree)
     if api is None:
@@ -348,13 +330,14 @@ def cmd_generate(args: argparse.Namespace) -> int:
     except OutputError as exc:
         _err(str(exc))
         return EXIT_USAGE
-    if law is None and _refuse_on_failure(design, args.ignore_checks, not args.no_cache,
-                                          _plant(args)):
-        return EXIT_FAIL
+    if law is None:  # the checks (or their cached rows) before anything is generated
+        rows, _ = cached_checks(design, not args.no_cache, wanted(), plant=_plant(args))
+        if _refuse_on_failure(rows, args.ignore_checks, "a design"):
+            return EXIT_FAIL
     try:
         if law is not None:
             given = _law_given(design, law)
-            if _refuse_law_failure(design, law, given, args.ignore_checks):
+            if _refuse_on_failure(check_law(design, law, given), args.ignore_checks, "a law"):
                 return EXIT_FAIL
             files = generate_law_files(law, design, given, math=args.math, px4_api=api,
                                        px4_layout=args.px4_layout)
