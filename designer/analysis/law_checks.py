@@ -86,7 +86,7 @@ def _closed_loop(core: CoreGraphs, design: Design, derived: np.ndarray) -> tuple
     z = ca.vertcat(eta, om, x)
     F = ca.Function("F", [z], [ca.vertcat(eta + h * om + 0.5 * h * h * acc, om + h * acc,
                                           x_next)])
-    (x0,) = (np.array(core.init(ca.DM([1.0, 0, 0, 0]), z3, qsp, z3, z3, z3)).ravel(),)
+    x0 = np.array(core.init(qsp, z3, qsp, z3, z3, z3)).ravel()  # at rest on the set-point
     return F, np.concatenate([np.zeros(6), x0])
 
 
