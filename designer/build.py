@@ -31,6 +31,7 @@ import numpy as np
 from designer.codegen.c_core import EPARAM_BASE
 from designer.codegen.config import CConfig, Precision
 from designer.law import DERIVED, OUTPUTS, PARAMS, STATE, Layout
+from designer.laws.frontend import CoreGraphs
 
 CC = os.environ.get("CC", "gcc")
 STRICT_CFLAGS: tuple[str, ...] = (
@@ -263,6 +264,11 @@ class CoreLayouts:
     state: Layout = STATE
     derived: Layout = DERIVED
     outputs: Layout = OUTPUTS
+
+    @classmethod
+    def of(cls, graphs: CoreGraphs) -> CoreLayouts:
+        """The layouts of a law's core (:func:`designer.laws.frontend.core_graphs`)."""
+        return cls(graphs.params, graphs.state, graphs.derived, graphs.outputs)
 
 
 PAPER_LAYOUTS = CoreLayouts()

@@ -306,7 +306,7 @@ class Flown:
 def fly(lib: Path, precision: Precision, prefix: str, g: CoreGraphs,
         seq: list[Step]) -> Flown:
     """Each flight in a context of its own through ``seq`` (ctypes, one P_step per call)."""
-    layouts = CoreLayouts(g.params, g.state, g.derived, g.outputs)
+    layouts = CoreLayouts.of(g)
     ctrls = [CController(lib, precision, prefix, layouts) for _ in range(FLIGHTS)]
     params = np.array(ctrls[0].params_default())
     for c in ctrls:

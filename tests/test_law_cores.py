@@ -108,7 +108,7 @@ def test_landed_core_commands_no_torque(name: str, trees: dict[str, Path]) -> No
     law = get(name)
     g = core_graphs(law, law.options(default_design()))
     lib = compile_shared(trees[name] / "c" / f"{name}_f64.c", trees[name] / f"lib{name}.so")
-    c = CController(lib, "f64", name, CoreLayouts(g.params, g.state, g.derived, g.outputs))
+    c = CController(lib, "f64", name, CoreLayouts.of(g))
     assert c.init(None) == 0
     q, q_sp = (1.0, 0.0, 0.0, 0.0), (math.cos(0.05), math.sin(0.05), 0.0, 0.0)
     flying = c.step(q, (0.0, 0.0, 0.0), q_sp, 0.0025)

@@ -259,7 +259,7 @@ def law_core(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFa
         (out / Path(rel).name).write_text(files[rel])
     lib = compile_shared(out / f"{name}_{precision}.c", out / f"lib{name}_{precision}.so")
     g = core_graphs(law, law.options(D))
-    ctrl = CController(lib, precision, name, CoreLayouts(g.params, g.state, g.derived, g.outputs))
+    ctrl = CController(lib, precision, name, CoreLayouts.of(g))
     return law, ctrl, np.float32 if precision == "f32" else np.float64
 
 

@@ -77,7 +77,7 @@ def _generated(tmp_path, controller: str, precision: str, omega) -> CController:
     lib = compile_shared(folder / f"{base}.c", folder / f"lib{base}.so", opt=opt, extra=extra)
     g = core_graphs(law, law.options(D))
     c = CController(lib, precision, law_prefix(law, D),
-                    CoreLayouts(g.params, g.state, g.derived, g.outputs))
+                    CoreLayouts.of(g))
     assert c.init(None) == 0
     return c
 

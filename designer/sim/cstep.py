@@ -273,7 +273,7 @@ def _core(controller: str, law: Law | None, design: Design, precision: Precision
                     design.module.c_prefix, PAPER_LAYOUTS, PAPER_FF[controller])
     g = core_graphs(law, law.options(design))
     return Core(controller, design, precision, _law_library(law, design, precision),
-                law_prefix(law, design), CoreLayouts(g.params, g.state, g.derived, g.outputs),
+                law_prefix(law, design), CoreLayouts.of(g),
                 LAW_FF, law)
 
 
