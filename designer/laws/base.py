@@ -60,6 +60,9 @@ TORQUE_MAX: Param = BY_NAME["torque_max"]
 DISTURBANCE_FRACTION = 0.25
 SWITCH_BANDWIDTH = 40.0
 DEG = math.pi / 180.0
+# the rows a rule outside a law may compute (Law.rule_rows): the equal-effort rule's
+# per-axis bandwidth (designer.sim.rival_tuning)
+RULE_ROWS = ("omega",)
 
 
 @dataclass(frozen=True)
@@ -109,6 +112,15 @@ class Law:
             if v is not None:
                 out[p.name] = v
         return out
+
+    def rule_rows(self, design: Design) -> tuple[str, ...]:
+        """The rows a rule outside the law computes for ``design`` (the one rule of which
+        rows get tuned, for every command and every law, built-in or a user's): each row of
+        :data:`RULE_ROWS` (the equal-effort rule's bandwidth ``omega``) that the law has with
+        no ``value`` and that the design's section of the law does not set."""
+        fixed = self.design_values(design)
+        return tuple(p.name for p in self.params
+                     if p.name in RULE_ROWS and p.value is None and p.name not in fixed)
 
     def param_vector(self, design: Design,
                      given: Mapping[str, Sequence[float]] | None = None) -> list[float]:

@@ -26,6 +26,7 @@ import re
 import sys
 from pathlib import Path
 
+from designer import laws as registry
 from designer.design import (
     DEFAULT_LAW,
     LAW_KEY,
@@ -45,6 +46,8 @@ from designer.laws.base import Law
 
 GROUP = "designer.laws"  # the entry-point group of installed laws
 _COUNTER = itertools.count()
+# id(law) -> (law, the resolved file it was imported from): every law loaded from a file
+_SOURCES: dict[int, tuple[Law, Path]] = {}
 
 
 class LawError(DesignError):
@@ -101,7 +104,9 @@ def _resolve(spec: str, base: Path | None,
         raise LawError(f"{head}: no such file {path}")
     if not path.is_file():
         raise LawError(f"{head}: {path} is not a .py file (a directory?)")
-    return _user_law(head, _import_file(head, path), str(path)), path
+    law = _user_law(head, _import_file(head, path), str(path))
+    _SOURCES[id(law)] = (law, path.resolve())
+    return law, path
 
 
 def _import_file(head: str, path: Path) -> object:
@@ -178,9 +183,34 @@ def load(design_path: str | Path | None,
 def law_of(design: Design) -> Law | None:
     """The law ``design.law`` names, a file relative to the design file's folder (the working
     directory for a design not read from a file), as :func:`load` returned it."""
+    return _resolve(design.law, _base(design),
+                    f"{design.source}: {LAW_KEY} = {json.dumps(design.law)}")[0]
+
+
+def _base(design: Design) -> Path:
+    """The folder a design's law file is relative to: the design file's, else the working
+    directory."""
     source = Path(design.source)
-    base = source.parent if source.is_file() else Path.cwd()
-    return _resolve(design.law, base, f"{design.source}: {LAW_KEY} = {json.dumps(design.law)}")[0]
+    return source.parent if source.is_file() else Path.cwd()
+
+
+def source_of(law: Law) -> Path | None:
+    """The resolved file this process loaded ``law`` from (None: a built-in law, an entry
+    point's, or one made in code)."""
+    found = _SOURCES.get(id(law))
+    return found[1] if found is not None and found[0] is law else None
+
+
+def registered(design: Design) -> Law | None:
+    """The user law registered in this process (:data:`designer.laws.USER_LAWS`) that
+    ``design.law`` names, without importing anything: the one loaded from the file it names
+    (relative to the design's folder), else the one of that name (an entry point's law is
+    named as its entry point); None when there is none."""
+    spec = design.law
+    if not spec.endswith(".py"):
+        return registry.USER_LAWS.get(spec)
+    path = (_base(design) / Path(spec).expanduser()).resolve()
+    return next((law for law in registry.USER_LAWS.values() if source_of(law) == path), None)
 
 
 def init_toml(target: str | Path | None, law_spec: str | None = None) -> str:

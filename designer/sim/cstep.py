@@ -32,7 +32,6 @@ from __future__ import annotations
 import ctypes
 import hashlib
 import os
-import sys
 import tempfile
 import threading
 from collections.abc import Sequence
@@ -136,15 +135,6 @@ def flown_names() -> tuple[str, ...]:
     return CONTROLLERS + tuple(n for n in laws.USER_LAWS if n not in CONTROLLERS)
 
 
-def law_file(law: Law) -> Path | None:
-    """The file a user law was loaded from (the module whose ``LAW`` it is), else None."""
-    for mod in list(sys.modules.values()):
-        names = getattr(mod, "__dict__", None) or {}  # not getattr: no module __getattr__
-        if names.get("LAW") is law and names.get("__file__"):
-            return Path(names["__file__"]).resolve()
-    return None
-
-
 def design_law(design: Design) -> Law | None:
     """The user law the design names (``design.law``: a .py file relative to the design's
     folder, or an installed law's name; :mod:`designer.laws.loading`), registered under its
@@ -157,7 +147,7 @@ def design_law(design: Design) -> Law | None:
     spec = design.law
     if spec == DEFAULT_LAW or spec in laws.LAWS:
         return None
-    law = _registered(design)
+    law = loading.registered(design)
     if law is None:
         law = loading.law_of(design)
         if law is None:
@@ -169,33 +159,13 @@ def design_law(design: Design) -> Law | None:
     return laws.register(law)
 
 
-def _registered(design: Design) -> Law | None:
-    """The registered user law ``design.law`` names: by its file, or by name (an entry
-    point's law is named as its entry point)."""
-    spec = design.law
-    if not spec.endswith(".py"):
-        return laws.USER_LAWS.get(spec)
-    source = Path(design.source)
-    path = Path(spec).expanduser()
-    if not path.is_absolute():
-        path = (source.parent if source.is_file() else Path.cwd()) / path
-    path = path.resolve()
-    return next((law for law in laws.USER_LAWS.values() if law_file(law) == path), None)
-
-
 def needs_omega(controller: str, design: Design) -> bool:
-    """Whether a controller's core needs a bandwidth from outside the law (a rival, or a user
-    law with an ``omega`` row, whose omega the design's law section does not set)."""
+    """Whether a controller's core needs a bandwidth from outside the law: its law's
+    :meth:`Law.rule_rows` (a rival, or a user law with an ``omega`` row, whose omega the
+    design's law section does not set)."""
     if controller in PAPER_FF:
         return False
-    return law_needs_omega(law_of(controller), design)
-
-
-def law_needs_omega(law: Law, design: Design) -> bool:
-    """Whether ``law`` has an ``omega`` row computed from outside the law (no ``value``) that
-    the design's section of the law does not set."""
-    return (any(p.name == "omega" and p.value is None for p in law.params)
-            and "omega" not in law.design_values(design))
+    return bool(law_of(controller).rule_rows(design))
 
 
 def param_vector(controller: str, design: Design,
@@ -390,7 +360,7 @@ class CStep:
 def _cstep(controller: str, law: Law | None, design: Design, precision: Precision,
            omega: tuple[float, ...] | None) -> CStep:
     c = _core(controller, law, design, precision)
-    if omega is None and law is not None and law_needs_omega(law, design):
+    if omega is None and law is not None and law.rule_rows(design):
         raise ValueError(f"controller {controller!r}: its bandwidth omega is given from "
                          "outside the law (rival_omega; the equal-effort rule's: "
                          "designer.sim.rival_tuning.tuned_omega) unless the design's "
