@@ -418,8 +418,11 @@ def core_step(
                                    zone)
         kdd, tau_d = rate_d[i]
         if kdd > 0.0:
-            acc = acc - kdd * rate_derivative(r, x["rate_f"][i], h, tau_d)
-            nxt["rate_f"].append(alpha_filter(x["rate_f"][i], r, h, tau_d))
+            r_f = x["rate_f"][i]
+            if "att_primed" in x:  # init's r_f is about a reference at rest: the first sample
+                r_f = r_f - (1 - x["att_primed"][0]) * eta_d_dot[i]  # takes this one's rate
+            acc = acc - kdd * rate_derivative(r, r_f, h, tau_d)
+            nxt["rate_f"].append(alpha_filter(r_f, r, h, tau_d))
         else:
             nxt["rate_f"].append(r)
         u = p["J"][i] * acc

@@ -311,6 +311,12 @@ class Reference:
             eta_d_ddot = np.where(ff, aff, eta_d_ddot)
             ref_next = np.where(ff, target, ref_next)
             rate_next = np.where(ff, rff, rate_next)
+        if self.kdd.any() and not np.all(st.att_primed):
+            # first sample after an initialisation: the D term's low-pass holds the rate error
+            # about a reference at rest; it starts from the rate error about this sample's
+            # reference (a fed-forward rate gives no derivative kick)
+            st = st.copy()
+            st.rate_f = st.rate_f - (1.0 - st.att_primed) * eta_d_dot
         new, out = self.core(st, eta, eta_dot, eta_d, eta_d_dot, eta_d_ddot, h, torque_applied)
         new.ref, new.ref_rate = ref_next, rate_next
         out["eta_d"] = eta_d

@@ -1,27 +1,35 @@
 """The D term (controller.rate_d, rate_d_cutoff): its keys are validated at load, its
-discretisation is a low-passed derivative, the Small-signal row sees its phase lead, and
-`designer tune --rate-d` searches it.  (The C step against the reference with a D term is in
-test_law_reference.py.)"""
+discretisation is a low-passed derivative, the Small-signal row sees its phase lead, a
+re-initialisation with a fed-forward rate gives no derivative kick (the generated C and the
+numpy reference, which agree step for step), and `designer tune --rate-d` searches it.  (The
+core against the reference with a D term is in test_law_reference.py.)"""
 
 from __future__ import annotations
 
 import math
 import tomllib
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 import designer.tune as tune
+from designer import law
 from designer.analysis.linear_zone import gyro_loop, loop_margin, phase_margin, small_signal
+from designer.attitude import quaternion_from_euler
+from designer.build import CController
 from designer.design import (
     AXES,
     DesignError,
     default_design,
     design_from_dict,
     design_to_toml,
+    load_design,
 )
 from designer.law import alpha_filter, rate_d_terms, rate_derivative
+from designer.reference import Reference, State
+from designer.sim.cstep import library
 from designer.tune import TuneError, TuneSpec
 
 D = default_design()
@@ -129,3 +137,107 @@ def test_tune_rate_d_axes_space_start_and_apply() -> None:
                        ({"rate_d_range": (1.0, 0.5)}, "rated_roll")):
         with pytest.raises(TuneError, match=match):
             tune.search_space(s, replace(spec, **bad))
+
+
+# a design with the D term on every axis, yaw included (k_dd 0.334, 30 Hz, 250 Hz loop)
+LEAD = Path(__file__).resolve().parents[1] / "docs" / "tune_sih_lead" / "tuned.toml"
+
+
+def _yaw_turn(design, step, n: int = 1010, reset_at: int = 1000, rate: float = 1.0,
+              dist: float = 0.05) -> tuple[np.ndarray, np.ndarray]:
+    """A rigid yaw axis (J_z psi'' = u + dist) turning at ``rate`` with the yaw set-point fed
+    forward (ff_mask 4, PX4's yaw_sp_move_rate), the controller re-initialised at sample
+    ``reset_at``; ``step(k, q, omega, q_sp, rate_ff)`` -> outputs.  Returns (torque_cmd,
+    torque) of yaw per sample."""
+    h, jz = design.dt, design.vehicle.inertia[2]
+    yaw, w = 0.0, rate
+    cmd, tq = [], []
+    for k in range(n):
+        q = quaternion_from_euler(np.array([0.0, 0.0, yaw]))
+        q_sp = quaternion_from_euler(np.array([0.0, 0.0, rate * k * h]))
+        o = step(k == reset_at, q, np.array([0.0, 0.0, w]), q_sp, np.array([0.0, 0.0, rate]))
+        cmd.append(o["torque_cmd"][2])
+        tq.append(o["torque"][2])
+        w += h * (o["torque"][2] + dist) / jz
+        yaw += h * w
+    return np.array(cmd), np.array(tq)
+
+
+def _c_stepper(design, precision):
+    c = CController(library(design, precision), precision)
+    assert c.init(law.params_vector(design)) == 0
+
+    def step(reset, q, om, q_sp, rff):
+        if reset:
+            c.reset()
+        out = c.step(q, om, q_sp, design.dt, rate_ff=rff, acc_ff=np.zeros(3), ff_mask=4)
+        assert c.last_status == 0
+        return out
+    return step
+
+
+def _ref_stepper(design):
+    ref, st = Reference(design), [None]
+
+    def step(reset, q, om, q_sp, rff):
+        st[0], out = ref.step(None if reset else st[0], q, om, q_sp, design.dt, ff_mask=4,
+                              rate_ff=rff, acc_ff=np.zeros(3))
+        return out
+    return step
+
+
+@pytest.mark.parametrize("precision", ["f32", "f64"])
+def test_reinitialisation_with_a_fed_forward_rate_gives_no_d_kick(precision) -> None:
+    """At a re-initialisation the D term's low-pass starts at the rate error about this
+    sample's reference, not about one at rest: with the yaw rate fed forward its first
+    derivative is 0, where it was k_dd J rate_ff / (h + tau_d) (1.08 N m at 1 rad/s here,
+    21x the steady torque).  First and next samples' demand within the steady torque; the
+    C and the reference the same flight."""
+    d = load_design(LEAD)
+    assert d.controller.rate_d[2] > 0.0
+    cmd, tq = _yaw_turn(d, _c_stepper(d, precision))
+    steady = abs(tq[999])
+    assert steady == pytest.approx(0.05, rel=1e-3)  # the disturbance, rejected
+    print(f"\n{precision}: steady {steady:.4g} N m, after re-init {np.abs(cmd[1000:1005])}")
+    assert np.all(np.abs(cmd[1000:1005]) <= steady)
+    assert np.all(np.abs(cmd[:5]) <= steady)  # the first call is an initialisation too
+    rcmd, rtq = _yaw_turn(d, _ref_stepper(d))
+    tol = 1e-9 if precision == "f64" else 2e-4
+    np.testing.assert_allclose(cmd, rcmd, rtol=0, atol=tol)
+    np.testing.assert_allclose(tq, rtq, rtol=0, atol=tol)
+
+
+def test_first_sample_rule_graph_and_reference_agree() -> None:
+    """The whole step with the D term, the set-point fed forward and att_primed 0 or 1 (a
+    first sample after an initialisation or not), the casadi graph against the reference."""
+    from test_law_reference import random_cases
+
+    d = replace(D, controller=replace(D.controller, rate_d=(0.3, 0.0, 0.8),
+                                      rate_d_cutoff=25.0))
+    g = law.build_graphs(d)
+    der = np.array(g.derive(law.params_vector(d))).ravel()
+    rng = np.random.default_rng(4)
+    n = 400
+    c = random_cases(rng, n)
+    c["dt"] = np.full(n, d.dt)
+    x = c["x"]
+    x[:, law.STATE.offset("att_primed")] = rng.integers(0, 2, n)
+    x[:, law.STATE.offset("att_prev"):law.STATE.offset("att_prev") + 3] = c["eta"]
+    rff, aff = rng.normal(size=(n, 3)), rng.normal(size=(n, 3))
+    masks = rng.integers(0, 8, n)
+    m3 = ((masks[:, None] >> np.arange(3)) & 1).astype(float)
+    xn, out = g.step.map(n)(x.T, c["q"].T, c["omega"].T, c["q_sp"].T, c["dt"][None, :],
+                            m3.T, (rff * m3).T, (aff * m3).T, np.zeros((3, n)),
+                            np.zeros((1, n)), np.tile(der[:, None], (1, n)))
+    xn, out = np.array(xn).T, np.array(out).T
+    ref = Reference(d)
+    t = law.OUTPUTS.offset("torque_cmd")
+    worst = 0.0
+    for i in range(n):
+        st, o = ref.step(State.from_vector(x[i]), c["q"][i], c["omega"][i], c["q_sp"][i],
+                         d.dt, ff_mask=int(masks[i]), rate_ff=rff[i], acc_ff=aff[i])
+        worst = max(worst, float(np.max(np.abs(st.rate_f - xn[i, law.STATE.offset("rate_f"):
+                                                              law.STATE.offset("rate_f") + 3]))),
+                    float(np.max(np.abs(o["torque_cmd"] - out[i, t:t + 3])
+                                 / np.maximum(1.0, np.abs(o["torque_cmd"])))))
+    assert worst < 1e-9, worst
