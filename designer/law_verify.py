@@ -28,7 +28,7 @@ from __future__ import annotations
 import re
 import tempfile
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -40,7 +40,16 @@ from designer.attitude import (
     euler_rates_from_body,
     quaternion_from_euler,
 )
-from designer.build import EDT, OK, BuildError, CController, CoreLayouts, cached_shared
+from designer.build import (
+    EDT,
+    OK,
+    BuildError,
+    CController,
+    CoreLayouts,
+    cached_shared,
+    shared_key,
+    translation_unit,
+)
 from designer.codegen.config import CConfig, Precision
 from designer.codegen.law_core import TORQUE_BLOCKS, law_prefix
 from designer.design import Design
@@ -57,6 +66,7 @@ from designer.verify import (
     TOLERANCE,
     Comparison,
     VerifyReport,
+    _design_hash_of,
     block_errors,
     check_manifest,
     core_cache,
@@ -439,11 +449,25 @@ def verify_law(design: Design, law: Law, gen_dir: str | Path, n: int = 10000, se
     if oracle_of(law) is None:
         report.notes.append(f"{law.name}: no independent numpy oracle; compared with its "
                             "casadi graph only")
+    checked: dict[str, tuple[str, list[Comparison]]] = {}  # build key -> first copy, results
     with tempfile.TemporaryDirectory(prefix="designer-verify-") as tmp:
         for rel, precision in cores:
             step(rel)
             src = gen / rel
+            if not src.is_file():
+                continue  # named by the manifest check
+            h = _design_hash_of(src)  # each copy's own, as designer.verify checks it
+            if h != design.digest():
+                report.problems.append(f"{rel}: generated from design hash {h}, not this "
+                                       f"design's {design.digest()}; regenerate")
             try:
+                key = shared_key(translation_unit(src), src.name)
+                if key in checked:  # the same bytes: the same library, the same results
+                    first, done = checked[key]
+                    report.comparisons += [replace(c, source=rel, same_as=first) for c in done]
+                    report.notes.append(f"{rel}: byte-identical to {first} (sha256 of it and "
+                                        "its headers): compiled and flown once")
+                    continue
                 lib = cached_shared(src, core_cache(), fallback=Path(tmp))
                 flown = fly(lib.path, precision, CConfig(precision, prefix).prefix, g, seq)
                 comparisons = compare(design, g, flown, seq, precision)
@@ -452,5 +476,6 @@ def verify_law(design: Design, law: Law, gen_dir: str | Path, n: int = 10000, se
                 continue
             for c in comparisons:
                 c.source = rel
+            checked[lib.key] = (rel, comparisons)
             report.comparisons += comparisons
     return report
