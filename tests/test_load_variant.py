@@ -2,11 +2,14 @@
 docs/results/load_variant.md "Load scenario: the smooth variant"), and the bound that says why
 its yaw cannot also be as smooth as PX4's.
 
-Properties measured on the load scenario, realistic rigid plant, seed 0, the generated f32 C
-flown (each flight ~1 s): against the paper's law, on every axis ISE <= 1.10x and IADU <= 1/3;
-against PX4's cascade, roll and pitch motor IADU <= PX4's; yaw motor IADU is above PX4's
-(below 2.9 N m).  The yaw bound: a rigid yaw axis with no noise, lag or delay needs more yaw
-torque variation than PX4's cascade spends for an ISE within 10 % of the paper's law.
+Properties claimed on the load scenario, realistic rigid plant, the generated f32 C flown, over
+three noise realisations (one run of three flights, seed 0; the three controllers see the same
+draws): against the paper's law, on every axis ISE <= 1.10x and IADU <= 1/3; against PX4's
+cascade, roll and pitch motor IADU <= PX4's; the yaw motor IADU at most 2.9 N m (what it is
+measured to cost, 2.59-2.63: a ceiling, so a smoother yaw passes).  The yaw bound: a rigid yaw
+axis with no noise, lag or delay needs more yaw torque variation than PX4's cascade spends for
+an ISE within 10 % of the paper's law, and no flight beats the bound (its yaw ISE is at least
+the least ISE the bound certifies for the yaw torque variation it spent).
 """
 
 from __future__ import annotations
@@ -39,10 +42,14 @@ def _search() -> ModuleType:
     return mod
 
 
-def _fly(design, controller: str = "ctsmbaadc", seed: int = 0) -> dict[str, np.ndarray]:
-    a = simulate_compiled(design, load_steps(), plant_config("rigid"), seed=seed,
+FLIGHTS = 3  # noise realisations, flown as one run (the cost of about one flight)
+
+
+def _fly(design, controller: str = "ctsmbaadc") -> dict[str, np.ndarray]:
+    """(FLIGHTS, 3) ISE, IADU and motor IADU per flight and axis."""
+    a = simulate_compiled(design, load_steps(), plant_config("rigid"), n=FLIGHTS, seed=0,
                           controller=controller).acc
-    return {"ise": a.ise[0], "iadu": a.iadu[0], "mot": a.iadu_applied[0]}
+    return {"ise": a.ise, "iadu": a.iadu, "mot": a.iadu_applied}
 
 
 @pytest.fixture(scope="module")
@@ -57,11 +64,12 @@ def test_variant_keeps_the_accuracy_at_a_third_of_the_iadu(flights) -> None:
     assert np.all(v["iadu"] <= p["iadu"] / 3.0), v["iadu"] / p["iadu"]
 
 
-def test_variant_motors_roll_pitch_within_px4_yaw_not(flights) -> None:
+def test_variant_motors_roll_pitch_within_px4_yaw_within_its_cost(flights) -> None:
     v, x = flights["variant"], flights["px4"]
-    assert np.all(v["mot"][:2] <= x["mot"][:2]), v["mot"] / x["mot"]
-    # yaw: what it is measured to cost (2.62 N m, docs/simulation.md), not the must-show
-    assert x["mot"][2] < v["mot"][2] < 2.9, v["mot"]
+    assert v["ise"].shape == (FLIGHTS, 3) and np.ptp(v["ise"][:, 2]) > 0.0  # distinct draws
+    assert np.all(v["mot"][:, :2] <= x["mot"][:, :2]), v["mot"] / x["mot"]
+    # yaw: at most what it is measured to cost (2.62 N m, docs/results/load_variant.md)
+    assert np.all(v["mot"][:, 2] <= 2.9), v["mot"]
 
 
 def test_variant_passes_the_checks() -> None:
@@ -70,9 +78,13 @@ def test_variant_passes_the_checks() -> None:
 
 def test_yaw_bound_needs_more_torque_variation_than_px4_spends(flights) -> None:
     lvs = _search()
-    p, x = flights["paper"], flights["px4"]
-    achieved, certified = lvs.yaw_bound(float(x["mot"][2]))
+    p, x, v = flights["paper"], flights["px4"], flights["variant"]
+    spent = x["mot"][:, 2]  # the bound falls with the budget: the largest is the weakest
+    achieved, certified = lvs.yaw_bound(float(spent.max()))
     assert certified <= achieved <= certified * (1 + 1e-3)  # the dual closes the gap
-    assert certified > 1.10 * p["ise"][2]
+    assert np.all(certified > 1.10 * p["ise"][:, 2])
     # and a budget 1.3x PX4's is enough for the ideal axis: the bound is not vacuous
-    assert lvs.yaw_bound(1.3 * float(x["mot"][2]))[1] < 1.10 * p["ise"][2]
+    assert np.all(lvs.yaw_bound(1.3 * float(spent.min()))[1] < 1.10 * p["ise"][:, 2])
+    # no flight beats the bound: the least certified ISE at the smallest yaw torque variation
+    # any variant flight spent (the bound falls with the budget) is at most every one's ISE
+    assert lvs.yaw_bound(float(v["mot"][:, 2].min()))[1] <= v["ise"][:, 2].min()
