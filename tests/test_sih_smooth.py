@@ -1,14 +1,16 @@
 """The smooth SIH variant (docs/sih_smooth/design.toml), as flown in PX4 SIH.
 
 What the flights relied on, checked in simulation on the SIH preset
-(docs/results/sih_smooth.md, "The smooth SIH variant"): every check passes; no hover limit
-cycle at three noise seeds; against the simulated PX4 cascade (with its 2 Hz yaw torque filter)
-the normalised torque varies less on roll and pitch, the yaw torque at most twice as much, and
-the motor commands at most 1.3x as much. Measured (12 s, seed 0): torque TV 2.07 / 1.02 / 0.033
-/s against 7.6 / 3.77 / 0.020, motor TV 1.63 against 6.01. Not claimed: the simulated hover's
-attitude-error RMS, which is larger than the cascade's (0.28 / 0.15 / 0.18 deg against 0.20 /
-0.10 / 0.11: the noise alone drives it, where the stiffer cascade wins; the SIH flight, with
-its position loop and yaw turn, has 1.28 deg against stock's 1.97)."""
+(docs/results/sih_smooth.md, "The smooth SIH variant"), at each of three noise seeds against
+the simulated PX4 cascade (with its 2 Hz yaw torque filter) on the same draws: every check
+passes; no hover limit cycle; the normalised torque varies less on roll and pitch, the yaw
+torque at most twice as much, and the motor commands at most 1.3x as much.  Measured (12 s,
+seeds 0-2): torque TV 2.07-2.14 / 1.01-1.04 / 0.032-0.033 /s against 7.60-7.88 / 3.70-3.82 /
+0.019-0.020, motor TV 1.63-1.67 against 6.01-6.12.  Not claimed: the simulated hover's
+attitude-error RMS, which is larger than the cascade's (0.27-0.28 / 0.14-0.18 / 0.17-0.22 deg
+against 0.19-0.21 / 0.10-0.11 / 0.06-0.09: the noise alone drives it, where the stiffer cascade
+wins; the SIH flight, with its position loop and yaw turn, has 1.28 deg against stock's
+1.97)."""
 
 from __future__ import annotations
 
@@ -39,16 +41,16 @@ def test_every_check_passes(design):
     assert not bad, bad
 
 
-def test_sih_hover_is_smooth_and_without_a_cycle(design):
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_sih_hover_is_smooth_and_without_a_cycle(design, seed):
     sc = replace(hover(), duration=12.0)
     cfg = plant_config("sih")
-    for seed in (0, 1, 2):
-        res = simulate_compiled(design, sc, cfg, seed=seed, record=True)
-        assert limit_cycles(res) == [None, None, None], seed
-    ours = log_comparable(simulate_compiled(design, sc, cfg, seed=0, record=True), design)
-    px4 = log_comparable(simulate_compiled(design, sc, cfg, seed=0, record=True,
+    res = simulate_compiled(design, sc, cfg, seed=seed, record=True)
+    assert limit_cycles(res) == [None, None, None]
+    ours = log_comparable(res, design)
+    px4 = log_comparable(simulate_compiled(design, sc, cfg, seed=seed, record=True,
                                            controller="px4"), design)
-    print(f"\nSIH hover: torque TV {ours['torque_tv'].round(4)} vs PX4 "
+    print(f"\nSIH hover, seed {seed}: torque TV {ours['torque_tv'].round(4)} vs PX4 "
           f"{px4['torque_tv'].round(4)}; motor TV {ours['motor_tv']:.3g} vs {px4['motor_tv']:.3g}")
     assert np.all(ours["torque_tv"][:2] < px4["torque_tv"][:2])
     assert ours["torque_tv"][2] <= 2.0 * px4["torque_tv"][2]
