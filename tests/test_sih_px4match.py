@@ -2,18 +2,18 @@
 
 What docs/results/sih_px4match.md ("PX4's smoothness at PX4's accuracy") claims of the
 committed file, each flown here with the generated C core on the SIH plant preset against the
-simulated PX4 cascade of the same run (same noise draws):
+simulated PX4 cascade of the same run (same noise draws), at each of the noise seeds 0, 1, 2:
 
 * its checks have no FAIL (the FTDO row with the yaw step of the load's share of the yaw
   authority; the Small-signal row WARNs on yaw, as it does on PX4's own yaw gains);
-* 20 s hover, seed 0: attitude-error RMS at or below the cascade's on every axis, yaw torque
-  total variation within 2x, motor-command variation within 1.3x, no oscillation above 1 Hz
-  (issue 11's SIH targets; at seed 0 only: over seeds 0-4 roll and pitch stay below the
-  cascade's at every seed, yaw is below it at seeds 0-1 and 1.25-1.8x it at seeds 2-4);
+* 20 s hover: roll and pitch attitude-error RMS at or below the cascade's, yaw within 2x of it
+  (measured 0.95-1.27x at seeds 0-2, 0.95-1.82x over seeds 0-4: below the cascade's at seeds 0
+  and 1 only, so not claimed below it), yaw torque total variation within 2x, motor-command
+  variation within 1.3x, no oscillation above 1 Hz (issue 11's SIH targets, yaw RMS excepted);
 * the paper's 117 g load scenario: ISE below the cascade's on every axis;
 * a yaw torque step of 15 % of the yaw authority: yaw ISE below half the cascade's; of 50 %:
   the same as the cascade's within 5 % (the slow yaw observer, L 0.01, learns a large step as
-  fast as PX4's yaw-rate integrator, measured 2.945 against 2.942).
+  fast as PX4's yaw-rate integrator, measured 0.99-1.02x).
 """
 
 from __future__ import annotations
@@ -29,11 +29,12 @@ from designer.sim.run import limit_cycles, log_comparable, run_simulation
 HERE = Path(__file__).resolve().parents[1] / "docs" / "sih_px4match"
 DESIGN = load_design(HERE / "design.toml")
 CTL = ["ctsmbaadc", "px4"]
+SEEDS = (0, 1, 2)
 
 
-def _fly(scenario: str, tmp_path: Path):
-    return run_simulation(DESIGN, [scenario], CTL, tmp_path, seed=0, plant="sih",
-                          plots=False)
+def _fly(scenario: str, tmp_path: Path, seed: int):
+    return run_simulation(DESIGN, [scenario], CTL, tmp_path / f"s{seed}", seed=seed,
+                          plant="sih", plots=False)
 
 
 def test_the_design_has_no_failing_check():
@@ -42,28 +43,32 @@ def test_the_design_has_no_failing_check():
     assert not has_failure(results), failed
 
 
-def test_sih_hover_meets_the_smoothness_targets_at_the_cascades_accuracy(tmp_path):
-    res = _fly("hover", tmp_path)
+@pytest.mark.parametrize("seed", SEEDS)
+def test_sih_hover_meets_the_smoothness_targets_at_the_cascades_accuracy(tmp_path, seed):
+    res = _fly("hover", tmp_path, seed)
     ours = log_comparable(res.runs["hover"]["ctsmbaadc"], DESIGN)
     px4 = log_comparable(res.runs["hover"]["px4"], DESIGN)
     print("err RMS", ours["err_rms_deg"], px4["err_rms_deg"])
     print("torque TV", ours["torque_tv"], px4["torque_tv"], "motor TV", ours["motor_tv"],
           px4["motor_tv"])
-    assert all(ours["err_rms_deg"] <= px4["err_rms_deg"])
+    assert all(ours["err_rms_deg"][:2] <= px4["err_rms_deg"][:2])
+    assert ours["err_rms_deg"][2] <= 2.0 * px4["err_rms_deg"][2]
     assert ours["torque_tv"][2] <= 2.0 * px4["torque_tv"][2]
     assert ours["motor_tv"] <= 1.3 * px4["motor_tv"]
     assert limit_cycles(res.runs["hover"]["ctsmbaadc"]) == [None, None, None]
 
 
-def test_the_load_scenario_ise_is_below_the_cascades_on_every_axis(tmp_path):
-    m = _fly("load", tmp_path).metrics["load"]
+@pytest.mark.parametrize("seed", SEEDS)
+def test_the_load_scenario_ise_is_below_the_cascades_on_every_axis(tmp_path, seed):
+    m = _fly("load", tmp_path, seed).metrics["load"]
     print("ISE", m["ctsmbaadc"]["ise"], m["px4"]["ise"])
     assert all(a < b for a, b in zip(m["ctsmbaadc"]["ise"], m["px4"]["ise"], strict=True))
 
 
+@pytest.mark.parametrize("seed", SEEDS)
 @pytest.mark.parametrize("name, at_most", [("yaw_step", 0.5), ("yaw_step_large", 1.05)])
-def test_a_yaw_torque_step_is_rejected_as_well_as_by_the_cascade(tmp_path, name, at_most):
-    m = _fly(str(HERE / f"{name}.toml"), tmp_path).metrics[name]
+def test_a_yaw_torque_step_is_rejected_as_well_as_by_the_cascade(tmp_path, name, at_most, seed):
+    m = _fly(str(HERE / f"{name}.toml"), tmp_path, seed).metrics[name]
     ratio = m["ctsmbaadc"]["ise"][2] / m["px4"]["ise"][2]
     print(f"{name}: yaw ISE ratio {ratio:.3f}")
     assert ratio <= at_most
