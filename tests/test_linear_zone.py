@@ -52,22 +52,26 @@ def test_graph_and_oracle_agree_with_the_zone_on():
     assert excess < 2.0 * sig_sensitivity(d)
 
 
-def test_zone_removes_the_sih_yaw_limit_cycle():
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_zone_removes_the_sih_yaw_limit_cycle(seed):
     d = sih_design()
     d = replace(d, vehicle=replace(d.vehicle, motor_time_constant=0.05))
-    before = limit_cycles(simulate_compiled(d, hover(), plant_config("sih"), record=True))
-    after = limit_cycles(simulate_compiled(_zone(d), hover(), plant_config("sih"), record=True))
-    print(f"\nSIH hover, paper's law {before}\nwith linear zone {ZONE}: {after}")
+    cfg = plant_config("sih")
+    before = limit_cycles(simulate_compiled(d, hover(), cfg, seed=seed, record=True))
+    after = limit_cycles(simulate_compiled(_zone(d), hover(), cfg, seed=seed, record=True))
+    print(f"\nSIH hover, seed {seed}, paper's law {before}\nwith linear zone {ZONE}: {after}")
     assert before[2] is not None and after == [None, None, None]
 
 
 def test_zone_lowers_load_iadu_3x_at_the_same_accuracy():
-    base = simulate_compiled(D, load_steps(), plant_config("rigid"))
-    zone = simulate_compiled(_zone(D), load_steps(), plant_config("rigid"))
-    ratio = base.acc.iadu[0] / zone.acc.iadu[0]
-    ise = zone.acc.ise[0] / base.acc.ise[0]
-    print(f"\nload, rigid plant, seed 0: IADU / {ratio.round(2)}, ISE x {ise.round(3)}")
-    assert np.all(ratio >= 3.0) and np.all(ise <= 1.10)
+    """Three noise realisations (one run of three flights, the same draws for both laws):
+    measured IADU / 3.35 / 3.55-3.58 / 3.97-4.04, ISE x 1.05 / 1.02 / 0.99-1.00."""
+    base = simulate_compiled(D, load_steps(), plant_config("rigid"), n=3)
+    zone = simulate_compiled(_zone(D), load_steps(), plant_config("rigid"), n=3)
+    ratio = base.acc.iadu / zone.acc.iadu
+    ise = zone.acc.ise / base.acc.ise
+    print(f"\nload, rigid plant, 3 flights: IADU / {ratio.round(2)}, ISE x {ise.round(3)}")
+    assert ratio.shape == (3, 3) and np.all(ratio >= 3.0) and np.all(ise <= 1.10)
 
 
 def test_small_signal_check():
