@@ -744,9 +744,8 @@ def cmd_log(args: argparse.Namespace) -> int:
     if out is not None and out.exists() and not out.is_dir():
         _err(f"--out {out}: exists and is not a directory")
         return EXIT_USAGE
-    authority = None
-    if args.design:
-        authority = torque_authority(load_design(args.design).vehicle)
+    design = load_design(args.design) if args.design else None
+    authority = None if design is None else torque_authority(design.vehicle)
     logs, bad = [], False
     for path in args.ulog:
         try:
@@ -756,6 +755,11 @@ def cmd_log(args: argparse.Namespace) -> int:
             bad = True
     if bad:
         return EXIT_USAGE
+    if args.table2:
+        from designer.flightlog.table2 import command
+
+        return command(logs, authority, None if design is None else design.loop.rate_hz,
+                       args.experiment, out, _err)
     metrics = []
     for log in logs:
         if log.corrupt:

@@ -391,7 +391,14 @@ def build_parser(handlers: Mapping[str, Callable[[argparse.Namespace], int]]
                    "cut, a topic logged slower than the control loop is warned about")
     s.add_argument("--design", help="design TOML: also give torques in N m (PX4 allocator)")
     s.add_argument("--out", metavar="DIR",
-                   help="also write DIR/summary.md and DIR/<log>/ (CSV, PNG plots)")
+                   help="also write DIR/summary.md and DIR/<log>/ (CSV, PNG plots); with "
+                   "--table2 DIR/table2.md and DIR/table2.csv")
+    s.add_argument("--table2", action="store_true",
+                   help="the paper's Table II instead: ISE and IADU per axis over each "
+                   "designer fly experiment's window (found from the logged set-points), "
+                   "mean and range of the repeats per controller, ranks")
+    s.add_argument("--experiment", choices=("stabilisation", "tracking", "load"),
+                   help="with --table2: the experiment the logs flew (default: the best fit)")
     s.set_defaults(func=handlers["log"])
 
     s = fly.add_parser(sub)

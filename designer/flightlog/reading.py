@@ -30,6 +30,8 @@ TOPICS = (
     "actuator_motors",
     "failure_detector_status",
     "vehicle_imu_status",  # the gyro's rate: the rate loop's (designer.flightlog.metrics)
+    "vehicle_attitude_groundtruth",  # SIH's true attitude (designer.flightlog.table2)
+    "rate_ctrl_status",  # published by PX4's mc_rate_control: the stock controllers fly
 )
 # logging profile, the rate loop's gyro rate cap, the attitude estimator's rate
 PARAMS = ("SDLOG_PROFILE", "IMU_GYRO_RATEMAX", "IMU_INTEG_RATE")
