@@ -126,3 +126,50 @@ def test_gamma1_estimates_d_and_gamma2_its_derivative():
     late = t > 8.0
     assert np.max(np.abs(np.array(e1)[late])) < 1e-3
     assert np.max(np.abs(np.array(e2)[late])) < 2e-2
+
+
+def test_d_term_manifold_and_its_tau_d_to_0_limit():
+    """With the D term (docs/derivation.md, "Rate-error derivative feedback") the control
+    substituted into the model gives r' + k_dd z + k1 sig^a1(e) + k2 sig^a2(r) = u_n + d -
+    d_hat exactly, z = (r - r_f) / (h + tau_d) the filtered derivative (any tau_d); with z = r'
+    (tau_d -> 0) that is (1 + k_dd) r' + ... , the paper's manifold with the gains over
+    (1 + k_dd)."""
+    m = symbolic_model()
+    e, r, k1, k2, dhat, accd, un, a1, a2 = _law_symbols()
+    kdd, r_f, h, tau_d = sp.symbols("k_dd r_f h tau_d", positive=True)
+    z = law.rate_derivative(r, r_f, h, tau_d)
+    for i in range(3):
+        gu = law.control_acceleration(B, m.f[i], e, r, k1, k2, a1, a2, dhat, accd, un) - kdd * z
+        r_dot = m.acceleration[i].subs(m.u[i], gu / m.g[i]) - accd
+        s_d = law.manifold(B, r_dot, e, r, k1, k2, a1, a2) + kdd * z
+        assert sp.simplify(s_d - (un + m.d[i] - dhat)) == 0
+    # tau_d -> 0: z = r', s_D = (1 + k_dd) r' + k1 sig^a1(e) + k2 sig^a2(r), so s_D = 0 is
+    # r' = -(k1 sig^a1(e) + k2 sig^a2(r)) / (1 + k_dd)
+    rd = sp.Symbol("rdot", real=True)
+    s_d = law.manifold(B, rd, e, r, k1, k2, a1, a2) + kdd * rd
+    assert sp.diff(s_d, rd) == 1 + kdd
+    assert sp.simplify(s_d.subs(rd, 0) - (k1 * B.sig(e, a1) + k2 * B.sig(r, a2))) == 0
+
+
+def test_d_term_sliding_dynamics_with_the_filter_are_hurwitz_for_all_gains():
+    """tau_d > 0, in the linear zone: e' = r, r' = -kp e - kd r - k_dd z, tau_d z' = r' - z
+    (z the low-passed r') has the characteristic polynomial tau_d p^3 + (1 + k_dd + tau_d kd)
+    p^2 + (kd + tau_d kp) p + kp, Hurwitz for all kp, kd, tau_d > 0, k_dd >= 0 (Routh: positive
+    coefficients and a2 a1 - a3 a0 = (1 + k_dd) kd + tau_d kd^2 + k_dd tau_d kp + tau_d^2 kd kp
+    > 0)."""
+    kp, kd, tau_d = sp.symbols("k_p k_d tau_d", positive=True)
+    kdd = sp.Symbol("k_dd", nonnegative=True)
+    p = sp.Symbol("p")
+    # states (e, r, z): r' = -kp e - kd r - kdd z, z' = (r' - z) / tau_d
+    rdot = [-kp, -kd, -kdd]
+    a = sp.Matrix([[0, 1, 0], rdot,
+                   [rdot[0] / tau_d, rdot[1] / tau_d, (rdot[2] - 1) / tau_d]])
+    char = sp.expand(a.charpoly(p).as_expr() * tau_d)
+    want = tau_d * p**3 + (1 + kdd + tau_d * kd) * p**2 + (kd + tau_d * kp) * p + kp
+    assert sp.simplify(char - want) == 0
+    c3, c2, c1, c0 = (want.coeff(p, k) for k in (3, 2, 1, 0))
+    routh = sp.expand(c2 * c1 - c3 * c0)
+    assert sp.simplify(routh - ((1 + kdd) * kd + tau_d * kd**2 + kdd * tau_d * kp
+                                + tau_d**2 * kd * kp)) == 0
+    assert all(t.is_positive or t.is_nonnegative for t in sp.Add.make_args(routh))
+    assert routh.subs(kdd, 0).is_positive

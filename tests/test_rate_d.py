@@ -241,3 +241,58 @@ def test_first_sample_rule_graph_and_reference_agree() -> None:
                     float(np.max(np.abs(o["torque_cmd"] - out[i, t:t + 3])
                                  / np.maximum(1.0, np.abs(o["torque_cmd"])))))
     assert worst < 1e-9, worst
+
+
+def _settle_time(k1: float, k2: float, kdd: np.ndarray, e0: float, h: float = 2e-4,
+                 t_end: float = 2.0) -> np.ndarray:
+    """Per k_dd, the time the ideal (tau_d -> 0) sliding dynamics (1 + k_dd) e'' = -k1
+    sig^a1(e) - k2 sig^a2(e') of the paper's exponents take from (e0, 0) to stay within
+    1e-3 e0 (classical Runge-Kutta, all k_dd at once)."""
+    a1, a2 = D.controller.alpha1, D.controller.alpha2
+
+    def sig(x, a):
+        return np.sign(x) * np.abs(x) ** a
+
+    def f(y):
+        return np.stack([y[1], -(k1 * sig(y[0], a1) + k2 * sig(y[1], a2)) / (1.0 + kdd)])
+    y = np.stack([np.full(kdd.shape, e0), np.zeros(kdd.shape)])
+    last = np.zeros(kdd.shape)
+    for k in range(round(t_end / h)):
+        a = f(y)
+        b = f(y + h / 2 * a)
+        c = f(y + h / 2 * b)
+        y = y + h / 6 * (a + 2 * b + 2 * c + f(y + h * c))
+        last = np.where(np.abs(y[0]) > 1e-3 * e0, (k + 1) * h, last)
+    return last
+
+
+def test_the_d_term_does_not_only_slow_the_law() -> None:
+    """On the ideal plant (tau_d -> 0) the D term divides both gains by 1 + k_dd: the exponents
+    and Hurwitz property stay, but the speed does not only fall.  The paper's roll gains (k1 40,
+    k2 23) settle from 20 deg in 1.10 s, 1.01 s at k_dd 0.5, 0.87 s at 1; in the linear zone
+    [0.02, 0.2] the roll PD (zeta 1.2, overdamped) has its slowest pole at 8.44 1/s, 12.4 at
+    k_dd 0.5, where pitch and yaw (zeta 0.99) slow from 13.4 to 8.9."""
+    c = D.controller
+    t = _settle_time(c.k1[0], c.k2[0], np.array([0.0, 0.5, 1.0]), math.radians(20.0))
+    print(f"\nroll from 20 deg, k_dd 0 / 0.5 / 1: settles in {t.round(3)} s")
+    assert t[1] < t[0] and t[2] < t[1]
+    rows = small_signal(_with(linear_zone=(0.02, 0.2)))
+    lead = small_signal(_with(linear_zone=(0.02, 0.2), rate_d=(0.5, 0.5, 0.5)))
+    print("slowest pole k_dd 0:", [round(r["pole"], 3) for r in rows],
+          "k_dd 0.5:", [round(r["pole"], 3) for r in lead])
+    assert lead[0]["pole"] > 1.4 * rows[0]["pole"]  # roll: faster
+    assert lead[1]["pole"] < rows[1]["pole"] and lead[2]["pole"] < rows[2]["pole"]
+
+
+def test_the_rows_tau_d_to_0_pole_is_within_2_percent_of_the_filtered_loops() -> None:
+    """The Small-signal row's pole is that of (1 + k_dd) p^2 + kd p + kp (tau_d -> 0); the
+    sliding dynamics with the 30 Hz filter (tau_d 5.3 ms) have tau_d p^3 + (1 + k_dd + tau_d
+    kd) p^2 + (kd + tau_d kp) p + kp (test_derivation.py), whose slowest root is within 1.3 %
+    of it on docs/tune_sih_lead/tuned.toml (7.69 / 8.47 / 5.28 against 7.79 / 8.59 / 5.34 1/s)."""
+    d = load_design(LEAD)
+    tau_d = rate_d_terms(d)[0][1]
+    for r, kdd in zip(small_signal(d), d.controller.rate_d, strict=True):
+        cubic = np.roots([tau_d, 1 + kdd + tau_d * r["kd"], r["kd"] + tau_d * r["kp"], r["kp"]])
+        assert np.all(cubic.real < 0.0)
+        slow = -cubic.real.max()
+        assert slow == pytest.approx(r["pole"], rel=0.02) and slow < r["pole"]
