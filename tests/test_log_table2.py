@@ -138,6 +138,9 @@ def test_window_ise_iadu_and_controller(tmp_path):
     # ground truth interpolated linearly from 100 Hz: exp's curvature over 10 ms gives
     # < (10 ms)^2 / (8 TC^2) = 5e-5 relative
     assert row.ise == pytest.approx(expected_ise(), rel=1e-4)
+    # beside it the estimate's (roll only, 0.5 deg above the truth; pitch and yaw level)
+    assert row.ise_estimate[1] == row.ise_estimate[2] == 0.0
+    assert row.ise_estimate[0] > row.ise[0]
     # 4000 torque samples in the window: 3999 steps of 0.01 (x) and 0.001 (y), none in z
     assert row.iadu == pytest.approx(np.array([0.01, 0.001, 0.0]) * 3999 * auth, rel=1e-5)
 

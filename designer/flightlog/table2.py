@@ -20,7 +20,8 @@ logged set-point, not from the driver's clock:
   the design's ``loop.rate_hz``, else the log's gyro rate capped by IMU_GYRO_RATEMAX).  The
   attitude is SIH's ground truth (``vehicle_attitude_groundtruth``, interpolated) when logged,
   as the simulator's errors are of the true attitude, else the estimate (``vehicle_attitude``,
-  held); the set-point is held.
+  held; with the ground truth the estimate's ISE is given beside it: what the controller saw);
+  the set-point is held.
 * **ISE** and **IADU**: :func:`designer.sim.metrics.ise` of that error with step h, and
   :func:`designer.sim.metrics.iadu` of the logged ``vehicle_torque_setpoint.xyz`` samples in
   the window (times the design's torque authority: N m, as the simulator's), i.e. the same
@@ -71,6 +72,7 @@ class FlownRow:
     fit_rms: float = math.nan  # rad, set-point vs the scenario's reference
     attitude: str = ""  # "ground truth" | "estimate"
     ise: np.ndarray | None = None  # rad^2 s, (3,)
+    ise_estimate: np.ndarray | None = None  # the same of the estimate, when ise is the truth's
     iadu: np.ndarray | None = None  # N m (normalised without the authority), (3,)
     unit: str = "N m"
     reason: str = ""
@@ -157,10 +159,12 @@ def controller_of(log: FlightLog, window: tuple[float, float]) -> str:
     return "unknown"
 
 
-def _attitude(log: FlightLog, t: np.ndarray) -> tuple[np.ndarray, str] | str:
-    """Euler angles (K, 3) of the attitude at times t, and which attitude; or the reason."""
+def _attitude(log: FlightLog, t: np.ndarray, truth: bool = True
+              ) -> tuple[np.ndarray, str] | str:
+    """Euler angles (K, 3) of the attitude at times t, and which attitude (the ground truth
+    when logged, unless not ``truth``); or the reason."""
     gt = log.topic("vehicle_attitude_groundtruth")
-    if gt is not None and "q[0]" in gt and gt["t"].size > 1:
+    if truth and gt is not None and "q[0]" in gt and gt["t"].size > 1:
         q = _columns(gt, "q", 4)
         ok = np.isfinite(q).all(1)
         tg, q = gt["t"][ok], q[ok]
@@ -220,6 +224,9 @@ def flown_rows(log: FlightLog, authority: np.ndarray | None = None,
         eta, row.attitude = att
         eta_d = np.stack([hold(t_sp, eta_sp[:, i], t) for i in range(3)], axis=-1)
         row.ise = sim_metrics.ise(wrap_angle(eta - eta_d), h)
+        est = _attitude(log, t, truth=False) if row.attitude == "ground truth" else None
+        if isinstance(est, tuple):
+            row.ise_estimate = sim_metrics.ise(wrap_angle(est[0] - eta_d), h)
         tq = log.topic("vehicle_torque_setpoint")
         if tq is None:
             row.reason = "no topic vehicle_torque_setpoint"
@@ -276,6 +283,10 @@ def table_rows(gs: list[Group]) -> list[dict]:
     out = []
     for g in gs:
         row: dict = {"experiment": g.experiment, "controller": g.controller, "n": len(g.rows)}
+        est = [r.ise_estimate for r in g.rows]
+        if all(e is not None for e in est):
+            for ax, name in enumerate(AXES):
+                row[f"ise_estimate_{name}"] = float(np.mean([e[ax] for e in est]))
         for metric in ("ise", "iadu"):
             v = g.values(metric)
             for ax, name in enumerate(AXES):
@@ -304,18 +315,19 @@ def markdown(rows: list[FlownRow]) -> str:
             lines.append(f"| {g.controller} | {len(g.rows)} | " + " | ".join(cells) + " |")
         lines.append("")
     lines += [f"Cells: {GROUPS_NOTE}.", "", "| log | controller | experiment | window [s] | "
-              "set-point fit [deg] | attitude | ISE r / p / y | IADU r / p / y |",
-              "|---|---|---|---|---|---|---|---|"]
+              "set-point fit [deg] | attitude | ISE r / p / y | IADU r / p / y | "
+              "ISE of the estimate |", "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         if r.ise is None or r.iadu is None:
             lines.append(f"| {r.log} | {r.controller} | {r.experiment or '-'} | | | | "
-                         f"n/a ({r.reason}) | |")
+                         f"n/a ({r.reason}) | | |")
             continue
         w = r.window or (math.nan, math.nan)
+        est = "-" if r.ise_estimate is None else " / ".join(_g(x) for x in r.ise_estimate)
         lines.append(f"| {r.log} | {r.controller} | {r.experiment} | {w[0]:.2f}-{w[1]:.2f} | "
                      f"{math.degrees(r.fit_rms):.3f} | {r.attitude} | "
                      + " / ".join(_g(x) for x in r.ise) + " | "
-                     + " / ".join(_g(x) for x in r.iadu) + " |")
+                     + " / ".join(_g(x) for x in r.iadu) + f" | {est} |")
     return "\n".join(lines) + "\n"
 
 
