@@ -20,7 +20,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from designer import cli_parser
+from designer import cli_law, cli_parser
 from designer.cache import write_text_atomic
 from designer.design import DesignError, load_design
 
@@ -183,17 +183,6 @@ def _load(args: argparse.Namespace):  # noqa: ANN202 - (Design, Law | None)
     return loading.load(args.design, getattr(args, "law", None))
 
 
-def _law_given(design, law) -> dict:  # noqa: ANN001
-    """The values a rule outside the law computes: a rival's bandwidth omega from the
-    equal-effort rule (designer.sim.rival_tuning), unless the design file sets it."""
-    from designer.sim.rival_tuning import RIVALS, tuned_omega
-
-    rows = {p.name for p in law.params}
-    if "omega" not in rows or law.name not in RIVALS or "omega" in law.design_values(design):
-        return {}
-    return {"omega": tuned_omega(design, law.name)}
-
-
 def cmd_init(args: argparse.Namespace) -> int:
     from designer.laws import loading
 
@@ -226,6 +215,9 @@ def cmd_check(args: argparse.Namespace) -> int:
     from designer.progress import wanted
 
     design, law = _load(args)
+    if cli_law.plant_refusal(args, law):
+        _err(cli_law.plant_refusal(args, law))
+        return EXIT_USAGE
     if law is not None:
         return _check_law(args, design, law)
     # always run (a bar on stderr while they run, on a terminal), and kept for `generate`
@@ -275,7 +267,7 @@ def _check_law(args: argparse.Namespace, design, law) -> int:  # noqa: ANN001
     (designer.analysis.law_checks) on its graphs and the values it would be generated with."""
     from designer.analysis.law_checks import check_law
 
-    return _print_checks(args, design, check_law(design, law, _law_given(design, law)), law)
+    return _print_checks(args, design, check_law(design, law, cli_law.law_given(design, law)), law)
 
 
 def _refuse_on_failure(results: list, force: bool, what: str) -> bool:
@@ -325,6 +317,9 @@ def cmd_generate(args: argparse.Namespace) -> int:
     if api is None:
         return EXIT_USAGE
     design, law = _load(args)
+    if cli_law.plant_refusal(args, law):
+        _err(cli_law.plant_refusal(args, law))
+        return EXIT_USAGE
     try:  # refuse an output that can never be replaced before running anything
         resolve_target(args.output)
     except OutputError as exc:
@@ -336,7 +331,7 @@ def cmd_generate(args: argparse.Namespace) -> int:
             return EXIT_FAIL
     try:
         if law is not None:
-            given = _law_given(design, law)
+            given = cli_law.law_given(design, law)
             if _refuse_on_failure(check_law(design, law, given), args.ignore_checks, "a law"):
                 return EXIT_FAIL
             files = generate_law_files(law, design, given, math=args.math, px4_api=api,
@@ -611,11 +606,6 @@ def cmd_tune(args: argparse.Namespace) -> int:
             _err(f"--scheduler {exc}")
             return EXIT_USAGE
     design, law = _load(args)
-    if law is not None:
-        _err(f"tune: law {law.name}: the search tunes the paper's law's gains; the rivals' "
-             "bandwidths come from the equal-effort rule (`designer simulate` flies them all) or "
-             "from the design file's law section")
-        return EXIT_USAGE
     out = Path(args.out)
     try:
         objective = Objective.parse(args.objective, args.statistic)
@@ -650,10 +640,13 @@ def cmd_tune(args: argparse.Namespace) -> int:
                     if args.zone_range else None,
                     L_per_axis=args.L_per_axis,
                     kp_range=tuple(args.kp_range) if args.kp_range else KP_RANGE,
-                    kd_range=tuple(args.kd_range) if args.kd_range else KD_RANGE)
+                    kd_range=tuple(args.kd_range) if args.kd_range else KD_RANGE,
+                    rows=tuple(args.rows))
     try:  # a bad space, or a row no candidate can PASS under --require-pass: refused before
-        search_space(design, spec)  # any flight
-        exempt_warns(candidate_base(design, spec), spec)
+        problem = cli_law.tune_problem(design, law, spec)  # any flight (a law's: its rule's)
+        if problem is None:
+            search_space(design, spec)
+            exempt_warns(candidate_base(design, spec), spec)
     except TuneError as exc:
         _err(str(exc))
         return EXIT_USAGE
@@ -667,7 +660,8 @@ def cmd_tune(args: argparse.Namespace) -> int:
         with (dask_client(args.scheduler, args.workers) if args.scheduler or args.workers > 1
               else contextlib.nullcontext()) as client:
             result = run_tune(design, spec, client=client, progress=progress,
-                              on_batch=None if progress or args.quiet else _tune_log(spec))
+                              on_batch=None if progress or args.quiet else _tune_log(spec),
+                              problem=problem)
     except TuneError as exc:
         _err(str(exc))
         return EXIT_USAGE
@@ -783,36 +777,6 @@ def cmd_log(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def cmd_laws(args: argparse.Namespace) -> int:
-    from designer.laws import LAWS, loading
-    from designer.parameters import CTSMBAADC_PARAMS
-
-    rows = [("ctsmbaadc", "CTSMBAADC, the paper's law (designer/law.py)",
-             "C core, PX4 module, checks, verify", CTSMBAADC_PARAMS)]
-    rows += [(law.name, law.title, "C core (f32, f64), verify against its graph and its "
-              "numpy oracle; simulated", law.params) for law in LAWS.values()]
-    extra = loading.resolve(args.law) if getattr(args, "law", None) else None
-    if extra is not None and extra.name not in LAWS:
-        rows.append((extra.name, extra.title, "user law: C core, verify against its graph",
-                     extra.params))
-    if args.json:
-        print(json.dumps([{"name": n, "title": title, "status": status,
-                           "parameters": [{"name": p.name, "size": p.size,
-                                           "design_key": p.design_key, "min": p.lo,
-                                           "max": p.hi, "unit": p.unit,
-                                           "px4": [p.px4 + s for s in p.suffixes]}
-                                          for p in params]}
-                          for n, title, status, params in rows], indent=2))
-        return EXIT_OK
-    for n, title, status, params in rows:
-        print(f"{n}: {title}\n  {status}")
-        for p in params:
-            unit = f" {p.unit}" if p.unit else ""
-            print(f"  {p.name:<18} {p.design_key:<28} [{p.lo:g}, {p.hi:g}]{unit}  "
-                  f"<P>_{p.px4}{p.suffixes[0]}" + (" ..." if len(p.suffixes) > 1 else ""))
-    return EXIT_OK
-
-
 def cmd_fly(args: argparse.Namespace) -> int:
     from designer.fly import main_fly
 
@@ -823,7 +787,7 @@ def build_parser() -> argparse.ArgumentParser:
     """The argument parser, each command bound to its ``cmd_*`` function."""
     return cli_parser.build_parser({"init": cmd_init, "check": cmd_check, "generate": cmd_generate,
                    "verify": cmd_verify, "simulate": cmd_simulate, "tune": cmd_tune,
-                   "report": cmd_report, "laws": cmd_laws, "log": cmd_log,
+                   "report": cmd_report, "laws": cli_law.cmd_laws, "log": cmd_log,
                    "fly": cmd_fly})
 
 

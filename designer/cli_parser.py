@@ -59,6 +59,15 @@ def _axes_list(text: str) -> tuple[str, ...]:
     return names
 
 
+def _names_list(text: str) -> tuple[str, ...]:
+    """argparse type of tune --rows: a comma-separated list of row names."""
+    names = tuple(a.strip() for a in text.split(","))
+    if not all(n.isidentifier() for n in names):
+        raise argparse.ArgumentTypeError(f"{text!r}: a comma-separated list of row names, "
+                                         "e.g. omega,k")
+    return names
+
+
 # what the help texts list (tests/test_bad_inputs_round3.py holds them equal to
 # designer.analysis.CHECKS and designer.sim.scenarios.BUILTIN, which take seconds to import)
 CHECK_ROWS = ("Lemma 1 exponents", "Hurwitz (manifold)", "Positivity", "Nonsingularity",
@@ -263,6 +272,9 @@ def build_parser(handlers: Mapping[str, Callable[[argparse.Namespace], int]]
                        "L, nu, linear_zone (and torque_cutoff: --torque-cutoff) of a "
                        "design to minimise a Monte-Carlo objective on a plant preset; every "
                        "candidate must pass the checks (a FAIL is rejected and counted). "
+                       "With --law, another law's rows instead (--rows; default its "
+                       "bandwidth omega per axis, from the equal-effort rule's), every "
+                       "candidate passing that law's rows. "
                        "Writes the tuned design (-o), DIR/tune.md, pareto.md/png, trials.csv.")
     s.add_argument("design", nargs="?", help="start design TOML (default: the built-in paper "
                    "design)")
@@ -348,6 +360,10 @@ def build_parser(handlers: Mapping[str, Callable[[argparse.Namespace], int]]
     s.add_argument("--L-per-axis", dest="L_per_axis", action="store_true",
                    help="search observer.L per axis (roll, pitch, yaw), each in the L range; "
                    "always so when the start design has L per axis")
+    s.add_argument("--rows", type=_names_list, default=(), metavar="ROWS",
+                   help="with --law: the rows of the law's section searched, e.g. omega,k "
+                   "(default: the rows the equal-effort rule gives it, omega, else every row "
+                   "of its section), each element log-uniform in 0.25-4x the start's")
     s.add_argument("-o", "--output", metavar="TUNED.toml",
                    help="the tuned design file (default DIR/tuned.toml); its folder must "
                    "exist, and it may not be the start design nor an existing file tune did "

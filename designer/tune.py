@@ -186,6 +186,9 @@ class TuneSpec:
     L_per_axis: bool = False  # search observer.L per axis (always when the start has that)
     kp_range: tuple[float, float] = KP_RANGE  # gains="kpkd": every axis's kp, 1/s^2
     kd_range: tuple[float, float] = KD_RANGE  # and kd, 1/s
+    # a law other than the paper's (designer.tune_law): the rows of its section searched
+    # (empty: its rule rows, else every row of its section)
+    rows: tuple[str, ...] = ()
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -402,10 +405,10 @@ def exempt_warns(base: Design, spec: TuneSpec) -> tuple[str, ...]:
 # ----------------------------------------------------------------------------- evaluation
 
 
-def mc_spec(plant: str, scenario: str, duration: float | None):
+def mc_spec(plant: str, scenario: str, duration: float | None, controller: str = "ctsmbaadc"):
     """The Monte-Carlo of a candidate: ``designer simulate --montecarlo``'s around the plant
-    preset (:func:`designer.sim.montecarlo.preset_spec`), CTSMBAADC only."""
-    return preset_spec(plant, scenario=scenario, controllers=("ctsmbaadc",), duration=duration)
+    preset (:func:`designer.sim.montecarlo.preset_spec`), the one ``controller`` only."""
+    return preset_spec(plant, scenario=scenario, controllers=(controller,), duration=duration)
 
 
 def evaluate(design: Design, spec: TuneSpec) -> dict:
@@ -416,6 +419,16 @@ def evaluate(design: Design, spec: TuneSpec) -> dict:
     none has a cycle, else the largest amplitude's), ``seconds``."""
     t0 = time.perf_counter()
     rows = [r.to_dict() for r in analysis.run_checks(design)]
+    return judge(design, spec, rows, "ctsmbaadc", _margins, t0)
+
+
+def judge(design: Design, spec: TuneSpec, rows: list[dict], controller: str,
+          margins: Callable[[Design], dict[str, float]] | None = None,
+          t0: float | None = None) -> dict:
+    """:func:`evaluate` after the check rows ``rows`` (as dicts): rejected on a FAIL, else
+    ``controller`` flown (the Monte-Carlo per scenario, the preset's hovers) and ``margins``
+    of the design (none: {})."""
+    t0 = time.perf_counter() if t0 is None else t0
     out: dict = {"rejected": None, "checks": rows, "mc": {}, "cycles": None}
     failed = [r["check"] for r in rows if r["verdict"] == "FAIL"]
     if failed:
@@ -424,21 +437,21 @@ def evaluate(design: Design, spec: TuneSpec) -> dict:
         try:
             for s in spec.scenarios:
                 mc = run_montecarlo(design, spec.flights, spec.seed,
-                                    spec=mc_spec(spec.plant, s, spec.duration))
-                out["mc"][s] = mc["controllers"]["ctsmbaadc"]
+                                    spec=mc_spec(spec.plant, s, spec.duration, controller))
+                out["mc"][s] = mc["controllers"][controller]
             hov = get_scenario("hover")
             if spec.duration is not None:
                 hov = replace(hov, duration=max(spec.duration, 8.0))
             by_seed = []
             for i in range(spec.hover_seeds):
                 res = simulate_compiled(design, hov, plant_config(spec.plant), n=1,
-                                        seed=spec.seed + i, record=True)
+                                        seed=spec.seed + i, record=True, controller=controller)
                 peaks = limit_cycles(res)
                 by_seed.append([None if p is None else [float(p.freq), float(p.amp)]
                                 for p in (peaks or [None] * 3)])
             out["cycles_by_seed"] = by_seed
             out["cycles"] = worst_cycles(by_seed)
-            out["margins"] = _margins(design)
+            out["margins"] = margins(design) if margins is not None else {}
         except Unstable as exc:
             out["rejected"] = f"diverged: {str(exc)[:200]}"
         except ValueError as exc:  # the core refuses the parameters
@@ -528,6 +541,7 @@ class TuneResult:
     interrupted: bool = False
     seconds: float = 0.0
     exempt: tuple[str, ...] = ()  # WARN rows left out of the WARN constraint (fixed_rows)
+    law: str | None = None  # the law whose rows were searched (None: the paper's)
 
     @property
     def accepted(self) -> list[Candidate]:
@@ -558,10 +572,41 @@ class TuneResult:
         return front
 
 
-def _evaluate_all(designs: list[Design], spec: TuneSpec, client) -> list[dict]:  # noqa: ANN001
+@dataclass(frozen=True)
+class Problem:
+    """What :func:`run_tune` searches: the space, the candidates' base, the WARN rows left out
+    of the WARN constraint, the first candidates (the start's point first), how a point
+    becomes a design (``apply(base, params)``) and how a design is judged (``evaluate``, a
+    plain function a Dask worker runs); ``start`` is the design flown as the start when it is
+    not the one given (a law's with its rule rows set), ``law`` the law searched (None: the
+    paper's, :func:`paper_problem`; any other: :func:`designer.tune_law.law_problem`)."""
+
+    space: dict[str, tuple[float, float]]
+    base: Design
+    exempt: tuple[str, ...]
+    first: tuple[dict[str, float], ...]
+    apply: Callable[[Design, dict[str, float]], Design]
+    evaluate: Callable[[Design, TuneSpec], dict]
+    start: Design | None = None
+    law: str | None = None
+
+
+def paper_problem(start: Design, spec: TuneSpec) -> Problem:
+    """The search of the paper's law's gains (the module docstring)."""
+    space = search_space(start, spec)
+    base = candidate_base(start, spec)
+    exempt = exempt_warns(base, spec)  # TuneError under require_pass when one is unavoidable
+    first = [start_params(start, space)]
+    if "eps_e" in space and spec.budget > 1:
+        first.append(start_params(start, space, ZONE_WARM_START))
+    return Problem(space, base, exempt, tuple(first), apply_params, evaluate)
+
+
+def _evaluate_all(designs: list[Design], spec: TuneSpec, client,  # noqa: ANN001
+                  fn: Callable[[Design, TuneSpec], dict] = evaluate) -> list[dict]:
     if client is None:
-        return [evaluate(d, spec) for d in designs]
-    futures = client.map(evaluate, designs, [spec] * len(designs), pure=False)
+        return [fn(d, spec) for d in designs]
+    futures = client.map(fn, designs, [spec] * len(designs), pure=False)
     try:
         return client.gather(futures)
     except KeyboardInterrupt:
@@ -573,27 +618,30 @@ def _evaluate_all(designs: list[Design], spec: TuneSpec, client) -> list[dict]: 
 
 def run_tune(start: Design, spec: TuneSpec, client=None,  # noqa: ANN001 - a dask Client
              progress: bool = False,
-             on_batch: Callable[[TuneResult], None] | None = None) -> TuneResult:
-    """The search (see the module docstring).  A KeyboardInterrupt stops it after the
-    candidates already evaluated: the result then has ``interrupted`` set.  Raises TuneError
-    when the start design cannot be flown (its metrics are the objective's reference)."""
+             on_batch: Callable[[TuneResult], None] | None = None,
+             problem: Problem | None = None) -> TuneResult:
+    """The search (see the module docstring) of ``problem`` (default :func:`paper_problem`).
+    A KeyboardInterrupt stops it after the candidates already evaluated: the result then has
+    ``interrupted`` set.  Raises TuneError when the start design cannot be flown (its metrics
+    are the objective's reference)."""
     import optuna
 
     if min(spec.budget, spec.batch, spec.flights, spec.hover_seeds) < 1:
         raise TuneError("budget, batch, flights and hover seeds must be >= 1")
     t_start = time.perf_counter()
-    space = search_space(start, spec)
-    base = candidate_base(start, spec)
-    exempt = exempt_warns(base, spec)  # TuneError under require_pass when one is unavoidable
-    ev0 = _evaluate_all([start], spec, client)[0]
+    problem = paper_problem(start, spec) if problem is None else problem
+    space, base, exempt = problem.space, problem.base, problem.exempt
+    flown = problem.start if problem.start is not None else start
+    ev0 = _evaluate_all([flown], spec, client, problem.evaluate)[0]
     if not ev0["mc"] or ev0["cycles"] is None:
-        raise TuneError(f"{start.source}: the start design cannot be flown on the {spec.plant} "
+        what = "design" if problem.law is None else f"design (law {problem.law})"
+        raise TuneError(f"{start.source}: the start {what} cannot be flown on the {spec.plant} "
                         f"preset ({ev0['rejected']}): its results are the objective's "
                         "reference; start from a design that flies")
     tmax = base.vehicle.torque_max
     s0 = score(ev0, ev0, spec.objective, tmax, exempt)
-    start_c = Candidate(-1, start_params(start, space), start, ev0, s0)
-    result = TuneResult(start_c, [], spec, space, exempt=exempt)
+    start_c = Candidate(-1, problem.first[0], flown, ev0, s0)
+    result = TuneResult(start_c, [], spec, space, exempt=exempt, law=problem.law)
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     dists = {k: optuna.distributions.FloatDistribution(lo, hi, log=True)
              for k, (lo, hi) in space.items()}
@@ -603,9 +651,8 @@ def run_tune(start: Design, spec: TuneSpec, client=None,  # noqa: ANN001 - a das
             seed=spec.seed, multivariate=True, constant_liar=True,
             n_startup_trials=min(10, max(1, spec.budget // 4)))
     study = optuna.create_study(direction="minimize", sampler=sampler)
-    study.enqueue_trial(start_c.params)  # the sampler starts at the start's gains
-    if "eps_e" in space and spec.budget > 1:
-        study.enqueue_trial(start_params(start, space, ZONE_WARM_START))
+    for first in problem.first:  # the sampler starts at the start's gains (and warm starts)
+        study.enqueue_trial(first)
     bar = tqdm(total=spec.budget, desc="tune", unit="cand", file=sys.stderr,
                disable=not progress, dynamic_ncols=True)
     try:
@@ -613,8 +660,8 @@ def run_tune(start: Design, spec: TuneSpec, client=None,  # noqa: ANN001 - a das
             k = min(spec.batch, spec.budget - len(result.candidates))
             trials = [study.ask(dists) for _ in range(k)]
             params = [dict(t.params) for t in trials]
-            designs = [apply_params(base, p) for p in params]
-            evs = _evaluate_all(designs, spec, client)
+            designs = [problem.apply(base, p) for p in params]
+            evs = _evaluate_all(designs, spec, client, problem.evaluate)
             for t, p, d, ev in zip(trials, params, designs, evs, strict=True):
                 sc = None if ev["rejected"] else score(ev, ev0, spec.objective, tmax, exempt)
                 cand = Candidate(t.number, p, d, ev, sc)

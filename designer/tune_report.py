@@ -5,10 +5,12 @@ from __future__ import annotations
 
 import datetime
 import json
+from dataclasses import replace
 from pathlib import Path
 
 from designer.cache import write_text_atomic
 from designer.design import AXES, Design, design_to_toml
+from designer.laws import loading
 from designer.tune import Candidate, TuneResult, TuneSpec
 
 # The first line of every tuned design file starts with MARKER: how `designer tune` knows a file
@@ -101,7 +103,23 @@ def _zone_gains(d: Design) -> tuple[tuple[float, ...], tuple[float, ...]]:
             tuple(k * eps_r ** (c.alpha2 - 1.0) for k in c.k2))
 
 
+def _law_param_rows(result: TuneResult, b: Candidate) -> list[str]:
+    """A law's searched elements: start, tuned (as the tuned file writes it) and range."""
+    lines = ["| parameter | start | tuned | range |", "|---|---|---|---|"]
+    for k, (lo, hi) in result.space.items():
+        lines.append(f"| {k} | {result.start.params[k]:.4g} | {b.params[k]:.4g} | "
+                     f"{lo:.3g}–{hi:.3g} |")
+    sd, bd = result.start.design, b.design
+    if sd.vehicle.torque_max != bd.vehicle.torque_max:
+        lines.append(f"| torque_max | {', '.join(f'{x:.4g}' for x in sd.vehicle.torque_max)} | "
+                     f"{', '.join(f'{x:.4g}' for x in bd.vehicle.torque_max)} | the frame's "
+                     "hover torque (--torque-max hover) |")
+    return lines
+
+
 def _param_rows(result: TuneResult, b: Candidate) -> list[str]:
+    if result.law is not None:
+        return _law_param_rows(result, b)
     lines = ["| parameter | start | tuned | range |", "|---|---|---|---|"]
     sd, bd = result.start.design, b.design
     sp = result.space
@@ -162,7 +180,24 @@ def mc_markdown(result: TuneResult, b: Candidate) -> list[str]:
     return lines
 
 
+def _law_pareto_markdown(result: TuneResult, feasible: bool) -> list[str]:
+    """The Pareto table of a law's search: its searched elements as columns."""
+    b, keys = result.best, list(result.space)
+    lines = ["| candidate | ISE ratio | motor IADU ratio | J | constraints met | "
+             + " | ".join(keys) + " |", "|---|---|---|---|---|" + "---|" * len(keys)]
+    for c in result.pareto(feasible):
+        name = "start" if c.number < 0 else str(c.number)
+        if b is not None and c is b:
+            name += " (result)"
+        lines.append(f"| {name} | {c.score['ise_ratio']:.3f} | {c.score['iadu_ratio']:.3f} | "
+                     f"{c.score['J']:.3f} | {'yes' if c.feasible else 'no'} | "
+                     + " | ".join(f"{c.params[k]:.4g}" for k in keys) + " |")
+    return lines
+
+
 def pareto_markdown(result: TuneResult, feasible: bool = False) -> list[str]:
+    if result.law is not None:
+        return _law_pareto_markdown(result, feasible)
     b = result.best
     zone = "eps_e" in result.space
     cut = any(k.startswith("cutoff_") for k in result.space)
@@ -249,7 +284,8 @@ def pareto_plot(result: TuneResult, path: Path) -> Path:
 def report_markdown(result: TuneResult, start: Design) -> str:
     s, b = result.spec, result.best
     n_fail = sum(1 for c in result.rejected if c.evaluation["rejected"].startswith("check"))
-    lines = [f"## designer tune: {start.source} on the {s.plant} preset", "",
+    law = "" if result.law is None else f", law {result.law}"
+    lines = [f"## designer tune: {start.source}{law} on the {s.plant} preset", "",
              f"Objective: {s.objective.text}.  Constraints: {constraints_text(result)}.  "
              f"Scenarios {', '.join(s.scenarios)}, {s.flights} Monte-Carlo flights each, seed "
              f"{s.seed}.",
@@ -294,6 +330,14 @@ def _jsonable(c: Candidate) -> dict:
             "design_digest": c.design.digest()}
 
 
+def _law_named(design: Design, target: Path) -> Design:
+    """The tuned design naming its law file relative to the tuned file's folder (a law
+    search's candidates name it by its absolute path)."""
+    if not design.law.endswith(".py") or not Path(design.law).is_absolute():
+        return design
+    return replace(design, law=loading.relative(Path(design.law), target.parent))
+
+
 def write_outputs(result: TuneResult, start: Design, out_dir: Path,
                   tuned_path: Path | None = None) -> dict[str, Path]:
     """tuned.toml (with its header), tune.md, tune.json, trials.csv, pareto.md, pareto.png;
@@ -303,7 +347,8 @@ def write_outputs(result: TuneResult, start: Design, out_dir: Path,
     b = result.best
     if b is not None:
         tuned = tuned_path or out_dir / "tuned.toml"
-        write_text_atomic(tuned, header(result, start) + design_to_toml(b.design))
+        write_text_atomic(tuned, header(result, start) + design_to_toml(_law_named(b.design,
+                                                                                  tuned)))
         files["tuned"] = tuned
         files["pareto.png"] = pareto_plot(result, out_dir / "pareto.png")
         (out_dir / "pareto.md").write_text("\n".join(pareto_sections(result)) + "\n",
@@ -312,7 +357,7 @@ def write_outputs(result: TuneResult, start: Design, out_dir: Path,
     md = out_dir / "tune.md"
     md.write_text(report_markdown(result, start), encoding="utf-8")
     files["tune.md"] = md
-    doc = {"spec": result.spec.to_dict(), "start_digest": start.digest(),
+    doc = {"spec": result.spec.to_dict(), "start_digest": start.digest(), "law": result.law,
            "exempt_warns": list(result.exempt),
            "space": result.space, "interrupted": result.interrupted,
            "seconds": result.seconds, "start": _jsonable(result.start),

@@ -171,7 +171,7 @@ def load(design_path: str | Path | None,
         source, base = str(Path(design_path)), Path(design_path).parent
     if law_spec is not None:
         law, path = _resolve(law_spec, Path.cwd(), f"--law {law_spec}")
-        spec = law_spec if path is None else _relative(path, base)
+        spec = law_spec if path is None else relative(path, base)
     else:
         spec = law_spec_of(data, source) if data is not None else DEFAULT_LAW
         law, _ = _resolve(spec, base, f"{source}: {LAW_KEY} = {json.dumps(spec)}")
@@ -221,12 +221,12 @@ def init_toml(target: str | Path | None, law_spec: str | None = None) -> str:
     law, path = (None, None) if law_spec is None else _resolve(law_spec, Path.cwd(),
                                                                 f"--law {law_spec}")
     spec = DEFAULT_LAW if law_spec is None else (
-        law_spec if path is None else _relative(path, base))
+        law_spec if path is None else relative(path, base))
     design = dataclasses.replace(default_design(), law=spec)
     return design_to_toml(design, {law.name: law.params} if law is not None else None)
 
 
-def _relative(path: Path, base: Path) -> str:
+def relative(path: Path, base: Path) -> str:
     """``path`` as the design file would name it: relative to its folder where possible."""
     try:
         return os.path.relpath(path.resolve(), base.resolve())

@@ -20,8 +20,9 @@ from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
-from designer import cache
+from designer import cache, laws
 from designer.design import Design
+from designer.laws.base import Law
 from designer.sim.controllers import (
     CTSMBAADC,
     NAMES,
@@ -32,7 +33,15 @@ from designer.sim.controllers import (
     PX4Cascade,
     build_rival,
 )
-from designer.sim.cstep import CCoreController, flies, law_of, needs_omega, param_vector
+from designer.sim.cstep import (
+    CONTROLLERS,
+    LAW_OF,
+    CCoreController,
+    flies,
+    law_of,
+    needs_omega,
+    param_vector,
+)
 from designer.sim.kernel import simulate_compiled
 from designer.sim.plants import PlantConfig, ideal_config
 from designer.sim.scenarios import Disturbance, Scenario, load_steps, stabilisation
@@ -212,10 +221,44 @@ def tuned_omega(design: Design, name: str, setup: TuningSetup | None = None
     ``rival_omega``; for a user law, its :func:`tune_user_law` where :func:`law_tuned`; None
     for a controller the rule does not tune (CTSMBAADC, PX4, a user law with its own gains)."""
     if name in RIVALS:
+        if not needs_omega(name, design):  # the design's section of the law sets it
+            return None
         return np.array(tune_rivals(design, setup).omega[name])
     if law_tuned(design, name):
         return np.array(tune_user_law(design, name, setup).omega[name])
     return None
+
+
+def rule_given(design: Design, law: Law, setup: TuningSetup | None = None,
+               alone: bool = False) -> dict[str, tuple[float, ...]]:
+    """What the equal-effort rule gives ``law`` (a built-in law or a user's) for ``design``:
+    the rows of :meth:`designer.laws.base.Law.rule_rows` (the one rule every command applies),
+    ``{"omega": ...}`` on ``setup`` (default :func:`judged_setup`: what `designer simulate
+    --scenario load` flies), or ``{}`` when the design sets them or the law has none.  A
+    built-in rival's is :func:`tune_rivals`'s (cached on disk), any other law's, and with
+    ``alone`` a rival's too, its own grid (:func:`tune_law`: the same omega, as every rival's
+    grid is its own, without tuning the other rivals); a user law is registered to be flown
+    (ValueError for a name the simulator's own controllers have)."""
+    rows = law.rule_rows(design)
+    if not rows:
+        return {}
+    name = controller_of(law)
+    omega = (tune_rivals(design, setup).omega[name] if name in RIVALS and not alone
+             else tune_law(design, name, setup).omega[name])
+    return {"omega": tuple(float(x) for x in omega)}
+
+
+def controller_of(law: Law) -> str:
+    """The simulator's name of the controller flying ``law``'s core: a built-in law's
+    (``px4`` for ``px4_cascade``), else the user law's own name, registered (ValueError when a
+    controller of the simulator has it)."""
+    for sim, name in LAW_OF.items():
+        if laws.LAWS.get(name) is law:
+            return sim
+    if law.name in CONTROLLERS:
+        raise ValueError(f"law {law.name!r}: the simulator has a controller of that name "
+                         f"already ({', '.join(CONTROLLERS)}): give the law a name of its own")
+    return laws.register(law).name
 
 
 def law_tuned(design: Design, name: str) -> bool:
@@ -230,10 +273,16 @@ _LAW_TUNED: dict[tuple, RivalGains] = {}
 
 def tune_user_law(design: Design, name: str, setup: TuningSetup | None = None) -> RivalGains:
     """The equal-effort rule of :func:`tune_rivals` for the registered user law ``name``
-    whose ``omega`` the design leaves out (:func:`law_tuned`): its generated C core flown
-    over the same grids of omega on the same setup (default :func:`judged_setup`) against
-    the same target, the smallest omega per axis whose ISE is no larger than CTSMBAADC's
-    (fed the exact reference).  Cached in this process, on the law object and the setup."""
+    whose ``omega`` the design leaves out (:func:`law_tuned`): :func:`tune_law`."""
+    return tune_law(design, name, setup)
+
+
+def tune_law(design: Design, name: str, setup: TuningSetup | None = None) -> RivalGains:
+    """The equal-effort rule of :func:`tune_rivals` for the one controller ``name`` flying a
+    law core (a rival alone, or a registered user law): its generated C core flown over the
+    same grids of omega on the same setup (default :func:`judged_setup`) against the same
+    target, the smallest omega per axis whose ISE is no larger than CTSMBAADC's (fed the
+    exact reference).  Cached in this process, on the law object and the setup."""
     setup = judged_setup() if setup is None else setup
     key = (law_of(name), *_setup_key(design, setup))
     if key not in _LAW_TUNED:
