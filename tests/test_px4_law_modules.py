@@ -113,9 +113,11 @@ def test_files_and_names(name: str, trees: dict[str, dict[str, str]]) -> None:
     core = f"{name}_f32"
     assert {k[len(base):] for k in files if k.startswith(base)} == {
         "CMakeLists.txt", "Kconfig", "module.yaml", f"{names.cls}.hpp", f"{names.cls}.cpp",
-        f"{core}.h", f"{core}.c", f"sih/{names.module}.params", "sih/airframe"}
+        f"{core}.h", f"{core}.c", f"{core}_module.h", f"{core}_module.c",
+        f"sih/{names.module}.params", "sih/airframe"}
     assert {k for k in files if not k.startswith(base)} == {
-        f"c/{name}_{p}.{e}" for p in ("f32", "f64") for e in ("c", "h")}
+        f"c/{name}_{p}{m}.{e}" for p in ("f32", "f64") for m in ("", "_module")
+        for e in ("c", "h")}
     for ext in ("c", "h"):  # the module carries the core generated beside it
         assert files[f"{base}{core}.{ext}"] == files[f"c/{core}.{ext}"]
     cmake = files[base + "CMakeLists.txt"]
@@ -377,13 +379,17 @@ def test_parts_only_the_paper_has_are_off(trees: dict[str, dict[str, str]]) -> N
         for block, size, _ in g.outputs.blocks:  # status prints every output block
             if block != "torque_norm":
                 assert f"static_cast<double>(_output.{block}[{size - 1}])" in text, block
-        # every built-in law reads the reference rate: yaw_sp_move_rate is fed forward
-        assert "input.rate_ff[2] = yaw_rate_ff;" in text
+        # every built-in law reads the reference rate: yaw_sp_move_rate is fed forward, by
+        # the module layer (the .cpp passes the field, the layer decides)
+        layer = files[module_dir(files) + f"{name}_f32_module.c"]
+        assert "input.yaw_sp_move_rate = _vehicle_attitude_setpoint.yaw_sp_move_rate;" in text
+        assert "x->rate_ff[2] = yaw_rate;" in layer and "rate_ff" not in text
         f = law_features(law, D)
         assert f.yaw_ff and f.yaw_acc_ff == (name != "px4_cascade")
-        assert ("input.acc_ff[2] = _yaw_acc_ff;" in text) == f.yaw_acc_ff
-        assert ("void update_yaw_acceleration_ff();" in text) == f.yaw_acc_ff
-        assert ("_params.torque_max[2] / _params.J[2]" in text) == f.yaw_acc_ff
+        assert ("x->acc_ff[2] = m->yaw_acc;" in layer) == f.yaw_acc_ff
+        assert ("_module_yaw_setpoint(m, yaw_rate" in layer) == f.yaw_acc_ff
+        assert ("m->acc_max = p->torque_max[2] / p->J[2];" in layer) == f.yaw_acc_ff
+        assert "torque_applied" not in layer and "use_applied" not in layer
 
 
 def _pd_step(B: Any, opts: dict[str, Any], x: dict[str, Any], sig: dict[str, Any], h: Any,
@@ -415,6 +421,8 @@ def test_a_law_without_feed_forward_gets_none(tmp_path: Path) -> None:
     cpp = files[f"px4/{n.module}/{n.cls}.cpp"]
     assert not law_features(PD, D).yaw_ff
     assert "yaw_sp_move_rate" not in cpp and "ff_mask" not in cpp and "rate_ff" not in cpp
+    layer = files[f"px4/{n.module}/{n.c_prefix}_f32_module.c"]
+    assert "ff_mask" not in layer and "rate_ff" not in layer and "yaw_sp_move_rate" not in layer
     assert "_vehicle_attitude_setpoint_sub.update(&_vehicle_attitude_setpoint);" in cpp
     _syntax_check(files, n.module, n.cls, f"{n.c_prefix}_f32", "main", tmp_path)
 
@@ -550,7 +558,8 @@ def _run_harness(law: Law, tmp: Path) -> dict[str, str]:
              f"-DPX4_MOCK_MAIN={n.module}_main", f"-DPX4_MOCK_P_K1_R={pp}_TQ_MAX_R",
              f"-DPX4_MOCK_P_EN={pp}_EN", f"-DPX4_MOCK_P_STALE={pp}_STALE_TMO",
              f"-DPX4_MOCK_P_DT_MIN={pp}_DT_MIN", f"-DPX4_MOCK_P_DT_MAX={pp}_DT_MAX"]
-    sources = [tmp / f"{n.c_prefix}_f32.c", tmp / f"{n.cls}.cpp", MOCK / "px4_mock_runtime.cpp",
+    sources = [tmp / f"{n.c_prefix}_f32.c", tmp / f"{n.c_prefix}_f32_module.c",
+               tmp / f"{n.cls}.cpp", MOCK / "px4_mock_runtime.cpp",
                MOCK / "harness.cpp"]
 
     def build(extra: list[str]) -> subprocess.CompletedProcess[str]:

@@ -9,7 +9,16 @@ from pathlib import PurePosixPath
 from designer.codegen.c_core import render_c
 from designer.codegen.config import MathMode
 from designer.codegen.law_core import render_law_c
-from designer.codegen.px4 import render_law_px4, render_px4
+from designer.codegen.module_layer import with_layers
+from designer.codegen.px4 import (
+    law_features,
+    law_module_names,
+    layer_features,
+    paper_features,
+    render_law_px4,
+    render_px4,
+    source_name,
+)
 from designer.codegen.sih import render_sih
 from designer.design import Design
 from designer.laws.base import Law
@@ -21,7 +30,9 @@ def generate_files(
 ) -> dict[str, str]:
     """Every generated file of a design, ``{relative path: text}`` (sorted, deterministic).
 
-    ``c/<prefix>_f32.{h,c}``, ``c/<prefix>_f64.{h,c}`` and the PX4 module ``px4/<module>/...``
+    ``c/<prefix>_f32.{h,c}``, ``c/<prefix>_f64.{h,c}``, each core's module layer
+    ``c/<prefix>_<precision>_module.{h,c}`` (:mod:`designer.codegen.module_layer`) and the PX4
+    module ``px4/<module>/...``
     (API ``px4_api``, layout ``px4_layout`` ``"external"`` or ``"in-tree"``, see
     :func:`designer.codegen.px4.render_px4`).  ``math``: ``"exact"``
     (libm) or ``"fast"`` (polynomial helpers in the float32 core, also in the PX4 module's
@@ -29,7 +40,9 @@ def generate_files(
     """
     if px4_layout not in ("external", "in-tree"):
         raise ValueError(f"px4_layout = {px4_layout!r}: must be 'external' or 'in-tree'")
-    files = dict(render_c(design, math=math))
+    files = with_layers(render_c(design, math=math), layer_features(paper_features()),
+                        source=source_name(design), digest=design.digest(),
+                        module_name=design.module.name)
     core = {PurePosixPath(p).name: t for p, t in files.items()}
     px4 = render_px4(design, px4_api, external=px4_layout == "external")
     for path, text in px4.items():
@@ -55,8 +68,11 @@ def generate_law_files(
     :func:`generate_files`, names unique per law: :func:`designer.codegen.px4.law_module_names`)."""
     if px4_layout not in ("external", "in-tree"):
         raise ValueError(f"px4_layout = {px4_layout!r}: must be 'external' or 'in-tree'")
-    files = render_law_c(law, design, given, math=math)
-    px4 = render_law_px4(law, design, given, px4_api, core_files=files,
+    core = render_law_c(law, design, given, math=math)
+    files = with_layers(core, layer_features(law_features(law, design)),
+                        source=source_name(design), digest=design.digest(),
+                        module_name=law_module_names(law, design).module)
+    px4 = render_law_px4(law, design, given, px4_api, core_files=core,
                          external=px4_layout == "external")
     px4.update(render_sih(design, law))  # px4/<module>/sih/: the design's vehicle in SIH
     clash = sorted(set(files) & set(px4))

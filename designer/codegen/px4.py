@@ -57,6 +57,7 @@ import casadi as ca
 from designer.codegen.c_core import render_c
 from designer.codegen.config import MathMode
 from designer.codegen.law_core import law_prefix, render_law_c
+from designer.codegen.module_layer import LayerFeatures, render_module_layer
 from designer.codegen.render import GENERATOR_VERSION, environment, preamble
 from designer.design import Design, Module, default_design
 from designer.geometry import quad_x
@@ -536,6 +537,11 @@ class CoreFeatures:
 _ACC_MAX = "_params.torque_max[2] / _params.J[2]"  # what the yaw torque can give
 
 
+def layer_features(features: CoreFeatures) -> LayerFeatures:
+    """What the core's module layer (:mod:`designer.codegen.module_layer`) feeds it."""
+    return LayerFeatures(features.yaw_ff, features.yaw_acc_ff, features.applied)
+
+
 def _status_args(layout: Layout, fields: Sequence[str]) -> tuple[str, ...]:
     out: list[str] = []
     for name in fields:
@@ -620,7 +626,9 @@ def render_px4(
     ``api``: ``"main"`` (non-template ``ModuleBase`` with ``Descriptor``, current PX4) or
     ``"v1.16"`` (``ModuleBase<T>``, PX4 <= v1.16).  ``include_core``: also place the generated
     float32 core (``<prefix>_f32.{h,c}``, from :func:`designer.codegen.c_core.render_c`) in
-    the module directory; RuntimeError if that generator is unavailable.  ``external``: mark
+    the module directory (its module layer ``<prefix>_f32_module.{h,c}``,
+    :mod:`designer.codegen.module_layer`, is always there); RuntimeError if that generator
+    is unavailable.  ``external``: mark
     the module ``EXTERNAL`` in ``px4_add_module`` (for ``EXTERNAL_MODULES_LOCATION`` builds);
     False is the in-tree layout (the directory goes into PX4's ``src/modules``) and adds
     ``px4/<module.name>.px4board`` (:func:`board_config`).
@@ -714,6 +722,9 @@ def _render(design: Design, api: str, names: ModuleNames, params: list[Px4Param]
         f"{cls}.cpp": cpp_comment + env.get_template("px4/module.cpp.j2").render(ctx),
     }
     files.update(core)
+    # the module layer: every decision about the core's inputs (the .cpp only passes fields)
+    files.update(render_module_layer(core_name, "f32", layer_features(features), source=source,
+                                     digest=digest, module_name=name))
     out = {f"px4/{name}/{fname}": text for fname, text in sorted(files.items())}
     if not external:
         out[f"px4/{name}.px4board"] = hash_comment + _board_config(name)

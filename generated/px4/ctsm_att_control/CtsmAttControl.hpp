@@ -30,7 +30,7 @@
 #include <uORB/topics/vehicle_torque_setpoint.h>
 
 extern "C" {
-#include "ctsm_f32.h"
+#include "ctsm_f32_module.h" // the core and its module layer: every input decision
 }
 
 class CtsmAttControl : public ModuleBase, public ModuleParams, public px4::ScheduledWorkItem
@@ -90,8 +90,6 @@ private:
 
 	/** PX4_ERR once if mc_rate_control starts while this module runs (checked every second) */
 	void watch_other_controllers(hrt_abstime now);
-	/** _yaw_acc_ff from a new vehicle_attitude_setpoint (slope of yaw_sp_move_rate between its changes) */
-	void update_yaw_acceleration_ff();
 
 	/** compare CA_ROTOR_COUNT and CA_ROTORn_PX/PY/KM/CT with the design's X quad; PX4_WARN
 	 *  naming every parameter that differs */
@@ -142,8 +140,8 @@ private:
 	vehicle_attitude_setpoint_s _vehicle_attitude_setpoint{};
 	vehicle_control_mode_s _vehicle_control_mode{};
 
-	ctsm_f32_params _params{};  ///< parameters in use by _ctx
-	ctsm_f32_ctx _ctx{};
+	ctsm_f32_params _params{};  ///< parameters in use by _module's core
+	ctsm_f32_module _module{};   ///< the core and what its module layer keeps between samples
 	ctsm_f32_output _output{};   ///< last step; zeroed whenever zero torque is published
 	int _init_status{CTSM_F32_OK}; ///< ctsm_f32_init() of the design's defaults
 	bool _core_ready{false};      ///< ctsm_f32_init() succeeded
@@ -151,16 +149,11 @@ private:
 
 	State _state{State::Inactive};
 	bool _landed{true};
-	hrt_abstime _last_timestamp_sample{0}; ///< gyro sample of the previous step (0: none)
 	hrt_abstime _last_gyro_time{0};        ///< hrt time of the last gyro sample
 	hrt_abstime _last_gyro_sample{0};      ///< timestamp_sample of the last gyro sample
 	hrt_abstime _stale_timeout_us{100000};
 	float _last_torque_norm[3] {};
-	float _yaw_rate_prev{0.f};             ///< yaw_sp_move_rate at its last change
-	hrt_abstime _yaw_change_time{0};       ///< setpoint timestamp of that change (0: none)
-	float _yaw_acc_ff{0.f};                ///< slope of yaw_sp_move_rate (rad/s^2), fed forward
-	control_allocator_status_s _allocator_status{}; ///< the allocator's report of our last setpoint
-	bool _applied_fed{false};      ///< the last step fed the observer the achieved torque
+	control_allocator_status_s _allocator_status{}; ///< the allocator's latest report
 	uint32_t _dt_anomaly_count{0}; ///< samples the core answered CTSM_F32_EDT (gap, repeat)
 	float _last_thrust[3] {};
 

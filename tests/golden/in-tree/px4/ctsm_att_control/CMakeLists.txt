@@ -2,7 +2,8 @@
 # design hash f7dfca8e045c75b5; regenerate with `designer generate`
 #
 # PX4 module ctsm_att_control: CTSMBAADC attitude controller (CtsmAttControl) around the generated
-# float32 core ctsm_f32.{h,c} (a copy lives in this directory).
+# float32 core ctsm_f32.{h,c} and its module layer ctsm_f32_module.{h,c} (copies of
+# generated c/ files live in this directory).
 #
 px4_add_module(
 	MODULE modules__ctsm_att_control
@@ -14,6 +15,8 @@ px4_add_module(
 		CtsmAttControl.hpp
 		ctsm_f32.c
 		ctsm_f32.h
+		ctsm_f32_module.c
+		ctsm_f32_module.h
 	MODULE_CONFIG
 		module.yaml
 	)

@@ -17,10 +17,12 @@
 //  - no attitude setpoint yet: zero torque and zero thrust; vehicle_attitude older than
 //    CTSM_STALE_TMO, no gyro sample for CTSM_STALE_TMO, or a ctsm_f32_step() status that
 //    rejects the step: zero torque with the setpoint's thrust, controller reset;
-//  - vehicle_land_detected.landed sets the core's input.landed (zero torque on the ground);
-//  - vehicle_attitude_setpoint.yaw_sp_move_rate, while non-zero, is fed forward on yaw, with
-//    its slope between its last two changes as the yaw acceleration;
-//  - dt from timestamp_sample deltas, clamped to [CTSM_DT_MIN, CTSM_DT_MAX];
+//  - the uORB fields of the sample go to the generated module layer ctsm_f32_module_step()
+//    (ctsm_f32_module.h), which makes every decision about the core's inputs: dt from
+//    timestamp_sample deltas, vehicle_land_detected.landed, the yaw feed-forward from
+//    vehicle_attitude_setpoint.yaw_sp_move_rate, the achieved torque from
+//    control_allocator_status for the observer; this file does no control arithmetic;
+//    on the axes without feed-forward the core's own reference filter shapes the set-point;
 //  - publishes vehicle_thrust_setpoint (vehicle_attitude_setpoint.thrust_body) and then
 //    vehicle_torque_setpoint (torque_norm), both with the gyro timestamp_sample;
 //  - parameters outside their module.yaml range, or rejected by ctsm_f32_set_params, are
@@ -57,7 +59,7 @@ CtsmAttControl::CtsmAttControl() :
 	_failsafe_perf(perf_alloc(PC_COUNT, MODULE_NAME": failsafe"))
 {
 	ctsm_f32_params_default(&_params);
-	_init_status = ctsm_f32_init(&_ctx, &_params);
+	_init_status = ctsm_f32_module_init(&_module, &_params, NOMINAL_DT, _param_ctsm_stale_tmo.get());
 	_core_ready = (_init_status == CTSM_F32_OK);
 
 	if (_core_ready) {
@@ -166,7 +168,7 @@ void CtsmAttControl::parameters_update()
 	p.dt_min = _param_ctsm_dt_min.get();
 	p.dt_max = _param_ctsm_dt_max.get();
 
-	const int ret = ctsm_f32_set_params(&_ctx, &p);
+	const int ret = ctsm_f32_module_set_params(&_module, &p, _param_ctsm_stale_tmo.get());
 
 	if (ret != CTSM_F32_OK) {
 		_param_reject_count++;
@@ -365,49 +367,6 @@ const char *CtsmAttControl::geometry_name(Geometry geometry)
 	return "unknown";
 }
 
-void CtsmAttControl::update_yaw_acceleration_ff()
-{
-	// the slope of yaw_sp_move_rate between its last two changes: the flight tasks' yaw
-	// trajectories are piecewise linear in rate, and the rate changes at their own rate, slower
-	// than vehicle_attitude_setpoint is republished (a difference between consecutive setpoints
-	// would alternate between 0 and a multiple of the slope).  Held until the rate has not
-	// changed for the stale timeout (then 0), clamped to what the yaw torque can give
-	// (torque_max / Jzz); 0 for a non-finite rate and for the first change after a hold.
-	const float rate = _vehicle_attitude_setpoint.yaw_sp_move_rate;
-	const hrt_abstime t = _vehicle_attitude_setpoint.timestamp;
-
-	if (!PX4_ISFINITE(rate)) {
-		_yaw_acc_ff = 0.f;
-		_yaw_change_time = 0;
-		return;
-	}
-
-	if (_yaw_change_time == 0 || t <= _yaw_change_time) {
-		_yaw_acc_ff = 0.f;
-		_yaw_rate_prev = rate;
-		_yaw_change_time = t;
-		return;
-	}
-
-	const hrt_abstime since = t - _yaw_change_time;
-
-	if (fabsf(rate - _yaw_rate_prev) > 1e-6f) {
-		_yaw_acc_ff = 0.f;
-
-		if (since < _stale_timeout_us) {
-			const float acc = (rate - _yaw_rate_prev) / (1e-6f * static_cast<float>(since));
-			const float acc_max = _params.torque_max[2] / _params.J[2];
-			_yaw_acc_ff = fmaxf(-acc_max, fminf(acc, acc_max));
-		}
-
-		_yaw_rate_prev = rate;
-		_yaw_change_time = t;
-
-	} else if (since >= _stale_timeout_us) {
-		_yaw_acc_ff = 0.f;
-	}
-}
-
 void CtsmAttControl::Run()
 {
 	if (should_exit()) {
@@ -437,8 +396,12 @@ void CtsmAttControl::Run()
 
 	_vehicle_attitude_sub.update(&_vehicle_attitude);
 
-	if (_vehicle_attitude_setpoint_sub.update(&_vehicle_attitude_setpoint)) {
-		update_yaw_acceleration_ff();
+	_vehicle_attitude_setpoint_sub.update(&_vehicle_attitude_setpoint);
+
+	control_allocator_status_s allocator_status;
+
+	if (_control_allocator_status_sub.update(&allocator_status)) {
+		_allocator_status = allocator_status;
 	}
 
 	watch_other_controllers(hrt_absolute_time());
@@ -520,18 +483,13 @@ void CtsmAttControl::control_step(const vehicle_angular_velocity_s &angular_velo
 		return;
 	}
 
-	// the sample interval as measured: outside [DT_MIN, DT_MAX] (a gap in the gyro samples, a
-	// repeated or reversed timestamp) the core re-initialises and says CTSM_F32_EDT
-	float dt = NOMINAL_DT;
-
-	if (_last_timestamp_sample != 0) {
-		dt = (angular_velocity.timestamp_sample > _last_timestamp_sample)
-		     ? static_cast<float>(angular_velocity.timestamp_sample - _last_timestamp_sample) * 1e-6f : 0.f;
-	}
-
-	_last_timestamp_sample = angular_velocity.timestamp_sample;
-
-	ctsm_f32_input input{};
+	// every decision about the core's inputs (dt from the timestamps, the yaw feed-forward,
+	// the achieved torque for the observer, landed) is the generated module layer's
+	// (ctsm_f32_module.c): the simulator flies the same functions
+	ctsm_f32_module_input input{};
+	input.timestamp_sample = angular_velocity.timestamp_sample;
+	input.setpoint_timestamp = _vehicle_attitude_setpoint.timestamp;
+	input.now = now;
 
 	for (int i = 0; i < 4; i++) {
 		input.q[i] = _vehicle_attitude.q[i];
@@ -542,46 +500,15 @@ void CtsmAttControl::control_step(const vehicle_angular_velocity_s &angular_velo
 		input.omega[i] = angular_velocity.xyz[i];
 	}
 
-	input.dt = dt;
+	input.yaw_sp_move_rate = _vehicle_attitude_setpoint.yaw_sp_move_rate;
 	input.landed = _landed ? 1 : 0;
+	input.allocator_timestamp = _allocator_status.timestamp;
 
-	// yaw feed-forward, as mc_att_control: while the yaw setpoint moves, its rate feeds the
-	// reference forward on yaw (the core then takes the set-point yaw unfiltered); else the
-	// core's own reference filter
-	const float yaw_rate_ff = _vehicle_attitude_setpoint.yaw_sp_move_rate;
-
-	if (PX4_ISFINITE(yaw_rate_ff) && fabsf(yaw_rate_ff) > 1e-4f) {
-		input.ff_mask = 4;
-		input.rate_ff[2] = yaw_rate_ff;
-		input.acc_ff[2] = _yaw_acc_ff;
+	for (int i = 0; i < 3; i++) {
+		input.unallocated_torque[i] = _allocator_status.unallocated_torque[i];
 	}
 
-	// the observer is fed the torque the allocator achieved for our last setpoint (setpoint -
-	// unallocated, in N m) rather than the command: what the motors could not make is then
-	// not learnt as a disturbance.  Only a fresh report after our last publication counts.
-	control_allocator_status_s allocator_status;
-
-	if (_control_allocator_status_sub.update(&allocator_status)) {
-		_allocator_status = allocator_status;
-	}
-
-	_applied_fed = false;
-
-	if (_allocator_status.timestamp != 0 && _state == State::Active
-	    && hrt_elapsed_time(&_allocator_status.timestamp) < 2 * static_cast<hrt_abstime>(1e6f * NOMINAL_DT) + 1000) {
-		bool finite = true;
-
-		for (int i = 0; i < 3; i++) {
-			const float achieved = _last_torque_norm[i] - _allocator_status.unallocated_torque[i];
-			finite = finite && PX4_ISFINITE(achieved);
-			input.torque_applied[i] = achieved * _params.torque_authority[i];
-		}
-
-		input.use_applied = finite ? 1 : 0;
-		_applied_fed = finite;
-	}
-
-	const int status = ctsm_f32_step(&_ctx, &input, &_output);
+	const int status = ctsm_f32_module_step(&_module, &input, &_output);
 #ifdef CTSM_F32_STATUS_REJECTS
 	const bool rejected = CTSM_F32_STATUS_REJECTS(status); // other codes: outputs valid
 #else
@@ -622,9 +549,8 @@ void CtsmAttControl::deactivate(State state)
 		publish_setpoints(_last_gyro_sample, ZERO3, ZERO3);
 	}
 
-	ctsm_f32_reset(&_ctx);
+	ctsm_f32_module_reset(&_module);
 	_output = {}; // status shows what is applied: nothing
-	_last_timestamp_sample = 0;
 	_state = state;
 }
 
@@ -639,9 +565,8 @@ void CtsmAttControl::failsafe(State reason, uint32_t &counter, const char *cause
 			 thrust_kept ? "setpoint thrust kept" : "zero thrust");
 	}
 
-	ctsm_f32_reset(&_ctx);
+	ctsm_f32_module_reset(&_module);
 	_output = {}; // status shows the zero torque that is published
-	_last_timestamp_sample = 0;
 	_state = reason;
 	publish_setpoints(timestamp_sample, thrust, ZERO3);
 }
@@ -705,7 +630,7 @@ int CtsmAttControl::print_status()
 	PX4_INFO("stale timeout %.3f s, dt accepted in [%.5f, %.5f] s, outside it %" PRIu32 " times",
 		 static_cast<double>(_stale_timeout_us) * 1e-6,
 		 static_cast<double>(_params.dt_min), static_cast<double>(_params.dt_max), _dt_anomaly_count);
-	PX4_INFO("observer fed: %s", _applied_fed
+	PX4_INFO("observer fed: %s", _module.applied_fed
 		 ? "the achieved torque (control_allocator_status)" : "the commanded torque");
 	PX4_INFO("allocator geometry: %s", geometry_name(_geometry));
 
