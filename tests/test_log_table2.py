@@ -20,7 +20,13 @@ from designer.attitude import quaternion_from_euler
 from designer.cli import main
 from designer.design import default_design
 from designer.flightlog import read_ulog
-from designer.flightlog.table2 import flown_rows, groups, scenario_target, table_rows
+from designer.flightlog.table2 import (
+    fit_window,
+    flown_rows,
+    groups,
+    scenario_target,
+    table_rows,
+)
 from designer.geometry import torque_authority
 from designer.sim.scenarios import load_steps, tracking
 
@@ -134,7 +140,8 @@ def test_window_ise_iadu_and_controller(tmp_path):
     assert row.controller == "ctsmbaadc" and row.attitude == "ground truth"
     # every tau in (last old set-point sample, first new] fits exactly: the latest is TAU
     assert row.window[0] == pytest.approx(TAU, abs=1e-6) and row.fit_rms < 1e-7  # float32 q
-    assert row.window[1] - row.window[0] == pytest.approx(10.0)
+    assert row.window[1] - row.window[0] == pytest.approx(10.0) and row.speed == 1.0
+    assert row.sp_gap == pytest.approx(0.02)
     # ground truth interpolated linearly from 100 Hz: exp's curvature over 10 ms gives
     # < (10 ms)^2 / (8 TC^2) = 5e-5 relative
     assert row.ise == pytest.approx(expected_ise(), rel=1e-4)
@@ -179,6 +186,19 @@ def test_repeats_grouped_mean_range_and_ranks(tmp_path):
     assert ctsm["ise_roll_max"] == pytest.approx(expected_ise(1.0)[0], rel=1e-4)
     # 0.625 (ctsm's mean of 1 and 0.25) < 0.64 (stock, 0.8^2): ctsm ranks first
     assert ctsm["ise_roll_rank"] == 1 and stock["ise_roll_rank"] == 2
+
+
+def test_fit_finds_the_profiles_speed():
+    """A tracking flown 2 % fast in simulated time (PX4 lagging the driver's wall clock)."""
+    tau, speed = 12.345, 0.98
+    t = np.arange(9.0, 60.0, 0.02)
+    sp = scenario_target(tracking(), (t - tau) / speed)
+    sp[t < tau - speed * 2.0] = 0.0  # before the lead: level
+    got_tau, got_speed, rms = fit_window(t, sp, (9.5, 58.0), tracking())
+    assert got_speed == pytest.approx(speed, abs=2.5e-4)  # the fine grid's half step
+    assert got_tau == pytest.approx(tau, abs=2e-3) and rms < math.radians(0.02)
+    # at speed 1 the best shift leaves a visible misfit
+    assert fit_window(t, sp, (9.5, 58.0), tracking(), refine=False)[2] > math.radians(0.2)
 
 
 def test_scenario_target_is_the_drivers_profile():

@@ -53,6 +53,8 @@ EXPERIMENTS = ("stabilisation", "tracking", "load")
 LEAD = 2.0  # s the driver holds the initial attitude before t = 0 (designer.fly.LEAD)
 LEAD_SKIP = 0.1  # s at the lead's start left out of the fit: when it starts jitters by a set-point
 FIT_STEP = 0.005  # s, the grid of the shift tau
+SPEED_MAX = 0.05  # the profile's speed searched within 1 +- this
+FIT_TIE = 1e-6  # rad: fits closer than this are equal (float32 set-points), the first kept
 FIT_MAX = math.radians(1.0)  # rad, largest RMS set-point difference accepted as a match
 AXES = ("roll", "pitch", "yaw")
 MODULES = {"ctsm_att_control": "ctsmbaadc"}  # else <law>_att_control -> <law>
@@ -70,6 +72,8 @@ class FlownRow:
     experiment: str = ""
     window: tuple[float, float] | None = None  # s from the log start
     fit_rms: float = math.nan  # rad, set-point vs the scenario's reference
+    speed: float = 1.0  # log (simulated) seconds per experiment second: fit_window
+    sp_gap: float = math.nan  # s, the longest interval between set-points in the window
     attitude: str = ""  # "ground truth" | "estimate"
     ise: np.ndarray | None = None  # rad^2 s, (3,)
     ise_estimate: np.ndarray | None = None  # the same of the estimate, when ise is the truth's
@@ -116,32 +120,46 @@ def offboard_intervals(log: FlightLog) -> list[tuple[float, float]]:
 
 
 def fit_window(t_sp: np.ndarray, eta_sp: np.ndarray, interval: tuple[float, float],
-               sc: Scenario) -> tuple[float, float]:
-    """(tau, RMS roll/pitch difference in rad) of the best shift of the scenario's reference
-    onto the logged set-points within an offboard interval; (nan, inf) when it is too short."""
+               sc: Scenario, refine: bool = True) -> tuple[float, float, float]:
+    """(tau, speed, RMS roll/pitch difference in rad) of the scenario's reference fitted to
+    the logged set-points within an offboard interval: at t = tau + speed (t_exp), so speed is
+    log seconds per experiment second (the driver times the profile by the wall clock, PX4's
+    lockstep SIH logs simulated time, which lags it when the machine is loaded); (nan, 1,
+    inf) when the interval is too short.  Without ``refine`` only tau at speed 1."""
     lo, hi = interval
     m = (t_sp >= lo) & (t_sp < hi)
     ts, rp = t_sp[m], eta_sp[m, :2]
+    best = (math.nan, 1.0, math.inf)
 
-    def best_of(taus: np.ndarray, best: tuple[float, float], latest: bool
-                ) -> tuple[float, float]:
-        for tau in taus:
-            sel = (ts >= tau - LEAD + LEAD_SKIP) & (ts < tau + sc.duration)
-            if sel.sum() < 10:
-                continue
-            d = wrap_angle(rp[sel] - scenario_target(sc, ts[sel] - tau)[:, :2])
-            rms = float(np.sqrt(np.mean(d**2)))
-            if rms < best[1] or (latest and rms == best[1]):
-                best = (float(tau), rms)
+    def search(taus: np.ndarray, speeds: np.ndarray, latest: bool = False) -> None:
+        nonlocal best
+        for speed in speeds:  # ordered by |speed - 1|: of equal fits the one nearest 1 wins
+            for tau in taus:
+                sel = (ts >= tau - speed * (LEAD - LEAD_SKIP)) & (ts < tau + speed * sc.duration)
+                if sel.sum() < 10:
+                    continue
+                d = wrap_angle(rp[sel] - scenario_target(sc, (ts[sel] - tau) / speed)[:, :2])
+                rms = float(np.sqrt(np.mean(d**2)))
+                if rms < best[2] - FIT_TIE or (latest and abs(rms - best[2]) <= FIT_TIE
+                                                and speed == best[1]):
+                    best = (float(tau), float(speed), rms)
+
+    def around(x: float, half: float, step: float) -> np.ndarray:
+        k = int(round(half / step))
+        return x + step * np.arange(-k, k + 1)
+
+    def nearest_one(x: np.ndarray) -> np.ndarray:
+        return x[np.argsort(np.abs(x - 1.0), kind="stable")]
+
+    search(np.arange(lo, hi - sc.duration + 1e-9, FIT_STEP), np.array([1.0]))
+    if not refine or not math.isfinite(best[0]):
         return best
-
-    best = best_of(np.arange(lo, hi - sc.duration + 1e-9, FIT_STEP), (math.nan, math.inf),
-                   False)
-    if math.isfinite(best[0]):
-        # then at the set-point samples near it, the latest of equal fits: a step fits every
-        # tau after the last old sample up to the first new one, where the step took effect
-        near = ts[np.abs(ts - best[0]) <= 10 * FIT_STEP]
-        best = best_of(np.sort(np.concatenate([near, near - 1e-4, [best[0]]])), best, True)
+    search(around(best[0], 0.5, 0.02), nearest_one(around(1.0, SPEED_MAX, 0.005)))
+    search(around(best[0], 0.03, 0.002), nearest_one(around(best[1], 0.005, 0.0005)))
+    # then at the set-point samples near tau, the latest of equal fits: a step fits every
+    # tau after the last old sample up to the first new one, where the step took effect
+    near = ts[np.abs(ts - best[0]) <= 10 * FIT_STEP]
+    search(np.sort(np.concatenate([near, near - 1e-4, [best[0]]])), np.array([best[1]]), True)
     return best
 
 
@@ -202,10 +220,10 @@ def flown_rows(log: FlightLog, authority: np.ndarray | None = None,
     names = (experiment,) if experiment else EXPERIMENTS
     rows = []
     for iv in intervals:
-        fits = {n: fit_window(t_sp, eta_sp, iv, BUILTIN[n]()) for n in names}
-        name = min(fits, key=lambda n: fits[n][1])
-        tau, rms = fits[name]
-        row = FlownRow(log.name, "unknown", name, fit_rms=rms)
+        coarse = {n: fit_window(t_sp, eta_sp, iv, BUILTIN[n](), refine=False) for n in names}
+        name = min(coarse, key=lambda n: coarse[n][2])
+        tau, speed, rms = fit_window(t_sp, eta_sp, iv, BUILTIN[name]())
+        row = FlownRow(log.name, "unknown", name, fit_rms=rms, speed=speed)
         if not rms <= FIT_MAX:
             row.reason = (f"offboard {iv[0]:.1f}-{iv[1]:.1f} s: the set-points match no "
                           f"experiment ({name} best, RMS {math.degrees(rms):.2g} deg)")
@@ -213,9 +231,11 @@ def flown_rows(log: FlightLog, authority: np.ndarray | None = None,
             continue
         sc = BUILTIN[name]()
         w0, w1 = sc.window()
-        row.window = (tau + w0, tau + w1)
+        row.window = (tau + speed * w0, tau + speed * w1)
         row.controller = controller_of(log, row.window)
-        t = row.window[0] + np.arange(int(round((w1 - w0) * rate_hz))) * h
+        inside = t_sp[(t_sp >= row.window[0]) & (t_sp < row.window[1])]
+        row.sp_gap = float(np.diff(inside).max()) if inside.size > 1 else math.inf
+        t = row.window[0] + np.arange(int(round((w1 - w0) * speed * rate_hz))) * h
         att = _attitude(log, t)
         if isinstance(att, str):
             row.reason = att
@@ -315,17 +335,18 @@ def markdown(rows: list[FlownRow]) -> str:
             lines.append(f"| {g.controller} | {len(g.rows)} | " + " | ".join(cells) + " |")
         lines.append("")
     lines += [f"Cells: {GROUPS_NOTE}.", "", "| log | controller | experiment | window [s] | "
-              "set-point fit [deg] | attitude | ISE r / p / y | IADU r / p / y | "
-              "ISE of the estimate |", "|---|---|---|---|---|---|---|---|---|"]
+              "set-point fit [deg] | speed | set-point gap [s] | attitude | ISE r / p / y | "
+              "IADU r / p / y | ISE of the estimate |", "|" + "---|" * 11]
     for r in rows:
         if r.ise is None or r.iadu is None:
-            lines.append(f"| {r.log} | {r.controller} | {r.experiment or '-'} | | | | "
+            lines.append(f"| {r.log} | {r.controller} | {r.experiment or '-'} | | | | | | "
                          f"n/a ({r.reason}) | | |")
             continue
         w = r.window or (math.nan, math.nan)
         est = "-" if r.ise_estimate is None else " / ".join(_g(x) for x in r.ise_estimate)
         lines.append(f"| {r.log} | {r.controller} | {r.experiment} | {w[0]:.2f}-{w[1]:.2f} | "
-                     f"{math.degrees(r.fit_rms):.3f} | {r.attitude} | "
+                     f"{math.degrees(r.fit_rms):.3f} | {r.speed:.4f} | {r.sp_gap:.3f} | "
+                     f"{r.attitude} | "
                      + " / ".join(_g(x) for x in r.ise) + " | "
                      + " / ".join(_g(x) for x in r.iadu) + f" | {est} |")
     return "\n".join(lines) + "\n"
