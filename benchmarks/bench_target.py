@@ -36,6 +36,12 @@ from bench_codegen import instructions_per_step  # noqa: E402
 
 OPTS = ("-O2", "-Os")
 MATHS = ("exact", "fast")
+# PX4's stock attitude + rate step (setAttitudeSetpoint + AttitudeControl::update +
+# RateControl::update, PX4 main's default gains) on the same harness and samples, PX4's NuttX
+# flags, M4F -O2 (issue 24; docs/target.md); and issue 24's flash goals per maths mode (bytes)
+PX4_STEP_M4F = 991
+PX4_CYCLES_M4F = 2006
+FLASH_GOALS = {"exact": 6 * 1024, "fast": 12 * 1024}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -91,6 +97,7 @@ def main(argv: list[str] | None = None) -> int:
                 f"{'applied':>8s} {'+yaw ff':>8s}")
         print(head)
         print("-" * len(head))
+        px4: dict[tuple[str, str, str], tuple[float, int]] = {}  # (cpu, opt, math) -> module
         for name, cpu in cpus.items():
             for opt in opts_list:
                 opts = target.px4_options(cpu, opt)
@@ -101,27 +108,40 @@ def main(argv: list[str] | None = None) -> int:
                                             use_applied=True)
                     f = target_cost.measure_step(design, srcs[m], opts, w, args.steps, args.repeats,
                                             ff_mask=4, use_applied=True)
+                    px4[(name, opt, m)] = (f.instructions, c.core.text)
                     print(f"{name:4s} {opt:4s} {m:5s} {c.instructions:10.1f} {c.core.text:6d} "
                           f"{c.linked_text:6d} {a.instructions:8.1f} {f.instructions:8.1f}")
         print("(applied: use_applied with the allocator's torque; +yaw ff: and ff_mask = 4)")
+        print(f"\nthe module's inputs (applied torque + yaw FF, as the PX4 module feeds them) and "
+              f"flash (.text + .rodata of the core object), PX4 flags; PX4's att+rate step: "
+              f"{PX4_STEP_M4F} M4F instructions, {PX4_CYCLES_M4F} cycles (model)")
+        for (name, opt, m), (insn, flash) in px4.items():
+            goal = FLASH_GOALS[m]
+            met = "met" if flash <= goal else "NOT met"
+            print(f"  {name} {opt} {m:5s} + applied torque + yaw FF: {insn:7.1f} instructions "
+                  f"per step; flash {flash} B (goal <= {goal} B: {met})")
 
         print("\nM4F cycles per step, estimated from an instruction trace (PX4 flags, -O2; "
               f"{target_cost.M4_BRANCH_REFILL}-cycle branch refill, no wait states)")
-        head = (f"{'math':5s} {'insn':>7s} {'vdiv':>5s} {'vsqrt':>5s} {'static':>7s} "
+        head = (f"{'math':8s} {'insn':>7s} {'vdiv':>5s} {'vsqrt':>5s} {'static':>7s} "
                 f"{'simple':>7s} {'model':>7s} {'us@168MHz':>9s}")
         print(head)
         print("-" * len(head))
         profiles = {}
         for m in MATHS:
-            pr = target_cost.profile_step(design, srcs[m], target.px4_options(target.CPUS["m4f"]),
-                                     work / f"trace_{m}", n_steps=args.steps)
-            profiles[m] = pr
-            print(f"{m:5s} {pr.instructions:7.1f} {pr.divides:5.1f} {pr.square_roots:5.1f} "
-                  f"{pr.static_divides:3d}/{pr.static_square_roots:<3d} "
-                  f"{pr.simple_cycles:7.0f} {pr.cycles:7.0f} {pr.cycles / 168:9.2f}")
+            for label, kw in ((m, {}), (f"{m}+in", {"ff_mask": 4, "use_applied": True})):
+                pr = target_cost.profile_step(design, srcs[m],
+                                              target.px4_options(target.CPUS["m4f"]),
+                                              work / f"trace_{label}", n_steps=args.steps, **kw)
+                profiles[label] = pr
+                print(f"{label:8s} {pr.instructions:7.1f} {pr.divides:5.1f} "
+                      f"{pr.square_roots:5.1f} {pr.static_divides:3d}/{pr.static_square_roots:<3d} "
+                      f"{pr.simple_cycles:7.0f} {pr.cycles:7.0f} {pr.cycles / 168:9.2f}")
         print("(vdiv, vsqrt: executed per step; static: in the disassembly of ctsm_f32_step, every "
               "path; simple: 1 cycle per instruction, 14 per divide and square root; model: "
-              "target_cost.M4_CYCLES, e.g. vfma 3, vldr 2)")
+              "target_cost.M4_CYCLES, e.g. vfma 3, vldr 2; +in: with the module's inputs, the "
+              f"applied torque and a yaw FF; PX4's att+rate: {PX4_CYCLES_M4F} cycles, 8 vdiv, "
+              "5 vsqrt)")
         print("\nwhere the M4F step's instructions go (PX4 flags, -O2; by the innermost inlined "
               "function of each executed instruction, per step)")
         for m, pr in profiles.items():

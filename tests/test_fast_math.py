@@ -28,6 +28,7 @@ from designer.build import (
 )
 from designer.cli import main as cli_main
 from designer.codegen.c_core import (
+    EXACT_POW_MAX_REL,
     FAST_ASIN_MAX_ABS,
     FAST_ATAN2_MAX_ABS,
     FAST_POW_MAX_REL,
@@ -122,6 +123,26 @@ def _call_clean(lib: ctypes.CDLL, name: str, x: np.ndarray, tmp: Path) -> np.nda
     return np.load(f)
 
 
+EXACT_CFG = CConfig("f32", "ctsm", "exact")
+
+
+@pytest.fixture(scope="module")
+def exact_helpers(design: Design, tmp_path_factory: pytest.TempPathFactory) -> ctypes.CDLL:
+    """The exact mode's power helper (as rendered, forced on: CTSM_F32_XPOW 1, it is the
+    default on an ARM FPU only) behind array wrappers, strict flags."""
+    exps = _exponents(design)
+    src = ("#define CTSM_F32_XPOW 1\n#include <math.h>\n#include <stdint.h>\n"
+           "#include <string.h>\n"
+           f"typedef float {P}_real;\n" + render_helpers(EXACT_CFG, {f"{P}_xsig"}, exps))
+    for tag in exps:
+        sig = f"void ev_xsig_{tag}(const float *x, float *r, long n)"
+        src += f"{sig};\n{sig}\n{{\n    long i;\n    for (i = 0; i < n; ++i) {{\n" \
+               f"        r[i] = {P}_xsig(x[i], {P}_xpow_{tag});\n    }}\n}}\n"
+    d = tmp_path_factory.mktemp("exact_helpers")
+    (d / "helpers.c").write_text(src)
+    return ctypes.CDLL(str(compile_shared(d / "helpers.c", d / "libxhelpers.so")))
+
+
 # ----------------------------------------------------------------------------- error bounds
 
 
@@ -154,6 +175,59 @@ def test_fast_pow_relative_error_bound(helpers: ctypes.CDLL, design: Design,
         assert s[1] == 1.0 and np.isposinf(s[2]) and np.isnan(s[3])
         ref = exact["tail"] ** a
         assert np.all(np.abs(s[4:] - ref) <= FAST_POW_MAX_REL * ref), (tag, s[4:], ref)
+
+
+def _field_floats(field: int) -> np.ndarray:
+    """Every positive float of one exponent field (0: every denormal)."""
+    m = np.arange(1 if field == 0 else 0, 1 << 23, dtype=np.uint32)
+    return (m | np.uint32(field << 23)).view(np.float32)
+
+
+def _exact_rel(lib: ctypes.CDLL, tag: str, a: float, x: np.ndarray, tmp: Path) -> float:
+    bits = x.view(np.uint32)
+    ref = np.where(bits < 0x00800000, bits.astype(np.float64) * 2.0**-149,
+                   x.astype(np.float64)) ** a  # denormals from their bits (see _call_clean)
+    # only denormals need a clean process (a flushing one would not see them)
+    call = _call_clean if bits.min() < 0x00800000 else lambda lib, n, x, _: _call(lib, n, x)
+    got = call(lib, f"xsig_{tag}", x, tmp).astype(np.float64)
+    return float((np.abs(got - ref) / ref).max())
+
+
+def test_exact_pow_relative_error_bound(exact_helpers: ctypes.CDLL, design: Design,
+                                        tmp_path: Path) -> None:
+    """The exact mode's power (xsig: log2 by one table row and a polynomial, exp2 by a
+    polynomial, a e exact), for the exponents of the step: every mantissa of the exponent
+    field 127 (v in [1, 2)), every 7th of the denormals and of the fields 1 and 254, every
+    401st positive normal float, within EXACT_POW_MAX_REL of pow in double; sig^a's sign, +-0,
+    +-inf and NaN as they are.  (Every positive float for a = 0.7: 9.1e-8,
+    test_exact_pow_every_float, -m slow.)"""
+    every = np.arange(0x00800000, 0x7F800000, 401, dtype=np.uint32).view(np.float32)
+    c = design.controller
+    for a in (c.alpha1, c.alpha2, float(OBS_EXP[0])):
+        tag = FastPow.tag(a)
+        worst = max(_exact_rel(exact_helpers, tag, a, x, tmp_path)
+                    for x in (every, _field_floats(127),
+                              *(_field_floats(f)[::7] for f in (0, 1, 254))))
+        print(f"xsig_{tag}: max relative error {worst:.3e}")
+        assert worst <= EXACT_POW_MAX_REL, (tag, worst)
+        x = np.array([0.5, -0.5, 3.0, -3.0, 1e-40, -1e-40], dtype=np.float32)
+        got = _call_clean(exact_helpers, f"xsig_{tag}", x, tmp_path)
+        assert np.array_equal(np.signbit(got), np.signbit(x)) and np.all(got[::2] == -got[1::2])
+        special = np.array([0, 0x80000000, 0x7F800000, 0xFF800000, 0x7FC00000],
+                           dtype=np.uint32).view(np.float32)
+        s = _call_clean(exact_helpers, f"xsig_{tag}", special, tmp_path)
+        assert np.array_equal(s[:4].view(np.uint32), special[:4].view(np.uint32))
+        assert np.isnan(s[4])
+
+
+@pytest.mark.slow
+def test_exact_pow_every_float(exact_helpers: ctypes.CDLL, tmp_path: Path) -> None:
+    """Every positive float (2^31 - 2^23 of them) for a = 0.7, the law's alpha2 (~2 min)."""
+    tag = FastPow.tag(0.7)
+    worst = max(_exact_rel(exact_helpers, tag, 0.7, _field_floats(f), tmp_path)
+                for f in range(255))
+    print(f"xsig_{tag}: max relative error over every positive float {worst:.3e}")
+    assert worst <= EXACT_POW_MAX_REL
 
 
 def _all_floats(lo: float, hi: float, chunk: int = 1 << 22):
@@ -325,7 +399,8 @@ def test_default_is_exact_and_fast_replaces_libm(design: Design,
     exact = render_c(design)
     assert exact == render_c(design, math="exact")
     e_step, f_step = _step_body(exact["c/ctsm_f32.c"]), _step_body(fast_files["c/ctsm_f32.c"])
-    assert "powf(" in e_step and "atan2f(" in e_step
+    # the exact step: libm's atan2f/asinf, its powers by the proved float helper (no powf)
+    assert "powf(" not in e_step and "atan2f(" in e_step and f"{P}_xsig(" in e_step
     for fn in ("powf(", "atan2f(", "asinf(", "floorf(", "fminf(", "fmaxf("):
         assert fn not in f_step, fn
     # every power of the law is a sig^a: one signed helper, no fabsf/copysignf around it
@@ -333,7 +408,8 @@ def test_default_is_exact_and_fast_replaces_libm(design: Design,
     assert f"{P}_sig_0p666666667(" in f_step and f"{P}_pow_" not in f_step
     # sig^(1/2): one helper of copysignf(sqrtf(fabsf(x)), x)'s bits (the correctly rounded sqrt)
     assert f_step.count(f"{P}_sig_sqrt(") == 3 and "copysignf(" not in f_step
-    assert e_step.count("copysignf(") == 12 and f"{P}_sig_sqrt(" not in e_step
+    assert "copysignf(" not in e_step and e_step.count(f"{P}_sig_sqrt(") == 3
+    assert e_step.count(f"{P}_xsig(") == 9 and f"{P}_sig_0p" not in e_step
     assert fast_files["c/ctsm_f64.c"] == exact["c/ctsm_f64.c"]  # f64 stays on libm
     with pytest.raises(ValueError):
         render_c(design, math="quick")  # type: ignore[arg-type]
@@ -372,12 +448,16 @@ def test_symmetric_clamp_is_one_helper_call_in_fast_mode(design: Design,
     call in the fast step (the asin arguments, torque, applied torque, reaching law and s_hat:
     14, all with m >= +0 known: constants 1, torque_max and un_max, which the parameter rules
     keep > 0); the sensor gap's three +-R h, whose bound is not known >= 0, are the general
-    clamp; the dt clamp, whose bounds differ, keeps fmax and fmin; exact keeps all."""
+    clamp; the dt clamp, whose bounds differ, keeps fmax and fmin.  The exact float32 step
+    calls the same clamps (they give fmin and fmax's bits); the f64 core keeps fmin/fmax."""
     f_step = _step_body(fast_files["c/ctsm_f32.c"])
     assert f_step.count(f"{P}_clamp_nonneg(") == 14 and f_step.count(f"{P}_clamp(") == 3
     assert f_step.count(f"{P}_fmin(") == 1 and f_step.count(f"{P}_fmax(") == 4
-    e_step = _step_body(render_c(design)["c/ctsm_f32.c"])
-    assert f"{P}_clamp(" not in e_step
+    files = render_c(design)
+    e_step = _step_body(files["c/ctsm_f32.c"])
+    for fn in ("clamp_nonneg", "clamp", "fmin", "fmax"):
+        assert e_step.count(f"{P}_{fn}(") == f_step.count(f"{P}_{fn}("), fn
+    assert "_clamp" not in files["c/ctsm_f64.c"]
     x, m, lo = ca.SX.sym("x"), ca.SX.sym("m"), ca.SX.sym("lo")
 
     def hook(pr: CPrinter, v: str, b: str, nonneg: bool) -> str:

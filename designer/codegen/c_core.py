@@ -119,6 +119,76 @@ def _f32(x: Any) -> float:
     return float(np.float32(float(x)))
 
 
+# The exact mode's float32 power on an ARM FPU (templates/c/helpers.c.j2, ``xsig``; elsewhere
+# it is libm's powf, the same bits as before, as newlib's powf costs ~240 M4F instructions and
+# glibc's is faster than the helper on x86-64): |v|^a = 2^(a (e + log2 m))
+# for v = 2^e m, m in [1, 2): log2 m = -log2(rc_j) + log2(1 + r), r = m rc_j - 1 by one fma
+# (|r| <= 0.031, rc_j the float nearest 1/c_j, c_j the midpoint of interval j of
+# 2^EXACT_POW_TABLE_BITS of [1, 2); -log2(rc_j) in two floats), log2(1 + r) / r by a degree-
+# EXACT_POW_LOG_DEGREE polynomial; a e exact as a_hi e (a_hi = a rounded to 12 fraction bits),
+# n = round(a (e + log2 m)) by adding 1.5 2^23, 2^t for |t| <= 1/2 by 1 + t P(t), P of degree
+# EXACT_POW_EXP_DEGREE, and n added to the result's exponent bits.  Chebyshev interpolation
+# (mpmath, 100 bits).  Measured max relative error over every positive normal float (a = 0.7)
+# and every mantissa of the fields 0..3, 120..135 and 250..254 for the law's exponents:
+# 9.3e-8 (1.55 units of 2^-24; newlib's powf: < 1); stated bound EXACT_POW_MAX_REL
+# (tests/test_fast_math.py samples every exponent field and every mantissa of some).
+EXACT_POW_TABLE_BITS = 3
+EXACT_POW_LOG_DEGREE = 3
+EXACT_POW_EXP_DEGREE = 5
+EXACT_POW_MAX_REL = 1.2e-7
+EXACT_POW_A_BITS = 12  # fraction bits of a_hi: a_hi e is exact in float for |e| <= 149
+
+
+def _cheb_fit(f: Any, lo: Any, hi: Any, degree: int) -> list[Any]:
+    """Monomial coefficients of the polynomial interpolating f at the degree + 1 Chebyshev
+    nodes of [lo, hi] (mpmath numbers)."""
+    n = degree + 1
+    mid, half = (lo + hi) / 2, (hi - lo) / 2
+    nodes = [mid + half * mpmath.cos((2 * k + 1) * mpmath.pi / (2 * n)) for k in range(n)]
+    vander = mpmath.matrix([[x ** j for j in range(n)] for x in nodes])
+    coef = mpmath.lu_solve(vander, mpmath.matrix([f(x) for x in nodes]))
+    return [coef[j] for j in range(n)]
+
+
+@dataclass(frozen=True)
+class ExactPowTables:
+    """The exact mode's power: ``rows[j]`` = [rc_j, hi, lo, 0] (hi + lo = -log2(rc_j)),
+    ``log`` the coefficients of log2(1 + r) / r, ``exp`` those of (2^t - 1) / t (float32,
+    lowest degree first)."""
+
+    rows: list[list[float]]
+    log: list[float]
+    exp: list[float]
+
+
+def exact_pow_tables() -> ExactPowTables:
+    """The tables and polynomials of the exact mode's power (mpmath at 100 bits)."""
+    n = 1 << EXACT_POW_TABLE_BITS
+    with mpmath.workprec(100):
+        rows, rmax = [], mpmath.mpf(0)
+        for j in range(n):
+            rc = _f32(1 / (1 + (mpmath.mpf(j) + 0.5) / n))
+            nl = -mpmath.log(mpmath.mpf(rc), 2)
+            hi = _f32(nl)
+            rows.append([rc, hi, _f32(nl - hi), 0.0])
+            for m in (1 + mpmath.mpf(j) / n, 1 + mpmath.mpf(j + 1) / n):
+                rmax = max(rmax, abs(m * rc - 1))
+        ln2 = mpmath.log(2)
+        lg = _cheb_fit(lambda r: mpmath.log1p(r) / ln2 / r, -rmax * 1.01, rmax * 1.01,
+                       EXACT_POW_LOG_DEGREE)
+        t = mpmath.mpf("0.5001")  # |t| <= 1/2 + the rounding of a (e + log2 m)
+        ex = _cheb_fit(lambda x: mpmath.expm1(x * ln2) / x, -t, t, EXACT_POW_EXP_DEGREE)
+    return ExactPowTables(rows, [_f32(c) for c in lg], [_f32(c) for c in ex])
+
+
+def exact_pow_split(a: float) -> tuple[float, float, float]:
+    """(a_hi, a_lo, a) as floats: a_hi = a rounded to EXACT_POW_A_BITS fraction bits, a_lo the
+    float nearest a - a_hi (a_hi + a_lo = a within 2^-37 a), and a rounded to float."""
+    scale = float(1 << EXACT_POW_A_BITS)
+    hi = round(a * scale) / scale
+    return hi, _f32(a - hi), _f32(a)
+
+
 @dataclass(frozen=True)
 class PowTables:
     """The tables of the fast power helper for one exponent (float32 values).
@@ -218,6 +288,32 @@ class FastPow:
         return None if fn is None else printer.helper_call(fn, x)
 
 
+@dataclass
+class ExactPow:
+    """``pow_hook`` and ``sig_hook`` of the exact float32 step: ``v^a`` and ``sig^a(x)``
+    (0 < a <= 0.8, a != 1/2) as calls of the one power helper ``xsig`` with the exponent's
+    constants ``<P>_xpow_<tag>`` (see EXACT_POW_TABLE_BITS); the base of ``v^a`` is >= 0 in
+    the law (a negative one gives -|v|^a, not powf's NaN).  Exponents seen are collected."""
+
+    prefix: str
+    exponents: dict[str, float]
+
+    def _call(self, printer: CPrinter, x: str, exponent: float) -> str | None:
+        lo, hi = FAST_POW_RANGE
+        if not (lo < exponent <= hi) or exponent == 0.5:
+            return None
+        tag = FastPow.tag(exponent)
+        if self.exponents.setdefault(tag, exponent) != exponent:  # pragma: no cover
+            raise ValueError(f"exponents {exponent!r} and {self.exponents[tag]!r} share {tag}")
+        return printer.helper_call(f"{self.prefix}_xsig", x, f"{self.prefix}_xpow_{tag}")
+
+    def __call__(self, printer: CPrinter, base: str, exponent: float) -> str | None:
+        return self._call(printer, base, exponent)
+
+    def sig(self, printer: CPrinter, x: str, exponent: float) -> str | None:
+        return self._call(printer, x, exponent)
+
+
 def fast_wrap(printer: CPrinter, x: str) -> str:
     """``wrap_hook`` printing the angle wrap as a call of the conditional +-2 pi helper."""
     return printer.helper_call(f"{printer.config.symbol_prefix}_wrap", x)
@@ -295,8 +391,21 @@ def helpers_context(config: CConfig, used: set[str], exponents: dict[str, float]
             "m_rows": ["{" + ", ".join(lit(v) for v in row) + "}," for row in t.m],
         })
         pows += [{"tag": tag, "exponent": format(a, ".9g"), "signed": k == "sig"} for k in kinds]
+    xsig = f"{P}_xsig" in used
+    xt = exact_pow_tables() if xsig else None
     return {
         "P": P, "M": config.macro_prefix, **flags, "pows": pows, "pow_tables": tables,
+        "xsig": xsig,
+        "xpows": [{"tag": tag, "exponent": format(a, ".9g"),
+                   "k": ", ".join(lit(v) for v in exact_pow_split(a))}
+                  for tag, a in exponents.items()] if xsig else [],
+        "xlog_rows": ["{" + ", ".join(lit(v) for v in row) + "}," for row in xt.rows]
+        if xt else [],
+        "xlog_n": 1 << EXACT_POW_TABLE_BITS, "xlog_shift": 23 - EXACT_POW_TABLE_BITS,
+        "xlog_coefs": [lit(v) for v in xt.log] if xt else [],
+        "xexp_coefs": [lit(v) for v in xt.exp] if xt else [],
+        "xpow_bound": f"{EXACT_POW_MAX_REL:.1e}",
+        "lit_1p5_2p23": lit(1.5 * 2.0 ** 23), "lit_2p23": lit(2.0 ** 23),
         "zero": lit(0.0), "one": lit(1.0), "two_m23": lit(2.0 ** -23),
         "fmin_fn": config.math("fmin"), "fmax_fn": config.math("fmax"),
         "atan_rows": (["{" + ", ".join(lit(v) for v in row) + "}," for row in atan_table()]
@@ -334,9 +443,10 @@ class Printers:
 
 
 def printers(config: CConfig, pow_hooks: Sequence[PowHook] = (),
-             nonnegative: Sequence[str] = ()) -> Printers:
+             nonnegative: Sequence[str] = (), exact_pow: bool = False) -> Printers:
     """:class:`Printers` of one precision (``pow_hooks``: see :class:`CPrinter`, tried before
-    the fast helpers; ``nonnegative``: entries known >= +0, for the fast clamp)."""
+    the fast helpers; ``nonnegative``: entries known >= +0, for the fast clamp; ``exact_pow``:
+    the exact float32 step's powers by the ``xsig`` helper, :class:`ExactPow`, not powf)."""
     P = config.symbol_prefix
     helpers = helper_names(config)
     exponents: dict[str, float] = {}
@@ -344,11 +454,19 @@ def printers(config: CConfig, pow_hooks: Sequence[PowHook] = (),
     hooks = [*pow_hooks, fast_pow] if config.fast else list(pow_hooks)
     # the signed helpers only when no caller hook may want the powers inside sig^a
     sig_hooks = [fast_pow.sig, fast_sig_sqrt] if config.fast and not pow_hooks else []
+    # the paper's exact float32 step takes the helpers that give libm's bits (sign, clamp,
+    # sig^(1/2)) and the Sethi-Ullman schedule (the same operations), and xsig for its powers
+    tuned = config.fast or (exact_pow and config.precision == "f32")
+    if tuned and not config.fast:
+        xpow = ExactPow(P, exponents)
+        hooks = [*pow_hooks, xpow]
+        sig_hooks = [xpow.sig, fast_sig_sqrt] if not pow_hooks else []
+        helpers["sign"] = f"{P}_sign"
     wrap_hooks = [fast_wrap] if config.fast else []
-    clamp_hooks = [fast_clamp] if config.fast else []
+    clamp_hooks = [fast_clamp] if tuned else []
     step = CPrinter(config, real=f"{P}_real", pow_hooks=hooks, helpers=helpers,
-                    sig_hooks=sig_hooks, wrap_hooks=wrap_hooks, schedule=config.fast,
-                    clamp_hooks=clamp_hooks, nonnegative=nonnegative if config.fast else ())
+                    sig_hooks=sig_hooks, wrap_hooks=wrap_hooks, schedule=tuned,
+                    clamp_hooks=clamp_hooks, nonnegative=nonnegative if tuned else ())
     exact = CPrinter(config, real=f"{P}_real", pow_hooks=pow_hooks,
                      helpers={k: v for k, v in helpers.items()
                               if k in ("fmin", "fmax", "sign", "floor")})
@@ -422,7 +540,9 @@ def render_context(
     the fast helpers when ``config.fast``.
     """
     P = config.symbol_prefix
-    pr = printers(config, pow_hooks, nonnegative_derived(graphs) if config.fast else ())
+    pr = printers(config, pow_hooks,
+                  nonnegative_derived(graphs) if config.precision == "f32" else (),
+                  exact_pow=True)
     graph_derive = pr.exact.function(graphs.derive, f"{P}_graph_derive")
     # fast mode stores each output as soon as it is computed: P_step passes c->x as both x and
     # x_next of the step, a disjoint x to init, and local or disjoint arrays for the rest
@@ -462,6 +582,7 @@ def render_context(
         "graph_derive": graph_derive,
         "graph_init": graph_init,
         "graph_step": graph_step,
+        "early_stores": pr.step.schedule,
     }
 
 

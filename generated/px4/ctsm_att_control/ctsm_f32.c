@@ -288,6 +288,13 @@ static ctsm_f32_real ctsm_f32_fmax(ctsm_f32_real a, ctsm_f32_real b)
 #endif
 }
 
+/* sign(v) with sign(0) = 0 (and 0 for NaN), as (v > 0) - (v < 0), by selects: no integer
+ * subtraction and conversion. */
+static ctsm_f32_real ctsm_f32_sign(ctsm_f32_real v)
+{
+    return (v > 0.0f) ? 1.0f : ((v < 0.0f) ? -1.0f : 0.0f);
+}
+
 /* floorf, exactly, for every finite v (|v| >= 2^23 is integral already: tested on the bits,
  * which also returns infinities and NaN as they are), without libm. */
 static ctsm_f32_real ctsm_f32_floor(ctsm_f32_real v)
@@ -303,6 +310,156 @@ static ctsm_f32_real ctsm_f32_floor(ctsm_f32_real v)
     }
     t = (ctsm_f32_real)(int32_t)v;
     return t - (ctsm_f32_real)(t > v);
+#endif
+}
+
+/* Polynomials are evaluated with fmaf (one rounding per step, a vfma on FPv4/FPv5; the same
+ * bits everywhere, since fmaf is correctly rounded by definition).  When GCC or clang optimise
+ * for speed the helpers are inlined into the step: that saves the calls, the argument moves
+ * and the saving of caller-saved registers around ~15 calls per step (about 70 instructions
+ * per step on the M4F, for ~3 kB of code); -Os keeps them as functions. */
+#if defined(__GNUC__) && !defined(__OPTIMIZE_SIZE__)
+#define CTSM_F32_FAST_INLINE __inline__ __attribute__((always_inline))
+#else
+#define CTSM_F32_FAST_INLINE
+#endif
+
+/* The one-compare clamps and sig^(1/2) are a few instructions, fewer than a call with its
+ * argument moves: inlined at -Os too. */
+#if defined(__GNUC__)
+#define CTSM_F32_SMALL_INLINE __inline__ __attribute__((always_inline))
+#else
+#define CTSM_F32_SMALL_INLINE
+#endif
+
+/* fmin(fmax(x, -m), m) (both maths modes), the same bits as the two helpers above for every x and m
+ * (NaN too): when !(|x| > m), i.e. x in [-m, m] or a NaN operand, both return x, so x is
+ * returned after one compare (the common case: no saturation); otherwise the two
+ * compare-and-selects.  FPv5: vmaxnm and vminnm, as before. */
+static CTSM_F32_SMALL_INLINE ctsm_f32_real ctsm_f32_clamp(ctsm_f32_real x, ctsm_f32_real m)
+{
+#if CTSM_F32_FPV5
+    return ctsm_f32_fmin(ctsm_f32_fmax(x, -m), m);
+#else
+    if (fabsf(x) > m) {
+        return ctsm_f32_fmin(ctsm_f32_fmax(x, -m), m);
+    }
+    return x;
+#endif
+}
+
+/* fmin(fmax(x, -m), m) for m >= +0 (both maths modes: a positive constant, or a parameter the rules
+ * keep > 0), the same bits as ctsm_f32_clamp: x when !(|x| > m) (NaN too), else -m or m by the
+ * sign of x (x != 0 there; m = +0: -0 for x < 0, +0 otherwise, as fmin and fmax give). */
+static CTSM_F32_SMALL_INLINE ctsm_f32_real ctsm_f32_clamp_nonneg(ctsm_f32_real x, ctsm_f32_real m)
+{
+#if CTSM_F32_FPV5
+    return fminf(fmaxf(x, -m), m);
+#else
+    if (fabsf(x) > m) {
+        return (x < 0.0f) ? -m : m;
+    }
+    return x;
+#endif
+}
+
+/* sig^(1/2)(v) = copysign(sqrt(|v|), v) (both maths modes), the same bits: the root (correctly
+ * rounded) is +0, positive or a NaN of |v|, and takes v's sign bit by one conditional
+ * negation (-0 -> -0), without copysignf's clearing of the root's own sign. */
+static CTSM_F32_SMALL_INLINE ctsm_f32_real ctsm_f32_sig_sqrt(ctsm_f32_real v)
+{
+    uint32_t u;
+    const ctsm_f32_real r = sqrtf(fabsf(v));
+    memcpy(&u, &v, sizeof u);
+    return (u >> 31) ? -r : r;
+}
+
+/* |v|^a with the sign of v (exact mode: the law's sig^a, and v^a for v >= 0), on an ARM FPU
+ * (FPv4/FPv5: newlib's powf costs ~240 instructions on the M4F) by the helper below, elsewhere
+ * (and under reassociation, which would fold its rounding to n away) by libm's powf, the same
+ * bits as before; CTSM_F32_XPOW = 1 or 0 chooses.  For v = 2^e m, m in [1, 2):
+ * |v|^a = 2^(a (e + log2 m)); log2 m = -log2(rc) + log2(1 + r), rc the float nearest 1/c for
+ * the midpoint c of m's interval j of 8 (row j: rc, -log2(rc) in two floats), r = m rc - 1 by
+ * one fma (|r| < 0.031), log2(1 + r) = r P(r); a e is exact as k[0] e (k[0] = a to 12 fraction
+ * bits, k[1] = a - k[0], k[2] = a); n = round(a (e + log2 m)) by adding 1.5 2^23, 2^t for
+ * |t| <= 1/2 as 1 + t Q(t), n added to the exponent bits.  Max relative error 1.2e-07 over
+ * every float (measured 9.3e-8; powf: < 6e-8); +-0, infinities and NaN returned as they are;
+ * a denormal v is scaled by 2^23 (exactly) first. */
+#ifndef CTSM_F32_XPOW
+#if defined(__ARM_FP) && (__ARM_FP & 4) && !defined(__ASSOCIATIVE_MATH__)
+#define CTSM_F32_XPOW 1
+#else
+#define CTSM_F32_XPOW 0
+#endif
+#endif
+static const ctsm_f32_real ctsm_f32_xpow_0p666666667[3] = { 0.66674805f, -8.138021e-05f, 0.6666667f }; /* a = 0.666666667 */
+static const ctsm_f32_real ctsm_f32_xpow_0p5385[3] = { 0.5385742f, -7.421875e-05f, 0.5385f }; /* a = 0.5385 */
+static const ctsm_f32_real ctsm_f32_xpow_0p7[3] = { 0.6999512f, 4.8828126e-05f, 0.7f }; /* a = 0.7 */
+#if CTSM_F32_XPOW
+static const ctsm_f32_real ctsm_f32_xlog_t[8][4] = {
+    {0.9411765f, 0.087462835f, 8.620152e-10f, 0.0f},
+    {0.84210527f, 0.2479275f, 8.9699376e-10f, 0.0f},
+    {0.7619048f, 0.39231738f, 1.1425041e-08f, 0.0f},
+    {0.6956522f, 0.52356195f, -2.5313566e-08f, 0.0f},
+    {0.64f, 0.6438562f, -5.3764464e-09f, 0.0f},
+    {0.5925926f, 0.75488746f, 2.9752261e-08f, 0.0f},
+    {0.55172414f, 0.857981f, -2.5670609e-08f, 0.0f},
+    {0.516129f, 0.95419633f, 1.9497346e-08f, 0.0f},
+};
+
+/* the power of the float with bits u (normal) and exponent e */
+static CTSM_F32_FAST_INLINE ctsm_f32_real ctsm_f32_xpow_m(uint32_t u, int32_t e, const ctsm_f32_real k[3])
+{
+    const ctsm_f32_real *row = ctsm_f32_xlog_t[(u >> 20) & 7u];
+    const uint32_t mb = (u & 0x007fffffu) | 0x3f800000u;
+    const ctsm_f32_real ef = (ctsm_f32_real)e;
+    const ctsm_f32_real q = k[0] * ef; /* exact */
+    ctsm_f32_real m, r, l, p, z, t, g, y;
+    uint32_t uz, uy;
+    memcpy(&m, &mb, sizeof m);
+    r = fmaf(m, row[0], -1.0f);
+    l = -0.36152446f;
+    l = fmaf(r, l, 0.48191908f);
+    l = fmaf(r, l, -0.72134715f);
+    l = fmaf(r, l, 1.4426945f);
+    l = fmaf(r, l, row[2]); /* log2(1 + r) + the low part of -log2(rc) */
+    p = fmaf(k[0], row[1], fmaf(k[1], ef, fmaf(k[1], row[1], k[2] * l))); /* a log2 m + k[1] e */
+    z = (q + p) + 12582912.0f; /* round(q + p) + 1.5 2^23 */
+    t = (q - (z - 12582912.0f)) + p; /* q - n exact */
+    g = 0.00015453182f;
+    g = fmaf(t, g, 0.0013390887f);
+    g = fmaf(t, g, 0.009618082f);
+    g = fmaf(t, g, 0.05550357f);
+    g = fmaf(t, g, 0.2402265f);
+    g = fmaf(t, g, 0.6931472f);
+    y = fmaf(t, g, 1.0f);
+    memcpy(&uz, &z, sizeof uz);
+    memcpy(&uy, &y, sizeof uy);
+    uy += (uz - 0x4b400000u) << 23; /* times 2^n: the result is a normal float */
+    uy |= u & 0x80000000u;
+    memcpy(&y, &uy, sizeof y);
+    return y;
+}
+
+#endif
+
+static ctsm_f32_real ctsm_f32_xsig(ctsm_f32_real v, const ctsm_f32_real k[3])
+{
+#if CTSM_F32_XPOW
+    uint32_t u;
+    int32_t bias = 127;
+    memcpy(&u, &v, sizeof u);
+    if ((u & 0x7f800000u) - 0x00800000u >= 0x7f000000u) { /* exponent field 0 or 255 */
+        const ctsm_f32_real x = v * 8388608.0f; /* a denormal becomes a normal float, exactly */
+        if ((u << 1) - 1u >= 0xfeffffffu) { /* +-0, inf, NaN */
+            return v;
+        }
+        memcpy(&u, &x, sizeof u);
+        bias = 150;
+    }
+    return ctsm_f32_xpow_m(u, (int32_t)((u >> 23) & 0xffu) - bias, k);
+#else
+    return copysignf(powf(fabsf(v), k[2]), v);
 #endif
 }
 
@@ -431,47 +588,52 @@ static void ctsm_f32_graph_derive(const ctsm_f32_real params[29], ctsm_f32_real 
 /* init: (q, omega) -> STATE at start, reset and while landed. */
 static void ctsm_f32_graph_init(const ctsm_f32_real q[4], const ctsm_f32_real omega[3], ctsm_f32_real x[34])
 {
-    const ctsm_f32_real w0 = omega[0];
+    x[3] = 0.0f;
+    x[4] = 0.0f;
+    x[5] = 0.0f;
+    x[6] = 0.0f;
+    x[7] = 0.0f;
+    x[8] = 0.0f;
+    x[9] = 0.0f;
+    x[10] = 0.0f;
+    x[11] = 0.0f;
+    x[15] = 0.0f;
+    x[16] = 0.0f;
+    x[17] = 0.0f;
+    x[18] = 0.0f;
+    x[19] = 0.0f;
+    x[20] = 0.0f;
+    x[21] = 0.0f;
+    x[22] = 0.0f;
+    x[23] = 0.0f;
+    x[30] = 0.0f;
+    x[31] = 0.0f;
+    x[32] = 0.0f;
+    x[33] = 0.0f;
     const ctsm_f32_real w1 = q[0];
-    const ctsm_f32_real w2 = q[1];
-    const ctsm_f32_real w3 = w1 * w2;
     const ctsm_f32_real w4 = q[2];
+    const ctsm_f32_real w31 = w1 * w4;
     const ctsm_f32_real w5 = q[3];
+    const ctsm_f32_real w2 = q[1];
+    const ctsm_f32_real w32 = w5 * w2;
+    const ctsm_f32_real w33 = w31 - w32;
+    const ctsm_f32_real w34 = 2.0f * w33;
+    const ctsm_f32_real w37 = ctsm_f32_clamp_nonneg(w34, 1.0f);
+    const ctsm_f32_real w58 = asinf(w37);
+    x[13] = w58;
+    x[28] = w58;
+    const ctsm_f32_real w3 = w1 * w2;
     const ctsm_f32_real w6 = w4 * w5;
     const ctsm_f32_real w7 = w3 + w6;
     const ctsm_f32_real w8 = 2.0f * w7;
-    const ctsm_f32_real w9 = w8 * w8;
     const ctsm_f32_real w11 = w2 * w2;
     const ctsm_f32_real w12 = w4 * w4;
     const ctsm_f32_real w13 = w11 + w12;
     const ctsm_f32_real w14 = 2.0f * w13;
     const ctsm_f32_real w15 = 1.0f - w14;
-    const ctsm_f32_real w16 = w15 * w15;
-    const ctsm_f32_real w17 = w9 + w16;
-    const ctsm_f32_real w18 = sqrtf(w17);
-    const ctsm_f32_real w20 = ctsm_f32_fmax(w18, 1e-12f);
-    const ctsm_f32_real w21 = w8 / w20;
-    const ctsm_f32_real w22 = omega[1];
-    const ctsm_f32_real w23 = w21 * w22;
-    const ctsm_f32_real w24 = w15 / w20;
-    const ctsm_f32_real w25 = omega[2];
-    const ctsm_f32_real w26 = w24 * w25;
-    const ctsm_f32_real w27 = w23 + w26;
-    const ctsm_f32_real w29 = ctsm_f32_fmax(w18, 0.05f);
-    const ctsm_f32_real w30 = w27 / w29;
-    const ctsm_f32_real w31 = w1 * w4;
-    const ctsm_f32_real w32 = w5 * w2;
-    const ctsm_f32_real w33 = w31 - w32;
-    const ctsm_f32_real w34 = 2.0f * w33;
-    const ctsm_f32_real w36 = ctsm_f32_fmax(w34, (-1.0f));
-    const ctsm_f32_real w37 = ctsm_f32_fmin(w36, 1.0f);
-    const ctsm_f32_real w38 = w30 * w37;
-    const ctsm_f32_real w39 = w0 + w38;
-    const ctsm_f32_real w41 = w24 * w22;
-    const ctsm_f32_real w42 = w21 * w25;
-    const ctsm_f32_real w43 = w41 - w42;
     const ctsm_f32_real w56 = atan2f(w8, w15);
-    const ctsm_f32_real w58 = asinf(w37);
+    x[12] = w56;
+    x[27] = w56;
     const ctsm_f32_real w60 = w1 * w5;
     const ctsm_f32_real w61 = w2 * w4;
     const ctsm_f32_real w62 = w60 + w61;
@@ -482,328 +644,68 @@ static void ctsm_f32_graph_init(const ctsm_f32_real q[4], const ctsm_f32_real om
     const ctsm_f32_real w67 = 2.0f * w66;
     const ctsm_f32_real w68 = 1.0f - w67;
     const ctsm_f32_real w69 = atan2f(w63, w68);
-    x[0] = w39;
-    x[1] = w43;
-    x[2] = w30;
-    x[3] = 0.0f;
-    x[4] = 0.0f;
-    x[5] = 0.0f;
-    x[6] = 0.0f;
-    x[7] = 0.0f;
-    x[8] = 0.0f;
-    x[9] = 0.0f;
-    x[10] = 0.0f;
-    x[11] = 0.0f;
-    x[12] = w56;
-    x[13] = w58;
     x[14] = w69;
-    x[15] = 0.0f;
-    x[16] = 0.0f;
-    x[17] = 0.0f;
-    x[18] = 0.0f;
-    x[19] = 0.0f;
-    x[20] = 0.0f;
-    x[21] = 0.0f;
-    x[22] = 0.0f;
-    x[23] = 0.0f;
-    x[24] = w39;
-    x[25] = w43;
-    x[26] = w30;
-    x[27] = w56;
-    x[28] = w58;
     x[29] = w69;
-    x[30] = 0.0f;
-    x[31] = 0.0f;
-    x[32] = 0.0f;
-    x[33] = 0.0f;
+    const ctsm_f32_real w9 = w8 * w8;
+    const ctsm_f32_real w16 = w15 * w15;
+    const ctsm_f32_real w17 = w9 + w16;
+    const ctsm_f32_real w18 = sqrtf(w17);
+    const ctsm_f32_real w20 = ctsm_f32_fmax(w18, 1e-12f);
+    const ctsm_f32_real w21 = w8 / w20;
+    const ctsm_f32_real w25 = omega[2];
+    const ctsm_f32_real w42 = w21 * w25;
+    const ctsm_f32_real w24 = w15 / w20;
+    const ctsm_f32_real w22 = omega[1];
+    const ctsm_f32_real w41 = w24 * w22;
+    const ctsm_f32_real w43 = w41 - w42;
+    x[1] = w43;
+    x[25] = w43;
+    const ctsm_f32_real w23 = w21 * w22;
+    const ctsm_f32_real w26 = w24 * w25;
+    const ctsm_f32_real w27 = w23 + w26;
+    const ctsm_f32_real w29 = ctsm_f32_fmax(w18, 0.05f);
+    const ctsm_f32_real w30 = w27 / w29;
+    x[2] = w30;
+    x[26] = w30;
+    const ctsm_f32_real w38 = w30 * w37;
+    const ctsm_f32_real w0 = omega[0];
+    const ctsm_f32_real w39 = w0 + w38;
+    x[0] = w39;
+    x[24] = w39;
 }
 
 /* step: (x, q, omega, q_sp, dt, ff_mask, rate_ff, acc_ff, torque_applied, use_applied, derived)
  * -> (x_next, OUTPUTS); one sample of the law. */
 static void ctsm_f32_graph_step(const ctsm_f32_real x[34], const ctsm_f32_real q[4], const ctsm_f32_real omega[3], const ctsm_f32_real q_sp[4], const ctsm_f32_real dt[1], const ctsm_f32_real ff_mask[3], const ctsm_f32_real rate_ff[3], const ctsm_f32_real acc_ff[3], const ctsm_f32_real torque_applied[3], const ctsm_f32_real use_applied[1], const ctsm_f32_real derived[48], ctsm_f32_real x_next[34], ctsm_f32_real outputs[24])
 {
-    const ctsm_f32_real w0 = x[0];
-    const ctsm_f32_real w1 = dt[0];
-    const ctsm_f32_real w2 = derived[45];
-    const ctsm_f32_real w3 = ctsm_f32_fmax(w1, w2);
-    const ctsm_f32_real w4 = derived[46];
-    const ctsm_f32_real w5 = ctsm_f32_fmin(w3, w4);
     const ctsm_f32_real w6 = x[3];
-    const ctsm_f32_real w7 = derived[8];
-    const ctsm_f32_real w8 = omega[0];
+    outputs[12] = w6;
+    const ctsm_f32_real w154 = x[4];
+    outputs[13] = w154;
+    const ctsm_f32_real w244 = x[5];
+    outputs[14] = w244;
     const ctsm_f32_real w9 = q[0];
-    const ctsm_f32_real w10 = q[1];
-    const ctsm_f32_real w11 = w9 * w10;
     const ctsm_f32_real w12 = q[2];
+    const ctsm_f32_real w39 = w9 * w12;
     const ctsm_f32_real w13 = q[3];
+    const ctsm_f32_real w10 = q[1];
+    const ctsm_f32_real w40 = w13 * w10;
+    const ctsm_f32_real w41 = w39 - w40;
+    const ctsm_f32_real w42 = 2.0f * w41;
+    const ctsm_f32_real w45 = ctsm_f32_clamp_nonneg(w42, 1.0f);
+    const ctsm_f32_real w200 = asinf(w45);
+    outputs[19] = w200;
+    const ctsm_f32_real w11 = w9 * w10;
     const ctsm_f32_real w14 = w12 * w13;
     const ctsm_f32_real w15 = w11 + w14;
     const ctsm_f32_real w16 = 2.0f * w15;
-    const ctsm_f32_real w17 = w16 * w16;
     const ctsm_f32_real w19 = w10 * w10;
     const ctsm_f32_real w20 = w12 * w12;
     const ctsm_f32_real w21 = w19 + w20;
     const ctsm_f32_real w22 = 2.0f * w21;
     const ctsm_f32_real w23 = 1.0f - w22;
-    const ctsm_f32_real w24 = w23 * w23;
-    const ctsm_f32_real w25 = w17 + w24;
-    const ctsm_f32_real w26 = sqrtf(w25);
-    const ctsm_f32_real w28 = ctsm_f32_fmax(w26, 1e-12f);
-    const ctsm_f32_real w29 = w16 / w28;
-    const ctsm_f32_real w30 = omega[1];
-    const ctsm_f32_real w31 = w29 * w30;
-    const ctsm_f32_real w32 = w23 / w28;
-    const ctsm_f32_real w33 = omega[2];
-    const ctsm_f32_real w34 = w32 * w33;
-    const ctsm_f32_real w35 = w31 + w34;
-    const ctsm_f32_real w37 = ctsm_f32_fmax(w26, 0.05f);
-    const ctsm_f32_real w38 = w35 / w37;
-    const ctsm_f32_real w39 = w9 * w12;
-    const ctsm_f32_real w40 = w13 * w10;
-    const ctsm_f32_real w41 = w39 - w40;
-    const ctsm_f32_real w42 = 2.0f * w41;
-    const ctsm_f32_real w44 = ctsm_f32_fmax(w42, (-1.0f));
-    const ctsm_f32_real w45 = ctsm_f32_fmin(w44, 1.0f);
-    const ctsm_f32_real w46 = w38 * w45;
-    const ctsm_f32_real w47 = w8 + w46;
-    const ctsm_f32_real w48 = w0 - w47;
-    const ctsm_f32_real w49 = fabsf(w48);
-    const ctsm_f32_real w51 = powf(w49, 0.6666667f);
-    const ctsm_f32_real w52 = copysignf(w51, w48);
-    const ctsm_f32_real w53 = w7 * w52;
-    const ctsm_f32_real w54 = w6 - w53;
-    const ctsm_f32_real w55 = derived[17];
-    const ctsm_f32_real w56 = w32 * w30;
-    const ctsm_f32_real w57 = w29 * w33;
-    const ctsm_f32_real w58 = w56 - w57;
-    const ctsm_f32_real w59 = w55 * w58;
-    const ctsm_f32_real w60 = w59 * w38;
-    const ctsm_f32_real w61 = w54 + w60;
-    const ctsm_f32_real w62 = derived[23];
-    const ctsm_f32_real w63 = use_applied[0];
-    const ctsm_f32_real w64 = torque_applied[0];
-    const ctsm_f32_real w65 = derived[26];
-    const ctsm_f32_real w66 = -w65;
-    const ctsm_f32_real w67 = ctsm_f32_fmax(w64, w66);
-    const ctsm_f32_real w68 = ctsm_f32_fmin(w67, w65);
-    const ctsm_f32_real w69 = w63 * w68;
-    const ctsm_f32_real w70 = 1.0f - w63;
-    const ctsm_f32_real w71 = derived[20];
-    const ctsm_f32_real w72 = ff_mask[0];
-    const ctsm_f32_real w73 = acc_ff[0];
-    const ctsm_f32_real w74 = w72 * w73;
-    const ctsm_f32_real w75 = 1.0f - w72;
-    const ctsm_f32_real w76 = derived[43];
-    const ctsm_f32_real w77 = q_sp[0];
-    const ctsm_f32_real w78 = q_sp[1];
-    const ctsm_f32_real w79 = w77 * w78;
-    const ctsm_f32_real w80 = q_sp[2];
-    const ctsm_f32_real w81 = q_sp[3];
-    const ctsm_f32_real w82 = w80 * w81;
-    const ctsm_f32_real w83 = w79 + w82;
-    const ctsm_f32_real w84 = 2.0f * w83;
-    const ctsm_f32_real w85 = w78 * w78;
-    const ctsm_f32_real w86 = w80 * w80;
-    const ctsm_f32_real w87 = w85 + w86;
-    const ctsm_f32_real w88 = 2.0f * w87;
-    const ctsm_f32_real w89 = 1.0f - w88;
-    const ctsm_f32_real w90 = atan2f(w84, w89);
-    const ctsm_f32_real w91 = x[12];
-    const ctsm_f32_real w92 = w90 - w91;
-    const ctsm_f32_real w95 = w92 + 3.1415927f;
-    const ctsm_f32_real w96 = w95 / 6.2831855f;
-    const ctsm_f32_real w97 = ctsm_f32_floor(w96);
-    const ctsm_f32_real w98 = 6.2831855f * w97;
-    const ctsm_f32_real w99 = w92 - w98;
-    const ctsm_f32_real w100 = w76 * w99;
-    const ctsm_f32_real w101 = derived[44];
-    const ctsm_f32_real w102 = x[15];
-    const ctsm_f32_real w103 = w101 * w102;
-    const ctsm_f32_real w104 = w100 - w103;
-    const ctsm_f32_real w105 = w75 * w104;
-    const ctsm_f32_real w106 = w74 + w105;
-    const ctsm_f32_real w107 = derived[0];
     const ctsm_f32_real w108 = atan2f(w16, w23);
-    const ctsm_f32_real w109 = w72 * w90;
-    const ctsm_f32_real w110 = 1.0f - w72;
-    const ctsm_f32_real w111 = w110 * w91;
-    const ctsm_f32_real w112 = w109 + w111;
-    const ctsm_f32_real w113 = w108 - w112;
-    const ctsm_f32_real w114 = w113 + 3.1415927f;
-    const ctsm_f32_real w115 = w114 / 6.2831855f;
-    const ctsm_f32_real w116 = ctsm_f32_floor(w115);
-    const ctsm_f32_real w117 = 6.2831855f * w116;
-    const ctsm_f32_real w118 = w113 - w117;
-    const ctsm_f32_real w119 = fabsf(w118);
-    const ctsm_f32_real w121 = powf(w119, 0.5385f);
-    const ctsm_f32_real w122 = copysignf(w121, w118);
-    const ctsm_f32_real w123 = w107 * w122;
-    const ctsm_f32_real w124 = w60 + w123;
-    const ctsm_f32_real w125 = derived[3];
-    const ctsm_f32_real w126 = rate_ff[0];
-    const ctsm_f32_real w127 = w72 * w126;
-    const ctsm_f32_real w128 = 1.0f - w72;
-    const ctsm_f32_real w129 = w128 * w102;
-    const ctsm_f32_real w130 = w127 + w129;
-    const ctsm_f32_real w131 = w47 - w130;
-    const ctsm_f32_real w132 = fabsf(w131);
-    const ctsm_f32_real w134 = powf(w132, 0.7f);
-    const ctsm_f32_real w135 = copysignf(w134, w131);
-    const ctsm_f32_real w136 = w125 * w135;
-    const ctsm_f32_real w137 = w124 + w136;
-    const ctsm_f32_real w138 = w137 + w6;
-    const ctsm_f32_real w139 = w106 - w138;
-    const ctsm_f32_real w140 = x[9];
-    const ctsm_f32_real w141 = w139 + w140;
-    const ctsm_f32_real w142 = w71 * w141;
-    const ctsm_f32_real w143 = -w65;
-    const ctsm_f32_real w144 = ctsm_f32_fmax(w142, w143);
-    const ctsm_f32_real w145 = ctsm_f32_fmin(w144, w65);
-    const ctsm_f32_real w146 = w70 * w145;
-    const ctsm_f32_real w147 = w69 + w146;
-    const ctsm_f32_real w148 = w62 * w147;
-    const ctsm_f32_real w149 = w61 + w148;
-    const ctsm_f32_real w150 = w5 * w149;
-    const ctsm_f32_real w151 = w0 + w150;
-    const ctsm_f32_real w153 = x[1];
-    const ctsm_f32_real w154 = x[4];
-    const ctsm_f32_real w155 = derived[11];
-    const ctsm_f32_real w156 = w153 - w58;
-    const ctsm_f32_real w157 = fabsf(w156);
-    const ctsm_f32_real w158 = powf(w157, 0.6666667f);
-    const ctsm_f32_real w159 = copysignf(w158, w156);
-    const ctsm_f32_real w160 = w155 * w159;
-    const ctsm_f32_real w161 = w154 - w160;
-    const ctsm_f32_real w162 = derived[18];
-    const ctsm_f32_real w163 = w162 * w47;
-    const ctsm_f32_real w164 = w163 * w38;
-    const ctsm_f32_real w165 = w161 + w164;
-    const ctsm_f32_real w166 = derived[24];
-    const ctsm_f32_real w167 = torque_applied[1];
-    const ctsm_f32_real w168 = derived[27];
-    const ctsm_f32_real w169 = -w168;
-    const ctsm_f32_real w170 = ctsm_f32_fmax(w167, w169);
-    const ctsm_f32_real w171 = ctsm_f32_fmin(w170, w168);
-    const ctsm_f32_real w172 = w63 * w171;
-    const ctsm_f32_real w173 = 1.0f - w63;
-    const ctsm_f32_real w174 = derived[21];
-    const ctsm_f32_real w175 = ff_mask[1];
-    const ctsm_f32_real w176 = acc_ff[1];
-    const ctsm_f32_real w177 = w175 * w176;
-    const ctsm_f32_real w178 = 1.0f - w175;
-    const ctsm_f32_real w179 = w77 * w80;
-    const ctsm_f32_real w180 = w81 * w78;
-    const ctsm_f32_real w181 = w179 - w180;
-    const ctsm_f32_real w182 = 2.0f * w181;
-    const ctsm_f32_real w183 = ctsm_f32_fmax(w182, (-1.0f));
-    const ctsm_f32_real w184 = ctsm_f32_fmin(w183, 1.0f);
-    const ctsm_f32_real w185 = asinf(w184);
-    const ctsm_f32_real w186 = x[13];
-    const ctsm_f32_real w187 = w185 - w186;
-    const ctsm_f32_real w188 = w187 + 3.1415927f;
-    const ctsm_f32_real w189 = w188 / 6.2831855f;
-    const ctsm_f32_real w190 = ctsm_f32_floor(w189);
-    const ctsm_f32_real w191 = 6.2831855f * w190;
-    const ctsm_f32_real w192 = w187 - w191;
-    const ctsm_f32_real w193 = w76 * w192;
-    const ctsm_f32_real w194 = x[16];
-    const ctsm_f32_real w195 = w101 * w194;
-    const ctsm_f32_real w196 = w193 - w195;
-    const ctsm_f32_real w197 = w178 * w196;
-    const ctsm_f32_real w198 = w177 + w197;
-    const ctsm_f32_real w199 = derived[1];
-    const ctsm_f32_real w200 = asinf(w45);
-    const ctsm_f32_real w201 = w175 * w185;
-    const ctsm_f32_real w202 = 1.0f - w175;
-    const ctsm_f32_real w203 = w202 * w186;
-    const ctsm_f32_real w204 = w201 + w203;
-    const ctsm_f32_real w205 = w200 - w204;
-    const ctsm_f32_real w206 = w205 + 3.1415927f;
-    const ctsm_f32_real w207 = w206 / 6.2831855f;
-    const ctsm_f32_real w208 = ctsm_f32_floor(w207);
-    const ctsm_f32_real w209 = 6.2831855f * w208;
-    const ctsm_f32_real w210 = w205 - w209;
-    const ctsm_f32_real w211 = fabsf(w210);
-    const ctsm_f32_real w212 = powf(w211, 0.5385f);
-    const ctsm_f32_real w213 = copysignf(w212, w210);
-    const ctsm_f32_real w214 = w199 * w213;
-    const ctsm_f32_real w215 = w164 + w214;
-    const ctsm_f32_real w216 = derived[4];
-    const ctsm_f32_real w217 = rate_ff[1];
-    const ctsm_f32_real w218 = w175 * w217;
-    const ctsm_f32_real w219 = 1.0f - w175;
-    const ctsm_f32_real w220 = w219 * w194;
-    const ctsm_f32_real w221 = w218 + w220;
-    const ctsm_f32_real w222 = w58 - w221;
-    const ctsm_f32_real w223 = fabsf(w222);
-    const ctsm_f32_real w224 = powf(w223, 0.7f);
-    const ctsm_f32_real w225 = copysignf(w224, w222);
-    const ctsm_f32_real w226 = w216 * w225;
-    const ctsm_f32_real w227 = w215 + w226;
-    const ctsm_f32_real w228 = w227 + w154;
-    const ctsm_f32_real w229 = w198 - w228;
-    const ctsm_f32_real w230 = x[10];
-    const ctsm_f32_real w231 = w229 + w230;
-    const ctsm_f32_real w232 = w174 * w231;
-    const ctsm_f32_real w233 = -w168;
-    const ctsm_f32_real w234 = ctsm_f32_fmax(w232, w233);
-    const ctsm_f32_real w235 = ctsm_f32_fmin(w234, w168);
-    const ctsm_f32_real w236 = w173 * w235;
-    const ctsm_f32_real w237 = w172 + w236;
-    const ctsm_f32_real w238 = w166 * w237;
-    const ctsm_f32_real w239 = w165 + w238;
-    const ctsm_f32_real w240 = w5 * w239;
-    const ctsm_f32_real w241 = w153 + w240;
-    const ctsm_f32_real w243 = x[2];
-    const ctsm_f32_real w244 = x[5];
-    const ctsm_f32_real w245 = derived[14];
-    const ctsm_f32_real w246 = w243 - w38;
-    const ctsm_f32_real w247 = fabsf(w246);
-    const ctsm_f32_real w248 = powf(w247, 0.6666667f);
-    const ctsm_f32_real w249 = copysignf(w248, w246);
-    const ctsm_f32_real w250 = w245 * w249;
-    const ctsm_f32_real w251 = w244 - w250;
-    const ctsm_f32_real w252 = derived[19];
-    const ctsm_f32_real w253 = w252 * w47;
-    const ctsm_f32_real w254 = w253 * w58;
-    const ctsm_f32_real w255 = w251 + w254;
-    const ctsm_f32_real w256 = derived[25];
-    const ctsm_f32_real w257 = torque_applied[2];
-    const ctsm_f32_real w258 = derived[28];
-    const ctsm_f32_real w259 = -w258;
-    const ctsm_f32_real w260 = ctsm_f32_fmax(w257, w259);
-    const ctsm_f32_real w261 = ctsm_f32_fmin(w260, w258);
-    const ctsm_f32_real w262 = w63 * w261;
-    const ctsm_f32_real w263 = 1.0f - w63;
-    const ctsm_f32_real w264 = derived[22];
-    const ctsm_f32_real w265 = ff_mask[2];
-    const ctsm_f32_real w266 = acc_ff[2];
-    const ctsm_f32_real w267 = w265 * w266;
-    const ctsm_f32_real w268 = 1.0f - w265;
-    const ctsm_f32_real w269 = w77 * w81;
-    const ctsm_f32_real w270 = w78 * w80;
-    const ctsm_f32_real w271 = w269 + w270;
-    const ctsm_f32_real w272 = 2.0f * w271;
-    const ctsm_f32_real w273 = w80 * w80;
-    const ctsm_f32_real w274 = w81 * w81;
-    const ctsm_f32_real w275 = w273 + w274;
-    const ctsm_f32_real w276 = 2.0f * w275;
-    const ctsm_f32_real w277 = 1.0f - w276;
-    const ctsm_f32_real w278 = atan2f(w272, w277);
-    const ctsm_f32_real w279 = x[14];
-    const ctsm_f32_real w280 = w278 - w279;
-    const ctsm_f32_real w281 = w280 + 3.1415927f;
-    const ctsm_f32_real w282 = w281 / 6.2831855f;
-    const ctsm_f32_real w283 = ctsm_f32_floor(w282);
-    const ctsm_f32_real w284 = 6.2831855f * w283;
-    const ctsm_f32_real w285 = w280 - w284;
-    const ctsm_f32_real w286 = w76 * w285;
-    const ctsm_f32_real w287 = x[17];
-    const ctsm_f32_real w288 = w101 * w287;
-    const ctsm_f32_real w289 = w286 - w288;
-    const ctsm_f32_real w290 = w268 * w289;
-    const ctsm_f32_real w291 = w267 + w290;
-    const ctsm_f32_real w292 = derived[2];
+    outputs[18] = w108;
     const ctsm_f32_real w293 = w9 * w13;
     const ctsm_f32_real w294 = w10 * w12;
     const ctsm_f32_real w295 = w293 + w294;
@@ -814,103 +716,426 @@ static void ctsm_f32_graph_step(const ctsm_f32_real x[34], const ctsm_f32_real q
     const ctsm_f32_real w300 = 2.0f * w299;
     const ctsm_f32_real w301 = 1.0f - w300;
     const ctsm_f32_real w302 = atan2f(w296, w301);
+    outputs[20] = w302;
+    const ctsm_f32_real w77 = q_sp[0];
+    const ctsm_f32_real w80 = q_sp[2];
+    const ctsm_f32_real w179 = w77 * w80;
+    const ctsm_f32_real w81 = q_sp[3];
+    const ctsm_f32_real w78 = q_sp[1];
+    const ctsm_f32_real w180 = w81 * w78;
+    const ctsm_f32_real w181 = w179 - w180;
+    const ctsm_f32_real w182 = 2.0f * w181;
+    const ctsm_f32_real w184 = ctsm_f32_clamp_nonneg(w182, 1.0f);
+    const ctsm_f32_real w185 = asinf(w184);
+    const ctsm_f32_real w175 = ff_mask[1];
+    const ctsm_f32_real w201 = w175 * w185;
+    const ctsm_f32_real w202 = 1.0f - w175;
+    const ctsm_f32_real w186 = x[13];
+    const ctsm_f32_real w203 = w202 * w186;
+    const ctsm_f32_real w204 = w201 + w203;
+    outputs[22] = w204;
+    const ctsm_f32_real w205 = w200 - w204;
+    const ctsm_f32_real w206 = w205 + 3.1415927f;
+    const ctsm_f32_real w207 = w206 / 6.2831855f;
+    const ctsm_f32_real w208 = ctsm_f32_floor(w207);
+    const ctsm_f32_real w209 = 6.2831855f * w208;
+    const ctsm_f32_real w210 = w205 - w209;
+    outputs[16] = w210;
+    const ctsm_f32_real w79 = w77 * w78;
+    const ctsm_f32_real w82 = w80 * w81;
+    const ctsm_f32_real w83 = w79 + w82;
+    const ctsm_f32_real w84 = 2.0f * w83;
+    const ctsm_f32_real w85 = w78 * w78;
+    const ctsm_f32_real w86 = w80 * w80;
+    const ctsm_f32_real w87 = w85 + w86;
+    const ctsm_f32_real w88 = 2.0f * w87;
+    const ctsm_f32_real w89 = 1.0f - w88;
+    const ctsm_f32_real w90 = atan2f(w84, w89);
+    const ctsm_f32_real w72 = ff_mask[0];
+    const ctsm_f32_real w109 = w72 * w90;
+    const ctsm_f32_real w110 = 1.0f - w72;
+    const ctsm_f32_real w91 = x[12];
+    const ctsm_f32_real w111 = w110 * w91;
+    const ctsm_f32_real w112 = w109 + w111;
+    outputs[21] = w112;
+    const ctsm_f32_real w113 = w108 - w112;
+    const ctsm_f32_real w114 = w113 + 3.1415927f;
+    const ctsm_f32_real w115 = w114 / 6.2831855f;
+    const ctsm_f32_real w116 = ctsm_f32_floor(w115);
+    const ctsm_f32_real w117 = 6.2831855f * w116;
+    const ctsm_f32_real w118 = w113 - w117;
+    outputs[15] = w118;
+    const ctsm_f32_real w269 = w77 * w81;
+    const ctsm_f32_real w270 = w78 * w80;
+    const ctsm_f32_real w271 = w269 + w270;
+    const ctsm_f32_real w272 = 2.0f * w271;
+    const ctsm_f32_real w273 = w80 * w80;
+    const ctsm_f32_real w274 = w81 * w81;
+    const ctsm_f32_real w275 = w273 + w274;
+    const ctsm_f32_real w276 = 2.0f * w275;
+    const ctsm_f32_real w277 = 1.0f - w276;
+    const ctsm_f32_real w278 = atan2f(w272, w277);
+    const ctsm_f32_real w265 = ff_mask[2];
     const ctsm_f32_real w303 = w265 * w278;
     const ctsm_f32_real w304 = 1.0f - w265;
+    const ctsm_f32_real w279 = x[14];
     const ctsm_f32_real w305 = w304 * w279;
     const ctsm_f32_real w306 = w303 + w305;
+    outputs[23] = w306;
     const ctsm_f32_real w307 = w302 - w306;
     const ctsm_f32_real w308 = w307 + 3.1415927f;
     const ctsm_f32_real w309 = w308 / 6.2831855f;
     const ctsm_f32_real w310 = ctsm_f32_floor(w309);
     const ctsm_f32_real w311 = 6.2831855f * w310;
     const ctsm_f32_real w312 = w307 - w311;
-    const ctsm_f32_real w313 = fabsf(w312);
-    const ctsm_f32_real w314 = powf(w313, 0.5385f);
-    const ctsm_f32_real w315 = copysignf(w314, w312);
-    const ctsm_f32_real w316 = w292 * w315;
-    const ctsm_f32_real w317 = w254 + w316;
-    const ctsm_f32_real w318 = derived[5];
-    const ctsm_f32_real w319 = rate_ff[2];
-    const ctsm_f32_real w320 = w265 * w319;
-    const ctsm_f32_real w321 = 1.0f - w265;
-    const ctsm_f32_real w322 = w321 * w287;
-    const ctsm_f32_real w323 = w320 + w322;
-    const ctsm_f32_real w324 = w38 - w323;
-    const ctsm_f32_real w325 = fabsf(w324);
-    const ctsm_f32_real w326 = powf(w325, 0.7f);
-    const ctsm_f32_real w327 = copysignf(w326, w324);
-    const ctsm_f32_real w328 = w318 * w327;
-    const ctsm_f32_real w329 = w317 + w328;
-    const ctsm_f32_real w330 = w329 + w244;
-    const ctsm_f32_real w331 = w291 - w330;
-    const ctsm_f32_real w332 = x[11];
-    const ctsm_f32_real w333 = w331 + w332;
-    const ctsm_f32_real w334 = w264 * w333;
-    const ctsm_f32_real w335 = -w258;
-    const ctsm_f32_real w336 = ctsm_f32_fmax(w334, w335);
-    const ctsm_f32_real w337 = ctsm_f32_fmin(w336, w258);
-    const ctsm_f32_real w338 = w263 * w337;
-    const ctsm_f32_real w339 = w262 + w338;
-    const ctsm_f32_real w340 = w256 * w339;
-    const ctsm_f32_real w341 = w255 + w340;
-    const ctsm_f32_real w342 = w5 * w341;
-    const ctsm_f32_real w343 = w243 + w342;
-    const ctsm_f32_real w345 = x[6];
-    const ctsm_f32_real w346 = derived[9];
-    const ctsm_f32_real w347 = fabsf(w53);
-    const ctsm_f32_real w348 = sqrtf(w347);
-    const ctsm_f32_real w349 = copysignf(w348, w53);
-    const ctsm_f32_real w350 = w346 * w349;
-    const ctsm_f32_real w351 = w345 - w350;
-    const ctsm_f32_real w352 = w5 * w351;
-    const ctsm_f32_real w353 = w6 + w352;
+    outputs[17] = w312;
+    const ctsm_f32_real w17 = w16 * w16;
+    const ctsm_f32_real w24 = w23 * w23;
+    const ctsm_f32_real w25 = w17 + w24;
+    const ctsm_f32_real w26 = sqrtf(w25);
+    const ctsm_f32_real w28 = ctsm_f32_fmax(w26, 1e-12f);
+    const ctsm_f32_real w29 = w16 / w28;
+    const ctsm_f32_real w33 = omega[2];
+    const ctsm_f32_real w57 = w29 * w33;
+    const ctsm_f32_real w32 = w23 / w28;
+    const ctsm_f32_real w30 = omega[1];
+    const ctsm_f32_real w56 = w32 * w30;
+    const ctsm_f32_real w58 = w56 - w57;
+    const ctsm_f32_real w219 = 1.0f - w175;
+    const ctsm_f32_real w194 = x[16];
+    const ctsm_f32_real w220 = w219 * w194;
+    const ctsm_f32_real w217 = rate_ff[1];
+    const ctsm_f32_real w218 = w175 * w217;
+    const ctsm_f32_real w221 = w218 + w220;
+    const ctsm_f32_real w222 = w58 - w221;
+    x_next[25] = w222;
+    const ctsm_f32_real w153 = x[1];
+    const ctsm_f32_real w156 = w153 - w58;
+    const ctsm_f32_real w159 = ctsm_f32_xsig(w156, ctsm_f32_xpow_0p666666667);
+    const ctsm_f32_real w155 = derived[11];
+    const ctsm_f32_real w160 = w155 * w159;
+    const ctsm_f32_real w230 = x[10];
+    const ctsm_f32_real w627 = w230 - w160;
+    outputs[10] = w627;
+    const ctsm_f32_real w382 = ctsm_f32_sign(w156);
+    const ctsm_f32_real w381 = derived[13];
+    const ctsm_f32_real w383 = w381 * w382;
+    const ctsm_f32_real w1 = dt[0];
+    const ctsm_f32_real w2 = derived[45];
+    const ctsm_f32_real w3 = ctsm_f32_fmax(w1, w2);
+    const ctsm_f32_real w4 = derived[46];
+    const ctsm_f32_real w5 = ctsm_f32_fmin(w3, w4);
+    const ctsm_f32_real w384 = w5 * w383;
     const ctsm_f32_real w355 = x[7];
+    const ctsm_f32_real w385 = w355 - w384;
+    x_next[7] = w385;
+    const ctsm_f32_real w359 = ctsm_f32_sig_sqrt(w160);
     const ctsm_f32_real w356 = derived[12];
-    const ctsm_f32_real w357 = fabsf(w160);
-    const ctsm_f32_real w358 = sqrtf(w357);
-    const ctsm_f32_real w359 = copysignf(w358, w160);
     const ctsm_f32_real w360 = w356 * w359;
     const ctsm_f32_real w361 = w355 - w360;
     const ctsm_f32_real w362 = w5 * w361;
     const ctsm_f32_real w363 = w154 + w362;
+    x_next[4] = w363;
+    const ctsm_f32_real w31 = w29 * w30;
+    const ctsm_f32_real w34 = w32 * w33;
+    const ctsm_f32_real w35 = w31 + w34;
+    const ctsm_f32_real w37 = ctsm_f32_fmax(w26, 0.05f);
+    const ctsm_f32_real w38 = w35 / w37;
+    const ctsm_f32_real w321 = 1.0f - w265;
+    const ctsm_f32_real w287 = x[17];
+    const ctsm_f32_real w322 = w321 * w287;
+    const ctsm_f32_real w319 = rate_ff[2];
+    const ctsm_f32_real w320 = w265 * w319;
+    const ctsm_f32_real w323 = w320 + w322;
+    const ctsm_f32_real w324 = w38 - w323;
+    x_next[26] = w324;
+    const ctsm_f32_real w243 = x[2];
+    const ctsm_f32_real w246 = w243 - w38;
+    const ctsm_f32_real w249 = ctsm_f32_xsig(w246, ctsm_f32_xpow_0p666666667);
+    const ctsm_f32_real w245 = derived[14];
+    const ctsm_f32_real w250 = w245 * w249;
+    const ctsm_f32_real w332 = x[11];
+    const ctsm_f32_real w629 = w332 - w250;
+    outputs[11] = w629;
+    const ctsm_f32_real w388 = ctsm_f32_sign(w246);
+    const ctsm_f32_real w387 = derived[16];
+    const ctsm_f32_real w389 = w387 * w388;
+    const ctsm_f32_real w390 = w5 * w389;
     const ctsm_f32_real w365 = x[8];
+    const ctsm_f32_real w391 = w365 - w390;
+    x_next[8] = w391;
+    const ctsm_f32_real w369 = ctsm_f32_sig_sqrt(w250);
     const ctsm_f32_real w366 = derived[15];
-    const ctsm_f32_real w367 = fabsf(w250);
-    const ctsm_f32_real w368 = sqrtf(w367);
-    const ctsm_f32_real w369 = copysignf(w368, w250);
     const ctsm_f32_real w370 = w366 * w369;
     const ctsm_f32_real w371 = w365 - w370;
     const ctsm_f32_real w372 = w5 * w371;
     const ctsm_f32_real w373 = w244 + w372;
+    x_next[5] = w373;
+    const ctsm_f32_real w46 = w38 * w45;
+    const ctsm_f32_real w8 = omega[0];
+    const ctsm_f32_real w47 = w8 + w46;
+    const ctsm_f32_real w128 = 1.0f - w72;
+    const ctsm_f32_real w102 = x[15];
+    const ctsm_f32_real w129 = w128 * w102;
+    const ctsm_f32_real w126 = rate_ff[0];
+    const ctsm_f32_real w127 = w72 * w126;
+    const ctsm_f32_real w130 = w127 + w129;
+    const ctsm_f32_real w131 = w47 - w130;
+    x_next[24] = w131;
+    const ctsm_f32_real w0 = x[0];
+    const ctsm_f32_real w48 = w0 - w47;
+    const ctsm_f32_real w52 = ctsm_f32_xsig(w48, ctsm_f32_xpow_0p666666667);
+    const ctsm_f32_real w7 = derived[8];
+    const ctsm_f32_real w53 = w7 * w52;
+    const ctsm_f32_real w140 = x[9];
+    const ctsm_f32_real w625 = w140 - w53;
+    outputs[9] = w625;
+    const ctsm_f32_real w376 = ctsm_f32_sign(w48);
     const ctsm_f32_real w375 = derived[10];
-    const ctsm_f32_real w376 = (ctsm_f32_real)((w48 > 0.0f) - (w48 < 0.0f));
     const ctsm_f32_real w377 = w375 * w376;
     const ctsm_f32_real w378 = w5 * w377;
+    const ctsm_f32_real w345 = x[6];
     const ctsm_f32_real w379 = w345 - w378;
-    const ctsm_f32_real w381 = derived[13];
-    const ctsm_f32_real w382 = (ctsm_f32_real)((w156 > 0.0f) - (w156 < 0.0f));
-    const ctsm_f32_real w383 = w381 * w382;
-    const ctsm_f32_real w384 = w5 * w383;
-    const ctsm_f32_real w385 = w355 - w384;
-    const ctsm_f32_real w387 = derived[16];
-    const ctsm_f32_real w388 = (ctsm_f32_real)((w246 > 0.0f) - (w246 < 0.0f));
-    const ctsm_f32_real w389 = w387 * w388;
-    const ctsm_f32_real w390 = w5 * w389;
-    const ctsm_f32_real w391 = w365 - w390;
+    x_next[6] = w379;
+    const ctsm_f32_real w349 = ctsm_f32_sig_sqrt(w53);
+    const ctsm_f32_real w346 = derived[9];
+    const ctsm_f32_real w350 = w346 * w349;
+    const ctsm_f32_real w351 = w345 - w350;
+    const ctsm_f32_real w352 = w5 * w351;
+    const ctsm_f32_real w353 = w6 + w352;
+    x_next[3] = w353;
+    const ctsm_f32_real w92 = w90 - w91;
+    const ctsm_f32_real w95 = w92 + 3.1415927f;
+    const ctsm_f32_real w96 = w95 / 6.2831855f;
+    const ctsm_f32_real w97 = ctsm_f32_floor(w96);
+    const ctsm_f32_real w98 = 6.2831855f * w97;
+    const ctsm_f32_real w99 = w92 - w98;
+    const ctsm_f32_real w76 = derived[43];
+    const ctsm_f32_real w100 = w76 * w99;
+    const ctsm_f32_real w101 = derived[44];
+    const ctsm_f32_real w103 = w101 * w102;
+    const ctsm_f32_real w104 = w100 - w103;
+    const ctsm_f32_real w480 = w5 * w104;
+    const ctsm_f32_real w481 = w102 + w480;
+    const ctsm_f32_real w521 = 1.0f - w72;
+    const ctsm_f32_real w522 = w521 * w481;
+    const ctsm_f32_real w520 = w72 * w126;
+    const ctsm_f32_real w523 = w520 + w522;
+    x_next[15] = w523;
+    const ctsm_f32_real w482 = w5 * w481;
+    const ctsm_f32_real w483 = w91 + w482;
+    const ctsm_f32_real w484 = w483 + 3.1415927f;
+    const ctsm_f32_real w485 = w484 / 6.2831855f;
+    const ctsm_f32_real w486 = ctsm_f32_floor(w485);
+    const ctsm_f32_real w487 = 6.2831855f * w486;
+    const ctsm_f32_real w488 = w483 - w487;
+    const ctsm_f32_real w479 = 1.0f - w72;
+    const ctsm_f32_real w489 = w479 * w488;
+    const ctsm_f32_real w478 = w72 * w90;
+    const ctsm_f32_real w490 = w478 + w489;
+    x_next[12] = w490;
+    const ctsm_f32_real w187 = w185 - w186;
+    const ctsm_f32_real w188 = w187 + 3.1415927f;
+    const ctsm_f32_real w189 = w188 / 6.2831855f;
+    const ctsm_f32_real w190 = ctsm_f32_floor(w189);
+    const ctsm_f32_real w191 = 6.2831855f * w190;
+    const ctsm_f32_real w192 = w187 - w191;
+    const ctsm_f32_real w193 = w76 * w192;
+    const ctsm_f32_real w195 = w101 * w194;
+    const ctsm_f32_real w196 = w193 - w195;
+    const ctsm_f32_real w494 = w5 * w196;
+    const ctsm_f32_real w495 = w194 + w494;
+    const ctsm_f32_real w526 = 1.0f - w175;
+    const ctsm_f32_real w527 = w526 * w495;
+    const ctsm_f32_real w525 = w175 * w217;
+    const ctsm_f32_real w528 = w525 + w527;
+    x_next[16] = w528;
+    const ctsm_f32_real w496 = w5 * w495;
+    const ctsm_f32_real w497 = w186 + w496;
+    const ctsm_f32_real w498 = w497 + 3.1415927f;
+    const ctsm_f32_real w499 = w498 / 6.2831855f;
+    const ctsm_f32_real w500 = ctsm_f32_floor(w499);
+    const ctsm_f32_real w501 = 6.2831855f * w500;
+    const ctsm_f32_real w502 = w497 - w501;
+    const ctsm_f32_real w493 = 1.0f - w175;
+    const ctsm_f32_real w503 = w493 * w502;
+    const ctsm_f32_real w492 = w175 * w185;
+    const ctsm_f32_real w504 = w492 + w503;
+    x_next[13] = w504;
+    const ctsm_f32_real w280 = w278 - w279;
+    const ctsm_f32_real w281 = w280 + 3.1415927f;
+    const ctsm_f32_real w282 = w281 / 6.2831855f;
+    const ctsm_f32_real w283 = ctsm_f32_floor(w282);
+    const ctsm_f32_real w284 = 6.2831855f * w283;
+    const ctsm_f32_real w285 = w280 - w284;
+    const ctsm_f32_real w286 = w76 * w285;
+    const ctsm_f32_real w288 = w101 * w287;
+    const ctsm_f32_real w289 = w286 - w288;
+    const ctsm_f32_real w508 = w5 * w289;
+    const ctsm_f32_real w509 = w287 + w508;
+    const ctsm_f32_real w531 = 1.0f - w265;
+    const ctsm_f32_real w532 = w531 * w509;
+    const ctsm_f32_real w530 = w265 * w319;
+    const ctsm_f32_real w533 = w530 + w532;
+    x_next[17] = w533;
+    const ctsm_f32_real w510 = w5 * w509;
+    const ctsm_f32_real w511 = w279 + w510;
+    const ctsm_f32_real w512 = w511 + 3.1415927f;
+    const ctsm_f32_real w513 = w512 / 6.2831855f;
+    const ctsm_f32_real w514 = ctsm_f32_floor(w513);
+    const ctsm_f32_real w515 = 6.2831855f * w514;
+    const ctsm_f32_real w516 = w511 - w515;
+    const ctsm_f32_real w507 = 1.0f - w265;
+    const ctsm_f32_real w517 = w507 * w516;
+    const ctsm_f32_real w506 = w265 * w278;
+    const ctsm_f32_real w518 = w506 + w517;
+    x_next[14] = w518;
+    const ctsm_f32_real w55 = derived[17];
+    const ctsm_f32_real w59 = w55 * w58;
+    const ctsm_f32_real w60 = w59 * w38;
+    const ctsm_f32_real w122 = ctsm_f32_xsig(w118, ctsm_f32_xpow_0p5385);
+    const ctsm_f32_real w107 = derived[0];
+    const ctsm_f32_real w123 = w107 * w122;
+    const ctsm_f32_real w124 = w60 + w123;
+    const ctsm_f32_real w135 = ctsm_f32_xsig(w131, ctsm_f32_xpow_0p7);
+    const ctsm_f32_real w125 = derived[3];
+    const ctsm_f32_real w136 = w125 * w135;
+    const ctsm_f32_real w137 = w124 + w136;
+    const ctsm_f32_real w138 = w137 + w6;
+    const ctsm_f32_real w75 = 1.0f - w72;
+    const ctsm_f32_real w105 = w75 * w104;
+    const ctsm_f32_real w73 = acc_ff[0];
+    const ctsm_f32_real w74 = w72 * w73;
+    const ctsm_f32_real w106 = w74 + w105;
+    const ctsm_f32_real w139 = w106 - w138;
+    const ctsm_f32_real w141 = w139 + w140;
+    const ctsm_f32_real w71 = derived[20];
+    const ctsm_f32_real w142 = w71 * w141;
+    outputs[6] = w142;
+    const ctsm_f32_real w65 = derived[26];
+    const ctsm_f32_real w145 = ctsm_f32_clamp_nonneg(w142, w65);
+    x_next[18] = w145;
+    outputs[0] = w145;
+    const ctsm_f32_real w613 = derived[29];
+    const ctsm_f32_real w614 = w145 / w613;
+    outputs[3] = w614;
+    const ctsm_f32_real w63 = use_applied[0];
+    const ctsm_f32_real w70 = 1.0f - w63;
+    const ctsm_f32_real w146 = w70 * w145;
+    const ctsm_f32_real w64 = torque_applied[0];
+    const ctsm_f32_real w68 = ctsm_f32_clamp_nonneg(w64, w65);
+    const ctsm_f32_real w69 = w63 * w68;
+    const ctsm_f32_real w147 = w69 + w146;
+    x_next[21] = w147;
+    const ctsm_f32_real w62 = derived[23];
+    const ctsm_f32_real w148 = w62 * w147;
+    const ctsm_f32_real w54 = w6 - w53;
+    const ctsm_f32_real w61 = w54 + w60;
+    const ctsm_f32_real w149 = w61 + w148;
+    const ctsm_f32_real w150 = w5 * w149;
+    const ctsm_f32_real w151 = w0 + w150;
+    x_next[0] = w151;
+    const ctsm_f32_real w162 = derived[18];
+    const ctsm_f32_real w163 = w162 * w47;
+    const ctsm_f32_real w164 = w163 * w38;
+    const ctsm_f32_real w213 = ctsm_f32_xsig(w210, ctsm_f32_xpow_0p5385);
+    const ctsm_f32_real w199 = derived[1];
+    const ctsm_f32_real w214 = w199 * w213;
+    const ctsm_f32_real w215 = w164 + w214;
+    const ctsm_f32_real w225 = ctsm_f32_xsig(w222, ctsm_f32_xpow_0p7);
+    const ctsm_f32_real w216 = derived[4];
+    const ctsm_f32_real w226 = w216 * w225;
+    const ctsm_f32_real w227 = w215 + w226;
+    const ctsm_f32_real w228 = w227 + w154;
+    const ctsm_f32_real w178 = 1.0f - w175;
+    const ctsm_f32_real w197 = w178 * w196;
+    const ctsm_f32_real w176 = acc_ff[1];
+    const ctsm_f32_real w177 = w175 * w176;
+    const ctsm_f32_real w198 = w177 + w197;
+    const ctsm_f32_real w229 = w198 - w228;
+    const ctsm_f32_real w231 = w229 + w230;
+    const ctsm_f32_real w174 = derived[21];
+    const ctsm_f32_real w232 = w174 * w231;
+    outputs[7] = w232;
+    const ctsm_f32_real w168 = derived[27];
+    const ctsm_f32_real w235 = ctsm_f32_clamp_nonneg(w232, w168);
+    x_next[19] = w235;
+    outputs[1] = w235;
+    const ctsm_f32_real w616 = derived[30];
+    const ctsm_f32_real w617 = w235 / w616;
+    outputs[4] = w617;
+    const ctsm_f32_real w173 = 1.0f - w63;
+    const ctsm_f32_real w236 = w173 * w235;
+    const ctsm_f32_real w167 = torque_applied[1];
+    const ctsm_f32_real w171 = ctsm_f32_clamp_nonneg(w167, w168);
+    const ctsm_f32_real w172 = w63 * w171;
+    const ctsm_f32_real w237 = w172 + w236;
+    x_next[22] = w237;
+    const ctsm_f32_real w166 = derived[24];
+    const ctsm_f32_real w238 = w166 * w237;
+    const ctsm_f32_real w161 = w154 - w160;
+    const ctsm_f32_real w165 = w161 + w164;
+    const ctsm_f32_real w239 = w165 + w238;
+    const ctsm_f32_real w240 = w5 * w239;
+    const ctsm_f32_real w241 = w153 + w240;
+    x_next[1] = w241;
+    const ctsm_f32_real w252 = derived[19];
+    const ctsm_f32_real w253 = w252 * w47;
+    const ctsm_f32_real w254 = w253 * w58;
+    const ctsm_f32_real w315 = ctsm_f32_xsig(w312, ctsm_f32_xpow_0p5385);
+    const ctsm_f32_real w292 = derived[2];
+    const ctsm_f32_real w316 = w292 * w315;
+    const ctsm_f32_real w317 = w254 + w316;
+    const ctsm_f32_real w327 = ctsm_f32_xsig(w324, ctsm_f32_xpow_0p7);
+    const ctsm_f32_real w318 = derived[5];
+    const ctsm_f32_real w328 = w318 * w327;
+    const ctsm_f32_real w329 = w317 + w328;
+    const ctsm_f32_real w330 = w329 + w244;
+    const ctsm_f32_real w268 = 1.0f - w265;
+    const ctsm_f32_real w290 = w268 * w289;
+    const ctsm_f32_real w266 = acc_ff[2];
+    const ctsm_f32_real w267 = w265 * w266;
+    const ctsm_f32_real w291 = w267 + w290;
+    const ctsm_f32_real w331 = w291 - w330;
+    const ctsm_f32_real w333 = w331 + w332;
+    const ctsm_f32_real w264 = derived[22];
+    const ctsm_f32_real w334 = w264 * w333;
+    outputs[8] = w334;
+    const ctsm_f32_real w258 = derived[28];
+    const ctsm_f32_real w337 = ctsm_f32_clamp_nonneg(w334, w258);
+    x_next[20] = w337;
+    outputs[2] = w337;
+    const ctsm_f32_real w619 = derived[31];
+    const ctsm_f32_real w620 = w337 / w619;
+    outputs[5] = w620;
+    const ctsm_f32_real w263 = 1.0f - w63;
+    const ctsm_f32_real w338 = w263 * w337;
+    const ctsm_f32_real w257 = torque_applied[2];
+    const ctsm_f32_real w261 = ctsm_f32_clamp_nonneg(w257, w258);
+    const ctsm_f32_real w262 = w63 * w261;
+    const ctsm_f32_real w339 = w262 + w338;
+    x_next[23] = w339;
+    const ctsm_f32_real w256 = derived[25];
+    const ctsm_f32_real w340 = w256 * w339;
+    const ctsm_f32_real w251 = w244 - w250;
+    const ctsm_f32_real w255 = w251 + w254;
+    const ctsm_f32_real w341 = w255 + w340;
+    const ctsm_f32_real w342 = w5 * w341;
+    const ctsm_f32_real w343 = w243 + w342;
+    x_next[2] = w343;
     const ctsm_f32_real w394 = w142 - w145;
-    const ctsm_f32_real w395 = derived[6];
     const ctsm_f32_real w396 = derived[7];
-    const ctsm_f32_real w397 = fabsf(w140);
-    const ctsm_f32_real w398 = w396 * w397;
-    const ctsm_f32_real w399 = w395 + w398;
-    const ctsm_f32_real w400 = w5 * w399;
     const ctsm_f32_real w401 = w5 * w396;
     const ctsm_f32_real w402 = 1.0f + w401;
     const ctsm_f32_real w403 = w402 * w53;
     const ctsm_f32_real w404 = w140 - w403;
+    const ctsm_f32_real w397 = fabsf(w140);
+    const ctsm_f32_real w398 = w396 * w397;
+    const ctsm_f32_real w395 = derived[6];
+    const ctsm_f32_real w399 = w395 + w398;
+    const ctsm_f32_real w400 = w5 * w399;
     const ctsm_f32_real w405 = w404 / w400;
-    const ctsm_f32_real w406 = ctsm_f32_fmax(w405, (-1.0f));
-    const ctsm_f32_real w407 = ctsm_f32_fmin(w406, 1.0f);
+    const ctsm_f32_real w407 = ctsm_f32_clamp_nonneg(w405, 1.0f);
     const ctsm_f32_real w408 = w400 * w407;
     const ctsm_f32_real w409 = w140 - w408;
     const ctsm_f32_real w410 = w5 * w396;
@@ -923,21 +1148,19 @@ static void ctsm_f32_graph_step(const ctsm_f32_real x[34], const ctsm_f32_real q
     const ctsm_f32_real w417 = w416 * w413;
     const ctsm_f32_real w418 = w140 + w417;
     const ctsm_f32_real w419 = derived[42];
-    const ctsm_f32_real w420 = -w419;
-    const ctsm_f32_real w421 = ctsm_f32_fmax(w418, w420);
-    const ctsm_f32_real w422 = ctsm_f32_fmin(w421, w419);
+    const ctsm_f32_real w422 = ctsm_f32_clamp_nonneg(w418, w419);
+    x_next[9] = w422;
     const ctsm_f32_real w424 = w232 - w235;
-    const ctsm_f32_real w425 = fabsf(w230);
-    const ctsm_f32_real w426 = w396 * w425;
-    const ctsm_f32_real w427 = w395 + w426;
-    const ctsm_f32_real w428 = w5 * w427;
     const ctsm_f32_real w429 = w5 * w396;
     const ctsm_f32_real w430 = 1.0f + w429;
     const ctsm_f32_real w431 = w430 * w160;
     const ctsm_f32_real w432 = w230 - w431;
+    const ctsm_f32_real w425 = fabsf(w230);
+    const ctsm_f32_real w426 = w396 * w425;
+    const ctsm_f32_real w427 = w395 + w426;
+    const ctsm_f32_real w428 = w5 * w427;
     const ctsm_f32_real w433 = w432 / w428;
-    const ctsm_f32_real w434 = ctsm_f32_fmax(w433, (-1.0f));
-    const ctsm_f32_real w435 = ctsm_f32_fmin(w434, 1.0f);
+    const ctsm_f32_real w435 = ctsm_f32_clamp_nonneg(w433, 1.0f);
     const ctsm_f32_real w436 = w428 * w435;
     const ctsm_f32_real w437 = w230 - w436;
     const ctsm_f32_real w438 = w5 * w396;
@@ -949,21 +1172,19 @@ static void ctsm_f32_graph_step(const ctsm_f32_real x[34], const ctsm_f32_real q
     const ctsm_f32_real w444 = 1.0f - w443;
     const ctsm_f32_real w445 = w444 * w441;
     const ctsm_f32_real w446 = w230 + w445;
-    const ctsm_f32_real w447 = -w419;
-    const ctsm_f32_real w448 = ctsm_f32_fmax(w446, w447);
-    const ctsm_f32_real w449 = ctsm_f32_fmin(w448, w419);
+    const ctsm_f32_real w449 = ctsm_f32_clamp_nonneg(w446, w419);
+    x_next[10] = w449;
     const ctsm_f32_real w451 = w334 - w337;
-    const ctsm_f32_real w452 = fabsf(w332);
-    const ctsm_f32_real w453 = w396 * w452;
-    const ctsm_f32_real w454 = w395 + w453;
-    const ctsm_f32_real w455 = w5 * w454;
     const ctsm_f32_real w456 = w5 * w396;
     const ctsm_f32_real w457 = 1.0f + w456;
     const ctsm_f32_real w458 = w457 * w250;
     const ctsm_f32_real w459 = w332 - w458;
+    const ctsm_f32_real w452 = fabsf(w332);
+    const ctsm_f32_real w453 = w396 * w452;
+    const ctsm_f32_real w454 = w395 + w453;
+    const ctsm_f32_real w455 = w5 * w454;
     const ctsm_f32_real w460 = w459 / w455;
-    const ctsm_f32_real w461 = ctsm_f32_fmax(w460, (-1.0f));
-    const ctsm_f32_real w462 = ctsm_f32_fmin(w461, 1.0f);
+    const ctsm_f32_real w462 = ctsm_f32_clamp_nonneg(w460, 1.0f);
     const ctsm_f32_real w463 = w455 * w462;
     const ctsm_f32_real w464 = w332 - w463;
     const ctsm_f32_real w465 = w5 * w396;
@@ -975,185 +1196,67 @@ static void ctsm_f32_graph_step(const ctsm_f32_real x[34], const ctsm_f32_real q
     const ctsm_f32_real w471 = 1.0f - w470;
     const ctsm_f32_real w472 = w471 * w468;
     const ctsm_f32_real w473 = w332 + w472;
-    const ctsm_f32_real w474 = -w419;
-    const ctsm_f32_real w475 = ctsm_f32_fmax(w473, w474);
-    const ctsm_f32_real w476 = ctsm_f32_fmin(w475, w419);
-    const ctsm_f32_real w478 = w72 * w90;
-    const ctsm_f32_real w479 = 1.0f - w72;
-    const ctsm_f32_real w480 = w5 * w104;
-    const ctsm_f32_real w481 = w102 + w480;
-    const ctsm_f32_real w482 = w5 * w481;
-    const ctsm_f32_real w483 = w91 + w482;
-    const ctsm_f32_real w484 = w483 + 3.1415927f;
-    const ctsm_f32_real w485 = w484 / 6.2831855f;
-    const ctsm_f32_real w486 = ctsm_f32_floor(w485);
-    const ctsm_f32_real w487 = 6.2831855f * w486;
-    const ctsm_f32_real w488 = w483 - w487;
-    const ctsm_f32_real w489 = w479 * w488;
-    const ctsm_f32_real w490 = w478 + w489;
-    const ctsm_f32_real w492 = w175 * w185;
-    const ctsm_f32_real w493 = 1.0f - w175;
-    const ctsm_f32_real w494 = w5 * w196;
-    const ctsm_f32_real w495 = w194 + w494;
-    const ctsm_f32_real w496 = w5 * w495;
-    const ctsm_f32_real w497 = w186 + w496;
-    const ctsm_f32_real w498 = w497 + 3.1415927f;
-    const ctsm_f32_real w499 = w498 / 6.2831855f;
-    const ctsm_f32_real w500 = ctsm_f32_floor(w499);
-    const ctsm_f32_real w501 = 6.2831855f * w500;
-    const ctsm_f32_real w502 = w497 - w501;
-    const ctsm_f32_real w503 = w493 * w502;
-    const ctsm_f32_real w504 = w492 + w503;
-    const ctsm_f32_real w506 = w265 * w278;
-    const ctsm_f32_real w507 = 1.0f - w265;
-    const ctsm_f32_real w508 = w5 * w289;
-    const ctsm_f32_real w509 = w287 + w508;
-    const ctsm_f32_real w510 = w5 * w509;
-    const ctsm_f32_real w511 = w279 + w510;
-    const ctsm_f32_real w512 = w511 + 3.1415927f;
-    const ctsm_f32_real w513 = w512 / 6.2831855f;
-    const ctsm_f32_real w514 = ctsm_f32_floor(w513);
-    const ctsm_f32_real w515 = 6.2831855f * w514;
-    const ctsm_f32_real w516 = w511 - w515;
-    const ctsm_f32_real w517 = w507 * w516;
-    const ctsm_f32_real w518 = w506 + w517;
-    const ctsm_f32_real w520 = w72 * w126;
-    const ctsm_f32_real w521 = 1.0f - w72;
-    const ctsm_f32_real w522 = w521 * w481;
-    const ctsm_f32_real w523 = w520 + w522;
-    const ctsm_f32_real w525 = w175 * w217;
-    const ctsm_f32_real w526 = 1.0f - w175;
-    const ctsm_f32_real w527 = w526 * w495;
-    const ctsm_f32_real w528 = w525 + w527;
-    const ctsm_f32_real w530 = w265 * w319;
-    const ctsm_f32_real w531 = 1.0f - w265;
-    const ctsm_f32_real w532 = w531 * w509;
-    const ctsm_f32_real w533 = w530 + w532;
-    const ctsm_f32_real w548 = 4.0f * w5;
-    const ctsm_f32_real w549 = 1.0f - w548;
-    const ctsm_f32_real w550 = ctsm_f32_fmax(w549, 0.0f);
-    const ctsm_f32_real w551 = x[30];
-    const ctsm_f32_real w552 = w550 * w551;
-    const ctsm_f32_real w553 = x[33];
-    const ctsm_f32_real w554 = x[27];
-    const ctsm_f32_real w555 = w108 - w554;
-    const ctsm_f32_real w556 = w555 + 3.1415927f;
-    const ctsm_f32_real w557 = w556 / 6.2831855f;
-    const ctsm_f32_real w558 = ctsm_f32_floor(w557);
-    const ctsm_f32_real w559 = 6.2831855f * w558;
-    const ctsm_f32_real w560 = w555 - w559;
-    const ctsm_f32_real w561 = w5 * w47;
-    const ctsm_f32_real w562 = w560 - w561;
+    const ctsm_f32_real w476 = ctsm_f32_clamp_nonneg(w473, w419);
+    x_next[11] = w476;
+    const ctsm_f32_real w570 = w5 * w38;
     const ctsm_f32_real w563 = x[29];
+    x_next[29] = w302;
     const ctsm_f32_real w564 = w302 - w563;
     const ctsm_f32_real w565 = w564 + 3.1415927f;
     const ctsm_f32_real w566 = w565 / 6.2831855f;
     const ctsm_f32_real w567 = ctsm_f32_floor(w566);
     const ctsm_f32_real w568 = 6.2831855f * w567;
     const ctsm_f32_real w569 = w564 - w568;
-    const ctsm_f32_real w570 = w5 * w38;
     const ctsm_f32_real w571 = w569 - w570;
-    const ctsm_f32_real w572 = w45 * w571;
-    const ctsm_f32_real w573 = w562 - w572;
-    const ctsm_f32_real w574 = 2.0f * w5;
-    const ctsm_f32_real w575 = -w574;
-    const ctsm_f32_real w576 = ctsm_f32_fmax(w573, w575);
-    const ctsm_f32_real w577 = ctsm_f32_fmin(w576, w574);
-    const ctsm_f32_real w578 = w553 * w577;
-    const ctsm_f32_real w579 = w552 + w578;
-    const ctsm_f32_real w581 = x[31];
-    const ctsm_f32_real w582 = w550 * w581;
-    const ctsm_f32_real w583 = x[28];
-    const ctsm_f32_real w584 = w200 - w583;
-    const ctsm_f32_real w585 = w5 * w58;
-    const ctsm_f32_real w586 = w584 - w585;
-    const ctsm_f32_real w587 = w32 * w586;
     const ctsm_f32_real w588 = w29 * w26;
     const ctsm_f32_real w589 = w588 * w571;
+    const ctsm_f32_real w585 = w5 * w58;
+    const ctsm_f32_real w583 = x[28];
+    x_next[28] = w200;
+    const ctsm_f32_real w584 = w200 - w583;
+    const ctsm_f32_real w586 = w584 - w585;
+    const ctsm_f32_real w587 = w32 * w586;
     const ctsm_f32_real w590 = w587 + w589;
-    const ctsm_f32_real w591 = -w574;
-    const ctsm_f32_real w592 = ctsm_f32_fmax(w590, w591);
-    const ctsm_f32_real w593 = ctsm_f32_fmin(w592, w574);
+    const ctsm_f32_real w574 = 2.0f * w5;
+    const ctsm_f32_real w593 = ctsm_f32_clamp(w590, w574);
+    const ctsm_f32_real w553 = x[33];
+    x_next[33] = 1.0f;
     const ctsm_f32_real w594 = w553 * w593;
+    const ctsm_f32_real w548 = 4.0f * w5;
+    const ctsm_f32_real w549 = 1.0f - w548;
+    const ctsm_f32_real w550 = ctsm_f32_fmax(w549, 0.0f);
+    const ctsm_f32_real w581 = x[31];
+    const ctsm_f32_real w582 = w550 * w581;
     const ctsm_f32_real w595 = w582 + w594;
-    const ctsm_f32_real w597 = x[32];
-    const ctsm_f32_real w598 = w550 * w597;
+    x_next[31] = w595;
     const ctsm_f32_real w599 = w32 * w26;
     const ctsm_f32_real w600 = w599 * w571;
     const ctsm_f32_real w601 = w29 * w586;
     const ctsm_f32_real w602 = w600 - w601;
-    const ctsm_f32_real w603 = -w574;
-    const ctsm_f32_real w604 = ctsm_f32_fmax(w602, w603);
-    const ctsm_f32_real w605 = ctsm_f32_fmin(w604, w574);
+    const ctsm_f32_real w605 = ctsm_f32_clamp(w602, w574);
     const ctsm_f32_real w606 = w553 * w605;
+    const ctsm_f32_real w597 = x[32];
+    const ctsm_f32_real w598 = w550 * w597;
     const ctsm_f32_real w607 = w598 + w606;
-    const ctsm_f32_real w613 = derived[29];
-    const ctsm_f32_real w614 = w145 / w613;
-    const ctsm_f32_real w616 = derived[30];
-    const ctsm_f32_real w617 = w235 / w616;
-    const ctsm_f32_real w619 = derived[31];
-    const ctsm_f32_real w620 = w337 / w619;
-    const ctsm_f32_real w625 = w140 - w53;
-    const ctsm_f32_real w627 = w230 - w160;
-    const ctsm_f32_real w629 = w332 - w250;
-    x_next[0] = w151;
-    x_next[1] = w241;
-    x_next[2] = w343;
-    x_next[3] = w353;
-    x_next[4] = w363;
-    x_next[5] = w373;
-    x_next[6] = w379;
-    x_next[7] = w385;
-    x_next[8] = w391;
-    x_next[9] = w422;
-    x_next[10] = w449;
-    x_next[11] = w476;
-    x_next[12] = w490;
-    x_next[13] = w504;
-    x_next[14] = w518;
-    x_next[15] = w523;
-    x_next[16] = w528;
-    x_next[17] = w533;
-    x_next[18] = w145;
-    x_next[19] = w235;
-    x_next[20] = w337;
-    x_next[21] = w147;
-    x_next[22] = w237;
-    x_next[23] = w339;
-    x_next[24] = w131;
-    x_next[25] = w222;
-    x_next[26] = w324;
-    x_next[27] = w108;
-    x_next[28] = w200;
-    x_next[29] = w302;
-    x_next[30] = w579;
-    x_next[31] = w595;
     x_next[32] = w607;
-    x_next[33] = 1.0f;
-    outputs[0] = w145;
-    outputs[1] = w235;
-    outputs[2] = w337;
-    outputs[3] = w614;
-    outputs[4] = w617;
-    outputs[5] = w620;
-    outputs[6] = w142;
-    outputs[7] = w232;
-    outputs[8] = w334;
-    outputs[9] = w625;
-    outputs[10] = w627;
-    outputs[11] = w629;
-    outputs[12] = w6;
-    outputs[13] = w154;
-    outputs[14] = w244;
-    outputs[15] = w118;
-    outputs[16] = w210;
-    outputs[17] = w312;
-    outputs[18] = w108;
-    outputs[19] = w200;
-    outputs[20] = w302;
-    outputs[21] = w112;
-    outputs[22] = w204;
-    outputs[23] = w306;
+    const ctsm_f32_real w561 = w5 * w47;
+    const ctsm_f32_real w554 = x[27];
+    x_next[27] = w108;
+    const ctsm_f32_real w555 = w108 - w554;
+    const ctsm_f32_real w556 = w555 + 3.1415927f;
+    const ctsm_f32_real w557 = w556 / 6.2831855f;
+    const ctsm_f32_real w558 = ctsm_f32_floor(w557);
+    const ctsm_f32_real w559 = 6.2831855f * w558;
+    const ctsm_f32_real w560 = w555 - w559;
+    const ctsm_f32_real w562 = w560 - w561;
+    const ctsm_f32_real w572 = w45 * w571;
+    const ctsm_f32_real w573 = w562 - w572;
+    const ctsm_f32_real w577 = ctsm_f32_clamp(w573, w574);
+    const ctsm_f32_real w578 = w553 * w577;
+    const ctsm_f32_real w551 = x[30];
+    const ctsm_f32_real w552 = w550 * w551;
+    const ctsm_f32_real w579 = w552 + w578;
+    x_next[30] = w579;
 }
 
 /* ------------------------------------------------------------------ API */
@@ -1407,7 +1510,8 @@ int ctsm_f32_step(ctsm_f32_ctx *c, const ctsm_f32_input *in, ctsm_f32_output *ou
         ctsm_f32_graph_init(in->q, in->omega, c->x);
         c->initialized = 1;
     }
-    /* the graph reads every input before it stores an output: x_next may be c->x itself */
+    /* the graph stores x_next[k] after it reads x[k], y and x_next as soon as they are
+     * computed: x_next may be c->x itself, no other input overlaps c->x or y */
     /* one pass, or two when the first ends in EINCONSISTENT (one call site of the graph: it is
      * inlined) */
     for (;;) {

@@ -332,7 +332,7 @@ static ctsm_f32_real ctsm_f32_floor(ctsm_f32_real v)
 #define CTSM_F32_SMALL_INLINE
 #endif
 
-/* fmin(fmax(x, -m), m) (fast mode), the same bits as the two helpers above for every x and m
+/* fmin(fmax(x, -m), m) (both maths modes), the same bits as the two helpers above for every x and m
  * (NaN too): when !(|x| > m), i.e. x in [-m, m] or a NaN operand, both return x, so x is
  * returned after one compare (the common case: no saturation); otherwise the two
  * compare-and-selects.  FPv5: vmaxnm and vminnm, as before. */
@@ -348,7 +348,7 @@ static CTSM_F32_SMALL_INLINE ctsm_f32_real ctsm_f32_clamp(ctsm_f32_real x, ctsm_
 #endif
 }
 
-/* fmin(fmax(x, -m), m) for m >= +0 (fast mode: a positive constant, or a parameter the rules
+/* fmin(fmax(x, -m), m) for m >= +0 (both maths modes: a positive constant, or a parameter the rules
  * keep > 0), the same bits as ctsm_f32_clamp: x when !(|x| > m) (NaN too), else -m or m by the
  * sign of x (x != 0 there; m = +0: -0 for x < 0, +0 otherwise, as fmin and fmax give). */
 static CTSM_F32_SMALL_INLINE ctsm_f32_real ctsm_f32_clamp_nonneg(ctsm_f32_real x, ctsm_f32_real m)
@@ -363,7 +363,7 @@ static CTSM_F32_SMALL_INLINE ctsm_f32_real ctsm_f32_clamp_nonneg(ctsm_f32_real x
 #endif
 }
 
-/* sig^(1/2)(v) = copysign(sqrt(|v|), v) (fast mode), the same bits: the root (correctly
+/* sig^(1/2)(v) = copysign(sqrt(|v|), v) (both maths modes), the same bits: the root (correctly
  * rounded) is +0, positive or a NaN of |v|, and takes v's sign bit by one conditional
  * negation (-0 -> -0), without copysignf's clearing of the root's own sign. */
 static CTSM_F32_SMALL_INLINE ctsm_f32_real ctsm_f32_sig_sqrt(ctsm_f32_real v)
