@@ -9,9 +9,12 @@ are cached in this process and on disk (``<cache dir>/rivals/``, :mod:`designer.
 A user's law (registered, :func:`designer.sim.cstep.design_law`) flies its own gains: the
 design's section of the law, else the law's ``values`` (given nothing).  Only a user law with
 an ``omega`` row left to a rule outside the law (no ``value``) and not set by the design is
-tuned, by the same rule as a rival (:func:`tune_user_law`: its generated C flown over the same
+tuned, by the same rule as a rival (:func:`tune_law`: its generated C flown over the same
 grid of omega against the same target), in this process only: its source is not the
-package's, so no disk cache key covers it.
+package's, so no disk cache key covers it.  Which rows the rule gives is the law's
+:meth:`designer.laws.base.Law.rule_rows`, the one rule of every command: :func:`rule_given` is
+what `check`, `generate` and `tune --law` ask of it, :func:`tuned_omega` what `simulate` flies
+(None for a rival whose omega the design sets).
 """
 
 from __future__ import annotations
