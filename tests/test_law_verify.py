@@ -6,6 +6,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import pytest
+
+from designer.cli import main
 from designer.codegen import generate_law_files
 from designer.codegen.output import write_tree
 from designer.design import default_design
@@ -32,7 +35,8 @@ def test_the_module_s_byte_identical_copy_shares_the_results(tmp_path: Path) -> 
     assert any(n.startswith(f"{copy}: byte-identical to c/{LAW}_f32.c") for n in report.notes)
 
 
-def test_a_copy_with_another_design_hash_is_named(tmp_path: Path) -> None:
+def test_a_copy_with_another_design_hash_is_named(tmp_path: Path,
+                                                  capsys: pytest.CaptureFixture[str]) -> None:
     gen, copy = _tree(tmp_path)
     d = default_design()
     src = gen / copy
@@ -47,3 +51,8 @@ def test_a_copy_with_another_design_hash_is_named(tmp_path: Path) -> None:
     assert sum("generated from design hash" in p for p in report.problems) == 1
     # and, its bytes now differing, it is flown on its own (not shared)
     assert all(not c.same_as for c in report.comparisons if c.source == copy)
+    # designer verify says so too, and fails (the edit is also the manifest's)
+    capsys.readouterr()
+    assert main(["verify", str(gen), "--cases", "300"]) == 1
+    out = capsys.readouterr().out
+    assert f"{copy}: generated from design hash 0123456789ab" in out
