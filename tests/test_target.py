@@ -272,3 +272,29 @@ def test_step_cost_with_the_optional_inputs(design, fast_sources, tmp_path):
                                use_applied=True)
     print(f"plain {plain.instructions:.1f}, applied + yaw feed-forward {full.instructions:.1f}")
     assert plain.instructions < full.instructions < plain.instructions + 200
+
+
+# Issue 24's budgets on the M4F under PX4's flags (-O2) with the module's inputs (the applied
+# torque and a yaw feed-forward): per step, against PX4's own att+rate step (991 M4F
+# instructions), and the flash of the core object (.text + .rodata).  The goals met are
+# asserted as goals (exact <= 2 500 instructions); the others are held at today's figures
+# (docs/results/target_costs.md) so that they can only improve: the goals, fast <= 991
+# instructions, fast flash <= 12 KB and exact flash <= 6 KB, are not met.
+EXACT_STEP_GOAL = 2500
+FAST_STEP_BOUND = 1460  # measured 1 442; goal 991
+EXACT_FLASH_BOUND = 10_500  # measured 10 383 B; goal 6 KB
+FAST_FLASH_BOUND = 24_300  # measured 24 127 B; goal 12 KB
+
+
+@NEEDS_QEMU
+@pytest.mark.parametrize("math", ["exact", "fast"])
+def test_step_cost_and_flash_budgets(design, math, tmp_path):
+    opts = target.px4_options(target.CPUS["m4f"])
+    c = target_cost.measure_step(design, target.core_sources(design, math=math), opts,
+                                 tmp_path, 50, 1, ff_mask=4, use_applied=True)
+    print(f"{math}: {c.instructions:.1f} instructions per step with the module's inputs, flash "
+          f"{c.core.text} B")
+    step, flash = ((EXACT_STEP_GOAL, EXACT_FLASH_BOUND) if math == "exact"
+                   else (FAST_STEP_BOUND, FAST_FLASH_BOUND))
+    assert c.instructions <= step
+    assert c.core.text <= flash
