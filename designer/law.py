@@ -419,8 +419,9 @@ def core_step(
         kdd, tau_d = rate_d[i]
         if kdd > 0.0:
             r_f = x["rate_f"][i]
-            if "att_primed" in x:  # init's r_f is about a reference at rest: the first sample
-                r_f = r_f - (1 - x["att_primed"][0]) * eta_d_dot[i]  # takes this one's rate
+            if "att_primed" in x:  # first sample after an init: r_f (about the filter's rate)
+                # moves with the fed-forward rate that replaces that rate, so no D kick
+                r_f = r_f - (1 - x["att_primed"][0]) * (eta_d_dot[i] - x["ref_rate"][i])
             acc = acc - kdd * rate_derivative(r, r_f, h, tau_d)
             nxt["rate_f"].append(alpha_filter(r_f, r, h, tau_d))
         else:

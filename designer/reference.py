@@ -313,10 +313,10 @@ class Reference:
             rate_next = np.where(ff, rff, rate_next)
         if self.kdd.any() and not np.all(st.att_primed):
             # first sample after an initialisation: the D term's low-pass holds the rate error
-            # about a reference at rest; it starts from the rate error about this sample's
-            # reference (a fed-forward rate gives no derivative kick)
+            # about the reference filter's rate (at rest); an axis fed forward replaces that
+            # rate, and the low-pass moves with it (no derivative kick)
             st = st.copy()
-            st.rate_f = st.rate_f - (1.0 - st.att_primed) * eta_d_dot
+            st.rate_f = st.rate_f - (1.0 - st.att_primed) * (eta_d_dot - st.ref_rate)
         new, out = self.core(st, eta, eta_dot, eta_d, eta_d_dot, eta_d_ddot, h, torque_applied)
         new.ref, new.ref_rate = ref_next, rate_next
         out["eta_d"] = eta_d

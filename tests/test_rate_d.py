@@ -296,3 +296,25 @@ def test_the_rows_tau_d_to_0_pole_is_within_2_percent_of_the_filtered_loops() ->
         assert np.all(cubic.real < 0.0)
         slow = -cubic.real.max()
         assert slow == pytest.approx(r["pole"], rel=0.02) and slow < r["pole"]
+
+
+def test_verifys_two_references_agree_with_the_d_term_on() -> None:
+    """`designer verify` compares the C with the casadi graph and with the numpy reference
+    driven as P_step (designer.verify.numpy_reference: filter and core, no feed-forward) on
+    random states, att_primed 0 among them: the first-sample rule moves r_f only by a
+    fed-forward rate, so the two agree there too (the rule written as r_f - eta_d' did not)."""
+    from designer.verify import graph_reference, numpy_reference, random_cases
+
+    d = load_design(LEAD)
+    g = law.build_graphs(d)
+    cases = random_cases(d, 2000, seed=3, graphs=g)
+    primed = cases.x[:, law.STATE.offset("att_primed")]
+    ref_rate = cases.x[:, law.STATE.offset("ref_rate"):law.STATE.offset("ref_rate") + 3]
+    assert np.any((primed == 0.0) & np.any(ref_rate != 0.0, axis=1))  # where r_f - eta_d' moved
+    xg, yg = graph_reference(g, law.params_vector(d), cases)
+    xn, yn = numpy_reference(d, cases)
+    rf = law.STATE.offset("rate_f")
+    tc = law.OUTPUTS.offset("torque_cmd")
+    scale = np.maximum(1.0, np.abs(yn[:, tc:tc + 3]))
+    assert np.max(np.abs(xg[:, rf:rf + 3] - xn[:, rf:rf + 3])) < 1e-9
+    assert np.max(np.abs(yg[:, tc:tc + 3] - yn[:, tc:tc + 3]) / scale) < 1e-6
