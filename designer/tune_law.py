@@ -37,7 +37,7 @@ from designer.analysis.result import Verdict
 from designer.design import AXES, Design
 from designer.laws import LAWS, loading
 from designer.laws.base import RULE_ROWS, Law
-from designer.parameters import Param
+from designer.parameters import AXIS_SUFFIXES, Param
 from designer.sim.cstep import design_law
 from designer.sim.rival_tuning import controller_of, judged_setup, rule_given
 from designer.sim.run import plant_config
@@ -97,10 +97,12 @@ def law_rows(law: Law, rows: tuple[str, ...] = ()) -> tuple[Param, ...]:
 
 
 def _element(p: Param, i: int) -> str:
-    """A searched element's name: ``omega_roll``, ``yaw_weight``, ``coef3``."""
+    """A searched element's name: ``omega_roll``, ``rate_d_pitch``, ``yaw_weight``,
+    ``coef3`` (per axis where the row's PX4 suffixes are the axes')."""
     if p.size == 1:
         return p.name
-    return f"{p.name}_{AXES[i]}" if p.size == 3 else f"{p.name}{i + 1}"
+    per_axis = tuple(p.suffixes) == AXIS_SUFFIXES[:p.size]
+    return f"{p.name}_{AXES[i]}" if per_axis else f"{p.name}{i + 1}"
 
 
 def _rule_setup(spec: TuneSpec):  # noqa: ANN202 - a designer.sim.rival_tuning.TuningSetup

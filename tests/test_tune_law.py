@@ -105,6 +105,12 @@ def test_a_user_law_through_the_cli(tmp_path: Path, monkeypatch: pytest.MonkeyPa
     assert list(problem.space) == [f"{r}_{a}" for r in ("kp", "kd")
                                    for a in ("roll", "pitch", "yaw")]
     assert problem.first[0]["kp_roll"] == 100.0 and problem.space["kd_yaw"] == (4.0, 64.0)
+    # PX4's cascade (no rule row): every row of [px4_cascade], its elements named by axis
+    problem = law_problem(default_design(), LAWS["px4_cascade"], TINY)
+    assert {"att_p_yaw", "yaw_weight", "rate_d_roll", "rate_d_pitch", "dgyro_cutoff"} <= set(
+        problem.space) and "rate_d_yaw" not in problem.space
+    assert problem.space["yaw_weight"] == (0.1, 1.0)  # 0.25-4x 0.4, within the row's [0.01, 1]
+    assert problem.start.law_values == ()  # nothing given by a rule
 
 
 def test_what_the_search_cannot_take_is_refused_before_any_flight(
