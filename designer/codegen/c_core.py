@@ -502,7 +502,9 @@ def param_rules(rows: Sequence[Param], config: CConfig) -> list[dict[str, Any]]:
         if row.extra:
             check += f" && {row.extra}"
         rules.append({"name": row.name, "upper": row.name.upper(), "code": EPARAM_BASE + i,
-                      "text": row.rule, "check": check})
+                      "text": row.rule, "check": check, "index": i, "size": row.size,
+                      "lo": config.literal(row.lo), "hi": config.literal(row.hi),
+                      "extra": row.extra})
     return rules
 
 

@@ -3,6 +3,7 @@
 #include "ctsm_f64.h"
 
 #include <math.h>
+#include <stddef.h>
 #include <stdint.h>
 #include <string.h>
 
@@ -1173,52 +1174,47 @@ void ctsm_f64_params_default(ctsm_f64_params *p)
     p->dt_max = 0.02;
 }
 
+/* Each parameter row's range, in struct order (row i fails with EPARAM_FIRST + i): one loop
+ * over a table instead of one inlined range test per row (flash). */
+static const struct {
+    unsigned short offset; /* bytes from the start of ctsm_f64_params */
+    unsigned short size;
+    ctsm_f64_real lo;
+    ctsm_f64_real hi;
+} ctsm_f64_param_ranges[15] = {
+    {offsetof(ctsm_f64_params, k1), 3, 0.001, 10000.0},
+    {offsetof(ctsm_f64_params, k2), 3, 0.001, 10000.0},
+    {offsetof(ctsm_f64_params, nu), 1, 1e-06, 1000.0},
+    {offsetof(ctsm_f64_params, mu), 1, 1e-06, 1000.0},
+    {offsetof(ctsm_f64_params, rho), 3, 0.001, 1000.0},
+    {offsetof(ctsm_f64_params, L), 3, 0.0001, 1000000.0},
+    {offsetof(ctsm_f64_params, J), 3, 1e-05, 10.0},
+    {offsetof(ctsm_f64_params, torque_max), 3, 0.0001, 100.0},
+    {offsetof(ctsm_f64_params, torque_authority), 3, 0.0001, 1000.0},
+    {offsetof(ctsm_f64_params, gyro_max), 1, 0.01, 200.0},
+    {offsetof(ctsm_f64_params, un_max), 1, 0.01, 10000.0},
+    {offsetof(ctsm_f64_params, sp_omega), 1, 0.01, 1000.0},
+    {offsetof(ctsm_f64_params, sp_zeta), 1, 0.01, 10.0},
+    {offsetof(ctsm_f64_params, dt_min), 1, 1e-06, 1.0},
+    {offsetof(ctsm_f64_params, dt_max), 1, 1e-06, 1.0},
+};
+
 int ctsm_f64_params_validate(const ctsm_f64_params *p)
 {
-    if (!(ctsm_f64_all_within(p->k1, 3, 0.001, 10000.0))) {
-        return CTSM_F64_EPARAM_K1;
-    }
-    if (!(ctsm_f64_all_within(p->k2, 3, 0.001, 10000.0))) {
-        return CTSM_F64_EPARAM_K2;
-    }
-    if (!(ctsm_f64_all_within(&p->nu, 1, 1e-06, 1000.0))) {
-        return CTSM_F64_EPARAM_NU;
-    }
-    if (!(ctsm_f64_all_within(&p->mu, 1, 1e-06, 1000.0))) {
-        return CTSM_F64_EPARAM_MU;
-    }
-    if (!(ctsm_f64_all_within(p->rho, 3, 0.001, 1000.0))) {
-        return CTSM_F64_EPARAM_RHO;
-    }
-    if (!(ctsm_f64_all_within(p->L, 3, 0.0001, 1000000.0))) {
-        return CTSM_F64_EPARAM_L;
-    }
-    if (!(ctsm_f64_all_within(p->J, 3, 1e-05, 10.0))) {
-        return CTSM_F64_EPARAM_J;
-    }
-    if (!(ctsm_f64_all_within(p->torque_max, 3, 0.0001, 100.0))) {
-        return CTSM_F64_EPARAM_TORQUE_MAX;
-    }
-    if (!(ctsm_f64_all_within(p->torque_authority, 3, 0.0001, 1000.0) && p->torque_authority[0] >= p->torque_max[0] && p->torque_authority[1] >= p->torque_max[1] && p->torque_authority[2] >= p->torque_max[2])) {
-        return CTSM_F64_EPARAM_TORQUE_AUTHORITY;
-    }
-    if (!(ctsm_f64_all_within(&p->gyro_max, 1, 0.01, 200.0))) {
-        return CTSM_F64_EPARAM_GYRO_MAX;
-    }
-    if (!(ctsm_f64_all_within(&p->un_max, 1, 0.01, 10000.0))) {
-        return CTSM_F64_EPARAM_UN_MAX;
-    }
-    if (!(ctsm_f64_all_within(&p->sp_omega, 1, 0.01, 1000.0))) {
-        return CTSM_F64_EPARAM_SP_OMEGA;
-    }
-    if (!(ctsm_f64_all_within(&p->sp_zeta, 1, 0.01, 10.0))) {
-        return CTSM_F64_EPARAM_SP_ZETA;
-    }
-    if (!(ctsm_f64_all_within(&p->dt_min, 1, 1e-06, 1.0))) {
-        return CTSM_F64_EPARAM_DT_MIN;
-    }
-    if (!(ctsm_f64_all_within(&p->dt_max, 1, 1e-06, 1.0) && p->dt_max >= p->dt_min)) {
-        return CTSM_F64_EPARAM_DT_MAX;
+    int i;
+    for (i = 0; i < 15; ++i) {
+        const ctsm_f64_real *v = (const ctsm_f64_real *)(const void *)((const char *)p
+                                                          + ctsm_f64_param_ranges[i].offset);
+        if (!ctsm_f64_all_within(v, ctsm_f64_param_ranges[i].size, ctsm_f64_param_ranges[i].lo,
+                              ctsm_f64_param_ranges[i].hi)) {
+            return CTSM_F64_EPARAM_FIRST + i;
+        }
+        if (i == 8 && !(p->torque_authority[0] >= p->torque_max[0] && p->torque_authority[1] >= p->torque_max[1] && p->torque_authority[2] >= p->torque_max[2])) {
+            return CTSM_F64_EPARAM_TORQUE_AUTHORITY;
+        }
+        if (i == 14 && !(p->dt_max >= p->dt_min)) {
+            return CTSM_F64_EPARAM_DT_MAX;
+        }
     }
     return CTSM_F64_OK;
 }

@@ -3,6 +3,7 @@
 #include "ctsm_f32.h"
 
 #include <math.h>
+#include <stddef.h>
 #include <stdint.h>
 #include <string.h>
 
@@ -1294,52 +1295,47 @@ void ctsm_f32_params_default(ctsm_f32_params *p)
     p->dt_max = 0.02f;
 }
 
+/* Each parameter row's range, in struct order (row i fails with EPARAM_FIRST + i): one loop
+ * over a table instead of one inlined range test per row (flash). */
+static const struct {
+    unsigned short offset; /* bytes from the start of ctsm_f32_params */
+    unsigned short size;
+    ctsm_f32_real lo;
+    ctsm_f32_real hi;
+} ctsm_f32_param_ranges[15] = {
+    {offsetof(ctsm_f32_params, k1), 3, 0.001f, 10000.0f},
+    {offsetof(ctsm_f32_params, k2), 3, 0.001f, 10000.0f},
+    {offsetof(ctsm_f32_params, nu), 1, 1e-06f, 1000.0f},
+    {offsetof(ctsm_f32_params, mu), 1, 1e-06f, 1000.0f},
+    {offsetof(ctsm_f32_params, rho), 3, 0.001f, 1000.0f},
+    {offsetof(ctsm_f32_params, L), 3, 0.0001f, 1e+06f},
+    {offsetof(ctsm_f32_params, J), 3, 1e-05f, 10.0f},
+    {offsetof(ctsm_f32_params, torque_max), 3, 0.0001f, 100.0f},
+    {offsetof(ctsm_f32_params, torque_authority), 3, 0.0001f, 1000.0f},
+    {offsetof(ctsm_f32_params, gyro_max), 1, 0.01f, 200.0f},
+    {offsetof(ctsm_f32_params, un_max), 1, 0.01f, 10000.0f},
+    {offsetof(ctsm_f32_params, sp_omega), 1, 0.01f, 1000.0f},
+    {offsetof(ctsm_f32_params, sp_zeta), 1, 0.01f, 10.0f},
+    {offsetof(ctsm_f32_params, dt_min), 1, 1e-06f, 1.0f},
+    {offsetof(ctsm_f32_params, dt_max), 1, 1e-06f, 1.0f},
+};
+
 int ctsm_f32_params_validate(const ctsm_f32_params *p)
 {
-    if (!(ctsm_f32_all_within(p->k1, 3, 0.001f, 10000.0f))) {
-        return CTSM_F32_EPARAM_K1;
-    }
-    if (!(ctsm_f32_all_within(p->k2, 3, 0.001f, 10000.0f))) {
-        return CTSM_F32_EPARAM_K2;
-    }
-    if (!(ctsm_f32_all_within(&p->nu, 1, 1e-06f, 1000.0f))) {
-        return CTSM_F32_EPARAM_NU;
-    }
-    if (!(ctsm_f32_all_within(&p->mu, 1, 1e-06f, 1000.0f))) {
-        return CTSM_F32_EPARAM_MU;
-    }
-    if (!(ctsm_f32_all_within(p->rho, 3, 0.001f, 1000.0f))) {
-        return CTSM_F32_EPARAM_RHO;
-    }
-    if (!(ctsm_f32_all_within(p->L, 3, 0.0001f, 1e+06f))) {
-        return CTSM_F32_EPARAM_L;
-    }
-    if (!(ctsm_f32_all_within(p->J, 3, 1e-05f, 10.0f))) {
-        return CTSM_F32_EPARAM_J;
-    }
-    if (!(ctsm_f32_all_within(p->torque_max, 3, 0.0001f, 100.0f))) {
-        return CTSM_F32_EPARAM_TORQUE_MAX;
-    }
-    if (!(ctsm_f32_all_within(p->torque_authority, 3, 0.0001f, 1000.0f) && p->torque_authority[0] >= p->torque_max[0] && p->torque_authority[1] >= p->torque_max[1] && p->torque_authority[2] >= p->torque_max[2])) {
-        return CTSM_F32_EPARAM_TORQUE_AUTHORITY;
-    }
-    if (!(ctsm_f32_all_within(&p->gyro_max, 1, 0.01f, 200.0f))) {
-        return CTSM_F32_EPARAM_GYRO_MAX;
-    }
-    if (!(ctsm_f32_all_within(&p->un_max, 1, 0.01f, 10000.0f))) {
-        return CTSM_F32_EPARAM_UN_MAX;
-    }
-    if (!(ctsm_f32_all_within(&p->sp_omega, 1, 0.01f, 1000.0f))) {
-        return CTSM_F32_EPARAM_SP_OMEGA;
-    }
-    if (!(ctsm_f32_all_within(&p->sp_zeta, 1, 0.01f, 10.0f))) {
-        return CTSM_F32_EPARAM_SP_ZETA;
-    }
-    if (!(ctsm_f32_all_within(&p->dt_min, 1, 1e-06f, 1.0f))) {
-        return CTSM_F32_EPARAM_DT_MIN;
-    }
-    if (!(ctsm_f32_all_within(&p->dt_max, 1, 1e-06f, 1.0f) && p->dt_max >= p->dt_min)) {
-        return CTSM_F32_EPARAM_DT_MAX;
+    int i;
+    for (i = 0; i < 15; ++i) {
+        const ctsm_f32_real *v = (const ctsm_f32_real *)(const void *)((const char *)p
+                                                          + ctsm_f32_param_ranges[i].offset);
+        if (!ctsm_f32_all_within(v, ctsm_f32_param_ranges[i].size, ctsm_f32_param_ranges[i].lo,
+                              ctsm_f32_param_ranges[i].hi)) {
+            return CTSM_F32_EPARAM_FIRST + i;
+        }
+        if (i == 8 && !(p->torque_authority[0] >= p->torque_max[0] && p->torque_authority[1] >= p->torque_max[1] && p->torque_authority[2] >= p->torque_max[2])) {
+            return CTSM_F32_EPARAM_TORQUE_AUTHORITY;
+        }
+        if (i == 14 && !(p->dt_max >= p->dt_min)) {
+            return CTSM_F32_EPARAM_DT_MAX;
+        }
     }
     return CTSM_F32_OK;
 }
