@@ -306,7 +306,10 @@ def table_rows(gs: list[Group]) -> list[dict]:
         est = [r.ise_estimate for r in g.rows]
         if all(e is not None for e in est):
             for ax, name in enumerate(AXES):
-                row[f"ise_estimate_{name}"] = float(np.mean([e[ax] for e in est]))
+                col = [float(e[ax]) for e in est]
+                row[f"ise_estimate_{name}"] = float(np.mean(col))
+                row[f"ise_estimate_{name}_min"] = min(col)
+                row[f"ise_estimate_{name}_max"] = max(col)
         for metric in ("ise", "iadu"):
             v = g.values(metric)
             for ax, name in enumerate(AXES):
