@@ -72,6 +72,9 @@ from designer.attitude import (
 from designer.codegen.config import Precision
 from designer.design import Design
 from designer.sim.cstep import CONTROLLERS, PAPER_FF, CStep, call_step, flies, flown_names
+from designer.sim.feed import FEEDS, LayerStep, timeline
+from designer.sim.feed import LAYOUT_KEYS as FEED_KEYS
+from designer.sim.feed import authority as feed_authority
 from designer.sim.plants import (
     Allocation,
     G,
@@ -215,8 +218,8 @@ def _motor_cmd(hover, u0, u1, u2, b0, b1, b2, b3, tmax):
 
 @njit(cache=True, fastmath=False, error_model="numpy", nogil=True)
 def _run_block(k0, k1, off, B, Binv, pconst, iconst, tmax, ref, qref, ext, tk, flags, cfn,
-               lay, band, P, GS, ATT, UP, AP, ACC, MR, BAD, SC, CTX, INR, INI, OUTR, STAT,
-               noise, rec, record):
+               lay, lu, tsu, spk, auth, band, P, GS, ATT, UP, AP, ACC, MR, BAD, SC, CTX, INR,
+               INI, INU, UN, OUTR, STAT, noise, rec, record):
     """Advance the group's flights over samples k0 .. k1-1 (see the module docstring).
 
     Per sample: (A) sensors, controller, truth metrics and motor commands, flight by flight;
@@ -224,13 +227,17 @@ def _run_block(k0, k1, off, B, Binv, pconst, iconst, tmax, ref, qref, ext, tk, f
     (rows, flights) array P, which LLVM vectorises (what it needs: loops from 0 to
     P.shape[1], helpers inlined, no call, no branch on an option inside, one array, few rows
     written per loop); (C) the series-range check and the applied-torque metrics.  ``off`` is
-    the group's first flight in ``noise`` and ``rec``.
+    the group's first flight in ``noise`` and ``rec``.  With the PX4 feed (``iconst[9]``) the
+    step is the core's module layer, given the sample's uORB fields (:mod:`designer.sim.feed`:
+    offsets ``lu``, timestamps ``tsu``, the set-point's sample ``spk``, the allocator's
+    unallocated torque ``UN`` of the previous sample in units of ``auth``).
     """
     n = P.shape[1]
     h, hs, galpha, tmax_motor = pconst[0], pconst[1], pconst[2], pconst[3]
     substeps, delay, alloc, has_load = iconst[0], iconst[1], iconst[2], iconst[3]
     gyro_on, att_on, K, kw0 = iconst[4], iconst[5], iconst[6], iconst[7]
-    ffmask = iconst[8]
+    ffmask, px4 = iconst[8], iconst[9] != 0
+    oq, ow = (lu[4], lu[5]) if px4 else (lay[0], lay[1])  # where the step's q and omega are
     ia = 1 if gyro_on else 0
     nbuf = delay + 1
     # the torque rows of B as a tuple of scalars: no array (no alias check) in the sub-step
@@ -262,18 +269,30 @@ def _run_block(k0, k1, off, B, Binv, pconst, iconst, tmax, ref, qref, ext, tk, f
                 s = (k - delay) % nbuf if k >= delay else 0
                 mw, mx, my, mz = ATT[i, s, 0], ATT[i, s, 1], ATT[i, s, 2], ATT[i, s, 3]
             # ---- the generated C step (designer.sim.cstep), inputs as the PX4 module's
-            INR[i, lay[0]], INR[i, lay[0] + 1] = mw, mx
-            INR[i, lay[0] + 2], INR[i, lay[0] + 3] = my, mz
+            INR[i, oq], INR[i, oq + 1], INR[i, oq + 2], INR[i, oq + 3] = mw, mx, my, mz
             for a in range(3):
-                INR[i, lay[1] + a] = GS[i, a]
-            for c4 in range(4):
-                INR[i, lay[2] + c4] = qref[k, c4]
-            INR[i, lay[3]] = h
-            if ffmask != 0:
+                INR[i, ow + a] = GS[i, a]
+            if px4:  # the uORB fields, for the module layer (designer.sim.feed)
+                ks = spk[k]
+                INU[i, lu[0]] = tsu[k]
+                INU[i, lu[1]] = tsu[ks]
+                INU[i, lu[2]] = tsu[k - 1] if k > 0 else tsu[k] * 0
+                INU[i, lu[3]] = tsu[k]
+                for c4 in range(4):
+                    INR[i, lu[6] + c4] = qref[ks, c4]
+                INR[i, lu[7]] = ref[ks, 5]
                 for a in range(3):
-                    INR[i, lay[4] + a] = ref[k, 3 + a]
-                    INR[i, lay[5] + a] = ref[k, 6 + a]
-            INI[i, lay[8]] = ffmask
+                    INR[i, lu[8] + a] = UN[i, a]
+                INI[i, lu[9]] = 0
+            else:
+                for c4 in range(4):
+                    INR[i, lay[2] + c4] = qref[k, c4]
+                INR[i, lay[3]] = h
+                if ffmask != 0:
+                    for a in range(3):
+                        INR[i, lay[4] + a] = ref[k, 3 + a]
+                        INR[i, lay[5] + a] = ref[k, 6 + a]
+                INI[i, lay[8]] = ffmask
             status = call_step(cfn, CTX.ctypes.data + i * CTX.strides[0],
                                INR.ctypes.data + i * INR.strides[0],
                                OUTR.ctypes.data + i * OUTR.strides[0])
@@ -281,9 +300,9 @@ def _run_block(k0, k1, off, B, Binv, pconst, iconst, tmax, ref, qref, ext, tk, f
                 STAT[i] += 1
             if record:  # the C step's own inputs, as rounded into its struct
                 for c4 in range(4):
-                    rec[j, off + i, _REC_CIN + c4] = INR[i, lay[0] + c4]
+                    rec[j, off + i, _REC_CIN + c4] = INR[i, oq + c4]
                 for a in range(3):
-                    rec[j, off + i, _REC_CIN + 4 + a] = INR[i, lay[1] + a]
+                    rec[j, off + i, _REC_CIN + 4 + a] = INR[i, ow + a]
             for a in range(3):
                 SC[i, 1, a] = OUTR[i, lay[11] + a]
                 SC[i, 2, a] = OUTR[i, lay[10] + a]
@@ -336,6 +355,12 @@ def _run_block(k0, k1, off, B, Binv, pconst, iconst, tmax, ref, qref, ext, tk, f
                 for m in range(4):
                     P[_CMD + m, i] = _motor_cmd(hover, u0_, u1_, u2_, Binv[m, 0], Binv[m, 1],
                                                 Binv[m, 2], Binv[m, 3], tmax_motor)
+                if px4:  # the allocator's report: what the clipped commands cannot make
+                    for a in range(3):
+                        made = 0.0
+                        for m in range(4):
+                            made += bm[4 * a + m] * P[_CMD + m, i]
+                        UN[i, a] = (SC[i, 2, a] - made) / auth[a]
             else:
                 P[_CMD, i], P[_CMD + 1, i], P[_CMD + 2, i] = u0_, u1_, u2_
             # ---- divergence check, at the numpy path's cadence (on this sample's values)
@@ -571,11 +596,14 @@ def simulate_compiled(
         raise ValueError(f"rival_omega has {omega.shape[0]} rows for {n} flights")
     cstep = CStep.of(design, precision, controller,
                      None if omega is None else omega.reshape(-1, 3)[0])
+    px4 = cfg.feed == "px4"
+    if cfg.feed not in FEEDS:
+        raise ValueError(f"feed = {cfg.feed!r}: must be one of {', '.join(FEEDS)}")
     qref = np.ascontiguousarray(quaternion_from_euler(eta_d))
     tmax = np.array(v.torque_max, dtype=float)  # the time-saturated metric's threshold
     pconst = np.array([h, hs, galpha, v.max_motor_thrust], dtype=float)
     iconst = np.array([cfg.substeps, delay, bool(cfg.allocation), bool(np.any(load_mass)),
-                       gyro_on, att_on, K, kw0, cstep.ff_mask], dtype=np.int64)
+                       gyro_on, att_on, K, kw0, cstep.ff_mask, px4], dtype=np.int64)
     # ---- state, as the numpy plant's constructor
     q0 = quaternion_from_euler(np.broadcast_to(np.asarray(scenario.initial_attitude, float),
                                                (n, 3)))
@@ -594,6 +622,16 @@ def simulate_compiled(
     STAT = np.zeros(n, dtype=np.int64)  # samples whose C step returned a status other than OK
     CTX, INR, INI, OUTR = cstep.buffers(n, omega if per_flight else None)
     cfn, lay = cstep.address, cstep.layout_vector()
+    INU = np.zeros((n, 1), dtype=np.uint64)
+    UN = np.zeros((n, 3))
+    lu, auth = np.zeros(len(FEED_KEYS), dtype=np.int64), feed_authority(design)
+    tsu, spk = np.zeros(1, dtype=np.uint64), np.zeros(1, dtype=np.int64)
+    if px4:  # the core's module layer steps, given the uORB fields (designer.sim.feed)
+        layer = LayerStep.of(design, precision, controller,
+                             None if omega is None else omega.reshape(-1, 3)[0])
+        CTX, INR, INI, INU = layer.buffers(n, omega if per_flight else None)
+        cfn, lu = layer.address, layer.layout_vector()
+        tsu, spk = timeline(design, K, cfg.dt_jitter_us, cfg.setpoint_rate_hz, seed)
     # ---- flight groups, one per thread: the (rows, flights) arrays are copied per group so
     # that each is contiguous; the per-flight arrays are views (results land in them)
     # the calling thread runs group 0 and then draws the next noise block for all flights:
@@ -608,7 +646,7 @@ def simulate_compiled(
         sl = slice(lo, hi)
         groups.append((int(lo), np.ascontiguousarray(P[:, sl]),
                        GS[sl], ATT[sl], UP[sl], AP[sl], ACC[sl], MR[sl], BAD[sl],
-                       SC[sl], CTX[sl], INR[sl], INI[sl], OUTR[sl], STAT[sl]))
+                       SC[sl], CTX[sl], INR[sl], INI[sl], INU[sl], UN[sl], OUTR[sl], STAT[sl]))
     # ---- noise blocks, drawn in the numpy plant's order: (samples, kinds, flights, 3)
     rng = np.random.default_rng(seed)
     nd = int(gyro_on) + int(att_on)
@@ -624,7 +662,8 @@ def simulate_compiled(
         return out
 
     rec_all = np.zeros((K if record else 0, n, _REC_CIN + 7))
-    consts = (alloc.B, alloc.B_inv, pconst, iconst, tmax, ref, qref, ext, t, flags, cfn, lay)
+    consts = (alloc.B, alloc.B_inv, pconst, iconst, tmax, ref, qref, ext, t, flags, cfn, lay,
+              lu, tsu, spk, auth)
 
     def run(g: tuple, k0: int, k1: int, noise: np.ndarray, rec: np.ndarray) -> None:
         off, p, *state = g
@@ -653,7 +692,8 @@ def simulate_compiled(
     res = SimResult(scenario, controller, cfg, n, seed, acc)
     res.extra["unstable"] = np.flatnonzero(BAD)
     res.extra["c_status_samples"] = STAT.copy()
-    res.extra["c_library"] = str(cstep.lib)
+    res.extra["c_library"] = str(layer.lib if px4 else cstep.lib)
+    res.extra["feed"] = cfg.feed
     if check and BAD.any():
         idx = np.flatnonzero(BAD)
         raise Unstable(

@@ -63,6 +63,12 @@ class PlantConfig:
     att_delay: int = 1  # samples of delay of the attitude estimate
     load_mass: float | np.ndarray = 0.0  # kg, point mass fixed to the body
     load_position: tuple[float, float, float] | np.ndarray = (0.0, 0.225, 0.0)  # m, body FRD
+    # the controller's inputs: "paper" (the core's input: the exact reference on the axes of
+    # its ff_mask, the nominal dt) or "px4" (the uORB fields through the core's generated
+    # module layer, as the PX4 module passes them; compiled rigid plant only: designer.sim.feed)
+    feed: str = "paper"
+    setpoint_rate_hz: float = 50.0  # "px4" feed: attitude set-points published (and held)
+    dt_jitter_us: float = 0.0  # "px4" feed: Gaussian jitter of the gyro timestamps (us)
 
     def with_(self, **kw: object) -> PlantConfig:
         return replace(self, **kw)
