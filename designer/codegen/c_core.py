@@ -89,11 +89,12 @@ def _fields(layout: Layout, ref: str) -> list[dict[str, Any]]:
 # ----------------------------------------------------------------------------- fast maths
 
 # The fast atan on [0, 1]: per interval j of ATAN_TABLE_INTERVALS (c = j/N, t = a - c in [0, 1/N),
-# exact) atan(c) in two floats plus t times a polynomial of degree ATAN_TABLE_DEGREE - 1, and c;
-# N + 1 rows (a = 1 falls in the last).
+# exact) atan(c) in two floats plus t times a polynomial of degree ATAN_TABLE_DEGREE - 1, that
+# polynomial evaluated at N t = N a - j (exact; its coefficients scaled by N^-(k+1), exactly, so
+# the same bits as at t) so that no row stores c; N + 1 rows (a = 1 falls in the last).
 ATAN_TABLE_INTERVALS = 64
 ATAN_TABLE_DEGREE = 2
-ATAN_TABLE_ROW = 8  # floats per row (padded: the row address is one shifted add)
+ATAN_TABLE_ROW = 4  # floats per row (hi, lo, g_0, g_1: the row address is one shifted add)
 
 # Stated maximum errors of the float32 helpers (tests/test_fast_math.py checks them by dense
 # sampling against double references, the powers also on every mantissa): relative for powers
@@ -243,14 +244,17 @@ def pow_tables(a: float) -> PowTables:
 
 
 def atan_table() -> list[list[float]]:
-    """The rows of the fast atan on [0, 1] (mpmath at 80 bits): [hi, lo, g_0, .., c, 0, ..]
-    for the interval that starts at c = j/ATAN_TABLE_INTERVALS, j = 0..ATAN_TABLE_INTERVALS."""
+    """The rows of the fast atan on [0, 1] (mpmath at 80 bits): [hi, lo, g_0 / n, g_1 / n^2, ..]
+    for the interval that starts at c = j/n, j = 0..n (n = ATAN_TABLE_INTERVALS; the g_k of
+    :func:`interval_rows` scaled for the argument n t)."""
     n = ATAN_TABLE_INTERVALS
     with mpmath.workprec(80):
         starts = [mpmath.mpf(j) / n for j in range(n + 1)]
         rows = interval_rows(mpmath.atan, starts, mpmath.mpf(1) / n, ATAN_TABLE_DEGREE)
-    pad = [0.0] * (ATAN_TABLE_ROW - ATAN_TABLE_DEGREE - 3)
-    return [row + [_f32(c)] + pad for row, c in zip(rows, starts, strict=True)]
+    pad = [0.0] * (ATAN_TABLE_ROW - ATAN_TABLE_DEGREE - 2)
+    # the polynomial is evaluated at t' = n t (exact): g_k n^-(k+1), powers of two, exact too
+    return [row[:2] + [g * float(n) ** -(k + 1) for k, g in enumerate(row[2:])] + pad
+            for row in rows]
 
 
 @dataclass
@@ -413,6 +417,7 @@ def helpers_context(config: CConfig, used: set[str], exponents: dict[str, float]
         "atan_n": ATAN_TABLE_INTERVALS, "atan_degree": ATAN_TABLE_DEGREE,
         "atan_row": ATAN_TABLE_ROW,
         "lit_atan_n": lit(float(ATAN_TABLE_INTERVALS)),
+        "lit_atan_inv_n": lit(1.0 / ATAN_TABLE_INTERVALS),
         "pi": lit(math.pi), "pi_2": lit(math.pi / 2), "two_pi": lit(2 * math.pi),
         "pow_bound": f"{FAST_POW_MAX_REL:.1e}", "atan2_bound": f"{FAST_ATAN2_MAX_ABS:.1e}",
         "asin_bound": f"{FAST_ASIN_MAX_ABS:.1e}",
