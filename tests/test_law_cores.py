@@ -58,7 +58,8 @@ def test_generate_then_verify_exits_0(name: str, trees: dict[str, Path],
     d = trees[name]
     prefix = name  # law_prefix: the law's name for the built-in design
     assert sorted(p.name for p in (d / "c").iterdir()) == sorted(
-        f"{prefix}_{p}.{e}" for p in ("f32", "f64") for e in ("c", "h"))
+        f"{prefix}_{p}{m}.{e}" for p in ("f32", "f64") for m in ("", "_module")
+        for e in ("c", "h"))
     assert law_of_core(d / "c" / f"{prefix}_f32.h") == name
     capsys.readouterr()
     assert main(["verify", str(d), "--cases", "1000"]) == 0
