@@ -450,8 +450,12 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     out = Path(args.out)
     progress = not args.quiet and sys.stderr.isatty()
     try:  # every argument before anything runs or is written
+        feed = {"feed": args.feed} if args.feed != "paper" else None
+        if feed and args.montecarlo:
+            raise ValueError("--feed px4 with --montecarlo: the Monte-Carlo flies the paper's "
+                             "feed only (fly single flights with --feed px4)")
         scs, controllers, _ = resolve_arguments(design, args.scenario, args.controllers,
-                                                args.plant, args.backend)
+                                                args.plant, args.backend, feed)
     except KeyError as exc:
         _err(str(exc).strip("'\""))
         return EXIT_USAGE
@@ -493,7 +497,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
                 # the rigid-plant flights use the compiled kernel: say so when it compiles
                 warm_up(design, notify=_err)
             res = run_simulation(design, args.scenario, args.controllers, out, seed=args.seed,
-                                 plant=args.plant, progress=progress, plots=not args.no_plots,
+                                 plant=args.plant, plant_overrides=feed,
+                                 progress=progress, plots=not args.no_plots,
                                  backend=args.backend, precision=args.precision,
                                  rival_tuning=args.rival_tuning)
             if args.montecarlo:

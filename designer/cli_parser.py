@@ -224,6 +224,12 @@ def build_parser(handlers: Mapping[str, Callable[[argparse.Namespace], int]]
                    help="rigid: realistic (motors, noise, delay; default); euler: the paper's "
                    "eq. 2; ideal-rigid: rigid body without noise or lag; sih: PX4's SIH quad "
                    "(50 ms motors, its gyro noise)")
+    s.add_argument("--feed", choices=("paper", "px4"), default="paper",
+                   help="the controllers' inputs: paper (the core's input with the scenario's "
+                   "exact reference, default) or px4 (the uORB fields through each core's "
+                   "generated module layer, as the PX4 module passes them: set-points at 50 Hz "
+                   "with the yaw rate fed forward, measured dt, the allocator's report; compiled "
+                   "rigid plant, single flights)")
     s.add_argument("--seed", type=_bounded_int(0, MAX_SEED, "a 64-bit seed"), default=0,
                    help="random seed, a non-negative integer (default 0)")
     s.add_argument("--montecarlo", type=_positive_int, metavar="N",

@@ -92,3 +92,18 @@ def test_the_px4_feed_changes_what_the_core_is_given() -> None:
     assert np.all(px4.extra["c_status_samples"] == 0)
     with pytest.raises(ValueError, match="feed"):
         simulate_compiled(D, sc, PlantConfig(feed="mavlink"), n=1)
+
+
+def test_simulate_feed_option(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from designer.cli import main
+    assert main(["simulate", "--feed", "px4", "--plant", "euler", "--out",
+                 str(tmp_path / "e"), "-q"]) == 2
+    assert "compiled rigid plant only" in capsys.readouterr().err
+    assert not (tmp_path / "e").exists()
+    assert main(["simulate", "--feed", "px4", "--montecarlo", "2", "--out",
+                 str(tmp_path / "m"), "-q"]) == 2
+    assert "--montecarlo" in capsys.readouterr().err
+    assert main(["simulate", "--feed", "px4", "--plant", "sih", "--scenario", "hover",
+                 "--controllers", "ctsmbaadc", "--no-plots", "-q", "--out",
+                 str(tmp_path / "ok")]) == 0
+    assert "feed" in (tmp_path / "ok" / "table2_hover.md").read_text()
