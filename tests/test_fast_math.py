@@ -133,7 +133,11 @@ def exact_helpers(design: Design, tmp_path_factory: pytest.TempPathFactory) -> c
     exps = _exponents(design)
     src = ("#define CTSM_F32_XPOW 1\n#include <math.h>\n#include <stdint.h>\n"
            "#include <string.h>\n"
-           f"typedef float {P}_real;\n" + render_helpers(EXACT_CFG, {f"{P}_xsig"}, exps))
+           f"typedef float {P}_real;\n"
+           + render_helpers(EXACT_CFG, {f"{P}_xsig", f"{P}_wrapx"}, exps))
+    sig = "void ev_wrapx(const float *x, float *r, long n)"
+    src += f"{sig};\n{sig}\n{{\n    long i;\n    for (i = 0; i < n; ++i) {{\n" \
+           f"        r[i] = {P}_wrapx(x[i]);\n    }}\n}}\n"
     for tag in exps:
         sig = f"void ev_xsig_{tag}(const float *x, float *r, long n)"
         src += f"{sig};\n{sig}\n{{\n    long i;\n    for (i = 0; i < n; ++i) {{\n" \
@@ -218,6 +222,24 @@ def test_exact_pow_relative_error_bound(exact_helpers: ctypes.CDLL, design: Desi
         s = _call_clean(exact_helpers, f"xsig_{tag}", special, tmp_path)
         assert np.array_equal(s[:4].view(np.uint32), special[:4].view(np.uint32))
         assert np.isnan(s[4])
+
+
+def test_exact_wrap_has_the_floor_formula_s_bits(exact_helpers: ctypes.CDLL) -> None:
+    """wrapx (the exact step's angle wrap): the bits of v - 2 pi floor((v + pi) / (2 pi)) in
+    float for every v, near +-3 (its one-compare path's edge), +-pi, +-3 pi, large, signed
+    zeros; NaN and infinities non-finite."""
+    pi, two_pi = np.float32(np.pi), np.float32(2 * np.pi)
+    rng = np.random.default_rng(7)
+    edges = np.array([3.0, pi, 3 * pi, 0.0, 1e-30, 1e7], dtype=np.float32)
+    near = np.concatenate([np.nextafter(edges, np.float32(-np.inf)), edges,
+                           np.nextafter(edges, np.float32(np.inf))])
+    v = np.concatenate([rng.uniform(-4 * pi, 4 * pi, 400_000), rng.uniform(-1e4, 1e4, 50_000),
+                        near, -near]).astype(np.float32)
+    want = v - two_pi * np.floor((v + pi) / two_pi)  # float32 at every operation
+    got = _call(exact_helpers, "wrapx", v)
+    assert np.array_equal(got.view(np.uint32), want.view(np.uint32))
+    bad = _call(exact_helpers, "wrapx", np.array([np.nan, np.inf, -np.inf], dtype=np.float32))
+    assert not np.any(np.isfinite(bad))
 
 
 @pytest.mark.slow
@@ -419,13 +441,17 @@ def test_wrap_pattern_is_one_helper_call_in_fast_mode(design: Design,
                                                       fast_files: dict[str, str]) -> None:
     """The law's 11 angle wraps x - 2 pi floor((x + pi) / (2 pi)) (9, and the sensor gap's roll
     and yaw changes) are recognised whole: one ctsm_f32_wrap call each in the fast step, the
-    floor chain gone; the exact cores keep it."""
+    floor chain gone; the exact float32 step calls wrapx (the floor formula's bits after one
+    compare), the f64 core keeps the chain."""
     f_step = _step_body(fast_files["c/ctsm_f32.c"])
     assert f_step.count(f"{P}_wrap(") == 11 and f"{P}_floor(" not in f_step
     assert "6.2831855f *" not in f_step
     exact = render_c(design)
     e_step = _step_body(exact["c/ctsm_f32.c"])
-    assert f"{P}_wrap(" not in e_step and e_step.count(f"{P}_floor(") == 11
+    assert f"{P}_wrap(" not in e_step and f"{P}_floor(" not in e_step
+    assert e_step.count(f"{P}_wrapx(") == 11
+    d_step = re.search(r"void ctsm_f64_graph_step\(.*?\n\{(.*?)\n\}", exact["c/ctsm_f64.c"], re.S)
+    assert d_step is not None and d_step.group(1).count("floor(") == 11
     x = ca.SX.sym("x")
     y = ca.SX.sym("y")
 

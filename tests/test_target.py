@@ -282,7 +282,7 @@ def test_step_cost_with_the_optional_inputs(design, fast_sources, tmp_path):
 # instructions, fast flash <= 12 KB and exact flash <= 6 KB, are not met.
 EXACT_STEP_GOAL = 2500
 FAST_STEP_BOUND = 1460  # measured 1 452; goal 991
-EXACT_FLASH_BOUND = 9_700  # measured 9 531 B; goal 6 KB
+EXACT_FLASH_BOUND = 9_300  # measured 9 099 B; goal 6 KB
 FAST_FLASH_BOUND = 22_500  # measured 22 323 B; goal 12 KB
 
 

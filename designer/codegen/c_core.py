@@ -323,6 +323,12 @@ def fast_wrap(printer: CPrinter, x: str) -> str:
     return printer.helper_call(f"{printer.config.symbol_prefix}_wrap", x)
 
 
+def exact_wrap(printer: CPrinter, x: str) -> str:
+    """``wrap_hook`` of the exact float32 step: the floor formula's bits, after one compare
+    (``wrapx``: |x| < 3 gives x, as the formula does there)."""
+    return printer.helper_call(f"{printer.config.symbol_prefix}_wrapx", x)
+
+
 def fast_sig_sqrt(printer: CPrinter, x: str, exponent: float) -> str | None:
     """``sig_hook`` printing ``sig^(1/2)(x) = copysign(sqrt(|x|), x)`` as one call of the
     helper that takes the sign from the bits of ``x`` (the same bits)."""
@@ -371,12 +377,12 @@ def helpers_context(config: CConfig, used: set[str], exponents: dict[str, float]
     """Variables of templates/c/helpers.c.j2: which helpers to emit, constants as literals."""
     P, lit = config.symbol_prefix, config.literal
     flags = {k: f"{P}_{k}" in used
-             for k in ("fmin", "fmax", "sign", "floor", "atan2", "asin", "wrap", "clamp",
+             for k in ("fmin", "fmax", "sign", "floor", "atan2", "asin", "wrap", "wrapx", "clamp",
                        "clamp_nonneg", "sig_sqrt")}
     flags["fmin"] = flags["fmin"] or flags["clamp"]  # clamp's saturated case uses both
     flags["fmax"] = flags["fmax"] or flags["clamp"]
     flags["atan2_q"] = flags["atan2"] or flags["asin"]  # asin is written with atan2_q
-    flags["floor"] = flags["floor"] or flags["wrap"]  # wrap's general case uses floor
+    flags["floor"] = flags["floor"] or flags["wrap"] or flags["wrapx"]  # their general case
     pows, tables = [], []
     bits = POW_TABLE_INTERVALS.bit_length() - 1  # mantissa bits of the interval index
     for tag, a in exponents.items():
@@ -467,7 +473,7 @@ def printers(config: CConfig, pow_hooks: Sequence[PowHook] = (),
         hooks = [*pow_hooks, xpow]
         sig_hooks = [xpow.sig, fast_sig_sqrt] if not pow_hooks else []
         helpers["sign"] = f"{P}_sign"
-    wrap_hooks = [fast_wrap] if config.fast else []
+    wrap_hooks = [fast_wrap] if config.fast else [exact_wrap] if tuned else []
     clamp_hooks = [fast_clamp] if tuned else []
     step = CPrinter(config, real=f"{P}_real", pow_hooks=hooks, helpers=helpers,
                     sig_hooks=sig_hooks, wrap_hooks=wrap_hooks, schedule=tuned,

@@ -375,6 +375,23 @@ static CTSM_F32_SMALL_INLINE ctsm_f32_real ctsm_f32_sig_sqrt(ctsm_f32_real v)
     return (u >> 31) ? -r : r;
 }
 
+/* wrap(v) = v - 2 pi floor((v + pi) / (2 pi)) (exact mode), the bits of that formula: for |v| < 3
+ * the quotient lies in (0.02, 0.98) however it is rounded (or computed as a product by
+ * 1 / (2 pi)), its floor is +0 and the formula gives v - 2 pi * (+0) = v (-0 too, fused or not);
+ * else the formula itself (infinities and NaN included). */
+#if defined(__GNUC__)
+__attribute__((noinline)) /* once, out of line: never on the path of the law's angles */
+#endif
+static ctsm_f32_real ctsm_f32_wrapx_far(ctsm_f32_real v)
+{
+    return v - 6.2831855f * ctsm_f32_floor((v + 3.1415927f) / 6.2831855f);
+}
+
+static CTSM_F32_SMALL_INLINE ctsm_f32_real ctsm_f32_wrapx(ctsm_f32_real v)
+{
+    return (fabsf(v) < 3.0f) ? v : ctsm_f32_wrapx_far(v);
+}
+
 /* |v|^a with the sign of v (exact mode: the law's sig^a, and v^a for v >= 0), on an ARM FPU
  * (FPv4/FPv5: newlib's powf costs ~240 instructions on the M4F) by the helper below, elsewhere
  * (and under reassociation, which would fold its rounding to n away) by libm's powf, the same
@@ -736,11 +753,7 @@ static void ctsm_f32_graph_step(const ctsm_f32_real x[34], const ctsm_f32_real q
     const ctsm_f32_real w204 = w201 + w203;
     outputs[22] = w204;
     const ctsm_f32_real w205 = w200 - w204;
-    const ctsm_f32_real w206 = w205 + 3.1415927f;
-    const ctsm_f32_real w207 = w206 / 6.2831855f;
-    const ctsm_f32_real w208 = ctsm_f32_floor(w207);
-    const ctsm_f32_real w209 = 6.2831855f * w208;
-    const ctsm_f32_real w210 = w205 - w209;
+    const ctsm_f32_real w210 = ctsm_f32_wrapx(w205);
     outputs[16] = w210;
     const ctsm_f32_real w79 = w77 * w78;
     const ctsm_f32_real w82 = w80 * w81;
@@ -760,11 +773,7 @@ static void ctsm_f32_graph_step(const ctsm_f32_real x[34], const ctsm_f32_real q
     const ctsm_f32_real w112 = w109 + w111;
     outputs[21] = w112;
     const ctsm_f32_real w113 = w108 - w112;
-    const ctsm_f32_real w114 = w113 + 3.1415927f;
-    const ctsm_f32_real w115 = w114 / 6.2831855f;
-    const ctsm_f32_real w116 = ctsm_f32_floor(w115);
-    const ctsm_f32_real w117 = 6.2831855f * w116;
-    const ctsm_f32_real w118 = w113 - w117;
+    const ctsm_f32_real w118 = ctsm_f32_wrapx(w113);
     outputs[15] = w118;
     const ctsm_f32_real w269 = w77 * w81;
     const ctsm_f32_real w270 = w78 * w80;
@@ -784,11 +793,7 @@ static void ctsm_f32_graph_step(const ctsm_f32_real x[34], const ctsm_f32_real q
     const ctsm_f32_real w306 = w303 + w305;
     outputs[23] = w306;
     const ctsm_f32_real w307 = w302 - w306;
-    const ctsm_f32_real w308 = w307 + 3.1415927f;
-    const ctsm_f32_real w309 = w308 / 6.2831855f;
-    const ctsm_f32_real w310 = ctsm_f32_floor(w309);
-    const ctsm_f32_real w311 = 6.2831855f * w310;
-    const ctsm_f32_real w312 = w307 - w311;
+    const ctsm_f32_real w312 = ctsm_f32_wrapx(w307);
     outputs[17] = w312;
     const ctsm_f32_real w17 = w16 * w16;
     const ctsm_f32_real w24 = w23 * w23;
@@ -906,11 +911,7 @@ static void ctsm_f32_graph_step(const ctsm_f32_real x[34], const ctsm_f32_real q
     const ctsm_f32_real w353 = w6 + w352;
     x_next[3] = w353;
     const ctsm_f32_real w92 = w90 - w91;
-    const ctsm_f32_real w95 = w92 + 3.1415927f;
-    const ctsm_f32_real w96 = w95 / 6.2831855f;
-    const ctsm_f32_real w97 = ctsm_f32_floor(w96);
-    const ctsm_f32_real w98 = 6.2831855f * w97;
-    const ctsm_f32_real w99 = w92 - w98;
+    const ctsm_f32_real w99 = ctsm_f32_wrapx(w92);
     const ctsm_f32_real w76 = derived[43];
     const ctsm_f32_real w100 = w76 * w99;
     const ctsm_f32_real w101 = derived[44];
@@ -925,22 +926,14 @@ static void ctsm_f32_graph_step(const ctsm_f32_real x[34], const ctsm_f32_real q
     x_next[15] = w523;
     const ctsm_f32_real w482 = w5 * w481;
     const ctsm_f32_real w483 = w91 + w482;
-    const ctsm_f32_real w484 = w483 + 3.1415927f;
-    const ctsm_f32_real w485 = w484 / 6.2831855f;
-    const ctsm_f32_real w486 = ctsm_f32_floor(w485);
-    const ctsm_f32_real w487 = 6.2831855f * w486;
-    const ctsm_f32_real w488 = w483 - w487;
+    const ctsm_f32_real w488 = ctsm_f32_wrapx(w483);
     const ctsm_f32_real w479 = 1.0f - w72;
     const ctsm_f32_real w489 = w479 * w488;
     const ctsm_f32_real w478 = w72 * w90;
     const ctsm_f32_real w490 = w478 + w489;
     x_next[12] = w490;
     const ctsm_f32_real w187 = w185 - w186;
-    const ctsm_f32_real w188 = w187 + 3.1415927f;
-    const ctsm_f32_real w189 = w188 / 6.2831855f;
-    const ctsm_f32_real w190 = ctsm_f32_floor(w189);
-    const ctsm_f32_real w191 = 6.2831855f * w190;
-    const ctsm_f32_real w192 = w187 - w191;
+    const ctsm_f32_real w192 = ctsm_f32_wrapx(w187);
     const ctsm_f32_real w193 = w76 * w192;
     const ctsm_f32_real w195 = w101 * w194;
     const ctsm_f32_real w196 = w193 - w195;
@@ -953,22 +946,14 @@ static void ctsm_f32_graph_step(const ctsm_f32_real x[34], const ctsm_f32_real q
     x_next[16] = w528;
     const ctsm_f32_real w496 = w5 * w495;
     const ctsm_f32_real w497 = w186 + w496;
-    const ctsm_f32_real w498 = w497 + 3.1415927f;
-    const ctsm_f32_real w499 = w498 / 6.2831855f;
-    const ctsm_f32_real w500 = ctsm_f32_floor(w499);
-    const ctsm_f32_real w501 = 6.2831855f * w500;
-    const ctsm_f32_real w502 = w497 - w501;
+    const ctsm_f32_real w502 = ctsm_f32_wrapx(w497);
     const ctsm_f32_real w493 = 1.0f - w175;
     const ctsm_f32_real w503 = w493 * w502;
     const ctsm_f32_real w492 = w175 * w185;
     const ctsm_f32_real w504 = w492 + w503;
     x_next[13] = w504;
     const ctsm_f32_real w280 = w278 - w279;
-    const ctsm_f32_real w281 = w280 + 3.1415927f;
-    const ctsm_f32_real w282 = w281 / 6.2831855f;
-    const ctsm_f32_real w283 = ctsm_f32_floor(w282);
-    const ctsm_f32_real w284 = 6.2831855f * w283;
-    const ctsm_f32_real w285 = w280 - w284;
+    const ctsm_f32_real w285 = ctsm_f32_wrapx(w280);
     const ctsm_f32_real w286 = w76 * w285;
     const ctsm_f32_real w288 = w101 * w287;
     const ctsm_f32_real w289 = w286 - w288;
@@ -981,11 +966,7 @@ static void ctsm_f32_graph_step(const ctsm_f32_real x[34], const ctsm_f32_real q
     x_next[17] = w533;
     const ctsm_f32_real w510 = w5 * w509;
     const ctsm_f32_real w511 = w279 + w510;
-    const ctsm_f32_real w512 = w511 + 3.1415927f;
-    const ctsm_f32_real w513 = w512 / 6.2831855f;
-    const ctsm_f32_real w514 = ctsm_f32_floor(w513);
-    const ctsm_f32_real w515 = 6.2831855f * w514;
-    const ctsm_f32_real w516 = w511 - w515;
+    const ctsm_f32_real w516 = ctsm_f32_wrapx(w511);
     const ctsm_f32_real w507 = 1.0f - w265;
     const ctsm_f32_real w517 = w507 * w516;
     const ctsm_f32_real w506 = w265 * w278;
@@ -1124,6 +1105,57 @@ static void ctsm_f32_graph_step(const ctsm_f32_real x[34], const ctsm_f32_real q
     const ctsm_f32_real w342 = w5 * w341;
     const ctsm_f32_real w343 = w243 + w342;
     x_next[2] = w343;
+    const ctsm_f32_real w561 = w5 * w47;
+    const ctsm_f32_real w554 = x[27];
+    x_next[27] = w108;
+    const ctsm_f32_real w555 = w108 - w554;
+    const ctsm_f32_real w560 = ctsm_f32_wrapx(w555);
+    const ctsm_f32_real w562 = w560 - w561;
+    const ctsm_f32_real w570 = w5 * w38;
+    const ctsm_f32_real w563 = x[29];
+    x_next[29] = w302;
+    const ctsm_f32_real w564 = w302 - w563;
+    const ctsm_f32_real w569 = ctsm_f32_wrapx(w564);
+    const ctsm_f32_real w571 = w569 - w570;
+    const ctsm_f32_real w572 = w45 * w571;
+    const ctsm_f32_real w573 = w562 - w572;
+    const ctsm_f32_real w574 = 2.0f * w5;
+    const ctsm_f32_real w577 = ctsm_f32_clamp(w573, w574);
+    const ctsm_f32_real w553 = x[33];
+    x_next[33] = 1.0f;
+    const ctsm_f32_real w578 = w553 * w577;
+    const ctsm_f32_real w548 = 4.0f * w5;
+    const ctsm_f32_real w549 = 1.0f - w548;
+    const ctsm_f32_real w550 = ctsm_f32_fmax(w549, 0.0f);
+    const ctsm_f32_real w551 = x[30];
+    const ctsm_f32_real w552 = w550 * w551;
+    const ctsm_f32_real w579 = w552 + w578;
+    x_next[30] = w579;
+    const ctsm_f32_real w588 = w29 * w26;
+    const ctsm_f32_real w589 = w588 * w571;
+    const ctsm_f32_real w585 = w5 * w58;
+    const ctsm_f32_real w583 = x[28];
+    x_next[28] = w200;
+    const ctsm_f32_real w584 = w200 - w583;
+    const ctsm_f32_real w586 = w584 - w585;
+    const ctsm_f32_real w587 = w32 * w586;
+    const ctsm_f32_real w590 = w587 + w589;
+    const ctsm_f32_real w593 = ctsm_f32_clamp(w590, w574);
+    const ctsm_f32_real w594 = w553 * w593;
+    const ctsm_f32_real w581 = x[31];
+    const ctsm_f32_real w582 = w550 * w581;
+    const ctsm_f32_real w595 = w582 + w594;
+    x_next[31] = w595;
+    const ctsm_f32_real w599 = w32 * w26;
+    const ctsm_f32_real w600 = w599 * w571;
+    const ctsm_f32_real w601 = w29 * w586;
+    const ctsm_f32_real w602 = w600 - w601;
+    const ctsm_f32_real w605 = ctsm_f32_clamp(w602, w574);
+    const ctsm_f32_real w606 = w553 * w605;
+    const ctsm_f32_real w597 = x[32];
+    const ctsm_f32_real w598 = w550 * w597;
+    const ctsm_f32_real w607 = w598 + w606;
+    x_next[32] = w607;
     const ctsm_f32_real w394 = w142 - w145;
     const ctsm_f32_real w396 = derived[7];
     const ctsm_f32_real w401 = w5 * w396;
@@ -1199,65 +1231,6 @@ static void ctsm_f32_graph_step(const ctsm_f32_real x[34], const ctsm_f32_real q
     const ctsm_f32_real w473 = w332 + w472;
     const ctsm_f32_real w476 = ctsm_f32_clamp_nonneg(w473, w419);
     x_next[11] = w476;
-    const ctsm_f32_real w570 = w5 * w38;
-    const ctsm_f32_real w563 = x[29];
-    x_next[29] = w302;
-    const ctsm_f32_real w564 = w302 - w563;
-    const ctsm_f32_real w565 = w564 + 3.1415927f;
-    const ctsm_f32_real w566 = w565 / 6.2831855f;
-    const ctsm_f32_real w567 = ctsm_f32_floor(w566);
-    const ctsm_f32_real w568 = 6.2831855f * w567;
-    const ctsm_f32_real w569 = w564 - w568;
-    const ctsm_f32_real w571 = w569 - w570;
-    const ctsm_f32_real w588 = w29 * w26;
-    const ctsm_f32_real w589 = w588 * w571;
-    const ctsm_f32_real w585 = w5 * w58;
-    const ctsm_f32_real w583 = x[28];
-    x_next[28] = w200;
-    const ctsm_f32_real w584 = w200 - w583;
-    const ctsm_f32_real w586 = w584 - w585;
-    const ctsm_f32_real w587 = w32 * w586;
-    const ctsm_f32_real w590 = w587 + w589;
-    const ctsm_f32_real w574 = 2.0f * w5;
-    const ctsm_f32_real w593 = ctsm_f32_clamp(w590, w574);
-    const ctsm_f32_real w553 = x[33];
-    x_next[33] = 1.0f;
-    const ctsm_f32_real w594 = w553 * w593;
-    const ctsm_f32_real w548 = 4.0f * w5;
-    const ctsm_f32_real w549 = 1.0f - w548;
-    const ctsm_f32_real w550 = ctsm_f32_fmax(w549, 0.0f);
-    const ctsm_f32_real w581 = x[31];
-    const ctsm_f32_real w582 = w550 * w581;
-    const ctsm_f32_real w595 = w582 + w594;
-    x_next[31] = w595;
-    const ctsm_f32_real w599 = w32 * w26;
-    const ctsm_f32_real w600 = w599 * w571;
-    const ctsm_f32_real w601 = w29 * w586;
-    const ctsm_f32_real w602 = w600 - w601;
-    const ctsm_f32_real w605 = ctsm_f32_clamp(w602, w574);
-    const ctsm_f32_real w606 = w553 * w605;
-    const ctsm_f32_real w597 = x[32];
-    const ctsm_f32_real w598 = w550 * w597;
-    const ctsm_f32_real w607 = w598 + w606;
-    x_next[32] = w607;
-    const ctsm_f32_real w561 = w5 * w47;
-    const ctsm_f32_real w554 = x[27];
-    x_next[27] = w108;
-    const ctsm_f32_real w555 = w108 - w554;
-    const ctsm_f32_real w556 = w555 + 3.1415927f;
-    const ctsm_f32_real w557 = w556 / 6.2831855f;
-    const ctsm_f32_real w558 = ctsm_f32_floor(w557);
-    const ctsm_f32_real w559 = 6.2831855f * w558;
-    const ctsm_f32_real w560 = w555 - w559;
-    const ctsm_f32_real w562 = w560 - w561;
-    const ctsm_f32_real w572 = w45 * w571;
-    const ctsm_f32_real w573 = w562 - w572;
-    const ctsm_f32_real w577 = ctsm_f32_clamp(w573, w574);
-    const ctsm_f32_real w578 = w553 * w577;
-    const ctsm_f32_real w551 = x[30];
-    const ctsm_f32_real w552 = w550 * w551;
-    const ctsm_f32_real w579 = w552 + w578;
-    x_next[30] = w579;
 }
 
 /* ------------------------------------------------------------------ API */
