@@ -754,6 +754,11 @@ def cmd_log(args: argparse.Namespace) -> int:
             bad = True
     if bad:
         return EXIT_USAGE
+    if args.replay:
+        from designer.flightlog.replay import command as replay_command
+
+        return replay_command(logs, design, args.plant, args.controller,
+                              None if out is None else out, _err)
     if args.table2:
         from designer.flightlog.table2 import command
 

@@ -421,6 +421,16 @@ def build_parser(handlers: Mapping[str, Callable[[argparse.Namespace], int]]
                    "mean and range of the repeats per controller, ranks")
     s.add_argument("--experiment", choices=("stabilisation", "tracking", "load"),
                    help="with --table2: the experiment the logs flew (default: the best fit)")
+    s.add_argument("--replay", action="store_true",
+                   help="fly each log's airborne set-points again in the simulator (the "
+                   "--design, the --plant preset, the PX4 feed through the generated module "
+                   "layer) and print, per phase (takeoff, hover, move, landing), the attitude "
+                   "error RMS and peak and the torque variation, flown beside simulated")
+    s.add_argument("--controller", default="ctsmbaadc", metavar="NAME",
+                   help="with --replay: the simulated controller (default ctsmbaadc; px4 for "
+                   "a log of PX4's stock controllers)")
+    s.add_argument("--plant", choices=("rigid", "ideal-rigid", "sih"), default="sih",
+                   help="with --replay: the plant preset flown (default sih)")
     s.set_defaults(func=handlers["log"])
 
     s = fly.add_parser(sub)

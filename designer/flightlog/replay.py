@@ -1,0 +1,218 @@
+"""A flight log's set-points flown again in the simulator, and the two compared phase by phase.
+
+:func:`replay_scenario` turns the airborne part of a PX4 log into a scenario: the logged
+``vehicle_attitude_setpoint.q_d`` (held between publications, as the module holds it) as the
+reference, its ``yaw_sp_move_rate`` as the reference yaw rate (what the PX4 feed passes on,
+:mod:`designer.sim.feed`), the logged attitude at the start as the initial attitude.
+:func:`replay` flies it on a plant preset through the PX4 feed (set-points at the log's own
+publication rate) and :func:`compare` computes, over the log's phases (takeoff, hovers,
+landing, and the rest of the airborne time as "move"), the attitude-error RMS and peak and the
+normalised torque's variation per second, for the log and the simulation.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from designer.attitude import attitude_error, euler_from_quaternion, quaternion_from_euler
+from designer.design import Design
+from designer.flightlog.metrics import (
+    Phases,
+    attitude_series,
+    complement,
+    flight_phases,
+    intersect,
+)
+from designer.flightlog.reading import FlightLog
+from designer.geometry import torque_authority
+from designer.signals import Interval, in_intervals, total_variation
+from designer.sim.kernel import simulate_compiled
+from designer.sim.plants import PlantConfig
+from designer.sim.run import plant_config
+from designer.sim.scenarios import Scenario
+
+PHASES = ("takeoff", "hover", "move", "landing")
+RATIO_LIMIT = 1.5  # issue 26's criterion: simulated within 1.5x of flown
+
+
+@dataclass(frozen=True)
+class SampledScenario(Scenario):
+    """A scenario whose reference is given sample by sample (a replayed log)."""
+
+    samples: tuple[np.ndarray, np.ndarray, np.ndarray] | None = field(default=None,
+                                                                      compare=False)
+
+    def reference(self, design: Design) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        if self.samples is None:
+            return super().reference(design)
+        k = self.times(design).size
+        return tuple(s[:k] for s in self.samples)  # type: ignore[return-value]
+
+
+@dataclass
+class Replay:
+    """A log's airborne set-points as a scenario, and where it sits in the log."""
+
+    scenario: SampledScenario
+    t0: float  # s: the log time of the scenario's t = 0
+    phases: dict[str, list[Interval]]  # in log time, clipped to the scenario
+    setpoint_rate_hz: float  # the log's median publication rate of the set-point
+
+
+def _held(t_src: np.ndarray, values: np.ndarray, t: np.ndarray) -> np.ndarray:
+    idx = np.clip(np.searchsorted(t_src, t, side="right") - 1, 0, len(t_src) - 1)
+    return values[idx]
+
+
+def _phases(ph: Phases, air: Interval) -> dict[str, list[Interval]]:
+    """The log's phases inside the airborne interval ``air``; "move": the rest of it."""
+    out: dict[str, list[Interval]] = {}
+    named: list[Interval] = []
+    for name in ("takeoff", "hover", "landing"):
+        iv = intersect(getattr(ph, name) or [], [air])
+        out[name] = iv
+        named += iv
+    out["move"] = complement(sorted(named), air[0], air[1])
+    return out
+
+
+def replay_scenario(log: FlightLog, design: Design) -> Replay:
+    """The longest airborne interval of ``log`` as a scenario at the design's loop rate."""
+    ph = flight_phases(log)
+    sp = log.topic("vehicle_attitude_setpoint")
+    att = log.topic("vehicle_attitude")
+    if sp is None or "q_d[0]" not in sp or att is None:
+        raise ValueError(f"{log.path}: no vehicle_attitude_setpoint.q_d or vehicle_attitude")
+    if not ph.airborne:
+        raise ValueError(f"{log.path}: not airborne")
+    air = max(ph.airborne, key=lambda iv: iv[1] - iv[0])
+    duration = math.floor((air[1] - air[0]) * design.loop.rate_hz) / design.loop.rate_hz
+    t = air[0] + np.arange(int(round(duration * design.loop.rate_hz))) * design.dt
+    q_d = np.stack([np.asarray(sp[f"q_d[{i}]"], float) for i in range(4)], axis=1)
+    ok = np.isfinite(q_d).all(1) & (np.linalg.norm(q_d, axis=1) > 0.5)
+    ts, q_d = sp["t"][ok], q_d[ok]
+    eta_d = euler_from_quaternion(_held(ts, q_d, t))
+    rate = np.zeros_like(eta_d)
+    if "yaw_sp_move_rate" in sp:
+        yr = np.nan_to_num(np.asarray(sp["yaw_sp_move_rate"], float)[ok])
+        rate[:, 2] = _held(ts, yr, t)
+    q0 = np.stack([np.asarray(att[f"q[{i}]"], float) for i in range(4)], axis=1)
+    eta0 = euler_from_quaternion(_held(att["t"], q0, np.array([air[0]])))[0]
+    sc = SampledScenario(name=f"replay_{log.name}", duration=duration,
+                         initial_attitude=tuple(float(x) for x in eta0), filter=False,
+                         description=f"the set-points of {log.name}, airborne "
+                         f"{air[0]:.1f}-{air[1]:.1f} s",
+                         samples=(eta_d, rate, np.zeros_like(eta_d)))
+    dts = np.diff(ts)
+    rate_hz = 1.0 / float(np.median(dts[dts > 0])) if np.any(dts > 0) else design.loop.rate_hz
+    end = air[0] + duration
+    return Replay(sc, air[0], _phases(ph, (air[0], end)), rate_hz)
+
+
+def replay(log: FlightLog, design: Design, plant: PlantConfig, controller: str = "ctsmbaadc",
+           seed: int = 0, rival_omega: np.ndarray | None = None) -> tuple[Replay, dict]:
+    """Fly the log's set-points: (the replay, the flight's record with ``t``, ``err``, the
+    normalised ``torque``)."""
+    rp = replay_scenario(log, design)
+    cfg = plant.with_(feed="px4", setpoint_rate_hz=min(rp.setpoint_rate_hz,
+                                                        design.loop.rate_hz))
+    res = simulate_compiled(design, rp.scenario, cfg, n=1, seed=seed, record=True,
+                            controller=controller, rival_omega=rival_omega)
+    rec = res.extra["record"]
+    eta_d = rp.scenario.reference(design)[0]
+    q_true = quaternion_from_euler(rec["eta"][:, 0])
+    err = attitude_error(q_true, quaternion_from_euler(eta_d))
+    torque = rec["torque"][:, 0] / np.asarray(torque_authority(design.vehicle))
+    return rp, {"t": rp.t0 + res.extra["t"], "err": err, "torque": torque}
+
+
+def _phase_metrics(t: np.ndarray, err: np.ndarray, t_tq: np.ndarray, tq: np.ndarray,
+                   iv: list[Interval]) -> dict[str, np.ndarray] | None:
+    dur = sum(b - a for a, b in iv)
+    m = in_intervals(t, iv)
+    if dur <= 0 or m.sum() < 2:
+        return None
+    return {"err_rms": np.sqrt(np.mean(err[m] ** 2, axis=0)),
+            "err_max": np.abs(err[m]).max(axis=0),
+            "torque_tv": total_variation(t_tq, tq, iv) / dur, "seconds": np.array(dur)}
+
+
+def compare(log: FlightLog, design: Design, plant: PlantConfig, controller: str = "ctsmbaadc",
+            seed: int = 0, rival_omega: np.ndarray | None = None) -> list[dict]:
+    """Per phase: the flown and the simulated metrics (rows of dicts, phases with samples)."""
+    rp, sim = replay(log, design, plant, controller, seed, rival_omega)
+    a = attitude_series(log)
+    tq = log.topic("vehicle_torque_setpoint")
+    if isinstance(a, str) or tq is None:
+        raise ValueError(f"{log.path}: {a if isinstance(a, str) else 'no torque set-point'}")
+    t_tq = tq["t"]
+    torque = np.stack([np.asarray(tq[f"xyz[{i}]"], float) for i in range(3)], axis=1)
+    rows = []
+    for name in PHASES:
+        iv = rp.phases.get(name, [])
+        flown = _phase_metrics(a.t, a.err, t_tq, torque, iv)
+        simulated = _phase_metrics(sim["t"], sim["err"], sim["t"], sim["torque"], iv)
+        if flown is None or simulated is None:
+            continue
+        rows.append({"phase": name, "flown": flown, "simulated": simulated})
+    return rows
+
+
+def within(rows: list[dict], key: str, limit: float = RATIO_LIMIT) -> np.ndarray:
+    """(phases, 3) booleans: simulated / flown of ``key`` within [1/limit, limit]."""
+    r = np.array([row["simulated"][key] / row["flown"][key] for row in rows])
+    return (r <= limit) & (r >= 1.0 / limit)
+
+
+def markdown(rows: list[dict], title: str) -> str:
+    """The comparison as a markdown table (degrees; torque TV in normalised units per s)."""
+    out = [f"### {title}", "",
+           "| phase | s | err RMS flown [deg] | simulated | ratio | err max flown [deg] | "
+           "simulated | torque TV flown [/s] | simulated | ratio |",
+           "|---|---|---|---|---|---|---|---|---|---|"]
+
+    def tri(x: np.ndarray, deg: bool = False) -> str:
+        v = np.degrees(x) if deg else x
+        return " / ".join(f"{y:.3g}" for y in v)
+
+    for row in rows:
+        f, s = row["flown"], row["simulated"]
+        out.append(f"| {row['phase']} | {float(f['seconds']):.1f} | {tri(f['err_rms'], True)} | "
+                   f"{tri(s['err_rms'], True)} | {tri(s['err_rms'] / f['err_rms'])} | "
+                   f"{tri(f['err_max'], True)} | {tri(s['err_max'], True)} | "
+                   f"{tri(f['torque_tv'])} | {tri(s['torque_tv'])} | "
+                   f"{tri(s['torque_tv'] / f['torque_tv'])} |")
+    return "\n".join(out) + "\n"
+
+
+def command(logs: list[FlightLog], design: Design | None, plant: str, controller: str,
+            out: Path | None, err: Callable[[str], None]) -> int:
+    """``designer log --replay``: each log's set-points flown again, compared per phase;
+    the exit status (2: no design, or a log that cannot be replayed)."""
+    if design is None:
+        err("--replay needs --design (the design the logs flew)")
+        return 2
+    text = []
+    for log in logs:
+        try:
+            rows = compare(log, design, plant_config(plant), controller)
+        except (KeyError, ValueError) as exc:
+            err(f"{log.path}: cannot replay: {str(exc).strip(chr(39))}")
+            return 2
+        text.append(markdown(rows, f"{log.name}: flown and replayed ({controller}, {plant} "
+                             "plant preset, PX4 feed)"))
+    print("\n".join(text), end="")
+    if out is not None:
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+            (out / "replay.md").write_text("\n".join(text), encoding="utf-8")
+        except OSError as exc:
+            err(f"--out {out}: cannot write ({exc.strerror or exc})")
+            return 2
+        err(f"wrote {out / 'replay.md'}")
+    return 0
