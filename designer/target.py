@@ -536,7 +536,7 @@ def error_metric(got: np.ndarray, ref: np.ndarray, scale: np.ndarray | float) ->
 
 
 # float32 bounds, in units of the unit roundoff u = 2^-24 ~ 6.0e-8 of (scale + |value|):
-# one step (a few dozen roundings through powf / atan2f / asinf, amplified by sig^alpha near 0
+# one step (a few dozen roundings through the powers / atan2f / asinf, amplified by sig^alpha near 0
 # and by 1/cos(pitch) in W) measures ~42 u; the bound is 256 u.  The replay feeds the float
 # state back through 400 samples of a sliding-mode observer and reaching law; it measures
 # ~310 u and the bound is 2048 u.

@@ -11,8 +11,10 @@ from typing import Literal
 import numpy as np
 
 Precision = Literal["f32", "f64"]
-# "exact": libm for every transcendental function; "fast": float32 powers, atan2 and asin by
-# the polynomial helpers of templates/c/helpers.c.j2 (error bounds: docs/target.md).
+# "exact": libm for every transcendental function, except the float32 step's powers on an ARM
+# FPU (one float helper within 1.2e-7 relative, c_core.EXACT_POW_MAX_REL; newlib's powf costs
+# ~240 M4F instructions); "fast": float32 powers, atan2 and asin by the table helpers of
+# templates/c/helpers.c.j2 (error bounds: docs/target.md).
 MathMode = Literal["exact", "fast"]
 MATH_MODES: tuple[MathMode, ...] = ("exact", "fast")
 
