@@ -114,7 +114,7 @@ def test_files_and_names(name: str, trees: dict[str, dict[str, str]]) -> None:
     assert {k[len(base):] for k in files if k.startswith(base)} == {
         "CMakeLists.txt", "Kconfig", "module.yaml", f"{names.cls}.hpp", f"{names.cls}.cpp",
         f"{core}.h", f"{core}.c", f"{core}_module.h", f"{core}_module.c",
-        f"sih/{names.module}.params", "sih/airframe"}
+        f"sih/{names.module}.params", "sih/airframe", "sd/etc/extras.txt"}
     assert {k for k in files if not k.startswith(base)} == {
         f"c/{name}_{p}{m}.{e}" for p in ("f32", "f64") for m in ("", "_module")
         for e in ("c", "h")}

@@ -84,7 +84,7 @@ def test_files_and_preamble(api: str) -> None:
     cls = class_name(d.module.name)
     assert cls == "CtsmAttControl"
     assert set(files) == {"CMakeLists.txt", "Kconfig", "module.yaml", f"{cls}.hpp", f"{cls}.cpp",
-                          "ctsm_f32_module.h", "ctsm_f32_module.c"}
+                          "ctsm_f32_module.h", "ctsm_f32_module.c", "sd/etc/extras.txt"}
     for name, text in files.items():
         comment = {".hpp": "//", ".cpp": "//", ".h": "/*", ".c": "/*"}.get(Path(name).suffix, "#")
         first, second = text.splitlines()[:2]
@@ -94,7 +94,8 @@ def test_files_and_preamble(api: str) -> None:
 
 
 def test_every_template_is_rendered() -> None:
-    used = {"CMakeLists.txt.j2", "Kconfig.j2", "module.yaml.j2", "module.hpp.j2", "module.cpp.j2"}
+    used = {"CMakeLists.txt.j2", "Kconfig.j2", "module.yaml.j2", "module.hpp.j2", "module.cpp.j2",
+            "extras.txt.j2"}
     assert {p.name for p in TEMPLATES.glob("*.j2")} == used
 
 
@@ -904,3 +905,13 @@ def test_status_names_the_motor_model_the_observer_is_fed_through():
         observer=dataclasses.replace(d.observer, torque_input="motors"))
     cpp = render_px4(m, "main", include_core=False)[f"px4/{d.module.name}/CtsmAttControl.cpp"]
     assert 'PX4_INFO("observer fed: %s, through the motor model (50 ms)", _module.applied_fed' in cpp
+
+
+def test_sd_card_extras_replace_the_stock_controllers() -> None:
+    """sd/etc/extras.txt: PX4's rcS sources it after rc.mc_apps started the stock controllers
+    (checked in the NuttX builds' ROMFS, docs/px4.md), so it stops both, then starts ours."""
+    d = default_design()
+    text = render_px4(d, "main", include_core=False)[f"px4/{d.module.name}/sd/etc/extras.txt"]
+    assert "\r" not in text and text.endswith("\n")
+    lines = [x for x in text.splitlines() if x and not x.startswith("#")]
+    assert lines == ["mc_rate_control stop", "mc_att_control stop", f"{d.module.name} start"]

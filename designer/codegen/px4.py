@@ -720,6 +720,8 @@ def _render(design: Design, api: str, names: ModuleNames, params: list[Px4Param]
         "module.yaml": hash_comment + env.get_template("px4/module.yaml.j2").render(ctx),
         f"{cls}.hpp": cpp_comment + env.get_template("px4/module.hpp.j2").render(ctx),
         f"{cls}.cpp": cpp_comment + env.get_template("px4/module.cpp.j2").render(ctx),
+        # on the SD card: the module in place of the stock controllers at boot
+        "sd/etc/extras.txt": hash_comment + env.get_template("px4/extras.txt.j2").render(ctx),
     }
     files.update(core)
     # the module layer: every decision about the core's inputs (the .cpp only passes fields)
