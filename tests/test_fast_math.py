@@ -203,7 +203,7 @@ def test_exact_pow_relative_error_bound(exact_helpers: ctypes.CDLL, design: Desi
     polynomial, a e exact), for the exponents of the step: every mantissa of the exponent
     field 127 (v in [1, 2)), every 7th of the denormals and of the fields 1 and 254, every
     401st positive normal float, within EXACT_POW_MAX_REL of pow in double; sig^a's sign, +-0,
-    +-inf and NaN as they are.  (Every positive float for a = 0.7: 9.1e-8,
+    +-inf and NaN as they are.  (Every positive float for a = 0.7: 9.99e-8,
     test_exact_pow_every_float, -m slow.)"""
     every = np.arange(0x00800000, 0x7F800000, 401, dtype=np.uint32).view(np.float32)
     c = design.controller

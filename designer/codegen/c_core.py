@@ -129,10 +129,10 @@ def _f32(x: Any) -> float:
 # EXACT_POW_LOG_DEGREE polynomial; a e exact as a_hi e (a_hi = a rounded to 12 fraction bits),
 # n = round(a (e + log2 m)) by adding 1.5 2^23, 2^t for |t| <= 1/2 by 1 + t P(t), P of degree
 # EXACT_POW_EXP_DEGREE, and n added to the result's exponent bits.  Chebyshev interpolation
-# (mpmath, 100 bits).  Measured max relative error over every positive normal float (a = 0.7)
-# and every mantissa of the fields 0..3, 120..135 and 250..254 for the law's exponents:
-# 9.3e-8 (1.55 units of 2^-24; newlib's powf: < 1); stated bound EXACT_POW_MAX_REL
-# (tests/test_fast_math.py samples every exponent field and every mantissa of some).
+# (mpmath, 100 bits).  Measured max relative error over every positive float for a = 0.7:
+# 9.99e-8 (1.68 units of 2^-24; newlib's powf: < 1; test_exact_pow_every_float, -m slow), on
+# the default test's sample 9.24e-8 (0.5385), 9.09e-8 (0.7), 9.08e-8 (2/3); stated bound
+# EXACT_POW_MAX_REL.
 EXACT_POW_TABLE_BITS = 3
 EXACT_POW_LOG_DEGREE = 3
 EXACT_POW_EXP_DEGREE = 5

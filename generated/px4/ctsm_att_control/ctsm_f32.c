@@ -401,7 +401,7 @@ static CTSM_F32_SMALL_INLINE ctsm_f32_real ctsm_f32_wrapx(ctsm_f32_real v)
  * one fma (|r| < 0.031), log2(1 + r) = r P(r); a e is exact as k[0] e (k[0] = a to 12 fraction
  * bits, k[1] = a - k[0], k[2] = a); n = round(a (e + log2 m)) by adding 1.5 2^23, 2^t for
  * |t| <= 1/2 as 1 + t Q(t), n added to the exponent bits.  Max relative error 1.2e-07 over
- * every float (measured 9.3e-8; powf: < 6e-8); +-0, infinities and NaN returned as they are;
+ * every float (measured 1.0e-7; powf: < 6e-8); +-0, infinities and NaN returned as they are;
  * a denormal v is scaled by 2^23 (exactly) first. */
 #ifndef CTSM_F32_XPOW
 #if defined(__ARM_FP) && (__ARM_FP & 4) && !defined(__ASSOCIATIVE_MATH__)
