@@ -320,6 +320,7 @@ def _compile_cmd(
     mod.mkdir(parents=True)
     inc.mkdir(parents=True)
     for name, text in files.items():
+        (mod / name).parent.mkdir(parents=True, exist_ok=True)
         (mod / name).write_text(text)
     # px4::params from module.yaml, as PX4's build generates px4_parameters.hpp
     names = re.findall(r"^      ([0-9A-Z_]+):$", files["module.yaml"], flags=re.M)

@@ -489,7 +489,7 @@ void CtsmAttControl::control_step(const vehicle_angular_velocity_s &angular_velo
 	ctsm_f32_module_input input{};
 	input.timestamp_sample = angular_velocity.timestamp_sample;
 	input.setpoint_timestamp = _vehicle_attitude_setpoint.timestamp;
-	input.now = now;
+	input.now = hrt_absolute_time(); // after the copies above: a report is never "from the future"
 
 	for (int i = 0; i < 4; i++) {
 		input.q[i] = _vehicle_attitude.q[i];
