@@ -580,7 +580,7 @@ class OutputInfo:
         return out
 
 
-_CORE = re.compile(r"(?:^|/)([a-z][a-z0-9_]*)_(f32|f64)\.c$")
+_CORE = re.compile(r"(?:^|/)([a-z][a-z0-9_]*)_(f32|f64)(?:_exact)?\.c$")  # _exact: the fallback
 
 
 def inspect_output(gen_dir: str | Path) -> OutputInfo:

@@ -84,8 +84,9 @@ def test_cases_cover_categories() -> None:
 
 MUTATIONS = {
     "exponent": lambda t: t.replace("0.5385", "0.54"),
-    "sign": lambda t: t.replace(" > 0.0) - (", " < 0.0) - (").replace(" > 0.0f) - (",
-                                                                    " < 0.0f) - ("),
+    # sign(v): (v > 0) - (v < 0) in f64, by selects in f32 (v > 0 ? 1 : ...)
+    "sign": lambda t: t.replace(" > 0.0) - (", " < 0.0) - (").replace(
+        "(v > 0.0f) ? 1.0f", "(v < 0.0f) ? 1.0f"),
     "clamp": lambda t: _after_step(t, "fmin", "fmax"),
     "state_store": lambda t: t.replace("x_next[9] = ", "x_next[9] = (ctsm_f32_real)0.5 + ")
     if "ctsm_f32_real" in t else t.replace("x_next[9] = ", "x_next[9] = 0.5 + "),

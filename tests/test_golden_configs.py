@@ -8,11 +8,15 @@ that output must equal generated/'s byte for byte (so no copy of an unchanged fi
 
 * ``px4-v1.16``: ``--px4-api v1.16`` (the module class on ``ModuleBase<T>``);
 * ``in-tree``: ``--px4-layout in-tree`` (no ``EXTERNAL`` in CMakeLists.txt, the .px4board line);
-* ``fast``: ``--math fast`` (the float32 core with the polynomial helpers, and its PX4 copy).
+* ``fast``: ``--math fast`` (the float32 core with the polynomial helpers, and its PX4 copy,
+  beside which the module carries the exact core, ``<prefix>_f32_exact.c``, that its
+  CMakeLists.txt compiles instead on the 1 MB boards).
 
-The three choices reach disjoint code: the API only the module's .hpp/.cpp templates, the
-layout only CMakeLists.txt and the .px4board file, the maths only the float32 core (the f64
-core and the module's own sources never read it), so no combination has output of its own.
+The three choices reach disjoint code but for one file: the API only the module's .hpp/.cpp
+templates, the layout only CMakeLists.txt and the .px4board file, the maths only the float32
+core and CMakeLists.txt's choice of it (the f64 core and the module's own sources never read
+it).  So the one combination with output of its own is fast + in-tree's CMakeLists.txt, which
+is fast's without ``EXTERNAL`` (tested below).
 
 After an intentional change to the generator, the templates or the default design, refresh
 them with `python -m pytest tests/test_golden_configs.py --update-generated` (and generated/
@@ -110,6 +114,16 @@ def test_each_config_changes_the_output(config, design):
     default = generate_files(design, **DEFAULTS)
     files = generate_files(design, **CONFIGS[config])
     assert [rel for rel in files if default.get(rel) != files[rel]]
+
+
+def test_fast_in_tree_is_fast_without_external(design):
+    both = generate_files(design, math="fast", px4_layout="in-tree")
+    fast = generate_files(design, math="fast")
+    tree = generate_files(design, px4_layout="in-tree")
+    cmake = f"px4/{design.module.name}/CMakeLists.txt"
+    assert "\tEXTERNAL\n" in fast[cmake]
+    assert both[cmake] == fast[cmake].replace("\tEXTERNAL\n", "")
+    assert {rel for rel in both if both[rel] != fast.get(rel)} <= {cmake, *set(tree) - set(fast)}
 
 
 if __name__ == "__main__":  # pragma: no cover

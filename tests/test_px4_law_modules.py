@@ -161,8 +161,18 @@ def test_math_mode_reaches_the_module_copy() -> None:
     law = get("anftsmc")
     fast = generate_law_files(law, D, GIVEN, math="fast")
     base = module_dir(fast)
+    exact = generate_law_files(law, D, GIVEN)
     assert fast[f"{base}anftsmc_f32.c"] == fast["c/anftsmc_f32.c"]
-    assert fast["c/anftsmc_f32.c"] != generate_law_files(law, D, GIVEN)["c/anftsmc_f32.c"]
+    assert fast["c/anftsmc_f32.c"] != exact["c/anftsmc_f32.c"]
+    # the 1 MB boards compile the exact core instead (same header): both in the module
+    assert fast[f"{base}anftsmc_f32_exact.c"] == exact["c/anftsmc_f32.c"]
+    assert fast[f"{base}anftsmc_f32.h"] == exact[f"{base}anftsmc_f32.h"]
+    cmake = fast[f"{base}CMakeLists.txt"]
+    assert "if(CONFIG_BOARD_CONSTRAINED_FLASH)\n\tset(anftsmc_att_control_core " \
+        "anftsmc_f32_exact.c)\nelse()\n\tset(anftsmc_att_control_core anftsmc_f32.c)" in cmake
+    assert "\t\t${anftsmc_att_control_core}\n" in cmake and "\t\tanftsmc_f32.c\n" not in cmake
+    assert f"{base}anftsmc_f32_exact.c" not in exact
+    assert "CONSTRAINED" not in exact[f"{base}CMakeLists.txt"]
 
 
 # ----------------------------------------------------------------------------- parameters

@@ -4,7 +4,6 @@ module (:mod:`.px4`)."""
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from pathlib import PurePosixPath
 
 from designer.codegen.c_core import render_c
 from designer.codegen.config import MathMode
@@ -43,12 +42,8 @@ def generate_files(
     files = with_layers(render_c(design, math=math), layer_features(paper_features()),
                         source=source_name(design), digest=design.digest(),
                         module_name=design.module.name)
-    core = {PurePosixPath(p).name: t for p, t in files.items()}
-    px4 = render_px4(design, px4_api, external=px4_layout == "external")
+    px4 = render_px4(design, px4_api, external=px4_layout == "external", math_mode=math)
     for path, text in px4.items():
-        name = PurePosixPath(path).name
-        if math != "exact" and name.startswith(f"{design.module.c_prefix}_f32."):
-            text = core[name]  # the module carries the core generated in this mode
         if path in files and files[path] != text:  # pragma: no cover - disjoint by design
             raise RuntimeError(f"two generators disagree on {path}")
         files[path] = text
@@ -73,7 +68,7 @@ def generate_law_files(
                         source=source_name(design), digest=design.digest(),
                         module_name=law_module_names(law, design).module)
     px4 = render_law_px4(law, design, given, px4_api, core_files=core,
-                         external=px4_layout == "external")
+                         external=px4_layout == "external", math_mode=math)
     px4.update(render_sih(design, law))  # px4/<module>/sih/: the design's vehicle in SIH
     clash = sorted(set(files) & set(px4))
     if clash:  # pragma: no cover - disjoint by design

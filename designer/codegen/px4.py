@@ -402,9 +402,10 @@ def source_name(design: Design) -> str:
     return src if src.startswith("<") else PurePath(src).name
 
 
-def _core_files(design: Design) -> dict[str, str]:
-    """``<prefix>_f32.h`` and ``.c`` from the C core generator, by file name."""
-    rendered: Any = render_c(design)
+def _core_files(design: Design, math_mode: MathMode = "exact") -> dict[str, str]:
+    """``<prefix>_f32.h`` and ``.c`` from the C core generator, by file name; with the fast
+    maths also the exact ``.c`` (:func:`_with_exact_fallback`)."""
+    rendered: Any = render_c(design, math=math_mode)
     base = f"{design.module.c_prefix}_f32"
     wanted = {f"{base}.h", f"{base}.c"}
     found: dict[str, str] = {}
@@ -415,7 +416,19 @@ def _core_files(design: Design) -> dict[str, str]:
     missing = sorted(wanted - set(found))
     if missing:
         raise RuntimeError(f"render_c(design) did not produce {', '.join(missing)}")
+    if math_mode != "exact":
+        found = _with_exact_fallback(found, base, dict(render_c(design))[f"c/{base}.c"])
     return dict(sorted(found.items()))
+
+
+EXACT_FALLBACK = "CONFIG_BOARD_CONSTRAINED_FLASH"  # the boards that build the exact core
+
+
+def _with_exact_fallback(core: dict[str, str], base: str, exact_c: str) -> dict[str, str]:
+    """The fast core's module files plus ``<base>_exact.c``: the module's CMakeLists.txt
+    compiles it instead on the 1 MB boards (:data:`EXACT_FALLBACK`), where the fast tables
+    do not fit (docs/px4.md, "On a Pixhawk"); the header is the same for both maths."""
+    return {**core, f"{base}_exact.c": exact_c}
 
 
 class Px4TreeError(ValueError):
@@ -620,6 +633,7 @@ def render_px4(
     *,
     include_core: bool = True,
     external: bool = True,
+    math_mode: MathMode = "exact",
 ) -> dict[str, str]:
     """Files of the PX4 module, ``{"px4/<module.name>/<file>": text}``, byte-deterministic.
 
@@ -638,7 +652,7 @@ def render_px4(
     names = ModuleNames(PAPER_LAW, _check(_NAME_RE, m.name, "module.name"),
                         _check(_C_PREFIX_RE, m.c_prefix, "module.c_prefix"),
                         _check(_PARAM_PREFIX_RE, m.param_prefix, "module.param_prefix"))
-    core = _core_files(design) if include_core else {}
+    core = _core_files(design, math_mode) if include_core else {}
     return _render(design, api, names, px4_params(design), paper_features(),
                    _observer_motor_text(design), core, external)
 
@@ -668,6 +682,9 @@ def render_law_px4(
             if PurePath(k).name in (f"{base}.h", f"{base}.c")}
     if len(core) != 2:
         raise RuntimeError(f"the core files given hold no {base}.h and {base}.c")
+    if math_mode != "exact":
+        exact = render_law_c(law, design, given, math="exact")[f"c/{base}.c"]
+        core = _with_exact_fallback(core, base, exact)
     return _render(design, api, names, params, law_features(law, design), "", core, external)
 
 
@@ -705,6 +722,8 @@ def _render(design: Design, api: str, names: ModuleNames, params: list[Px4Param]
         "rate_hz": design.loop.rate_hz,
         "observer_motor": observer_motor,
         "external": external,
+        "exact_fallback": f"{core_name}_exact.c" in core,
+        "constrained": EXACT_FALLBACK,
         "generator_version": GENERATOR_VERSION,
         "digest": digest,
         "f": features,
