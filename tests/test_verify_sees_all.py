@@ -83,7 +83,9 @@ def test_sign_flip_in_the_px4_copy_fails_even_with_a_consistent_manifest(
     out = copy(generated, tmp_path)
     core = out / PX4_CORE
     text = core.read_text()
-    flipped = text.replace(" > 0.0f) - (", " < 0.0f) - (")
+    # the f32 core's sign(v): by selects (v > 0 ? 1 : ...), or (v > 0) - (v < 0)
+    flipped = text.replace(" > 0.0f) - (", " < 0.0f) - (").replace("(v > 0.0f) ? 1.0f",
+                                                                 "(v < 0.0f) ? 1.0f")
     assert flipped != text
     core.write_text(flipped)
     files = {p.relative_to(out).as_posix(): p.read_bytes() for p in out.rglob("*")
