@@ -66,6 +66,8 @@ from designer.law import (
     build_graphs,
     params_vector,
 )
+from designer.layer_build import CModule, layer_library
+from designer.layer_verify import check_layer, layer_files, rules_of
 from designer.reference import Reference, State
 
 DERIVED_LAM = DERIVED.offset("lam")
@@ -719,7 +721,42 @@ def verify(
         where = f"{folder} cannot be written: built in a temporary folder" if unstored else \
             str(folder)
         report.notes.append(f"compiled cores: {hits} from the cache, {built} built ({where})")
+    _verify_layers(design, gen, info, report, step)
     return report
+
+
+def _verify_layers(design: Design, gen: Path, info: OutputInfo, report: VerifyReport,
+                   step: Callable[[str], None]) -> None:
+    """Each module layer of the output (``<prefix>_<precision>_module.c``, beside its core)
+    compiled with that core and held to its rules (:mod:`designer.layer_verify`)."""
+    rels = sorted(info.manifest) if info.manifest is not None else sorted(
+        p.relative_to(gen).as_posix() for p in gen.rglob("*_module.c"))
+    prefix = design.module.c_prefix
+    for rel, precision in layer_files(rels, prefix):
+        step(rel)
+        src = gen / rel
+        core = f"{prefix}_{precision}"
+        files = {p.name: p.read_text(encoding="utf-8") for p in src.parent.glob(f"{core}*")
+                 if p.suffix in (".c", ".h") and not p.name.endswith("_exact.c")}
+        try:
+            with tempfile.TemporaryDirectory(prefix="designer-layer-") as tmp:
+                lib = layer_library(files, core, tmp)
+                m = CModule(lib, precision, core, design.dt, design.loop.stale_timeout,
+                            params_vector(design))
+                rules = rules_of(files[f"{core}_module.h"], design.dt,
+                                 design.loop.stale_timeout)
+                found = check_layer(m, rules)
+        except (BuildError, ValueError, OSError, KeyError) as exc:
+            report.problems.append(f"{rel}: module layer: {exc}")
+            continue
+        if found.ok:
+            cases = ", ".join(f"{k} {v}" for k, v in found.seen.items())
+            report.notes.append(f"{rel}: module layer vs its rules (docs/px4.md): PASS, "
+                                f"{found.steps} samples ({cases})")
+        else:
+            report.problems.append(f"{rel}: module layer breaks its rules at "
+                                   f"{len(found.mismatches)} checks, first "
+                                   f"{'; '.join(found.mismatches[:3])}")
 
 
 def main_verify(design: Design, gen_dir: str | Path, n: int = 10000,

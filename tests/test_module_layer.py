@@ -4,8 +4,6 @@ from those rules, not from the C), and the module's .cpp only passes uORB fields
 
 from __future__ import annotations
 
-import ctypes
-import math
 import re
 import shutil
 from pathlib import Path
@@ -13,8 +11,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from designer.codegen.output import MANIFEST, manifest_text
 from designer.design import default_design
 from designer.layer_build import CModule, layer_library
+from designer.layer_verify import check_layer, rules_of, samples
 
 ROOT = Path(__file__).resolve().parents[1]
 GEN = ROOT / "generated"
@@ -32,140 +32,39 @@ def lib(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return layer_library(files, CORE, tmp_path_factory.mktemp("layer"))
 
 
-def _q(yaw: float) -> list[float]:
-    return [math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]
-
-
-class Oracle:
-    """The layer's rules (docs/px4.md, the module layer) for the paper's core: dt from the
-    timestamps, the yaw feed-forward and its slope, the achieved torque's freshness."""
-
-    def __init__(self, authority: np.ndarray, acc_max: float) -> None:
-        self.authority, self.acc_max = authority, acc_max
-        self.reset()
-
-    def reset(self) -> None:
-        self.last = 0
-        self.seen = 0
-        self.change = 0
-        self.rate_prev = 0.0
-        self.acc = 0.0
-        self.torque_norm = np.zeros(3)
-        self.published = False
-
-    def _setpoint(self, rate: float, t: int) -> None:
-        if not math.isfinite(rate):
-            self.acc, self.change = 0.0, 0
-            return
-        if self.change == 0 or t <= self.change:
-            self.acc, self.rate_prev, self.change = 0.0, rate, t
-            return
-        since = t - self.change
-        if abs(rate - self.rate_prev) > 1e-6:
-            self.acc = 0.0
-            if since < STALE * 1e6:
-                acc = (rate - self.rate_prev) / (since * 1e-6)
-                self.acc = min(max(acc, -self.acc_max), self.acc_max)
-            self.rate_prev, self.change = rate, t
-        elif since >= STALE * 1e6:
-            self.acc = 0.0
-
-    def prepare(self, s: dict) -> dict:
-        t = s["timestamp_sample"]
-        dt = DT if self.last == 0 else ((t - self.last) * 1e-6 if t > self.last else 0.0)
-        self.last = s["timestamp_sample"]
-        if s["setpoint_timestamp"] != self.seen:
-            self._setpoint(s["yaw_sp_move_rate"], s["setpoint_timestamp"])
-        self.seen = s["setpoint_timestamp"]
-        rate = s["yaw_sp_move_rate"]
-        ff = math.isfinite(rate) and abs(rate) > 1e-4
-        a_ts, now = s["allocator_timestamp"], s["now"]
-        fresh = a_ts != 0 and self.published and now >= a_ts and \
-            now - a_ts < 2 * int(DT * 1e6) + 1000
-        achieved = self.torque_norm - np.asarray(s["unallocated_torque"])
-        use = fresh and bool(np.all(np.isfinite(achieved)))
-        return {"dt": dt, "ff_mask": 4 if ff else 0, "rate_ff": rate if ff else 0.0,
-                "acc_ff": self.acc if ff else 0.0, "use_applied": int(use),
-                "torque_applied": achieved * self.authority if fresh else np.zeros(3),
-                "landed": int(bool(s["landed"]))}
-
-
-def _samples(rng: np.random.Generator, n: int) -> list[dict]:
-    """Gyro samples as PX4 gives them: jittered timestamps with a repeat, a reversal and a gap;
-    set-points at 50 Hz with a piecewise-linear yaw rate (and one NaN); allocator reports
-    mostly one sample old, some stale; landed at the start and for a while in the middle."""
-    out, t, sp_t, rate = [], 1_000_000, 0, 0.0
-    for k in range(n):
-        t += int(DT * 1e6) + int(rng.integers(-150, 150))
-        if k == 40:
-            t -= int(DT * 1e6)  # repeated timestamp
-        if k == 80:
-            t -= 3 * int(DT * 1e6)  # reversed
-        if k == 120:
-            t += 60_000  # a gap
-        if k % 8 == 0:
-            sp_t = t - 300
-            if k % 48 == 0:
-                rate = float(rng.uniform(-1.0, 1.0)) if rng.random() < 0.8 else 0.0
-            else:
-                rate += float(rng.uniform(-0.05, 0.05))
-            if k == 160:
-                rate = float("nan")
-            elif k == 168:
-                rate = 0.3
-        stale = rng.random() < 0.15
-        a_ts = 0 if k < 5 else (t - (80_000 if stale else int(DT * 1e6)))
-        unalloc = rng.uniform(-0.05, 0.05, 3) * (rng.random() < 0.5)
-        if k == 200:
-            unalloc = np.array([np.nan, 0.0, 0.0])
-        out.append({"timestamp_sample": t, "setpoint_timestamp": sp_t,
-                    "allocator_timestamp": a_ts, "now": t + 200,
-                    "q": _q(0.01 * math.sin(0.05 * k)),
-                    "omega": list(rng.normal(0.0, 0.05, 3)), "q_sp": _q(0.2),
-                    "yaw_sp_move_rate": rate, "unallocated_torque": list(unalloc),
-                    "landed": int(k < 10 or 60 <= k < 70)})
-    return out
-
-
 @pytest.mark.parametrize("seed", [1, 2, 3])
 def test_inputs_follow_the_documented_rules(lib: Path, seed: int) -> None:
+    """designer.layer_verify's oracle (written from the rules, not from the C) against the
+    layer, sample by sample, over a sequence with every case the rules name."""
     m = CModule(lib, "f32", CORE, DT, STALE)
     assert m.last_status == 0
-    authority = np.array(m.params.torque_authority[:], dtype=float)
-    acc_max = m.params.torque_max[2] / m.params.J[2]
-    ref = Oracle(authority, acc_max)
-    seen = {"ff": 0, "acc": 0, "applied": 0, "edt": 0, "stale_alloc": 0}
-    for k, s in enumerate(_samples(np.random.default_rng(seed), 260)):
-        x = m.sample(**s)
-        snapshot = m.Module.from_buffer_copy(m.m)
-        got = m.prepare(x)
-        ctypes.memmove(ctypes.byref(m.m), ctypes.byref(snapshot), ctypes.sizeof(m.m))
-        want = ref.prepare(s)
-        out = m.step(x)
-        assert got.dt == pytest.approx(want["dt"], rel=1e-6, abs=1e-9), k
-        assert got.ff_mask == want["ff_mask"] and got.landed == want["landed"], k
-        assert got.rate_ff[2] == pytest.approx(want["rate_ff"], rel=1e-6), k
-        assert got.acc_ff[2] == pytest.approx(want["acc_ff"], rel=2e-5, abs=1e-6), k
-        assert got.use_applied == want["use_applied"], k
-        if want["use_applied"]:
-            np.testing.assert_allclose(got.torque_applied[:], want["torque_applied"],
-                                       rtol=1e-5, atol=1e-7)
-        for axis in (0, 1):
-            assert got.rate_ff[axis] == 0.0 and got.acc_ff[axis] == 0.0
-        status = m.last_status
-        rejected = status not in (0, 5, 7)
-        if rejected:
-            ref.reset()
-        else:
-            ref.torque_norm, ref.published = out["torque_norm"].copy(), True
-        assert m.m.published == int(not rejected)
-        seen["ff"] += want["ff_mask"] != 0
-        seen["acc"] += want["acc_ff"] != 0.0
-        seen["applied"] += want["use_applied"]
-        seen["edt"] += status == 5
-        seen["stale_alloc"] += s["allocator_timestamp"] != 0 and not want["use_applied"]
-    # the sequence exercised every rule
-    assert all(v > 0 for v in seen.values()), seen
+    rules = rules_of((GEN / "c" / f"{CORE}_module.h").read_text(), DT, STALE)
+    assert (rules.yaw_ff, rules.yaw_acc_ff, rules.applied) == (True, True, True)
+    found = check_layer(m, rules, seeds=(seed,))
+    assert found.ok, found.mismatches[:5]
+    assert all(v > 0 for v in found.seen.values()), found.seen  # every rule exercised
+
+
+@pytest.mark.parametrize("mutation", [("2U * ", "4U * "), ("1e-06f", "1e-03f"),
+                                      ("m->last_sample = in->timestamp_sample;", ""),
+                                      ("x->landed = in->landed ? 1 : 0;", "")])
+def test_verify_fails_a_layer_that_breaks_a_rule(tmp_path: Path, mutation: tuple[str, str],
+                                                 capsys: pytest.CaptureFixture[str]) -> None:
+    """designer verify compiles every module layer with its core and holds it to the rules."""
+    out = tmp_path / "gen"
+    shutil.copytree(GEN, out)
+    layer = out / "px4" / D.module.name / f"{CORE}_module.c"
+    text = layer.read_text()
+    assert mutation[0] in text
+    layer.write_text(text.replace(mutation[0], mutation[1], 1))
+    files = {p.relative_to(out).as_posix(): p.read_bytes() for p in out.rglob("*")
+             if p.is_file() and p.name != MANIFEST}
+    (out / MANIFEST).write_text(manifest_text(files))
+    from designer.cli import main
+    assert main(["verify", str(out), "--cases", "200"]) == 1
+    err = capsys.readouterr()
+    assert f"px4/{D.module.name}/{CORE}_module.c: module layer breaks its rules" in \
+        err.out + err.err
 
 
 def test_settings_are_checked(lib: Path) -> None:
@@ -185,7 +84,7 @@ def _params(m: CModule) -> list[float]:
 
 def test_reset_forgets_the_history(lib: Path) -> None:
     m = CModule(lib, "f32", CORE, DT, STALE)
-    s = _samples(np.random.default_rng(0), 20)
+    s = samples(np.random.default_rng(0), 20, DT)
     for x in s[:15]:
         m.step(m.sample(**x))
     assert m.m.last_sample != 0 and m.m.published == 1

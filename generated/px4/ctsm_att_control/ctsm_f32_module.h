@@ -45,6 +45,11 @@
 extern "C" {
 #endif
 
+/* What this layer does (the rules above; designer verify holds it to them) */
+#define CTSM_F32_MODULE_YAW_FF 1
+#define CTSM_F32_MODULE_YAW_ACC_FF 1
+#define CTSM_F32_MODULE_APPLIED 1
+
 /* One gyro sample's uORB fields, in PX4's units (times in microseconds of hrt_absolute_time). */
 typedef struct {
     uint64_t timestamp_sample;     /* vehicle_angular_velocity.timestamp_sample */
