@@ -72,6 +72,7 @@ from designer.verify import (
     core_cache,
     evaluate,
     inspect_output,
+    verify_layers,
 )
 
 FLIGHTS = 100  # contexts flown side by side; n cases = FLIGHTS x steps
@@ -478,4 +479,5 @@ def verify_law(design: Design, law: Law, gen_dir: str | Path, n: int = 10000, se
                 c.source = rel
             checked[lib.key] = (rel, comparisons)
             report.comparisons += comparisons
+    verify_layers(design, gen, info, report, step, prefix, CoreLayouts.of(g))
     return report

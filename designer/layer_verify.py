@@ -218,8 +218,8 @@ def check_layer(m: CModule, rules: Rules, seeds: tuple[int, ...] = (1, 2, 3),
             out.seen["acceleration"] += want["acc_ff"] != 0.0
             out.seen["applied"] += want["use_applied"]
             out.seen["EDT"] += m.last_status == EDT
-            out.seen["stale report"] += s["allocator_timestamp"] != 0 and \
-                not want["use_applied"]
+            out.seen["stale report"] += rules.applied and s["allocator_timestamp"] != 0 \
+                and not want["use_applied"]
     return out
 
 

@@ -45,8 +45,10 @@ from designer.attitude import euler_from_quaternion, quaternion_from_euler, wrap
 from designer.build import (
     EDT,
     OK,
+    PAPER_LAYOUTS,
     BuildError,
     CController,
+    CoreLayouts,
     cached_shared,
     shared_key,
     translation_unit,
@@ -721,17 +723,18 @@ def verify(
         where = f"{folder} cannot be written: built in a temporary folder" if unstored else \
             str(folder)
         report.notes.append(f"compiled cores: {hits} from the cache, {built} built ({where})")
-    _verify_layers(design, gen, info, report, step)
+    verify_layers(design, gen, info, report, step, design.module.c_prefix)
     return report
 
 
-def _verify_layers(design: Design, gen: Path, info: OutputInfo, report: VerifyReport,
-                   step: Callable[[str], None]) -> None:
+def verify_layers(design: Design, gen: Path, info: OutputInfo, report: VerifyReport,
+                  step: Callable[[str], None], prefix: str,
+                  layouts: CoreLayouts = PAPER_LAYOUTS) -> None:
     """Each module layer of the output (``<prefix>_<precision>_module.c``, beside its core)
-    compiled with that core and held to its rules (:mod:`designer.layer_verify`)."""
+    compiled with that core (at its default parameters) and held to its rules
+    (:mod:`designer.layer_verify`); the verdicts go into ``report``."""
     rels = sorted(info.manifest) if info.manifest is not None else sorted(
         p.relative_to(gen).as_posix() for p in gen.rglob("*_module.c"))
-    prefix = design.module.c_prefix
     for rel, precision in layer_files(rels, prefix):
         step(rel)
         src = gen / rel
@@ -742,7 +745,7 @@ def _verify_layers(design: Design, gen: Path, info: OutputInfo, report: VerifyRe
             with tempfile.TemporaryDirectory(prefix="designer-layer-") as tmp:
                 lib = layer_library(files, core, tmp)
                 m = CModule(lib, precision, core, design.dt, design.loop.stale_timeout,
-                            params_vector(design))
+                            layouts=layouts)
                 rules = rules_of(files[f"{core}_module.h"], design.dt,
                                  design.loop.stale_timeout)
                 found = check_layer(m, rules)
