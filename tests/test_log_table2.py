@@ -24,6 +24,7 @@ from designer.flightlog.table2 import (
     fit_window,
     flown_rows,
     groups,
+    profile_end,
     scenario_target,
     table_rows,
 )
@@ -199,6 +200,20 @@ def test_fit_finds_the_profiles_speed():
     assert got_tau == pytest.approx(tau, abs=2e-3) and rms < math.radians(0.02)
     # at speed 1 the best shift leaves a visible misfit
     assert fit_window(t, sp, (9.5, 58.0), tracking(), refine=False)[2] > math.radians(0.2)
+
+
+def test_window_ends_at_the_drivers_level_set_point():
+    """Tracking: at its end the driver sends level (yaw 15 deg -> the start heading), which
+    roll and pitch (0 there) do not show; the window ends at that set-point, not after it."""
+    tau, speed, yaw0 = 5.0, 0.98, 0.7
+    t = np.arange(4.0, 50.0, 0.02)
+    sp = scenario_target(tracking(), (t - tau) / speed)
+    sp[:, 2] += yaw0
+    stop = tau + speed * 40.0 - 0.05  # the level set-point 50 ms before the fitted end
+    sp[t >= stop] = [0.0, 0.0, yaw0]
+    assert profile_end(t, sp, tau, speed, tracking()) == pytest.approx(stop, abs=0.02)
+    sp[t >= stop] = scenario_target(tracking(), (t[t >= stop] - tau) / speed) + [0, 0, yaw0]
+    assert profile_end(t, sp, tau, speed, tracking()) == pytest.approx(tau + speed * 40.0)
 
 
 def test_scenario_target_is_the_drivers_profile():

@@ -14,7 +14,8 @@ logged set-point, not from the driver's clock:
   least RMS difference win (``--experiment`` fixes the experiment).  A fit worse than
   :data:`FIT_MAX` is reported as no experiment.  Yaw is left out of the fit: the driver flies
   it relative to the heading.
-* **window**: [tau, tau + duration), the simulator's metric window (``Scenario.window``).
+* **window**: [tau, tau + speed duration), the simulator's metric window (``Scenario.window``)
+  as flown, ended early at a set-point that is not the profile's (:func:`profile_end`).
 * **error**: e = wrap(eta - eta_d) per axis, eta the ZYX Euler angles of the attitude, eta_d
   those of the logged set-point, both on the loop's uniform grid tau + k h (h = 1 / loop rate:
   the design's ``loop.rate_hz``, else the log's gyro rate capped by IMU_GYRO_RATEMAX).  The
@@ -54,6 +55,7 @@ LEAD = 2.0  # s the driver holds the initial attitude before t = 0 (designer.fly
 LEAD_SKIP = 0.1  # s at the lead's start left out of the fit: when it starts jitters by a set-point
 FIT_STEP = 0.005  # s, the grid of the shift tau
 SPEED_MAX = 0.05  # the profile's speed searched within 1 +- this
+END_CHECK = 2.0  # s before the profile's end where a set-point off the profile ends the window
 FIT_TIE = 1e-6  # rad: fits closer than this are equal (float32 set-points), the first kept
 FIT_MAX = math.radians(1.0)  # rad, largest RMS set-point difference accepted as a match
 AXES = ("roll", "pitch", "yaw")
@@ -163,6 +165,25 @@ def fit_window(t_sp: np.ndarray, eta_sp: np.ndarray, interval: tuple[float, floa
     return best
 
 
+def profile_end(t_sp: np.ndarray, eta_sp: np.ndarray, tau: float, speed: float,
+                sc: Scenario) -> float:
+    """The window's end, tau + speed * duration, or before it the first logged set-point of
+    the last END_CHECK s that is not the profile's on any axis (yaw too, with the heading
+    offset the driver added: the circular mean of the difference) by more than FIT_MAX: the
+    driver's level set-point after the profile (the tracking's yaw steps from 15 deg to 0
+    there, which roll and pitch, both 0 at its end, cannot tell the fit)."""
+    end = tau + speed * sc.duration
+    sel = (t_sp >= tau) & (t_sp < end)
+    if sel.sum() < 2:
+        return end
+    ts, eta = t_sp[sel], eta_sp[sel]
+    ref = scenario_target(sc, (ts - tau) / speed)
+    off = float(np.angle(np.mean(np.exp(1j * (eta[:, 2] - ref[:, 2])))))
+    dev = np.abs(wrap_angle(eta - ref - np.array([0.0, 0.0, off]))).max(axis=1)
+    bad = (dev > FIT_MAX) & (ts > end - END_CHECK)
+    return float(ts[bad][0]) if bad.any() else end
+
+
 def controller_of(log: FlightLog, window: tuple[float, float]) -> str:
     """``stock`` (mc_rate_control's rate_ctrl_status logged in the window), the generated
     module's law, or ``unknown``."""
@@ -231,11 +252,13 @@ def flown_rows(log: FlightLog, authority: np.ndarray | None = None,
             continue
         sc = BUILTIN[name]()
         w0, w1 = sc.window()
-        row.window = (tau + speed * w0, tau + speed * w1)
+        row.window = (tau + speed * w0, min(tau + speed * w1,
+                                            profile_end(t_sp, eta_sp, tau, speed, sc)))
         row.controller = controller_of(log, row.window)
         inside = t_sp[(t_sp >= row.window[0]) & (t_sp < row.window[1])]
         row.sp_gap = float(np.diff(inside).max()) if inside.size > 1 else math.inf
-        t = row.window[0] + np.arange(int(round((w1 - w0) * speed * rate_hz))) * h
+        t = row.window[0] + np.arange(int(round((row.window[1] - row.window[0]) * rate_hz))) * h
+        t = t[t < row.window[1]]
         att = _attitude(log, t)
         if isinstance(att, str):
             row.reason = att
