@@ -905,7 +905,8 @@ def test_status_names_the_motor_model_the_observer_is_fed_through():
         d, vehicle=dataclasses.replace(d.vehicle, motor_time_constant=0.05),
         observer=dataclasses.replace(d.observer, torque_input="motors"))
     cpp = render_px4(m, "main", include_core=False)[f"px4/{d.module.name}/CtsmAttControl.cpp"]
-    assert 'PX4_INFO("observer fed: %s, through the motor model (50 ms)", _module.applied_fed' in cpp
+    assert ('PX4_INFO("observer fed: %s, through the motor model (50 ms)", '
+            '_module.applied_fed') in cpp
 
 
 def test_sd_card_extras_replace_the_stock_controllers() -> None:
