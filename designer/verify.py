@@ -735,12 +735,20 @@ def verify_layers(design: Design, gen: Path, info: OutputInfo, report: VerifyRep
     (:mod:`designer.layer_verify`); the verdicts go into ``report``."""
     rels = sorted(info.manifest) if info.manifest is not None else sorted(
         p.relative_to(gen).as_posix() for p in gen.rglob("*_module.c"))
+    seen: dict[str, str] = {}  # sources' hash -> the first layer checked with them
     for rel, precision in layer_files(rels, prefix):
         step(rel)
         src = gen / rel
         core = f"{prefix}_{precision}"
         files = {p.name: p.read_text(encoding="utf-8") for p in src.parent.glob(f"{core}*")
                  if p.suffix in (".c", ".h") and not p.name.endswith("_exact.c")}
+        key = hashlib.sha256("\0".join(f"{k}\0{v}" for k, v in sorted(files.items()))
+                             .encode()).hexdigest()
+        if key in seen:  # the same layer and core, byte for byte: the same verdict
+            report.notes.append(f"{rel}: module layer byte-identical to {seen[key]} (with its "
+                                "core and headers): checked once")
+            continue
+        seen[key] = rel
         try:
             with tempfile.TemporaryDirectory(prefix="designer-layer-") as tmp:
                 lib = layer_library(files, core, tmp)
