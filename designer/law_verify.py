@@ -28,7 +28,7 @@ from __future__ import annotations
 import re
 import tempfile
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -47,8 +47,6 @@ from designer.build import (
     CController,
     CoreLayouts,
     cached_shared,
-    shared_key,
-    translation_unit,
 )
 from designer.codegen.config import CConfig, Precision
 from designer.codegen.law_core import TORQUE_BLOCKS, law_prefix
@@ -66,9 +64,9 @@ from designer.verify import (
     TOLERANCE,
     Comparison,
     VerifyReport,
-    _design_hash_of,
     block_errors,
     check_manifest,
+    copy_key,
     core_cache,
     evaluate,
     inspect_output,
@@ -457,17 +455,8 @@ def verify_law(design: Design, law: Law, gen_dir: str | Path, n: int = 10000, se
             src = gen / rel
             if not src.is_file():
                 continue  # named by the manifest check
-            h = _design_hash_of(src)  # each copy's own, as designer.verify checks it
-            if h != design.digest():
-                report.problems.append(f"{rel}: generated from design hash {h}, not this "
-                                       f"design's {design.digest()}; regenerate")
-            try:
-                key = shared_key(translation_unit(src), src.name)
-                if key in checked:  # the same bytes: the same library, the same results
-                    first, done = checked[key]
-                    report.comparisons += [replace(c, source=rel, same_as=first) for c in done]
-                    report.notes.append(f"{rel}: byte-identical to {first} (sha256 of it and "
-                                        "its headers): compiled and flown once")
+            try:  # each copy's own design hash, as designer.verify checks it
+                if not copy_key(design, rel, src, checked, report, "flown"):
                     continue
                 lib = cached_shared(src, core_cache(), fallback=Path(tmp))
                 flown = fly(lib.path, precision, CConfig(precision, prefix).prefix, g, seq)

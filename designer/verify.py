@@ -692,18 +692,8 @@ def verify(
             src = gen / rel
             if not src.is_file():
                 continue  # named by the manifest check
-            h = _design_hash_of(src)
-            if h != design.digest():
-                report.problems.append(
-                    f"{rel}: generated from design hash {h}, not this design's "
-                    f"{design.digest()}; regenerate")
             try:
-                key = shared_key(translation_unit(src), src.name)
-                if key in checked:  # the same bytes: the same library, the same results
-                    first, done = checked[key]
-                    report.comparisons += [replace(c, source=rel, same_as=first) for c in done]
-                    report.notes.append(f"{rel}: byte-identical to {first} (sha256 of it and "
-                                        "its headers): compiled and compared once")
+                if not copy_key(design, rel, src, checked, report, "compared"):
                     continue
                 lib = cached_shared(src, folder, fallback=fallback)
                 hits, built = hits + lib.hit, built + (not lib.hit)
@@ -725,6 +715,26 @@ def verify(
         report.notes.append(f"compiled cores: {hits} from the cache, {built} built ({where})")
     verify_layers(design, gen, info, report, step, design.module.c_prefix)
     return report
+
+
+def copy_key(design: Design, rel: str, src: Path,
+             checked: dict[str, tuple[str, list[Comparison]]], report: VerifyReport,
+             done: str) -> str:
+    """A core copy's build key after its design-hash check (a problem in ``report`` if the
+    copy is not this design's); "" when a byte-identical copy was checked already: its
+    comparisons are then this copy's too (a note says so, ``done``: what was done once)."""
+    h = _design_hash_of(src)
+    if h != design.digest():
+        report.problems.append(f"{rel}: generated from design hash {h}, not this design's "
+                               f"{design.digest()}; regenerate")
+    key = shared_key(translation_unit(src), src.name)
+    if key in checked:  # the same bytes: the same library, the same results
+        first, results = checked[key]
+        report.comparisons += [replace(c, source=rel, same_as=first) for c in results]
+        report.notes.append(f"{rel}: byte-identical to {first} (sha256 of it and its headers): "
+                            f"compiled and {done} once")
+        return ""
+    return key
 
 
 def verify_layers(design: Design, gen: Path, info: OutputInfo, report: VerifyReport,
