@@ -19,7 +19,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass
 
-from designer.codegen.config import Precision
+from designer.codegen.config import CConfig, Precision
 from designer.codegen.render import environment, preamble
 
 # |yaw_sp_move_rate| above which the yaw set-point moves (rad/s): as the module always did
@@ -46,15 +46,6 @@ class LayerFeatures:
     applied: bool  # the core reads torque_applied/use_applied (the observer's input)
 
 
-def _literal(precision: Precision):  # noqa: ANN202 - a jinja2 filter
-    def lit(value: float) -> str:
-        text = repr(float(value))
-        if "." not in text and "e" not in text:
-            text += ".0"
-        return text + ("f" if precision == "f32" else "")
-    return lit
-
-
 def layer_name(core: str) -> str:
     """``<core>_module``: the layer's symbol prefix and file base name."""
     return f"{core}_module"
@@ -67,7 +58,7 @@ def render_module_layer(core: str, precision: Precision, features: LayerFeatures
     f32 = precision == "f32"
     ctx = {
         "P": core, "M": core.upper(), "real": "float" if f32 else "double",
-        "f": features, "lit": _literal(precision), "yaw_rate_min": YAW_RATE_MIN,
+        "f": features, "lit": CConfig(precision).literal, "yaw_rate_min": YAW_RATE_MIN,
         "bits_type": "uint32_t" if f32 else "uint64_t",
         "exp_mask": "0x7f800000u" if f32 else "0x7ff0000000000000u",
         "module_name": module_name,

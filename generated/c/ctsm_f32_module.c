@@ -24,8 +24,8 @@ static float ctsm_f32_module_seconds(uint64_t us)
 /* seconds to microseconds, for a finite positive value (rounded down, at most ~1.2 hours) */
 static uint64_t ctsm_f32_module_micros(float s)
 {
-    const float us = s * 1000000.0f;
-    return (us >= 4294967295.0f) ? UINT64_C(0xFFFFFFFF) : (uint64_t)(uint32_t)us;
+    const float us = s * 1e+06f;
+    return (us >= 4.2949673e+09f) ? UINT64_C(0xFFFFFFFF) : (uint64_t)(uint32_t)us;
 }
 
 static int ctsm_f32_module_configure(ctsm_f32_module *m, const ctsm_f32_params *p,
