@@ -34,7 +34,7 @@ import hashlib
 import os
 import tempfile
 import threading
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from functools import cache, lru_cache
 from pathlib import Path
@@ -71,23 +71,29 @@ BUILD_OMEGA = (1.0, 1.0, 1.0)  # rad/s: the bandwidth in a law library's P_param
 _BUILD_LOCK = threading.Lock()  # one compile of a library at a time in this process
 
 
-def _compiled(header: str, source: str, base: str) -> Path:
-    """The shared library of one generated translation unit, cached by the hash of its
-    header, source and flags (built once; concurrent builds of one key are harmless)."""
-    key = hashlib.sha256((header + source + SIM_OPT).encode()).hexdigest()[:20]
-    out = folder("cstep") / key / f"lib{base}.so"
+def cached_library(sources: Sequence[str], name: str, build: Callable[[Path], Path]) -> Path:
+    """The shared library ``name`` that ``build(scratch folder)`` compiles, cached in the
+    cache's ``cstep`` folder by the hash of ``sources`` and the flags (built once in this
+    process at a time; concurrent builds of one key in other processes are harmless)."""
+    key = hashlib.sha256(("".join(sources) + SIM_OPT).encode()).hexdigest()[:20]
+    out = folder("cstep") / key / name
     with _BUILD_LOCK:
         if out.exists():
             return out
         out.parent.mkdir(parents=True, exist_ok=True)
         with tempfile.TemporaryDirectory(dir=out.parent) as tmp:
-            (Path(tmp) / f"{base}.h").write_text(header)
-            (Path(tmp) / f"{base}.c").write_text(source)
-            opt, *extra = SIM_OPT.split()
-            built = compile_shared(Path(tmp) / f"{base}.c", Path(tmp) / out.name, opt=opt,
-                                   extra=extra)
-            os.replace(built, out)  # atomic: a concurrent build of the same key is harmless
+            os.replace(build(Path(tmp)), out)  # atomic: a concurrent build is harmless
     return out
+
+
+def _compiled(header: str, source: str, base: str) -> Path:
+    """The shared library of one generated translation unit (header and source)."""
+    def build(tmp: Path) -> Path:
+        (tmp / f"{base}.h").write_text(header)
+        (tmp / f"{base}.c").write_text(source)
+        opt, *extra = SIM_OPT.split()
+        return compile_shared(tmp / f"{base}.c", tmp / f"lib{base}.so", opt=opt, extra=extra)
+    return cached_library((header, source), f"lib{base}.so", build)
 
 
 @cache
@@ -284,6 +290,30 @@ def flight_vectors(core_: Core, n: int, omega: np.ndarray | None) -> list[list[f
     return out
 
 
+def flight_contexts(core_: Core, n: int, omega: np.ndarray | None, template: np.ndarray,
+                    context: Callable[[Sequence[float]], np.ndarray]) -> np.ndarray:
+    """(n, bytes) initialised contexts: copies of ``template``, or per flight from ``omega``
+    (n, 3), ``context(vector)`` once per distinct parameter vector (:func:`flight_vectors`)."""
+    if omega is None or np.ndim(omega) == 1 or np.shape(omega)[0] == 1:
+        return np.ascontiguousarray(np.tile(template, (n, 1)))
+    memo: dict[tuple[float, ...], np.ndarray] = {}
+    out = np.empty((n, template.size), dtype=np.uint8)
+    for i, v in enumerate(flight_vectors(core_, n, omega)):
+        key = tuple(v)
+        if key not in memo:
+            memo[key] = context(v)
+        out[i] = memo[key]
+    return out
+
+
+def input_views(n: int, size: int, real: type) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A zero input struct of ``size`` bytes per flight, (n, ...) seen as reals, as int32 and
+    as uint64 (each row padded to a multiple of 8 bytes: the kernel steps by the row)."""
+    raw = np.zeros((n, -(-size // 8) * 8), dtype=np.uint8)
+    return (raw.view(real).reshape(n, -1), raw.view(np.int32).reshape(n, -1),
+            raw.view(np.uint64).reshape(n, -1))
+
+
 @dataclass
 class CStep:
     """A compiled core and its struct layouts for the kernel.
@@ -325,31 +355,19 @@ class CStep:
             return _bytes(self._keep.ctx)
 
     def contexts(self, n: int, omega: np.ndarray | None = None) -> np.ndarray:
-        """(n, bytes) initialised contexts: copies of the template, or per flight from
-        ``omega`` (n, 3)."""
-        if omega is None or np.ndim(omega) == 1 or np.shape(omega)[0] == 1:
-            return np.ascontiguousarray(np.tile(self.ctx_template, (n, 1)))
-        vecs = flight_vectors(self.core, n, omega)
-        memo: dict[tuple[float, ...], np.ndarray] = {}
-        out = np.empty((n, self.ctx_template.size), dtype=np.uint8)
-        for i, v in enumerate(vecs):
-            key = tuple(v)
-            if key not in memo:
-                memo[key] = self._context(v)
-            out[i] = memo[key]
-        return out
+        """(n, bytes) initialised contexts (:func:`flight_contexts`)."""
+        return flight_contexts(self.core, n, omega, self.ctx_template, self._context)
+
+    def outputs(self, n: int) -> np.ndarray:
+        """(n, outputs as reals), zero."""
+        return np.zeros((n, self.out_size // np.dtype(self.real).itemsize), dtype=self.real)
 
     def buffers(self, n: int, omega: np.ndarray | None = None
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(contexts (n, bytes), inputs as reals, the same inputs as int32, outputs as reals)
         for n flights; the contexts are initialised, the inputs zero (every option absent)."""
-        ctx = self.contexts(n, omega)
-        raw = np.zeros((n, self.in_size), dtype=np.uint8)
-        rs = np.dtype(self.real).itemsize
-        inr = raw.view(self.real).reshape(n, self.in_size // rs)
-        ini = raw.view(np.int32).reshape(n, self.in_size // 4)
-        out = np.zeros((n, self.out_size // rs), dtype=self.real)
-        return ctx, inr, ini, out
+        inr, ini, _ = input_views(n, self.in_size, self.real)
+        return self.contexts(n, omega), inr, ini, self.outputs(n)
 
     def layout_vector(self) -> np.ndarray:
         """The offsets the kernel reads, in :data:`LAYOUT_KEYS` order."""

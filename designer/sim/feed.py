@@ -23,8 +23,6 @@ and its layer in one translation unit, the address of ``<core>_module_step``, on
 from __future__ import annotations
 
 import ctypes
-import hashlib
-import tempfile
 import threading
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -33,23 +31,28 @@ from pathlib import Path, PurePath
 
 import numpy as np
 
-from designer.cache import folder
 from designer.codegen.c_core import render_c
 from designer.codegen.config import CConfig, Precision
 from designer.codegen.law_core import render_law_c
 from designer.codegen.module_layer import INPUT_FIELDS, with_layers
 from designer.codegen.px4 import law_features, law_module_names, layer_features, paper_features
 from designer.design import Design
-from designer.geometry import torque_authority
 from designer.layer_build import CModule, layer_library
-from designer.sim.cstep import BUILD_OMEGA, SIM_OPT, CStep, core_vector, flight_vectors
+from designer.sim.cstep import (
+    BUILD_OMEGA,
+    SIM_OPT,
+    CStep,
+    cached_library,
+    core_vector,
+    flight_contexts,
+    input_views,
+)
 
 FEEDS = ("paper", "px4")
 START_US = 1_000_000  # the first sample's timestamp (0 means "none" to the layer)
 # the fields the loop writes, in this order (LayerStep.layout_vector)
 LAYOUT_KEYS = ("timestamp_sample", "setpoint_timestamp", "allocator_timestamp", "now", "q",
                "omega", "q_sp", "yaw_sp_move_rate", "unallocated_torque", "landed")
-_BUILD_LOCK = threading.Lock()
 
 
 def _sources(step: CStep, design: Design) -> dict[str, str]:
@@ -73,15 +76,18 @@ def _library(step: CStep, design: Design) -> Path:
     """The core and its module layer in one shared library, cached by content."""
     base = CConfig(step.precision, step.core.prefix).basename
     files = _sources(step, design)
-    key = hashlib.sha256(("".join(files.values()) + SIM_OPT).encode()).hexdigest()[:20]
-    out = folder("cstep") / f"layer-{key}" / f"lib{base}_module.so"
-    with _BUILD_LOCK:
-        if not out.exists():
-            out.parent.mkdir(parents=True, exist_ok=True)
-            with tempfile.TemporaryDirectory(dir=out.parent) as tmp:
-                built = layer_library(files, base, tmp, SIM_OPT.split()[0])
-                Path(built).replace(out)
-    return out
+    return cached_library(tuple(files.values()), f"lib{base}_module.so",
+                          lambda tmp: layer_library(files, base, tmp, SIM_OPT.split()[0]))
+
+
+def _module(lib: Path, step: CStep, design: Design, vector: Sequence[float]) -> CModule:
+    """A ``<core>_module`` of ``lib`` initialised with ``vector`` (ValueError if refused)."""
+    m = CModule(lib, step.precision, CConfig(step.precision, step.core.prefix).basename,
+                design.dt, design.loop.stale_timeout, vector, step.core.layouts)
+    if m.last_status != 0:
+        raise ValueError(f"the module layer of {step.core.controller} refuses the "
+                         f"parameters (status {m.last_status})")
+    return m
 
 
 @dataclass
@@ -108,33 +114,15 @@ class LayerStep:
 
     def _context(self, vector: Sequence[float]) -> np.ndarray:
         with self._lock:
-            m = CModule(self.lib, self.step.precision, CConfig(
-                self.step.precision, self.step.core.prefix).basename, self.design.dt,
-                self.design.loop.stale_timeout, vector, self.step.core.layouts)
-            if m.last_status != 0:
-                raise ValueError(f"the module layer of {self.step.core.controller} refuses "
-                                 f"the parameters (status {m.last_status})")
-            return np.frombuffer(bytes(m.m), dtype=np.uint8).copy()
+            return np.frombuffer(bytes(_module(self.lib, self.step, self.design, vector).m),
+                                 dtype=np.uint8).copy()
 
     def buffers(self, n: int, omega: np.ndarray | None = None
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(module contexts (n, bytes), the input as reals, as int32, as uint64): one
         initialised ``<core>_module`` per flight (its own gains where ``omega`` is (n, 3))."""
-        if omega is None or np.ndim(omega) == 1 or np.shape(omega)[0] == 1:
-            ctx = np.ascontiguousarray(np.tile(self.ctx_template, (n, 1)))
-        else:
-            vecs = flight_vectors(self.step.core, n, omega)
-            memo: dict[tuple[float, ...], np.ndarray] = {}
-            ctx = np.empty((n, self.ctx_template.size), dtype=np.uint8)
-            for i, v in enumerate(vecs):
-                if tuple(v) not in memo:
-                    memo[tuple(v)] = self._context(v)
-                ctx[i] = memo[tuple(v)]
-        raw = np.zeros((n, self.in_size), dtype=np.uint8)
-        rs = np.dtype(self.step.real).itemsize
-        return (ctx, raw.view(self.step.real).reshape(n, self.in_size // rs),
-                raw.view(np.int32).reshape(n, self.in_size // 4),
-                raw.view(np.uint64).reshape(n, self.in_size // 8))
+        ctx = flight_contexts(self.step.core, n, omega, self.ctx_template, self._context)
+        return (ctx, *input_views(n, self.in_size, self.step.real))
 
     def layout_vector(self) -> np.ndarray:
         return np.array([self.layout[k] for k in LAYOUT_KEYS], dtype=np.int64)
@@ -145,12 +133,7 @@ def _layer_step(design: Design, precision: Precision, controller: str,
                 omega: tuple[float, ...] | None) -> LayerStep:
     step = CStep.of(design, precision, controller, omega)
     lib = _library(step, design)
-    m = CModule(lib, step.precision, CConfig(step.precision, step.core.prefix).basename,
-                design.dt, design.loop.stale_timeout, core_vector(step.core, omega),
-                step.core.layouts)
-    if m.last_status != 0:
-        raise ValueError(f"the module layer of {step.core.controller} refuses the "
-                         f"parameters (status {m.last_status})")
+    m = _module(lib, step, design, core_vector(step.core, omega))
     rs = np.dtype(step.real).itemsize
     sizes = {"u64": 8, "real": rs, "i32": 4}
     # offsets in elements of each field's own type, from the ctypes mirror of the header
@@ -180,6 +163,8 @@ def timeline(design: Design, k: int, jitter_us: float, setpoint_rate_hz: float,
     return t.astype(np.uint64), (idx - idx % every).astype(np.int64)
 
 
-def authority(design: Design) -> np.ndarray:
-    """N m per normalised torque per axis (PX4's allocator, the design's geometry)."""
-    return np.asarray(torque_authority(design.vehicle), dtype=float)
+def px4_feed(feed: str) -> bool:
+    """Whether ``PlantConfig.feed`` is the PX4 feed (ValueError for an unknown feed)."""
+    if feed not in FEEDS:
+        raise ValueError(f"feed = {feed!r}: must be one of {', '.join(FEEDS)}")
+    return feed == "px4"

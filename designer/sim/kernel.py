@@ -71,10 +71,10 @@ from designer.attitude import (
 )
 from designer.codegen.config import Precision
 from designer.design import Design
+from designer.geometry import torque_authority
 from designer.sim.cstep import CONTROLLERS, PAPER_FF, CStep, call_step, flies, flown_names
-from designer.sim.feed import FEEDS, LayerStep, timeline
 from designer.sim.feed import LAYOUT_KEYS as FEED_KEYS
-from designer.sim.feed import authority as feed_authority
+from designer.sim.feed import LayerStep, px4_feed, timeline
 from designer.sim.plants import (
     Allocation,
     G,
@@ -596,9 +596,7 @@ def simulate_compiled(
         raise ValueError(f"rival_omega has {omega.shape[0]} rows for {n} flights")
     cstep = CStep.of(design, precision, controller,
                      None if omega is None else omega.reshape(-1, 3)[0])
-    px4 = cfg.feed == "px4"
-    if cfg.feed not in FEEDS:
-        raise ValueError(f"feed = {cfg.feed!r}: must be one of {', '.join(FEEDS)}")
+    px4 = px4_feed(cfg.feed)
     qref = np.ascontiguousarray(quaternion_from_euler(eta_d))
     tmax = np.array(v.torque_max, dtype=float)  # the time-saturated metric's threshold
     pconst = np.array([h, hs, galpha, v.max_motor_thrust], dtype=float)
@@ -620,18 +618,19 @@ def simulate_compiled(
     BAD = np.zeros(n, dtype=np.bool_)
     SC = np.zeros((n, 3, 3))  # per flight: true eta, torque_cmd, torque
     STAT = np.zeros(n, dtype=np.int64)  # samples whose C step returned a status other than OK
-    CTX, INR, INI, OUTR = cstep.buffers(n, omega if per_flight else None)
-    cfn, lay = cstep.address, cstep.layout_vector()
-    INU = np.zeros((n, 1), dtype=np.uint64)
-    UN = np.zeros((n, 3))
-    lu, auth = np.zeros(len(FEED_KEYS), dtype=np.int64), feed_authority(design)
-    tsu, spk = np.zeros(1, dtype=np.uint64), np.zeros(1, dtype=np.int64)
+    lay, UN = cstep.layout_vector(), np.zeros((n, 3))
+    auth = np.asarray(torque_authority(v), dtype=float)
     if px4:  # the core's module layer steps, given the uORB fields (designer.sim.feed)
         layer = LayerStep.of(design, precision, controller,
                              None if omega is None else omega.reshape(-1, 3)[0])
         CTX, INR, INI, INU = layer.buffers(n, omega if per_flight else None)
-        cfn, lu = layer.address, layer.layout_vector()
+        OUTR, cfn, lu = cstep.outputs(n), layer.address, layer.layout_vector()
         tsu, spk = timeline(design, K, cfg.dt_jitter_us, cfg.setpoint_rate_hz, seed)
+    else:
+        CTX, INR, INI, OUTR = cstep.buffers(n, omega if per_flight else None)
+        INU, cfn, lu = np.zeros((n, 1), dtype=np.uint64), cstep.address, \
+            np.zeros(len(FEED_KEYS), dtype=np.int64)
+        tsu, spk = np.zeros(1, dtype=np.uint64), np.zeros(1, dtype=np.int64)
     # ---- flight groups, one per thread: the (rows, flights) arrays are copied per group so
     # that each is contiguous; the per-flight arrays are views (results land in them)
     # the calling thread runs group 0 and then draws the next noise block for all flights:

@@ -27,7 +27,7 @@ from designer.sim import kernel
 from designer.sim import metrics as M
 from designer.sim.controllers import NAMES, RIVALS
 from designer.sim.cstep import CCoreController, design_law, flies, law_of
-from designer.sim.feed import FEEDS
+from designer.sim.feed import px4_feed
 from designer.sim.plants import PlantConfig, ideal_config
 from designer.sim.plots import write_figures
 from designer.sim.rival_tuning import (
@@ -322,9 +322,7 @@ def resolve_arguments(
     if backend not in ("compiled", "numpy"):
         raise ValueError(f"backend = {backend!r}: must be 'compiled' or 'numpy'")
     cfg = plant_config(plant, **(plant_overrides or {}))
-    if cfg.feed not in FEEDS:
-        raise ValueError(f"feed = {cfg.feed!r}: must be one of {', '.join(FEEDS)}")
-    if cfg.feed == "px4" and (backend != "compiled" or cfg.kind != "rigid"):
+    if px4_feed(cfg.feed) and (backend != "compiled" or cfg.kind != "rigid"):
         raise ValueError("feed 'px4' (the inputs through the generated module layer) flies on "
                          "the compiled rigid plant only: --backend compiled with a rigid plant "
                          f"(not {plant if cfg.kind != 'rigid' else 'the numpy backend'})")
