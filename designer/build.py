@@ -321,6 +321,14 @@ def _get_struct(s: ctypes.Structure, layout: Layout) -> list[float]:
     return out
 
 
+def bind(lib: ctypes.CDLL, name: str, restype: type | None,
+         argtypes: list[type]) -> ctypes._CFuncPtr:
+    """``lib``'s function ``name`` with its result and argument types set."""
+    f = getattr(lib, name)
+    f.restype, f.argtypes = restype, argtypes
+    return f
+
+
 class CController:
     """One controller context of a compiled ``<prefix>_<precision>`` library."""
 
@@ -346,9 +354,7 @@ class CController:
         self.last_status: int | None = None
 
     def _fn(self, name: str, restype: type | None, argtypes: list[type]) -> ctypes._CFuncPtr:
-        f = getattr(self.lib, name)
-        f.restype, f.argtypes = restype, argtypes
-        return f
+        return bind(self.lib, name, restype, argtypes)
 
     # ---- parameters
 

@@ -16,7 +16,14 @@ from pathlib import Path
 
 import numpy as np
 
-from designer.build import PAPER_LAYOUTS, CoreLayouts, _set_struct, compile_shared, structures
+from designer.build import (
+    PAPER_LAYOUTS,
+    CoreLayouts,
+    _set_struct,
+    bind,
+    compile_shared,
+    structures,
+)
 from designer.codegen.config import Precision
 from designer.codegen.module_layer import INPUT_FIELDS, layer_name
 
@@ -80,7 +87,7 @@ class CModule:
         self.core = core
         S, real = self.structs, self.structs.real
         base = layer_name(core)
-        self.lib[f"{core}_params_default"].argtypes = [ctypes.POINTER(S.Params)]
+        params_default = self._fn(f"{core}_params_default", None, [ctypes.POINTER(S.Params)])
         self._init = self._fn(f"{base}_init", ctypes.c_int,
                               [ctypes.POINTER(self.Module), ctypes.POINTER(S.Params), real, real])
         self._set = self._fn(f"{base}_set_params", ctypes.c_int,
@@ -93,7 +100,7 @@ class CModule:
         self.step_address = ctypes.cast(self._step, ctypes.c_void_p).value
         self.m = self.Module()
         self.params = S.Params()
-        self.lib[f"{core}_params_default"](ctypes.byref(self.params))
+        params_default(ctypes.byref(self.params))
         if params is not None:
             _set_struct(self.params, layouts.params, params)
         self.last_status = int(self._init(ctypes.byref(self.m), ctypes.byref(self.params),
@@ -101,9 +108,7 @@ class CModule:
         self.out = S.Output()
 
     def _fn(self, name: str, restype: type | None, argtypes: list[type]) -> ctypes._CFuncPtr:
-        f = self.lib[name]
-        f.restype, f.argtypes = restype, argtypes
-        return f
+        return bind(self.lib, name, restype, argtypes)
 
     def set_params(self, params: Sequence[float], stale_timeout: float) -> int:
         p = self.structs.Params()
