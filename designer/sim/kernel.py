@@ -24,7 +24,8 @@ keeps a line-by-line transcription of
 * :class:`designer.sim.plants.RigidBodyPlant` -- X allocation with per-motor clipping, motor lag
   (exact first-order step per sub-step, up/down constants), RK4 of ``J w' = tau - w x J w`` per
   sub-step with the torque held, quaternion exponential map, renormalisation, load gravity
-  torque, external torque; gyro noise + first-order low-pass; attitude jitter + delay line;
+  torque, external torque, angular damping; gyro noise + low-pass (first order or PX4's
+  biquad); attitude jitter + delay line;
 * the on-line metrics of :func:`designer.sim.simulate.simulate` (ISE, IADU, applied IADU, peak
   torque, time saturated, max error, late max error, last time outside the band, max rate), its
   divergence check every 50 samples and, with ``record``, its Trajectory (the same signals,
@@ -82,6 +83,7 @@ from designer.sim.plants import (
     _col,
     _load_inertia,
     gyro_coefficients,
+    gyro_filter,
     make_plant,
 )
 from designer.sim.scenarios import Scenario, stabilisation
@@ -113,10 +115,10 @@ _REC_CIN = 3 * len(REC_FIELDS)
 # the sample, then the per-flight parameters.  One array, so that LLVM vectorises the
 # sub-step loop (a second array would need more run-time alias checks than it allows).
 _Q, _W, _TH, _CMD, _TAU, _ANG = 0, 4, 7, 11, 15, 18
-# (_SG: the gyro noise level per axis, 3 rows)
-_JINV, _GP, _LP, _MG, _HOVER, _KUP, _KDOWN, _SG, _SA = (19 + r for r in (0, 3, 6, 9, 10, 11,
-                                                                         12, 13, 16))
-_NP = 36
+# (_SG: the gyro noise level per axis, 3 rows; _KD: angular damping / J per axis, 3 rows)
+_JINV, _GP, _LP, _MG, _HOVER, _KUP, _KDOWN, _SG, _SA, _KD = (19 + r for r in (
+    0, 3, 6, 9, 10, 11, 12, 13, 16, 17))
+_NP = 39
 _QEXP_SERIES = 0.5  # rad: rotation angle below which _qexp uses the series (half < 0.25)
 _C2, _C12, _C30, _C56, _C90, _C132 = (1.0 / d for d in (2.0, 12.0, 30.0, 56.0, 90.0, 132.0))
 _S6, _S20, _S42, _S72, _S110, _S156 = (1.0 / d for d in (6.0, 20.0, 42.0, 72.0, 110.0, 156.0))
@@ -201,9 +203,11 @@ def _euler(w, x, y, z):
 
 
 @njit(cache=True, fastmath=False, error_model="numpy", inline="always")
-def _wdot(w0, w1, w2, j0, j1, j2, g0, g1, g2):
-    """J w' = tau - w x J w for diagonal J: tau/J + gyro * (w1 w2, w0 w2, w0 w1)."""
-    return j0 + g0 * (w1 * w2), j1 + g1 * (w0 * w2), j2 + g2 * (w0 * w1)
+def _wdot(w0, w1, w2, j0, j1, j2, g0, g1, g2, d0, d1, d2):
+    """J w' = tau - kdw w - w x J w for diagonal J: tau/J - kdw/J w + gyro * (w1 w2, w0 w2,
+    w0 w1) (d = kdw/J: 0 leaves tau/J exact)."""
+    return (j0 - d0 * w0 + g0 * (w1 * w2), j1 - d1 * w1 + g1 * (w0 * w2),
+            j2 - d2 * w2 + g2 * (w0 * w1))
 
 
 @njit(cache=True, fastmath=False, error_model="numpy", inline="always")
@@ -234,6 +238,8 @@ def _run_block(k0, k1, off, B, Binv, pconst, iconst, tmax, ref, qref, ext, tk, f
     """
     n = P.shape[1]
     h, hs, galpha, tmax_motor = pconst[0], pconst[1], pconst[2], pconst[3]
+    fb0, fb1, fb2, fa1, fa2 = pconst[4], pconst[5], pconst[6], pconst[7], pconst[8]
+    biquad = iconst[10] == 2  # the gyro's low-pass: PX4's biquad (GS columns 3-8 its state)
     substeps, delay, alloc, has_load = iconst[0], iconst[1], iconst[2], iconst[3]
     gyro_on, att_on, K, kw0 = iconst[4], iconst[5], iconst[6], iconst[7]
     ffmask, px4 = iconst[8], iconst[9] != 0
@@ -256,7 +262,13 @@ def _run_block(k0, k1, off, B, Binv, pconst, iconst, tmax, ref, qref, ext, tk, f
             for a in range(3):
                 wa = P[_W + a, i]
                 gy = wa + P[_SG + a, i] * noise[j, 0, off + i, a] if gyro_on else wa
-                GS[i, a] = GS[i, a] + galpha * (gy - GS[i, a])
+                if biquad:  # Direct Form II, as RigidBodyPlant.measure
+                    d1, d2 = GS[i, 3 + a], GS[i, 6 + a]
+                    d0 = gy - d1 * fa1 - d2 * fa2
+                    GS[i, a] = d0 * fb0 + d1 * fb1 + d2 * fb2
+                    GS[i, 3 + a], GS[i, 6 + a] = d0, d1
+                else:
+                    GS[i, a] = GS[i, a] + galpha * (gy - GS[i, a])
             mw, mx, my, mz = qw, qx, qy, qz
             if att_on:
                 ew, ex, ey, ez = _qexp(sa * noise[j, ia, off + i, 0],
@@ -443,14 +455,15 @@ def _substep(P, src, has_load, hs, x0, x1, x2):
             ta1 = ta1 + (lp2 * d0 - lp0 * d2)
             ta2 = ta2 + (lp0 * d1 - lp1 * d0)
         gp0, gp1, gp2 = P[_GP, i], P[_GP + 1, i], P[_GP + 2, i]
+        kd0, kd1, kd2 = P[_KD, i], P[_KD + 1, i], P[_KD + 2, i]
         j0, j1, j2 = ta0 * P[_JINV, i], ta1 * P[_JINV + 1, i], ta2 * P[_JINV + 2, i]
-        a0, a1_, a2_ = _wdot(w0, w1, w2, j0, j1, j2, gp0, gp1, gp2)
+        a0, a1_, a2_ = _wdot(w0, w1, w2, j0, j1, j2, gp0, gp1, gp2, kd0, kd1, kd2)
         b0, b1, b2 = _wdot(w0 + 0.5 * hs * a0, w1 + 0.5 * hs * a1_, w2 + 0.5 * hs * a2_,
-                           j0, j1, j2, gp0, gp1, gp2)
+                           j0, j1, j2, gp0, gp1, gp2, kd0, kd1, kd2)
         c0_, c1_, c2_ = _wdot(w0 + 0.5 * hs * b0, w1 + 0.5 * hs * b1, w2 + 0.5 * hs * b2,
-                              j0, j1, j2, gp0, gp1, gp2)
+                              j0, j1, j2, gp0, gp1, gp2, kd0, kd1, kd2)
         d0_, d1_, d2_ = _wdot(w0 + hs * c0_, w1 + hs * c1_, w2 + hs * c2_,
-                              j0, j1, j2, gp0, gp1, gp2)
+                              j0, j1, j2, gp0, gp1, gp2, kd0, kd1, kd2)
         n0 = w0 + hs / 6.0 * (a0 + 2 * b0 + 2 * c0_ + d0_)
         n1 = w1 + hs / 6.0 * (a1_ + 2 * b1 + 2 * c1_ + d1_)
         n2 = w2 + hs / 6.0 * (a2_ + 2 * b2 + 2 * c2_ + d2_)
@@ -567,11 +580,13 @@ def simulate_compiled(
     pf[:, _KDOWN] = gain(_col(cfg.motor_tau_down, n, 1))[:, 0]
     pf[:, _SG:_SG + 3] = _col(cfg.gyro_noise, n, 3)
     pf[:, _SA] = _col(cfg.att_noise, n, 1)[:, 0]
+    pf[:, _KD:_KD + 3] = _col(cfg.angular_damping, n, 3) * pf[:, _JINV:_JINV + 3]
     alloc = Allocation.of(design)
     gyro_on, att_on = bool(np.any(cfg.gyro_noise)), bool(np.any(cfg.att_noise))
     delay = max(int(cfg.att_delay), 0)
     a = 2.0 * np.pi * cfg.gyro_cutoff_hz * h
     galpha = 1.0 - np.exp(-a) if cfg.gyro_cutoff_hz > 0 else 1.0
+    fcoef = gyro_filter(cfg, h)  # PX4's biquad with gyro_filter_order 2 (checks the order)
     # ---- scenario
     t = scenario.times(design)
     K = t.size
@@ -599,9 +614,10 @@ def simulate_compiled(
     px4 = px4_feed(cfg.feed)
     qref = np.ascontiguousarray(quaternion_from_euler(eta_d))
     tmax = np.array(v.torque_max, dtype=float)  # the time-saturated metric's threshold
-    pconst = np.array([h, hs, galpha, v.max_motor_thrust], dtype=float)
+    pconst = np.array([h, hs, galpha, v.max_motor_thrust, *fcoef], dtype=float)
     iconst = np.array([cfg.substeps, delay, bool(cfg.allocation), bool(np.any(load_mass)),
-                       gyro_on, att_on, K, kw0, cstep.ff_mask, px4], dtype=np.int64)
+                       gyro_on, att_on, K, kw0, cstep.ff_mask, px4, cfg.gyro_filter_order],
+                      dtype=np.int64)
     # ---- state, as the numpy plant's constructor
     q0 = quaternion_from_euler(np.broadcast_to(np.asarray(scenario.initial_attitude, float),
                                                (n, 3)))
@@ -610,7 +626,7 @@ def simulate_compiled(
     P[_Q:_Q + 4] = q0.T
     P[_TH:_TH + 4] = np.clip(alloc.thrusts(pf[:, _HOVER], np.zeros((n, 3))), 0.0,
                              v.max_motor_thrust).T
-    GS = np.zeros((n, 3))
+    GS = np.zeros((n, 9))  # the filtered gyro, then (biquad) its two delay elements
     ATT = np.zeros((n, delay + 1, 4))
     UP, AP = np.zeros((n, 3)), np.zeros((n, 3))
     ACC = np.zeros((n, 8, 3))

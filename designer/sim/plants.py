@@ -58,7 +58,13 @@ class PlantConfig:
     # rad/s, white gyro noise per sample (PX4 SITL density 3.4e-4 rad/s/sqrt(Hz) at 400 Hz);
     # a scalar, per axis (3,), per flight (N, 1) or both (N, 3)
     gyro_noise: float | tuple[float, float, float] | np.ndarray = 0.007
-    gyro_cutoff_hz: float = 40.0  # first-order low-pass on the gyro (PX4 IMU_GYRO_CUTOFF)
+    gyro_cutoff_hz: float = 40.0  # low-pass on the gyro (PX4 IMU_GYRO_CUTOFF)
+    # its order: 1, first order (y += (1 - exp(-2 pi fc h)) (x - y)); 2, PX4's LowPassFilter2p
+    # (a Butterworth biquad by the prewarped bilinear transform, Direct Form II)
+    gyro_filter_order: int = 1
+    # N m s/rad, per axis or scalar: body torque -angular_damping * omega (PX4 SIH's SIH_KDW,
+    # its "first order angular damper"; rigid only)
+    angular_damping: float | tuple[float, float, float] | np.ndarray = 0.0
     att_noise: float | np.ndarray = 0.0002  # rad, white jitter of the (gyro-propagated) estimate
     att_delay: int = 1  # samples of delay of the attitude estimate
     load_mass: float | np.ndarray = 0.0  # kg, point mass fixed to the body
@@ -80,6 +86,29 @@ def ideal_config(kind: str = "euler") -> PlantConfig:
         kind=kind, gyro_noise=0.0, att_noise=0.0, att_delay=0, motor_tau_up=0.0,
         motor_tau_down=0.0, allocation=False,
     )
+
+
+def gyro_filter(cfg: PlantConfig, h: float) -> tuple[float, float, float, float, float]:
+    """(b0, b1, b2, a1, a2) of the gyro low-pass at the sample period ``h``, Direct Form II:
+    w0 = x - a1 w1 - a2 w2, y = b0 w0 + b1 w1 + b2 w2.  Order 1: (alpha, 0, 0, alpha - 1, 0),
+    alpha = 1 - exp(-2 pi fc h).  Order 2: PX4's LowPassFilter2p, the Butterworth biquad of
+    the bilinear transform prewarped at fc (w = tan(pi fc h), c = 1 + sqrt(2) w + w^2; b0 = w^2
+    / c, b1 = 2 b0, b2 = b0, a1 = 2 (w^2 - 1) / c, a2 = (1 - sqrt(2) w + w^2) / c), disabled
+    (a pass-through) as PX4 disables it when fc <= 0 or fc >= half the sample rate."""
+    fc = float(cfg.gyro_cutoff_hz)
+    if cfg.gyro_filter_order not in (1, 2):
+        raise ValueError(f"gyro_filter_order = {cfg.gyro_filter_order}: must be 1 or 2")
+    if cfg.gyro_filter_order == 1:
+        alpha = 1.0 - np.exp(-2.0 * np.pi * fc * h) if fc > 0 else 1.0
+        return float(alpha), 0.0, 0.0, float(alpha) - 1.0, 0.0
+    if fc <= 0.0 or fc >= 0.5 / h:
+        return 1.0, 0.0, 0.0, 0.0, 0.0
+    w = np.tan(np.pi * fc * h)
+    r2 = np.sqrt(2.0)  # 2 cos(pi / 4)
+    c = 1.0 + r2 * w + w * w
+    b0 = w * w / c
+    return float(b0), float(2.0 * b0), float(b0), float(2.0 * (w * w - 1.0) / c), \
+        float((1.0 - r2 * w + w * w) / c)
 
 
 def _col(x: float | np.ndarray, n: int, k: int) -> np.ndarray:
@@ -269,8 +298,9 @@ class RigidBodyPlant(_PlantBase):
 
     Per sub-step: motor thrusts relax exactly toward their clipped commands (first-order, time
     constant up or down), the resulting torque plus the load's gravity torque is held, omega
-    advances with RK4 of J w' = tau - w x J w, and q with the exponential map of the mean body
-    rate over the sub-step (second order, exactly unit norm).
+    advances with RK4 of J w' = tau - kdw w - w x J w (kdw: ``angular_damping``), and q with
+    the exponential map of the mean body rate over the sub-step (second order, exactly unit
+    norm).
     """
 
     def __init__(
@@ -291,10 +321,17 @@ class RigidBodyPlant(_PlantBase):
         self._lag_k: tuple[np.ndarray, np.ndarray] | None = None
         self.thrust = self.alloc.thrusts(self.hover, np.zeros((n, 3)))
         self.thrust = np.clip(self.thrust, 0.0, v.max_motor_thrust)
+        self.damping = bool(np.any(config.angular_damping))
+        self.damp_j = _col(config.angular_damping, n, 3) * self.J_inv
         # gyro low-pass and attitude delay line
         a = 2.0 * np.pi * config.gyro_cutoff_hz * self.h
         self.gyro_alpha = 1.0 - np.exp(-a) if config.gyro_cutoff_hz > 0 else 1.0
         self.gyro_state = self.omega.copy()
+        coef = gyro_filter(config, self.h)  # (checks the order)
+        self.biquad = coef if config.gyro_filter_order == 2 else None
+        if self.biquad is not None:  # its delay elements at the steady state of omega
+            _, _, _, a1, a2 = self.biquad
+            self.gyro_w = [self.omega / (1.0 + a1 + a2), self.omega / (1.0 + a1 + a2)]
         self._att: list[np.ndarray] = []
         self.applied = np.zeros((n, 3))  # actual motor torque at the end of the last period
 
@@ -316,7 +353,10 @@ class RigidBodyPlant(_PlantBase):
         return thrust + np.where(cmd > thrust, k_up, k_down) * (cmd - thrust)
 
     def _wdot(self, w: np.ndarray, tau_over_j: np.ndarray) -> np.ndarray:
-        # J w' = tau - w x J w for diagonal J: w'_x = tau_x/Jx + (Jy - Jz)/Jx w_y w_z, ...
+        # J w' = tau - kdw w - w x J w for diagonal J: w'_x = tau_x/Jx - kdw_x/Jx w_x
+        # + (Jy - Jz)/Jx w_y w_z, ...
+        if self.damping:
+            return tau_over_j - self.damp_j * w + self.gyro * rate_products(w)
         return tau_over_j + self.gyro * rate_products(w)
 
     # ---- sensors
@@ -326,7 +366,14 @@ class RigidBodyPlant(_PlantBase):
         gyro = self.omega
         if np.any(cfg.gyro_noise):
             gyro = gyro + _col(cfg.gyro_noise, n, 3) * self.rng.standard_normal((n, 3))
-        self.gyro_state = self.gyro_state + self.gyro_alpha * (gyro - self.gyro_state)
+        if self.biquad is None:
+            self.gyro_state = self.gyro_state + self.gyro_alpha * (gyro - self.gyro_state)
+        else:
+            b0, b1, b2, a1, a2 = self.biquad
+            w1, w2 = self.gyro_w
+            w0 = gyro - w1 * a1 - w2 * a2
+            self.gyro_state = w0 * b0 + w1 * b1 + w2 * b2
+            self.gyro_w = [w0, w1]
         q = self.q
         if np.any(cfg.att_noise):
             dv = _col(cfg.att_noise, n, 1) * self.rng.standard_normal((n, 3))
