@@ -26,7 +26,7 @@ from designer.signals import spectrum, total_variation
 from designer.sim import kernel
 from designer.sim import metrics as M
 from designer.sim.controllers import NAMES, RIVALS
-from designer.sim.cstep import CCoreController, design_law, flies, law_of
+from designer.sim.cstep import CCoreController, design_law, flies, law_of, needs_omega
 from designer.sim.feed import px4_feed
 from designer.sim.plants import PlantConfig, ideal_config
 from designer.sim.plots import write_figures
@@ -393,9 +393,10 @@ def run_simulation(
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)  # only once every argument is known good
     label = preset_label(plant, plant_overrides)
-    rivals = any(c in RIVALS for c in controllers)
+    # the rivals flown whose omega the rule gives (not those the design's law section sets)
+    rivals = [c for c in controllers if c in RIVALS and needs_omega(c, design)]
     law_rule = [c for c in controllers if law_tuned(design, c)]  # a user law's omega by the rule
-    tuned = rivals or bool(law_rule)
+    tuned = bool(rivals) or bool(law_rule)
     bars = bool(progress) and wanted()  # a bar per scenario over its flights, on a terminal
     setups: dict[str, TuningSetup] = {
         name: ideal_setup() if rival_tuning == "ideal" else judged_setup(cfg, sc)
@@ -406,7 +407,7 @@ def run_simulation(
             bar.start(f"tuning the rivals (equal-effort rule, {name})")
             if tuned:  # recorded with the preset tuned on, not its model type (gains.plant)
                 where = label if rival_tuning == "judged" else preset_label("euler")
-                gains = tune_rivals(design, setups[name]) if rivals else None
+                gains = only(tune_rivals(design, setups[name]), rivals) if rivals else None
                 for c in law_rule:
                     gains = merged_gains(gains, tune_user_law(design, c, setups[name]))
                 tuning[name] = replace(gains, plant=where)
@@ -460,6 +461,14 @@ def run_simulation(
     res = SimulationResults(design, cfg, seed, scs, runs, mets, tables, tuning, files, label)
     files.append(_write_json(out_dir / "results.json", res))
     return res
+
+
+def only(gains: RivalGains, names: list[str]) -> RivalGains:
+    """``gains`` of the controllers ``names`` alone (the record of the rivals a run flies with
+    the rule's omega; :func:`tune_rivals` tunes and caches all of them at once)."""
+    keep = lambda d: {c: v for c, v in d.items() if c in names}  # noqa: E731
+    return replace(gains, omega=keep(gains.omega), achieved_ise=keep(gains.achieved_ise),
+                   achieved_settling=keep(gains.achieved_settling))
 
 
 def own_gains(design: Design, controller: str) -> dict[str, list[float]]:
