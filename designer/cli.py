@@ -754,11 +754,14 @@ def cmd_log(args: argparse.Namespace) -> int:
             bad = True
     if bad:
         return EXIT_USAGE
-    if args.replay:
+    if args.replay or args.mission:
         from designer.flightlog.replay import command as replay_command
 
+        if args.replay and args.mission:
+            _err("--replay and --mission: choose one (the log's set-points or the mission's)")
+            return EXIT_USAGE
         return replay_command(logs, design, args.plant, args.controller,
-                              None if out is None else out, _err)
+                              None if out is None else out, _err, with_mission=args.mission)
     if args.table2:
         from designer.flightlog.table2 import command
 

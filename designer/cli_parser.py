@@ -213,7 +213,9 @@ def build_parser(handlers: Mapping[str, Callable[[argparse.Namespace], int]]
                        "tables on stdout, CSV/markdown/plots in --out, optional Monte-Carlo.")
     s.add_argument("design", nargs="?", help="design TOML (default: the built-in paper design)")
     s.add_argument("--scenario", action="append", metavar="NAME|FILE",
-                   help=f"{', '.join(SCENARIOS)} (a 20 s level hover) or a scenario TOML "
+                   help=f"{', '.join(SCENARIOS)} (a 20 s level hover), mission (the SIH "
+                   "flights' takeoff, hover, 5 m with +90 deg yaw and landing, through the PX4 "
+                   "feed, per phase in phases_mission.md) or a scenario TOML "
                    "(repeatable; default: the paper's stabilisation, tracking and load)")
     s.add_argument("--controllers", type=_controller_list, metavar="LIST",
                    help="comma-separated: ctsmbaadc,ctsmbaadc_ff,bssmc,bssmc_sign,tc,"
@@ -426,11 +428,16 @@ def build_parser(handlers: Mapping[str, Callable[[argparse.Namespace], int]]
                    "--design, the --plant preset, the PX4 feed through the generated module "
                    "layer) and print, per phase (takeoff, hover, move, landing), the attitude "
                    "error RMS and peak and the torque variation, flown beside simulated")
+    s.add_argument("--mission", action="store_true",
+                   help="fly the built-in mission scenario (designer simulate --scenario "
+                   "mission: takeoff, hover, 5 m with +90 deg yaw, land) on the --design and "
+                   "the --plant preset and print it per phase beside each log's phases")
     s.add_argument("--controller", default="ctsmbaadc", metavar="NAME",
-                   help="with --replay: the simulated controller (default ctsmbaadc; px4 for "
+                   help="with --replay or --mission: the simulated controller (default "
+                   "ctsmbaadc; px4 for "
                    "a log of PX4's stock controllers)")
     s.add_argument("--plant", choices=("rigid", "ideal-rigid", "sih"), default="sih",
-                   help="with --replay: the plant preset flown (default sih)")
+                   help="with --replay or --mission: the plant preset flown (default sih)")
     s.set_defaults(func=handlers["log"])
 
     s = fly.add_parser(sub)

@@ -22,21 +22,25 @@ import numpy as np
 from designer.attitude import attitude_error, euler_from_quaternion, quaternion_from_euler
 from designer.design import Design
 from designer.flightlog.metrics import (
+    GRID_HZ,
+    SMOOTH_S,
     Phases,
     attitude_series,
     complement,
+    detect_phases,
     flight_phases,
     intersect,
+    smooth,
 )
 from designer.flightlog.reading import FlightLog
 from designer.geometry import torque_authority
-from designer.signals import Interval, in_intervals, total_variation
+from designer.signals import Interval
 from designer.sim.kernel import simulate_compiled
+from designer.sim.mission import PHASES, MissionScenario, kinematics, mission, phase_metrics
 from designer.sim.plants import PlantConfig
 from designer.sim.run import plant_config
 from designer.sim.scenarios import Scenario
 
-PHASES = ("takeoff", "hover", "move", "landing")
 RATIO_LIMIT = 1.5  # issue 26's criterion: simulated within 1.5x of flown
 
 
@@ -123,40 +127,85 @@ def replay(log: FlightLog, design: Design, plant: PlantConfig, controller: str =
                                                         design.loop.rate_hz))
     res = simulate_compiled(design, rp.scenario, cfg, n=1, seed=seed, record=True,
                             controller=controller, rival_omega=rival_omega)
+    return rp, _record(res, design, rp.scenario.reference(design)[0], rp.t0)
+
+
+def _flown(log: FlightLog) -> tuple[object, np.ndarray, np.ndarray]:
+    """The log's attitude series, torque set-point times and torques (ValueError if none)."""
+    a = attitude_series(log)
+    tq = log.topic("vehicle_torque_setpoint")
+    if isinstance(a, str) or tq is None:
+        raise ValueError(f"{log.path}: {a if isinstance(a, str) else 'no torque set-point'}")
+    torque = np.stack([np.asarray(tq[f"xyz[{i}]"], float) for i in range(3)], axis=1)
+    return a, tq["t"], torque
+
+
+def simulated_mission(design: Design, plant: PlantConfig, controller: str = "ctsmbaadc",
+                      seed: int = 0, rival_omega: np.ndarray | None = None
+                      ) -> tuple[MissionScenario, dict]:
+    """The built-in mission flown (its wander and the plant's noise drawn with ``seed``):
+    (the scenario, its record with ``t``, ``err``, the normalised ``torque``)."""
+    sc = mission(seed)
+    res = simulate_compiled(design, sc, plant, n=1, seed=seed, record=True,
+                            controller=controller, rival_omega=rival_omega)
+    return sc, _record(res, design, sc.reference(design)[0], 0.0)
+
+
+def _record(res: object, design: Design, eta_d: np.ndarray, t0: float) -> dict:
     rec = res.extra["record"]
-    eta_d = rp.scenario.reference(design)[0]
-    q_true = quaternion_from_euler(rec["eta"][:, 0])
-    err = attitude_error(q_true, quaternion_from_euler(eta_d))
+    err = attitude_error(quaternion_from_euler(rec["eta"][:, 0]), quaternion_from_euler(eta_d))
     torque = rec["torque"][:, 0] / np.asarray(torque_authority(design.vehicle))
-    return rp, {"t": rp.t0 + res.extra["t"], "err": err, "torque": torque}
+    return {"t": t0 + res.extra["t"], "err": err, "torque": torque}
 
 
-def _phase_metrics(t: np.ndarray, err: np.ndarray, t_tq: np.ndarray, tq: np.ndarray,
-                   iv: list[Interval]) -> dict[str, np.ndarray] | None:
-    dur = sum(b - a for a, b in iv)
-    m = in_intervals(t, iv)
-    if dur <= 0 or m.sum() < 2:
-        return None
-    return {"err_rms": np.sqrt(np.mean(err[m] ** 2, axis=0)),
-            "err_max": np.abs(err[m]).max(axis=0),
-            "torque_tv": total_variation(t_tq, tq, iv) / dur, "seconds": np.array(dur)}
+def mission_phases(sc: MissionScenario) -> dict[str, list[Interval]]:
+    """The mission's takeoff, hovers, landing and move, found from its translation
+    (:func:`designer.sim.mission.kinematics`) by :func:`designer.flightlog.metrics.
+    detect_phases`, the rule of a flight's, over its airborne span."""
+    air = (sc.intervals("landed")[0][1], sc.intervals("landed")[-1][0])
+    kin = kinematics(sc, 1e-3)
+    g = np.arange(air[0], air[1], 1.0 / GRID_HZ)
+    n = int(round(SMOOTH_S * GRID_HZ))
+    z, vz, vxy, yaw_rate = (smooth(np.interp(g, kin["t"], kin[k]), n)
+                            for k in ("z", "vz", "vxy", "yaw_rate"))
+    to, hv, la = detect_phases(g, z, vz, vxy, yaw_rate)
+    ph = Phases(None, [air], [to] if to else [], hv, [la] if la else [], None, "", {})
+    return _phases(ph, air)
+
+
+def compare_mission(log: FlightLog, design: Design, plant: PlantConfig,
+                    controller: str = "ctsmbaadc", seed: int = 0,
+                    rival_omega: np.ndarray | None = None) -> list[dict]:
+    """Per phase: the log's beside the built-in mission's, simulated; the mission's phases
+    found by the rule the log's are (:func:`mission_phases`)."""
+    sc, sim = simulated_mission(design, plant, controller, seed, rival_omega)
+    sim_iv = mission_phases(sc)
+    ph = flight_phases(log)
+    if not ph.airborne:
+        raise ValueError(f"{log.path}: not airborne")
+    air = max(ph.airborne, key=lambda iv: iv[1] - iv[0])
+    flown_iv = _phases(ph, air)
+    a, t_tq, torque = _flown(log)
+    rows = []
+    for name in PHASES:
+        flown = phase_metrics(a.t, a.err, t_tq, torque, flown_iv.get(name, []))
+        simulated = phase_metrics(sim["t"], sim["err"], sim["t"], sim["torque"],
+                                  sim_iv.get(name, []))
+        if flown is not None and simulated is not None:
+            rows.append({"phase": name, "flown": flown, "simulated": simulated})
+    return rows
 
 
 def compare(log: FlightLog, design: Design, plant: PlantConfig, controller: str = "ctsmbaadc",
             seed: int = 0, rival_omega: np.ndarray | None = None) -> list[dict]:
     """Per phase: the flown and the simulated metrics (rows of dicts, phases with samples)."""
     rp, sim = replay(log, design, plant, controller, seed, rival_omega)
-    a = attitude_series(log)
-    tq = log.topic("vehicle_torque_setpoint")
-    if isinstance(a, str) or tq is None:
-        raise ValueError(f"{log.path}: {a if isinstance(a, str) else 'no torque set-point'}")
-    t_tq = tq["t"]
-    torque = np.stack([np.asarray(tq[f"xyz[{i}]"], float) for i in range(3)], axis=1)
+    a, t_tq, torque = _flown(log)
     rows = []
     for name in PHASES:
         iv = rp.phases.get(name, [])
-        flown = _phase_metrics(a.t, a.err, t_tq, torque, iv)
-        simulated = _phase_metrics(sim["t"], sim["err"], sim["t"], sim["torque"], iv)
+        flown = phase_metrics(a.t, a.err, t_tq, torque, iv)
+        simulated = phase_metrics(sim["t"], sim["err"], sim["t"], sim["torque"], iv)
         if flown is None or simulated is None:
             continue
         rows.append({"phase": name, "flown": flown, "simulated": simulated})
@@ -191,28 +240,36 @@ def markdown(rows: list[dict], title: str) -> str:
 
 
 def command(logs: list[FlightLog], design: Design | None, plant: str, controller: str,
-            out: Path | None, err: Callable[[str], None]) -> int:
-    """``designer log --replay``: each log's set-points flown again, compared per phase;
-    the exit status (2: no design, or a log that cannot be replayed)."""
+            out: Path | None, err: Callable[[str], None], with_mission: bool = False) -> int:
+    """``designer log --replay`` (each log's set-points flown again) or ``--mission`` (the
+    built-in mission flown), compared per phase with each log; the exit status (2: no
+    design, or a log that cannot be compared)."""
+    flag = "--mission" if with_mission else "--replay"
     if design is None:
-        err("--replay needs --design (the design the logs flew)")
+        err(f"{flag} needs --design (the design the logs flew)")
         return 2
     text = []
     for log in logs:
         try:
-            rows = compare(log, design, plant_config(plant), controller)
+            if with_mission:
+                rows = compare_mission(log, design, plant_config(plant), controller)
+            else:
+                rows = compare(log, design, plant_config(plant), controller)
         except (KeyError, ValueError) as exc:
-            err(f"{log.path}: cannot replay: {str(exc).strip(chr(39))}")
+            err(f"{log.path}: cannot {'compare' if with_mission else 'replay'}: "
+                f"{str(exc).strip(chr(39))}")
             return 2
-        text.append(markdown(rows, f"{log.name}: flown and replayed ({controller}, {plant} "
+        what = "the mission scenario flown" if with_mission else "replayed"
+        text.append(markdown(rows, f"{log.name}: flown and {what} ({controller}, {plant} "
                              "plant preset, PX4 feed)"))
     print("\n".join(text), end="")
     if out is not None:
         try:
             out.mkdir(parents=True, exist_ok=True)
-            (out / "replay.md").write_text("\n".join(text), encoding="utf-8")
+            name = "mission.md" if with_mission else "replay.md"
+            (out / name).write_text("\n".join(text), encoding="utf-8")
         except OSError as exc:
             err(f"--out {out}: cannot write ({exc.strerror or exc})")
             return 2
-        err(f"wrote {out / 'replay.md'}")
+        err(f"wrote {out / name}")
     return 0

@@ -222,7 +222,7 @@ def _motor_cmd(hover, u0, u1, u2, b0, b1, b2, b3, tmax):
 
 @njit(cache=True, fastmath=False, error_model="numpy", nogil=True)
 def _run_block(k0, k1, off, B, Binv, pconst, iconst, tmax, ref, qref, ext, tk, flags, cfn,
-               lay, lu, tsu, spk, auth, band, P, GS, ATT, UP, AP, ACC, MR, BAD, SC, CTX, INR,
+               lay, lu, tsu, spk, lnd, auth, band, P, GS, ATT, UP, AP, ACC, MR, BAD, SC, CTX, INR,
                INI, INU, UN, OUTR, STAT, noise, rec, record):
     """Advance the group's flights over samples k0 .. k1-1 (see the module docstring).
 
@@ -233,8 +233,10 @@ def _run_block(k0, k1, off, B, Binv, pconst, iconst, tmax, ref, qref, ext, tk, f
     written per loop); (C) the series-range check and the applied-torque metrics.  ``off`` is
     the group's first flight in ``noise`` and ``rec``.  With the PX4 feed (``iconst[9]``) the
     step is the core's module layer, given the sample's uORB fields (:mod:`designer.sim.feed`:
-    offsets ``lu``, timestamps ``tsu``, the set-point's sample ``spk``, the allocator's
-    unallocated torque ``UN`` of the previous sample in units of ``auth``).
+    offsets ``lu``, timestamps ``tsu``, the set-point's sample ``spk``, ``landed`` ``lnd``,
+    the allocator's unallocated torque ``UN`` of the previous sample in units of ``auth``);
+    on a landed sample the vehicle rests on the ground: level, its heading kept, its body
+    rates zero after the plant's sub-steps.
     """
     n = P.shape[1]
     h, hs, galpha, tmax_motor = pconst[0], pconst[1], pconst[2], pconst[3]
@@ -295,7 +297,7 @@ def _run_block(k0, k1, off, B, Binv, pconst, iconst, tmax, ref, qref, ext, tk, f
                 INR[i, lu[7]] = ref[ks, 5]
                 for a in range(3):
                     INR[i, lu[8] + a] = UN[i, a]
-                INI[i, lu[9]] = 0
+                INI[i, lu[9]] = lnd[k]
             else:
                 for c4 in range(4):
                     INR[i, lay[2] + c4] = qref[k, c4]
@@ -396,6 +398,14 @@ def _run_block(k0, k1, off, B, Binv, pconst, iconst, tmax, ref, qref, ext, tk, f
             else:
                 _substep(P, _CMD, False, hs, x0, x1, x2)
         _end_sample(P, alloc)
+        if px4 and lnd[k] != 0:  # on the ground: at rest and level, the heading kept
+            for i in range(n):
+                qw, qz = P[_Q, i], P[_Q + 3, i]
+                yaw = math.atan2(2.0 * (qw * qz + P[_Q + 1, i] * P[_Q + 2, i]),
+                                 1.0 - 2.0 * (P[_Q + 2, i] ** 2 + qz * qz))
+                P[_Q, i], P[_Q + 1, i] = math.cos(0.5 * yaw), 0.0
+                P[_Q + 2, i], P[_Q + 3, i] = 0.0, math.sin(0.5 * yaw)
+                P[_W, i], P[_W + 1, i], P[_W + 2, i] = 0.0, 0.0, 0.0
         # ---------------------------------------------------------------- (C) per flight
         for i in range(n):
             if BAD[i]:
@@ -612,6 +622,10 @@ def simulate_compiled(
     cstep = CStep.of(design, precision, controller,
                      None if omega is None else omega.reshape(-1, 3)[0])
     px4 = px4_feed(cfg.feed)
+    landed = scenario.landed(design)
+    if landed is not None and not px4:
+        raise ValueError(f"{scenario.name}: its landed phases need the PX4 feed (the module "
+                         "layer's landed input)")
     qref = np.ascontiguousarray(quaternion_from_euler(eta_d))
     tmax = np.array(v.torque_max, dtype=float)  # the time-saturated metric's threshold
     pconst = np.array([h, hs, galpha, v.max_motor_thrust, *fcoef], dtype=float)
@@ -642,11 +656,15 @@ def simulate_compiled(
         CTX, INR, INI, INU = layer.buffers(n, omega if per_flight else None)
         OUTR, cfn, lu = cstep.outputs(n), layer.address, layer.layout_vector()
         tsu, spk = timeline(design, K, cfg.dt_jitter_us, cfg.setpoint_rate_hz, seed)
+        lnd = np.zeros(K, dtype=np.int32)
+        if landed is not None:
+            lnd[:] = landed[:K]
     else:
         CTX, INR, INI, OUTR = cstep.buffers(n, omega if per_flight else None)
         INU, cfn, lu = np.zeros((n, 1), dtype=np.uint64), cstep.address, \
             np.zeros(len(FEED_KEYS), dtype=np.int64)
         tsu, spk = np.zeros(1, dtype=np.uint64), np.zeros(1, dtype=np.int64)
+        lnd = np.zeros(1, dtype=np.int32)
     # ---- flight groups, one per thread: the (rows, flights) arrays are copied per group so
     # that each is contiguous; the per-flight arrays are views (results land in them)
     # the calling thread runs group 0 and then draws the next noise block for all flights:
@@ -678,7 +696,7 @@ def simulate_compiled(
 
     rec_all = np.zeros((K if record else 0, n, _REC_CIN + 7))
     consts = (alloc.B, alloc.B_inv, pconst, iconst, tmax, ref, qref, ext, t, flags, cfn, lay,
-              lu, tsu, spk, auth)
+              lu, tsu, spk, lnd, auth)
 
     def run(g: tuple, k0: int, k1: int, noise: np.ndarray, rec: np.ndarray) -> None:
         off, p, *state = g

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from designer.attitude import attitude_error, quaternion_from_euler
 from designer.design import AXES, Design
 from designer.geometry import px4_mix, quad_x, torque_authority
 from designer.progress import Steps, steps, wanted
@@ -28,6 +29,8 @@ from designer.sim import metrics as M
 from designer.sim.controllers import NAMES, RIVALS
 from designer.sim.cstep import CCoreController, design_law, flies, law_of, needs_omega
 from designer.sim.feed import px4_feed
+from designer.sim.mission import PHASES as MISSION_PHASES
+from designer.sim.mission import MissionScenario, mission, phase_metrics
 from designer.sim.plants import PlantConfig, ideal_config
 from designer.sim.plots import write_figures
 from designer.sim.rival_tuning import (
@@ -78,13 +81,15 @@ class SimulationResults:
 
 
 # PX4's SIH quad (src/modules/simulation/simulator_sih, PX4 02e73e3b): first-order motors of
-# SIH_T_TAU = 0.05 s both ways, thrust linear in the command; gyro noise 0.14 / 0.07 / 0.03
-# rad/s per axis (sih.cpp, armed) through PX4's IMU_GYRO_CUTOFF 40 Hz; the estimate one
-# sample late.  Not modelled: SIH_KDW's angular
-# damping (0.025 N m s: a 1.2 s time constant on yaw, slow against the loop) and the
-# accelerometer/EKF path.  The vehicle (mass, inertia, 5 N motors, 0.2 m arms) is the design's.
+# SIH_T_TAU = 0.05 s both ways, thrust linear in the command; SIH_KDW's angular damping,
+# -0.025 N m s/rad x omega on every axis (sih.cpp's "first order angular damper"); gyro noise
+# 0.14 / 0.07 / 0.03 rad/s per axis (sih.cpp, armed) through PX4's gyro low-pass, the
+# second-order LowPassFilter2p at IMU_GYRO_CUTOFF 40 Hz on the gyro's samples; the estimate
+# one sample late.  Not modelled: the accelerometer/EKF path.  The vehicle (mass, inertia,
+# 5 N motors, 0.2 m arms) is the design's.
 SIH_PLANT = PlantConfig(motor_tau_up=0.05, motor_tau_down=0.05, gyro_noise=(0.14, 0.07, 0.03),
-                        gyro_cutoff_hz=40.0, att_noise=0.0002, att_delay=1)
+                        gyro_cutoff_hz=40.0, gyro_filter_order=2, angular_damping=0.025,
+                        att_noise=0.0002, att_delay=1)
 PLANTS = ("rigid", "euler", "ideal-rigid", "sih")
 
 
@@ -299,6 +304,12 @@ def divergence(res: SimResult, where: str) -> str:
     return f"{where}: the flight diverged at t = {tr.t[k]:.3g} s ({what}){tail}"
 
 
+def scenario_named(name_or_path: str) -> Scenario:
+    """:func:`designer.sim.scenarios.get_scenario`, and ``"mission"``
+    (:func:`designer.sim.mission.mission`)."""
+    return mission() if name_or_path == "mission" else get_scenario(name_or_path)
+
+
 def resolve_arguments(
     design: Design,
     scenarios: list[str] | None,
@@ -328,8 +339,13 @@ def resolve_arguments(
                          f"(not {plant if cfg.kind != 'rigid' else 'the numpy backend'})")
     scs: dict[str, Scenario] = {}
     for s in scenarios:
-        sc = get_scenario(s)
+        sc = scenario_named(s)
         validate_scenario(sc, design, len(controllers), s)
+        if sc.plant_overrides() and (backend != "compiled" or cfg.kind != "rigid"):
+            raise ValueError(f"scenario {s}: it flies through the PX4 feed (landed phases, the "
+                             "module layer), on the compiled rigid plant only: --backend "
+                             f"compiled with a rigid plant (not "
+                             f"{plant if cfg.kind != 'rigid' else 'the numpy backend'})")
         if sc.name in scs:
             raise ScenarioError(f"{s}: scenario.name = {sc.name!r} is given twice; each scenario "
                                 "names its output files, so the names must differ")
@@ -439,6 +455,9 @@ def run_simulation(
         tables[name] = M.table2_rows({c: {k: np.array(v) for k, v in m.items()}
                                       for c, m in mets[name].items()},
                                      paper=name == PAPER_SCENARIO)
+        if isinstance(sc, MissionScenario):
+            files.append(_write_phases(out_dir / f"phases_{name}.md", sc, runs[name], design,
+                                       f"{name} ({label}, seed {seed})"))
         md = out_dir / f"table2_{name}.md"
         md.write_text(M.table2_markdown(tables[name], f"{name} ({label}, seed {seed})"),
                       encoding="utf-8")
@@ -469,6 +488,34 @@ def only(gains: RivalGains, names: list[str]) -> RivalGains:
     keep = lambda d: {c: v for c, v in d.items() if c in names}  # noqa: E731
     return replace(gains, omega=keep(gains.omega), achieved_ise=keep(gains.achieved_ise),
                    achieved_settling=keep(gains.achieved_settling))
+
+
+def _write_phases(path: Path, sc: MissionScenario, runs: dict[str, SimResult],
+                  design: Design, title: str) -> Path:
+    """The mission's per-phase table: attitude-error RMS and peak, torque variation."""
+    eta_d = sc.reference(design)[0]
+    auth = np.asarray(torque_authority(design.vehicle))
+    out = [f"# Mission per phase: {title}", "",
+           "Attitude error against the set-point, RMS and peak per axis (roll / pitch / yaw, "
+           "deg); the torque's variation per second in PX4's normalised units (`designer log "
+           "--mission` puts a flight's beside it).", "",
+           "| controller | phase | s | err RMS [deg] | err max [deg] | torque TV [/s] |",
+           "|---|---|---|---|---|---|"]
+    for c, res in runs.items():
+        rec = res.extra["record"]
+        err = attitude_error(quaternion_from_euler(rec["eta"][:, 0]),
+                             quaternion_from_euler(eta_d))
+        t, tq = res.extra["t"], rec["torque"][:, 0] / auth
+        for name in MISSION_PHASES:
+            m = phase_metrics(t, err, t, tq, sc.intervals(name))
+            if m is None:
+                continue
+            out.append(f"| {c} | {name} | {float(m['seconds']):.1f} | "
+                       + " | ".join(" / ".join(f"{v:.3g}" for v in x) for x in
+                                    (np.degrees(m["err_rms"]), np.degrees(m["err_max"]),
+                                     m["torque_tv"])) + " |")
+    path.write_text("\n".join(out) + "\n", encoding="utf-8")
+    return path
 
 
 def own_gains(design: Design, controller: str) -> dict[str, list[float]]:

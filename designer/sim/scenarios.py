@@ -118,6 +118,14 @@ class Scenario:
     def window(self) -> tuple[float, float]:
         return self.metric_window if self.metric_window is not None else (0.0, self.duration)
 
+    def landed(self, design: Design) -> np.ndarray | None:
+        """(K,) bool: the samples on the ground (None: airborne throughout)."""
+        return None
+
+    def plant_overrides(self) -> dict[str, object]:
+        """PlantConfig fields the scenario needs (the mission: the PX4 feed and its rate)."""
+        return {}
+
     def times(self, design: Design) -> np.ndarray:
         """Sample times 0, h, ..., < duration (K,)."""
         k = int(round(self.duration * design.loop.rate_hz))

@@ -77,7 +77,11 @@ class SimResult:
 
 
 def effective_config(scenario: Scenario, config: PlantConfig) -> PlantConfig:
-    """The scenario's load applies unless the plant config already sets a load mass."""
+    """The scenario's load applies unless the plant config already sets a load mass; the
+    fields the scenario needs (:meth:`Scenario.plant_overrides`) apply."""
+    over = scenario.plant_overrides()
+    if over:
+        config = replace(config, **over)
     if scenario.load is not None and not np.any(config.load_mass):
         return replace(config, load_mass=scenario.load.mass, load_position=scenario.load.position)
     return config
