@@ -199,16 +199,17 @@ def test_the_sih_preset_predicts_the_paper_design_s_yaw_cycle():
 
 
 def _paper_in_sih(tau: float):  # noqa: ANN202
-    """The paper's vehicle and gains at SIH's 250 Hz on the sih preset with tau motors."""
+    """The paper's vehicle and gains at SIH's 250 Hz on the sih preset with tau motors and,
+    as those flights set it (docs/sih_vehicle.md), SIH_KDW 0."""
     return (with_section(D, "loop", rate_hz=250.0),
-            plant_config("sih", motor_tau_up=tau, motor_tau_down=tau))
+            plant_config("sih", motor_tau_up=tau, motor_tau_down=tau, angular_damping=0.0))
 
 
 def test_sih_noise_quenches_the_20ms_cycle_into_the_flown_hump():
     """Must-show: the paper's vehicle with SIH's gyro noise at 250 Hz and 20 ms motors: no
     cycle survives the noise (the noise-free one is at 8.6-9.7 Hz), and the noise-driven
-    oscillation is within 15 % of the flown 6.1-7.0 Hz hump on every axis (measured 6.14 /
-    5.50 / 6.24 Hz); the simulator with the same noise agrees over three seeds (its torque
+    oscillation is within 15 % of the flown 6.1-7.0 Hz hump on every axis (measured 6.24 /
+    5.68 / 6.44 Hz; 6.14 / 5.50 / 6.24 with the preset's former first-order gyro filter); the simulator with the same noise agrees over three seeds (its torque
     spectrum's highest bin, mean over the seeds, within 15 %; amplitude 0.5-2x)."""
     d, plant = _paper_in_sih(0.02)
     assert plant.gyro_noise == SIH_GYRO_NOISE
@@ -285,13 +286,14 @@ def test_fail_pass_and_the_floor():
 def test_noise_driven_resonances():
     """The tune of docs/tune_sih (its SIH flight oscillates in roll at 3.33 Hz, docs/px4.md)
     on the sih preset: its noise-free 3.1 Hz cycle (0.05 deg) is quenched into a noise-driven
-    roll resonance of 0.24 deg at 3.3 Hz: WARN; on the default rigid plant (0.007 rad/s)
+    roll resonance of 0.24 deg at 3.4 Hz (3.38; 3.28 with the first-order gyro filter the
+    preset had before issue 26): WARN; on the default rigid plant (0.007 rad/s)
     the paper design's 9-10 Hz cycle becomes a resonance at 8-11 Hz (simulated: no detector
     peak, the spectrum's highest bins there), every axis reported."""
     tuned = load_design(DOCS / "tune_sih" / "tuned.toml")
     assert [p.kind for p in predict(tuned)] == ["cycle"] * 3
     r = check_limit_cycle(tuned, plant_config("sih"))
-    assert r.verdict is Verdict.WARN and "roll noise-driven 3.28 Hz" in r.fix, r.fix
+    assert r.verdict is Verdict.WARN and "roll noise-driven 3.38 Hz" in r.fix, r.fix
     nums = cycle_numbers(D, plant_config("rigid"))
     assert [p.kind for p in predict(D, plant_config("rigid"))] == ["noise"] * 3
     assert all(8.0 <= n[0] <= 11.0 for n in nums), nums

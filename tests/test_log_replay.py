@@ -37,13 +37,17 @@ def test_the_scenario_is_the_logs_setpoints(flight) -> None:
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
-def test_roll_and_pitch_errors_are_the_flights(flight, seed: int) -> None:
-    """What docs/simulation.md claims of the replay: roll and pitch error RMS within 1.5x of
-    the flight's in every phase (yaw and the torque variation are not: stated there)."""
+def test_roll_and_pitch_errors_and_torque_variation_are_the_flights(flight, seed: int) -> None:
+    """What docs/simulation.md claims of the replay: roll and pitch error RMS and torque
+    variation within 1.5x of the flight's in every phase (the TV at 0.87-1.04x since the
+    preset's gyro low-pass is PX4's second-order one; 1.7-1.8x with the first-order one; yaw
+    is not matched: stated there)."""
     log, design = flight
     rows = compare(log, design, SIH_PLANT, seed=seed)
     assert [r["phase"] for r in rows] == list(PHASES)
     ok = within(rows, "err_rms")
+    assert ok[:, :2].all(), ok
+    ok = within(rows, "torque_tv")
     assert ok[:, :2].all(), ok
 
 

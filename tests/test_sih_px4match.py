@@ -10,7 +10,9 @@ simulated PX4 cascade of the same run (same noise draws), at each of the noise s
   (measured 0.95-1.27x at seeds 0-2, 0.95-1.82x over seeds 0-4: below the cascade's at seeds 0
   and 1 only, so not claimed below it), yaw torque total variation within 2x, motor-command
   variation within 1.3x, no oscillation above 1 Hz (issue 11's SIH targets, yaw RMS excepted);
-* the paper's 117 g load scenario: ISE below the cascade's on every axis;
+* the paper's 117 g load scenario: roll and pitch ISE below the cascade's (yaw is not: on the
+  preset with SIH_KDW's damping, issue 26, the cascade's yaw ISE drops 1.43 -> 0.46 rad^2 s
+  while the observer cancels the damping as a disturbance, 0.63 -> 0.66: 1.43x the cascade's);
 * a yaw torque step of 15 % of the yaw authority: yaw ISE below half the cascade's; of 50 %:
   the same as the cascade's within 5 % (the slow yaw observer, L 0.01, learns a large step as
   fast as PX4's yaw-rate integrator, measured 0.99-1.02x).
@@ -59,10 +61,11 @@ def test_sih_hover_meets_the_smoothness_targets_at_the_cascades_accuracy(tmp_pat
 
 
 @pytest.mark.parametrize("seed", SEEDS)
-def test_the_load_scenario_ise_is_below_the_cascades_on_every_axis(tmp_path, seed):
+def test_the_load_scenario_roll_and_pitch_ise_is_below_the_cascades(tmp_path, seed):
     m = _fly("load", tmp_path, seed).metrics["load"]
     print("ISE", m["ctsmbaadc"]["ise"], m["px4"]["ise"])
-    assert all(a < b for a, b in zip(m["ctsmbaadc"]["ise"], m["px4"]["ise"], strict=True))
+    assert all(a < b for a, b in zip(m["ctsmbaadc"]["ise"][:2], m["px4"]["ise"][:2],
+                                     strict=True))
 
 
 @pytest.mark.parametrize("seed", SEEDS)

@@ -4,12 +4,14 @@ The model.  One axis of the discrete law (one step per sample, at the design's l
 the plant presets carry no loop rate of their own; the simulator flies that one) in loop with
 one axis of the plant, linear but for the law's and the observer's fractional powers:
 
-* plant: J_p theta'' = torque (J_p the plant's inertia: the design's x inertia_scale, plus a
-  point load's), the applied torque through a first-order motor lag (the mean of the plant's
-  motor_tau_up and _down; none without allocation) and held over the sample (exact ZOH);
-* sensors: the gyro plus white noise (gyro_noise per sample) through the first-order low-pass
-  of gyro_cutoff_hz, the attitude plus att_noise att_delay samples late (the Euler plant: both
-  late, no low-pass, no motors);
+* plant: J_p theta'' = torque - kdw theta' (J_p the plant's inertia: the design's x
+  inertia_scale, plus a point load's; kdw its angular_damping), the applied torque through a
+  first-order motor lag (the mean of the plant's motor_tau_up and _down; none without
+  allocation) and held over the sample (exact ZOH);
+* sensors: the gyro plus white noise (gyro_noise per sample) through the plant's low-pass of
+  gyro_cutoff_hz (first order, or PX4's biquad with gyro_filter_order 2: the simulator's,
+  :func:`designer.sim.plants.gyro_filter`), the attitude plus att_noise att_delay samples late
+  (the Euler plant: both late, no low-pass, no motors);
 * law (docs/derivation.md): u = J (-k1 sig^a1(e) - k2 sig^a2(r) - gamma1 - k_dd r'_f), sig with
   controller.linear_zone, r from the gyro or the observer (rate_source), the D term's
   low-passed derivative, the output low-pass torque_cutoff;
@@ -86,7 +88,7 @@ from designer.law import (
     rate_d_terms,
     rate_from_observer,
 )
-from designer.sim.plants import PlantConfig
+from designer.sim.plants import PlantConfig, filter_noise_gain, gyro_filter
 
 NAME = "Limit cycle"
 FLOOR_TORQUE_FRACTION = 0.001  # of torque_max: below, with the attitude, not reported
@@ -243,7 +245,7 @@ class Axis:
     J: float  # the law's inertia
     Jp: float  # the plant's
     tau: float  # motor lag (0: none)
-    alpha_g: float  # gyro low-pass gain per sample (1: none)
+    alpha_g: float  # first-order gyro low-pass gain per sample (1: none)
     delay: int
     euler: bool  # the Euler plant: the rate delayed too, no low-pass
     law_e: Odd
@@ -257,6 +259,10 @@ class Axis:
     sigma_g: float  # gyro noise per sample (rad/s)
     sigma_a: float  # attitude noise (rad)
     torque_max: float
+    kdw: float = 0.0  # the plant's angular damping (N m s)
+    # the gyro's biquad (b0, b1, b2, a1, a2), Direct Form II (gyro_filter_order 2; then
+    # alpha_g is 1), None: first order
+    biquad: tuple[float, float, float, float, float] | None = None
 
 
 def _mean(x: object) -> float:
@@ -287,6 +293,12 @@ def axes_of(design: Design, plant: PlantConfig | None = None) -> list[Axis]:
                                                           + _mean(cfg.motor_tau_down))
     ag = 1.0 if euler or cfg.gyro_cutoff_hz <= 0 else 1.0 - math.exp(
         -2.0 * math.pi * cfg.gyro_cutoff_hz * h)
+    bq = None
+    if not euler and cfg.gyro_filter_order == 2:
+        ag, bq = 1.0, gyro_filter(cfg, h)
+        if bq == (1.0, 0.0, 0.0, 0.0, 0.0):  # disabled, as PX4's
+            bq = None
+    kdw = np.zeros(3) if euler else _per_axis(cfg.angular_damping)
     scale = _per_axis(cfg.inertia_scale)
     pos = _per_axis(cfg.load_position)
     m = _mean(cfg.load_mass)
@@ -303,7 +315,8 @@ def axes_of(design: Design, plant: PlantConfig | None = None) -> list[Axis]:
         out.append(Axis(h, v.inertia[i], v.inertia[i] * scale[i] + load[i], tau, ag,
                         max(int(cfg.att_delay), 0), euler, Odd(c.k1[i], c.alpha1, eps_e),
                         Odd(c.k2[i], c.alpha2, eps_r), rd[i][0], rd[i][1], tau_f[i], tau_m,
-                        ro[i], obs, float(noise_g[i]), noise_a, v.torque_max[i]))
+                        ro[i], obs, float(noise_g[i]), noise_a, v.torque_max[i],
+                        float(kdw[i]), bq))
     return out
 
 
@@ -325,6 +338,8 @@ def state_space(ax: Axis, gains: tuple[float, ...] | None
     names += [f"b{j}" for j in range(1, ax.delay + 1)]
     if ax.euler:
         names += [f"v{j}" for j in range(1, ax.delay + 1)]
+    elif ax.biquad is not None:
+        names += ["gw1", "gw2"]
     elif ax.alpha_g < 1.0:
         names.append("gp")
     if ax.kdd > 0:
@@ -349,6 +364,10 @@ def state_space(ax: Axis, gains: tuple[float, ...] | None
     rate_now = vec(om=1.0, ng=1.0)
     if ax.euler:
         y = vec(**{f"v{ax.delay}": 1.0}) if ax.delay else rate_now
+    elif ax.biquad is not None:
+        b0, b1, b2, a1, a2 = ax.biquad
+        w0 = rate_now - vec(gw1=a1, gw2=a2)
+        y = b0 * w0 + vec(gw1=b1, gw2=b2)
     elif "gp" in ix:
         y = vec(gp=1.0 - ax.alpha_g) + ax.alpha_g * rate_now
     else:
@@ -373,7 +392,7 @@ def state_space(ax: Axis, gains: tuple[float, ...] | None
         nxt["um"] = u_obs
     # the plant over one sample, the applied torque held (exact)
     k = 3 if ax.tau > 0 else 2
-    E = _plant_step(ax.Jp, ax.tau, ax.h)
+    E = _plant_step(ax.Jp, ax.tau, ax.h, ax.kdw)
     pl = names[:k]
     for row, s in enumerate(pl):
         nxt[s] = sum(E[row, j] * vec(**{pl[j]: 1.0}) for j in range(k)) + E[row, k] * u
@@ -383,6 +402,8 @@ def state_space(ax: Axis, gains: tuple[float, ...] | None
             nxt[f"v{j}"] = rate_now if j == 1 else vec(**{f"v{j - 1}": 1.0})
     if "gp" in ix:
         nxt["gp"] = y
+    if "gw1" in ix:
+        nxt["gw1"], nxt["gw2"] = w0, vec(gw1=1.0)
     if "rf" in ix:
         b = ax.h / (ax.h + ax.tau_d)
         nxt["rf"] = vec(rf=1.0) + b * (r - vec(rf=1.0))
@@ -398,12 +419,14 @@ def state_space(ax: Axis, gains: tuple[float, ...] | None
 
 
 @lru_cache(maxsize=64)
-def _plant_step(Jp: float, tau: float, h: float) -> np.ndarray:
-    """exp(h [[A, B], [0, 0]]) of theta' = omega, Jp omega' = torque (the motor's first-order
-    lag of tau in between when tau > 0): the zero-order-hold step, state then input column."""
+def _plant_step(Jp: float, tau: float, h: float, kdw: float = 0.0) -> np.ndarray:
+    """exp(h [[A, B], [0, 0]]) of theta' = omega, Jp omega' = torque - kdw omega (the motor's
+    first-order lag of tau in between when tau > 0): the zero-order-hold step, state then
+    input column."""
     k = 3 if tau > 0 else 2
     Ac = np.zeros((k + 1, k + 1))
     Ac[0, 1] = 1.0
+    Ac[1, 1] = -kdw / Jp
     if tau > 0:
         Ac[1, 2], Ac[2, 2], Ac[2, 3] = 1.0 / Jp, -1.0 / tau, 1.0 / tau
     else:
@@ -589,6 +612,14 @@ def _noise_response(ax: Axis, gains: tuple[float, ...], f: np.ndarray) -> np.nda
     return psd
 
 
+def gyro_noise_gain(ax: Axis) -> float:
+    """The standard deviation of unit white noise through the gyro's low-pass: sqrt(a / (2 -
+    a)) for the first-order one, :func:`designer.sim.plants.filter_noise_gain` of the biquad."""
+    if ax.biquad is None:
+        return math.sqrt(ax.alpha_g / (2.0 - ax.alpha_g))
+    return filter_noise_gain(ax.biquad)
+
+
 def dither(ax: Axis) -> tuple[float, float, float]:
     """The sensor noise as it reaches each nonlinearity with the loop open at the torque (the
     attitude noise at e, the low-passed gyro noise at r or the observer's rate, and at the
@@ -596,8 +627,7 @@ def dither(ax: Axis) -> tuple[float, float, float]:
     (:func:`_through_noise` adds the loop's slow wander)."""
     if ax.sigma_g <= 0 and ax.sigma_a <= 0:
         return 0.0, 0.0, 0.0
-    a = ax.alpha_g
-    sy = ax.sigma_g * math.sqrt(a / (2.0 - a))
+    sy = ax.sigma_g * gyro_noise_gain(ax)
     if not ax.rate_obs:
         return ax.sigma_a, sy, sy
     f = np.linspace(0.5 * WELCH_DF, 0.5 / ax.h, 2000)
@@ -760,7 +790,10 @@ def _rule(design: Design, plant: PlantConfig | None) -> str:
     ax, noise = axes_of(design, cfg)[0], _per_axis(cfg.gyro_noise)
     words = [f"{1.0 / design.dt:g} Hz", f"motors {ax.tau * 1e3:g} ms" if ax.tau > 0 else
              "no motor lag", "" if ax.euler else f"gyro low-pass {cfg.gyro_cutoff_hz:g} Hz"
-             if ax.alpha_g < 1 else "no gyro low-pass", f"attitude {ax.delay} sample(s) late",
+             + (" (PX4's 2nd order)" if ax.biquad is not None else "")
+             if ax.alpha_g < 1 or ax.biquad is not None else "no gyro low-pass",
+             f"attitude {ax.delay} sample(s) late",
+             f"angular damping {ax.kdw:g} N m s" if ax.kdw > 0 else "",
              "gyro noise " + "/".join(f"{x:g}" for x in noise) + " rad/s"
              if np.any(noise > 0) or _mean(cfg.att_noise) > 0 else "no noise"]
     return (f"harmonic balance of the discrete law (sig^alpha describing functions, linear "

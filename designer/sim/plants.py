@@ -17,6 +17,7 @@ order, so the same seed gives identical numbers.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -109,6 +110,23 @@ def gyro_filter(cfg: PlantConfig, h: float) -> tuple[float, float, float, float,
     b0 = w * w / c
     return float(b0), float(2.0 * b0), float(b0), float(2.0 * (w * w - 1.0) / c), \
         float((1.0 - r2 * w + w * w) / c)
+
+
+def filter_noise_gain(coef: tuple[float, float, float, float, float]) -> float:
+    """The standard deviation of unit white noise through the (stable) filter of
+    :func:`gyro_filter`'s coefficients: the root of the sum of its impulse response's
+    squares."""
+    b0, b1, b2, a1, a2 = coef
+    w1 = w2 = total = 0.0
+    x = 1.0
+    for _ in range(100000):
+        w0 = x - a1 * w1 - a2 * w2
+        y = b0 * w0 + b1 * w1 + b2 * w2
+        total += y * y
+        w1, w2, x = w0, w1, 0.0
+        if abs(w1) + abs(w2) < 1e-18:
+            break
+    return math.sqrt(total)
 
 
 def _col(x: float | np.ndarray, n: int, k: int) -> np.ndarray:
