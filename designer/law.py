@@ -140,6 +140,8 @@ DERIVED = Layout(
         ("dt_min", 1, ""),
         ("dt_max", 1, ""),
         ("att_gap_bound", 1, "ATT_GAP_BOUND: |att_gap_i| beyond it is EINCONSISTENT (rad)"),
+        ("torque_authority_inv", 3, "1 / torque_authority: torque_norm by a product (no "
+                                    "divide per step)"),
     )
 )
 
@@ -184,6 +186,7 @@ def derive(B: Any, p: dict[str, list[Any]]) -> dict[str, list[Any]]:
         "dt_min": p["dt_min"],
         "dt_max": p["dt_max"],
         "att_gap_bound": [B.const(ATT_GAP_BOUND)],
+        "torque_authority_inv": [1 / x for x in p["torque_authority"]],
     }
 
 
@@ -306,13 +309,13 @@ def reaching_update(B: Any, un: Any, c: Any, h: Any, nu: Any, mu: Any, implicit:
 
     explicit: u_n + h u_n'(u_n, s).
     implicit: (1 + h mu) u_n+ = u_n - h K sigma, K = nu + mu |u_n|, sigma in Sgn(u_n+ + c);
-    its solution is sigma = clamp((u_n + (1 + h mu) c) / (h K), -1, 1).
+    its solution is sigma = clamp((u_n + (1 + h mu) c) / (h K), -1, 1), so that
+    h K sigma = clamp(u_n + (1 + h mu) c, -h K, h K) (h K > 0: nu > 0), computed so: no divide.
     """
     if not implicit:
         return un + h * reaching_rate(B, un, un + c, nu, mu)
     gain = h * (nu + mu * B.fabs(un))
-    sigma = clamp(B, (un + (1 + h * mu) * c) / gain, -1.0, 1.0)
-    return (un - gain * sigma) / (1 + h * mu)
+    return (un - clamp(B, un + (1 + h * mu) * c, -gain, gain)) / (1 + h * mu)
 
 
 def quat_to_euler_trig(B: Any, q: list[Any]) -> tuple[list[Any], tuple[Any, Any, Any, Any]]:
@@ -325,7 +328,10 @@ def quat_to_euler_trig(B: Any, q: list[Any]) -> tuple[list[Any], tuple[Any, Any,
     sp = clamp(B, 2 * (w * y - z * x), -1.0, 1.0)
     eta = [B.atan2(a, b), B.asin(sp), B.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))]
     cp = B.sqrt(a * a + b * b)
-    inv = 1 / B.fmax(cp, TINY)
+    # min(., 1 / TINY) changes no value (1 / max(cp, TINY) <= 1 / TINY); it keeps the one
+    # reciprocal a node of its own, which casadi would fold into two divides (a * (1 / x) is
+    # a / x), and euler_rates_trig reuses it: one divide for the three
+    inv = B.fmin(1 / B.fmax(cp, TINY), 1 / TINY)
     return eta, (a * inv, b * inv, sp, cp)
 
 
@@ -342,10 +348,18 @@ def euler_rates_trig(B: Any, trig: tuple[Any, Any, Any, Any], omega: list[Any]) 
     """eta' = W(eta) omega for ZYX angles given (sin, cos) of roll and pitch;
     cos(pitch) kept >= COS_PITCH_MIN."""
     sr, cr, sp, cp = trig
-    cpf = B.fmax(cp, COS_PITCH_MIN)
     p, q, r = omega
-    t = (sr * q + cr * r) / cpf
+    t = (sr * q + cr * r) * _inv_cos_pitch(B, cp)
     return [p + t * sp, cr * q - sr * r, t]
+
+
+def _inv_cos_pitch(B: Any, cp: Any) -> Any:
+    """1 / max(cp, COS_PITCH_MIN) for cp >= 0, written min(1 / max(cp, TINY), 1 /
+    COS_PITCH_MIN): the same value (1/x decreases; in float too, rounding is monotone and
+    1 / float(0.05) rounds to 20), and the same reciprocal as quat_to_euler_trig's, so that
+    one divide serves sin, cos of roll and this (GCC shares divides by one value under
+    -freciprocal-math, as PX4 builds)."""
+    return B.fmin(1 / B.fmax(cp, TINY), 1.0 / COS_PITCH_MIN)
 
 
 def euler_rates(B: Any, eta: list[Any], omega: list[Any]) -> list[Any]:
@@ -708,13 +722,13 @@ def build_graphs(design: Design) -> Graphs:
                            applied=(sl(tap), use_app), zone=zone, tau_f=tau_f, tau_m=tau_m,
                            rate_obs=rate_obs, rate_d=rate_d, trig=trig)
     outs = dict(cout)
-    outs["torque_norm"] = [cout["torque"][i] / p["torque_authority"][i] for i in range(3)]
+    outs["torque_norm"] = [cout["torque"][i] * p["torque_authority_inv"][i] for i in range(3)]
     outs["eta"] = e_m
     outs["eta_d"] = ref
     f_step = ca.Function(
         "step",
         [x, q, om, qsp, dt, ffm, rff, aff, tap, use_app, dv],
-        [_flat(STATE, {**cnxt, **fnxt}), _flat(OUTPUTS, outs)],
+        ca.cse([_flat(STATE, {**cnxt, **fnxt}), _flat(OUTPUTS, outs)]),
         STEP_INPUTS,
         ["x_next", "outputs"],
     )

@@ -471,14 +471,16 @@ def test_wrap_pattern_is_one_helper_call_in_fast_mode(design: Design,
 def test_symmetric_clamp_is_one_helper_call_in_fast_mode(design: Design,
                                                        fast_files: dict[str, str]) -> None:
     """fmin(fmax(x, -m), m) (m a value and its negation, or constants -c and c) is one clamp
-    call in the fast step (the asin arguments, torque, applied torque, reaching law and s_hat:
-    14, all with m >= +0 known: constants 1, torque_max and un_max, which the parameter rules
-    keep > 0); the sensor gap's three +-R h, whose bound is not known >= 0, are the general
-    clamp; the dt clamp, whose bounds differ, keeps fmax and fmin.  The exact float32 step
-    calls the same clamps (they give fmin and fmax's bits); the f64 core keeps fmin/fmax."""
+    call in the fast step (the asin arguments, torque, applied torque, the reaching law's
+    +-h K and +-un_max, s_hat and the sensor gap's +-R h: 17, all with m >= +0 known:
+    constants 1, torque_max and un_max, which the parameter rules keep > 0, and h K, R h,
+    products and sums of such values, the clamped dt and |u_n|); the dt clamp, whose bounds
+    differ, keeps fmax and fmin, as do cos(pitch)'s floor (one fmax) and its reciprocal's caps
+    (two fmin).  The exact float32 step calls the same clamps (they give fmin and fmax's
+    bits); the f64 core keeps fmin/fmax."""
     f_step = _step_body(fast_files["c/ctsm_f32.c"])
-    assert f_step.count(f"{P}_clamp_nonneg(") == 14 and f_step.count(f"{P}_clamp(") == 3
-    assert f_step.count(f"{P}_fmin(") == 1 and f_step.count(f"{P}_fmax(") == 4
+    assert f_step.count(f"{P}_clamp_nonneg(") == 17 and f_step.count(f"{P}_clamp(") == 0
+    assert f_step.count(f"{P}_fmin(") == 3 and f_step.count(f"{P}_fmax(") == 3
     files = render_c(design)
     e_step = _step_body(files["c/ctsm_f32.c"])
     for fn in ("clamp_nonneg", "clamp", "fmin", "fmax"):
@@ -501,6 +503,16 @@ def test_symmetric_clamp_is_one_helper_call_in_fast_mode(design: Design,
     pr = CPrinter(CConfig("f32"), clamp_hooks=[hook], nonnegative={"m[0]"})
     body = "\n".join(pr.body(f))
     assert "my_clamp_pos(w0, w1)" in body and pr.used == {"my_clamp_pos"}
+    # a bound computed from values known >= +0 (a listed input, |.|, sums, products, fmin of
+    # two, fmax with one) is known >= +0 too; one with a factor of unknown sign is not
+    pos = ca.fmin(m * (1.0 + 2.0 * ca.fabs(lo)), ca.fmax(lo, 0.5))
+    any_sign = m * lo
+    g = ca.Function("g", [x, m, lo], [ca.vertcat(ca.fmin(ca.fmax(x, -pos), pos),
+                                                 ca.fmin(ca.fmax(x, -any_sign), any_sign))],
+                    ["x", "m", "lo"], ["r"])
+    pr = CPrinter(CConfig("f32"), clamp_hooks=[hook], nonnegative={"m[0]"})
+    body = "\n".join(pr.body(g))
+    assert body.count("my_clamp_pos(") == 1 and body.count("my_clamp(") == 1, body
 
 
 def test_nonnegative_derived_are_the_copied_positive_parameters(design: Design) -> None:

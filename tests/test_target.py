@@ -250,8 +250,10 @@ def test_trace_counts_what_icount_counts_and_the_long_operations(design, fast_so
           f"cycles {pr.simple_cycles:.0f} simple, {pr.cycles:.0f} model")
     assert abs(pr.instructions - c.instructions) <= 8
     assert sum(pr.mnemonics.values()) == pytest.approx(pr.instructions)
-    # per step: 4 atan2 + 2 asin + 3 reaching + 3 + 3 other divides; 3 sig^(1/2) + 2 asin + ...
-    assert 15 <= pr.divides <= pr.static_divides and 6 <= pr.square_roots <= 12
+    # per step: 4 atan2 + 2 asin, the Euler rates' one reciprocal and the reaching law's
+    # 1 / (1 + h mu) (GCC shares it between the axes under -freciprocal-math); 3 sig^(1/2) +
+    # 2 asin + cos(pitch) square roots
+    assert 8 <= pr.divides <= pr.static_divides and 6 <= pr.square_roots <= 12
     assert pr.instructions < pr.simple_cycles < pr.cycles
     assert pr.simple_cycles == pytest.approx(pr.instructions + 13 * (pr.divides + pr.square_roots))
     # where they go: every executed instruction attributed to a function of the core, the

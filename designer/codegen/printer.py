@@ -109,6 +109,30 @@ class Argument:
     is_output: bool
 
 
+def _nonneg(op: int, ins: list[int], operand: Callable[[int], str], const: Mapping[int, float],
+            known: Collection[str], is_nonneg_input: bool) -> bool:
+    """Whether an instruction's value is known >= +0 or NaN (what a clamp bound needs for
+    ``clamp_nonneg``, which gives the same bits as the two-sided clamp then): an input entry
+    listed as non-negative, |x|, sqrt(x), x^2, twice, a sum or product of such values or
+    constants >= 0, fmax with one of them, fmin of two."""
+    if op == ca.OP_INPUT:
+        return is_nonneg_input
+    if op in (ca.OP_FABS, ca.OP_SQRT, ca.OP_SQ):
+        return True
+
+    def ok(slot: int) -> bool:
+        return const[slot] >= 0.0 if slot in const else operand(slot) in known
+
+    if op == ca.OP_TWICE:
+        return ok(ins[0])
+
+    if op in (ca.OP_ADD, ca.OP_MUL, ca.OP_FMIN):
+        return ok(ins[0]) and ok(ins[1])
+    if op == ca.OP_FMAX:
+        return ok(ins[0]) or ok(ins[1])
+    return False
+
+
 class CPrinter:
     """Prints casadi SX Functions as C functions for one :class:`CConfig`."""
 
@@ -255,6 +279,8 @@ class CPrinter:
         # ("neg", x), ("fmax-", x, m) (fmax(x, -m)): to find fmin(fmax(x, -m), m)
         origin: dict[str, tuple] = {}
         read: dict[str, str] = {}  # local name -> the input entry it reads ("derived[20]")
+        # locals known >= +0 (or NaN): for the clamps' bound (see _nonneg)
+        nonneg: set[str] = set()
 
         def operand(slot: int) -> str:
             return expr[slot]
@@ -289,7 +315,7 @@ class CPrinter:
                 if text is None:
                     text = self._wrapped(op, ins, operand, origin)
                 if text is None:
-                    text = self._clamped(op, ins, operand, const, origin, read)
+                    text = self._clamped(op, ins, operand, const, origin, read, nonneg)
                 if text is None:
                     text = self._expression(f, k, op, ins, operand, const)
                 if op == ca.OP_FABS:
@@ -306,6 +332,8 @@ class CPrinter:
                     step = _wrap_step(op, ins, operand, const, origin)
                     if step is not None:
                         origin[name] = step
+            if _nonneg(op, ins, operand, const, nonneg, read.get(name) in self.nonnegative):
+                nonneg.add(name)
             const.pop(dst, None)
             stmts.append((name, text))
             expr[dst] = name
@@ -401,12 +429,13 @@ class CPrinter:
 
     def _clamped(self, op: int, ins: list[int], operand: Callable[[int], str],
                  const: Mapping[int, float], origin: Mapping[str, tuple],
-                 read: Mapping[str, str]) -> str | None:
+                 read: Mapping[str, str], nonneg: Collection[str] = ()) -> str | None:
         """``fmin(a, m)`` with ``a = fmax(x, -m)`` (either operand order) printed by a clamp
         hook (the locals of ``a`` and ``-m`` are then dropped as dead unless something else
         reads them)."""
         if op != ca.OP_FMIN or not self.clamp_hooks:
             return None
+        known = nonneg
         for a, b in ((0, 1), (1, 0)):
             o = origin.get(operand(ins[a]))
             if o is None or o[0] != "fmax-":
@@ -419,7 +448,7 @@ class CPrinter:
             elif operand(ins[b]) != m:
                 continue
             else:
-                nonneg = read.get(m) in self.nonnegative
+                nonneg = read.get(m) in self.nonnegative or m in known
             for hook in self.clamp_hooks:
                 text = hook(self, x, m, nonneg)
                 if text is not None:

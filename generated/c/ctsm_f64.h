@@ -63,7 +63,7 @@ extern "C" {
 /* Sizes and offsets of the flat layouts of designer/law.py. */
 #define CTSM_F64_PARAMS_SIZE 29
 #define CTSM_F64_STATE_SIZE 34
-#define CTSM_F64_DERIVED_SIZE 48
+#define CTSM_F64_DERIVED_SIZE 51
 #define CTSM_F64_OUTPUT_SIZE 24
 #define CTSM_F64_X_GAMMA0 0  /* x[0..2]: observer estimate of eta' (rad/s) */
 #define CTSM_F64_X_GAMMA1 3  /* x[3..5]: observer estimate of d (rad/s^2) */
@@ -95,6 +95,7 @@ extern "C" {
 #define CTSM_F64_D_DT_MIN 45
 #define CTSM_F64_D_DT_MAX 46
 #define CTSM_F64_D_ATT_GAP_BOUND 47  /* ATT_GAP_BOUND: |att_gap_i| beyond it is EINCONSISTENT (rad) */
+#define CTSM_F64_D_TORQUE_AUTHORITY_INV 48  /* 1 / torque_authority: torque_norm by a product (no divide per step) */
 
 typedef double ctsm_f64_real;
 
