@@ -7,15 +7,17 @@ simulated PX4 cascade of the same run (same noise draws), at each of the noise s
 * its checks have no FAIL (the FTDO row with the yaw step of the load's share of the yaw
   authority; the Small-signal row WARNs on yaw, as it does on PX4's own yaw gains);
 * 20 s hover: roll and pitch attitude-error RMS at or below the cascade's, yaw within 2x of it
-  (measured 0.95-1.27x at seeds 0-2, 0.95-1.82x over seeds 0-4: below the cascade's at seeds 0
-  and 1 only, so not claimed below it), yaw torque total variation within 2x, motor-command
-  variation within 1.3x, no oscillation above 1 Hz (issue 11's SIH targets, yaw RMS excepted);
+  (measured on the preset with PX4's gyro filter and SIH_KDW, issue 26: 1.25-1.43x at seeds
+  0-2, 1.25-1.68x over seeds 0-4, above the cascade's at every seed, whose yaw the damping
+  helps, 0.081 -> 0.050 deg mean; 0.95-1.82x before), yaw torque total variation within 2x
+  (1.73x), motor-command variation within 1.3x (1.08x), no oscillation above 1 Hz (issue 11's
+  SIH targets, yaw RMS excepted);
 * the paper's 117 g load scenario: roll and pitch ISE below the cascade's (yaw is not: on the
   preset with SIH_KDW's damping, issue 26, the cascade's yaw ISE drops 1.43 -> 0.46 rad^2 s
   while the observer cancels the damping as a disturbance, 0.63 -> 0.66: 1.43x the cascade's);
-* a yaw torque step of 15 % of the yaw authority: yaw ISE below half the cascade's; of 50 %:
-  the same as the cascade's within 5 % (the slow yaw observer, L 0.01, learns a large step as
-  fast as PX4's yaw-rate integrator, measured 0.99-1.02x).
+* a yaw torque step of 15 % of the yaw authority: yaw ISE below half the cascade's (0.34-0.36x);
+  of 50 %: the same as the cascade's within 5 % (the slow yaw observer, L 0.01, learns a large
+  step as fast as PX4's yaw-rate integrator, measured 0.98-1.00x; 0.99-1.02x before issue 26).
 """
 
 from __future__ import annotations
