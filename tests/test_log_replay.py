@@ -51,6 +51,34 @@ def test_roll_and_pitch_errors_and_torque_variation_are_the_flights(flight, seed
     assert ok[:, :2].all(), ok
 
 
+@pytest.fixture(scope="module")
+def px4match():
+    return (read_ulog(ULOG / "sih_ctsm_px4match.ulg.xz"),
+            load_design(ULOG / "sih_px4match_design.toml"))
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_px4match_yaw_is_the_flights_with_sih_damping(px4match, seed: int) -> None:
+    """sih_ctsm_px4match (its slow yaw observer): with SIH_KDW's damping in the preset the
+    hover and move yaw error RMS are the flight's within 1.5x (0.95-1.05x; 0.27 and 0.8x
+    without the damping), and the roll/pitch error and torque variation in every phase."""
+    log, design = px4match
+    rows = compare(log, design, SIH_PLANT, seed=seed)
+    err, tv = within(rows, "err_rms"), within(rows, "torque_tv")
+    assert err[:, :2].all() and tv[:, :2].all(), (err, tv)
+    yaw = {r["phase"]: ok for r, ok in zip(rows, err[:, 2], strict=True)}
+    assert yaw["hover"] and yaw["move"], rows
+
+
+def test_px4match_hover_yaw_is_not_the_flights_without_the_damping(px4match) -> None:
+    """The contrast: the same replay without SIH_KDW (the preset before issue 26) gives a hover
+    yaw error RMS outside 1.5x of the flight's (0.27-0.32x measured)."""
+    log, design = px4match
+    rows = compare(log, design, SIH_PLANT.with_(angular_damping=0.0), seed=0)
+    hover = [r["phase"] for r in rows].index("hover")
+    assert not within(rows, "err_rms")[hover, 2], rows[hover]
+
+
 def test_cli(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
     assert main(["log", str(LOG), "--replay", "--design", str(DESIGN), "--out",
                  str(tmp_path)]) == 0
