@@ -37,7 +37,6 @@ from designer.sim.mission import (
 from designer.sim.run import SIH_PLANT, resolve_arguments
 
 ULOG = Path(__file__).resolve().parents[2] / "shared" / "data" / "ulog"
-LOGS = {"sih_ctsm_sihdesign": "sih_design.toml", "sih_ctsm_px4match": "sih_px4match_design.toml"}
 needs_logs = pytest.mark.skipif(not (ULOG / "sih_stock.ulg.xz").exists(),
                                 reason=f"{ULOG} absent (../shared not here)")
 
@@ -133,28 +132,38 @@ def test_simulate_scenario_mission_writes_its_phases(tmp_path: Path, capsys) -> 
     assert (out / "table2_mission.md").exists()
 
 
+# what docs/simulation.md claims of the mission against each SIH log (its design, the
+# controller it flew): the phases where roll and pitch error RMS are within 1.5x of the
+# flight's; roll and pitch torque variation within 1.5x in every phase (the rest: stated
+# there, with why)
+CLAIMS = {
+    "sih_ctsm_sihdesign": ("sih_design.toml", "ctsmbaadc",
+                           {"takeoff": 2, "hover": 2, "landing": 1}),
+    "sih_ctsm_px4match": ("sih_px4match_design.toml", "ctsmbaadc",
+                          {"takeoff": 1, "hover": 2}),
+    "sih_stock": ("sih_design.toml", "px4", {p: 2 for p in PHASES}),
+}
+
+
 @needs_logs
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_the_mission_against_the_sih_logs(seed: int) -> None:
-    """What docs/simulation.md claims of the mission against the two CTSMBAADC SIH logs:
-    roll and pitch torque variation within 1.5x in every phase; roll error RMS within 1.5x in
-    takeoff, hover and landing, pitch in hover (the rest: stated there, with why)."""
-    for name, design in LOGS.items():
-        rows = compare_mission(_log(name), load_design(ULOG / design),
-                               SIH_PLANT, seed=seed)
+    for name, (design, controller, err_axes) in CLAIMS.items():
+        rows = compare_mission(_log(name), load_design(ULOG / design), SIH_PLANT,
+                               controller=controller, seed=seed)
         assert [r["phase"] for r in rows] == list(PHASES)
         ratio = {r["phase"]: {k: r["simulated"][k] / r["flown"][k]
                               for k in ("err_rms", "torque_tv")} for r in rows}
         for phase, r in ratio.items():
             assert np.all(np.abs(np.log(r["torque_tv"][:2])) <= math.log(1.5)), (name, phase, r)
-        for phase, axes in (("takeoff", 1), ("hover", 2), ("landing", 1)):
+        for phase, axes in err_axes.items():
             r = ratio[phase]["err_rms"][:axes]
             assert np.all(np.abs(np.log(r)) <= math.log(1.5)), (name, phase, r)
 
 
 @needs_logs
 def test_log_mission_command(tmp_path: Path, capsys) -> None:
-    log, design = ULOG / "sih_ctsm_sihdesign.ulg.xz", ULOG / LOGS["sih_ctsm_sihdesign"]
+    log, design = ULOG / "sih_ctsm_sihdesign.ulg.xz", ULOG / "sih_design.toml"
     assert main(["log", str(log), "--mission", "--design", str(design), "--out",
                  str(tmp_path)]) == 0
     text = capsys.readouterr().out

@@ -10,10 +10,13 @@ position controller then makes the attitude set-points.  The simulator has no po
   compiled kernel holds its body rates at zero);
 * **takeoff** and **landing**: level set-points for the climb at ``MPC_TKO_SPEED`` and the
   descent at ``MPC_LAND_SPEED`` (PX4 main's defaults, 1.5 and 0.7 m/s, 5 m);
-* **move**: the tilt of a jerk-limited 5 m move (``MPC_ACC_HOR`` 3 m/s^2, ``MPC_JERK_AUTO``
-  4 m/s^3, ``MPC_XY_CRUISE`` 5 m/s), rotated into the yawing body, with the yaw turn at
-  ``MPC_YAWRAUTO_ACC`` 20 deg/s^2 up to ``MPC_YAWRAUTO_MAX`` 60 deg/s, its rate as
-  ``yaw_sp_move_rate``;
+* **move**: the tilt of PX4's auto trajectory to a target 5 m north (:func:`approach`: the
+  speed set-point ``MPC_XY_TRAJ_P`` 0.5 /s x the distance left, at most ``MPC_XY_CRUISE``
+  5 m/s, tracked within ``MPC_ACC_HOR`` 3 m/s^2 and ``MPC_JERK_AUTO`` 4 m/s^3: a quick start
+  and a slow creep to the target, as flown), rotated into the yawing body, with the yaw turn
+  at ``MPC_YAWRAUTO_ACC`` 20 deg/s^2 up to ``MPC_YAWRAUTO_MAX`` 60 deg/s, its rate as
+  ``yaw_sp_move_rate``; the move ends 0.3 m from the target (``designer fly``'s test), the
+  creep goes on in the hold after it;
 * on every airborne phase, the **wander** of PX4's position loop (it closes on the EKF's
   noisy estimates): a random roll and pitch set-point with the spectrum of the SIH logs'
   hovers, given per octave band (:data:`WANDER_EDGES`, :data:`WANDER_RMS`, measured by
@@ -46,6 +49,8 @@ ALTITUDE = 5.0  # m, designer fly's TAKEOFF_ALT
 # PX4 main's defaults (parameter reference of 02e73e3b)
 TKO_SPEED, LAND_SPEED = 1.5, 0.7  # m/s: MPC_TKO_SPEED, MPC_LAND_SPEED
 ACC_HOR, JERK_AUTO, XY_CRUISE = 3.0, 4.0, 5.0  # MPC_ACC_HOR, MPC_JERK_AUTO, MPC_XY_CRUISE
+XY_TRAJ_P = 0.5  # 1/s, MPC_XY_TRAJ_P: the auto trajectory's speed per metre left
+ARRIVED = 0.3  # m from the target: designer fly's "moved" (then it holds 10 s)
 YAW_ACC, YAW_MAX = 20.0 * DEG, 60.0 * DEG  # MPC_YAWRAUTO_ACC, MPC_YAWRAUTO_MAX
 # designer fly's mission: the holds around the move, the ground before and after
 GROUND, HOVER_BEFORE, HOVER_AFTER = 2.0, 15.0, 10.0  # s
@@ -144,6 +149,31 @@ def s_curve(distance: float, a_max: float, j_max: float, v_max: float, h: float
     return acc
 
 
+def approach(distance: float, a_max: float, j_max: float, v_max: float, traj_p: float,
+             h: float) -> tuple[np.ndarray, int]:
+    """(acceleration samples of step h, the sample where ``distance - ARRIVED`` is passed):
+    PX4's auto trajectory to a target ``distance`` ahead, as modelled here: the speed
+    set-point min(v_max, traj_p x the distance left), tracked time-optimally within the
+    acceleration a_max and the jerk j_max (the acceleration aimed at is
+    sqrt(2 j_max |speed error|), so it reaches the speed as it reaches zero); it ends within
+    5 cm of the target and 5 cm/s."""
+    x = v = a = 0.0
+    acc, arrived = [], -1
+    for k in range(int(60.0 / h)):
+        left = distance - x
+        if arrived < 0 and left < ARRIVED:
+            arrived = k
+        if left < 0.05 and abs(v) < 0.05:
+            break
+        e = min(v_max, traj_p * left) - v
+        aim = math.copysign(min(a_max, math.sqrt(2.0 * j_max * abs(e))), e)
+        a += min(max(aim - a, -j_max * h), j_max * h)
+        v += a * h
+        x += v * h
+        acc.append(a)
+    return np.array(acc), arrived
+
+
 def yaw_turn(angle: float, acc: float, rate_max: float, h: float
              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(yaw, rate, acceleration) samples of a rest-to-rest turn by ``angle`` with acceleration
@@ -196,7 +226,7 @@ def _profile(sc: MissionScenario, design: Design) -> tuple[np.ndarray, np.ndarra
     eta, rate, acc = np.zeros((k, 3)), np.zeros((k, 3)), np.zeros((k, 3))
     (move0, _), = [(a, b) for n, a, b in sc.phases if n == "move"]
     i0 = int(round(move0 / h))
-    a_n = s_curve(MOVE, ACC_HOR, JERK_AUTO, XY_CRUISE, h)
+    a_n = approach(MOVE, ACC_HOR, JERK_AUTO, XY_CRUISE, XY_TRAJ_P, h)[0]
     yaw, yrate, yacc = yaw_turn(YAW_TURN, YAW_ACC, YAW_MAX, h)
     yaw_all = np.zeros(k)
     yaw_all[i0:i0 + yaw.size] = yaw[:k - i0]
@@ -225,8 +255,8 @@ def mission(seed: int = 0) -> MissionScenario:
     h = 1e-3
     climb = _seconds(s_curve(ALTITUDE, ACC_HOR, JERK_AUTO, TKO_SPEED, h).size, h)
     descent = _seconds(s_curve(ALTITUDE, ACC_HOR, JERK_AUTO, LAND_SPEED, h).size, h)
-    move = _seconds(max(s_curve(MOVE, ACC_HOR, JERK_AUTO, XY_CRUISE, h).size,
-                        yaw_turn(YAW_TURN, YAW_ACC, YAW_MAX, h)[0].size), h)
+    move = max(approach(MOVE, ACC_HOR, JERK_AUTO, XY_CRUISE, XY_TRAJ_P, h)[1],
+               yaw_turn(YAW_TURN, YAW_ACC, YAW_MAX, h)[0].size) * h  # then the 10 s hold
     spans = [("landed", GROUND), ("takeoff", climb), ("hover", HOVER_BEFORE), ("move", move),
              ("hover", HOVER_AFTER), ("landing", descent), ("landed", GROUND)]
     phases, t = [], 0.0
@@ -257,7 +287,7 @@ def kinematics(sc: MissionScenario, h: float) -> dict[str, np.ndarray]:
 
     put(az, starts["takeoff"], s_curve(ALTITUDE, ACC_HOR, JERK_AUTO, TKO_SPEED, h), -1.0)
     put(az, starts["landing"], s_curve(ALTITUDE, ACC_HOR, JERK_AUTO, LAND_SPEED, h))
-    put(axy, starts["move"], s_curve(MOVE, ACC_HOR, JERK_AUTO, XY_CRUISE, h))
+    put(axy, starts["move"], approach(MOVE, ACC_HOR, JERK_AUTO, XY_CRUISE, XY_TRAJ_P, h)[0])
     put(yr, starts["move"], yaw_turn(YAW_TURN, YAW_ACC, YAW_MAX, h)[1])
     vz, vxy = np.cumsum(az) * h, np.cumsum(axy) * h
     return {"t": t, "z": np.cumsum(vz) * h, "vz": vz, "vxy": np.abs(vxy), "yaw_rate": yr}
