@@ -255,6 +255,7 @@ def test_trace_counts_what_icount_counts_and_the_long_operations(design, fast_so
     # 2 asin + cos(pitch) square roots
     assert 8 <= pr.divides <= pr.static_divides and 6 <= pr.square_roots <= 12
     assert pr.instructions < pr.simple_cycles < pr.cycles
+    assert pr.cycles <= FAST_CYCLES_BOUND  # the cycle model can only improve (issue 24)
     assert pr.simple_cycles == pytest.approx(pr.instructions + 13 * (pr.divides + pr.square_roots))
     # where they go: every executed instruction attributed to a function of the core, the
     # graph and the helpers among them
@@ -283,9 +284,12 @@ def test_step_cost_with_the_optional_inputs(design, fast_sources, tmp_path):
 # (docs/results/target_costs.md) so that they can only improve: the goals, fast <= 991
 # instructions, fast flash <= 12 KB and exact flash <= 6 KB, are not met.
 EXACT_STEP_GOAL = 2500
-FAST_STEP_BOUND = 1460  # measured 1 452; goal 991
-EXACT_FLASH_BOUND = 9_300  # measured 9 099 B; goal 6 KB
-FAST_FLASH_BOUND = 22_500  # measured 22 323 B; goal 12 KB
+FAST_STEP_BOUND = 1445  # measured 1 439.2 (91d8f6d, 8 divides); goal 991
+EXACT_FLASH_BOUND = 9_200  # measured 9 167 B (the derived reciprocals: +68 B); goal 6 KB
+FAST_FLASH_BOUND = 22_400  # measured 22 359 B; goal 12 KB
+# the cycle model of the plain fast step over the trace test's 20 samples: measured 2 472
+# (2 584 with the module's inputs over 50, bench_target); goal 2 006 (PX4's att+rate)
+FAST_CYCLES_BOUND = 2_500
 
 
 @NEEDS_QEMU
