@@ -209,8 +209,9 @@ def test_sih_noise_quenches_the_20ms_cycle_into_the_flown_hump():
     """Must-show: the paper's vehicle with SIH's gyro noise at 250 Hz and 20 ms motors: no
     cycle survives the noise (the noise-free one is at 8.6-9.7 Hz), and the noise-driven
     oscillation is within 15 % of the flown 6.1-7.0 Hz hump on every axis (measured 6.24 /
-    5.68 / 6.44 Hz; 6.14 / 5.50 / 6.24 with the preset's former first-order gyro filter); the simulator with the same noise agrees over three seeds (its torque
-    spectrum's highest bin, mean over the seeds, within 15 %; amplitude 0.5-2x)."""
+    5.68 / 6.44 Hz; 6.14 / 5.50 / 6.24 with the preset's former first-order gyro filter); the
+    simulator with the same noise agrees over three seeds (its torque spectrum's highest bin,
+    mean over the seeds, within 15 %: 6.50 / 6.33 / 6.50 Hz; amplitude 0.5-2x)."""
     d, plant = _paper_in_sih(0.02)
     assert plant.gyro_noise == SIH_GYRO_NOISE
     assert [p.kind for p in predict(d)] == ["cycle"] * 3  # the noise-free cycle
