@@ -189,8 +189,9 @@ def test_none_on_the_sih_designs(path):
 
 def test_the_sih_preset_predicts_the_paper_design_s_yaw_cycle():
     """Must-show: the built-in design on the sih preset (50 ms motors, SIH's gyro noise, PX4's
-    gyro filter) predicts the yaw cycle at 4-5 Hz (simulated 4.3, SIH flight 4.4 Hz); it
-    survives the noise and takes 30 % of the yaw torque_max: FAIL."""
+    second-order gyro filter, SIH_KDW) predicts the yaw cycle at 4-5 Hz (4.27 Hz, 0.091 N m;
+    simulated 4.28-4.34 Hz, 0.084-0.091 N m over seeds 0-2; SIH flight 4.4 Hz); it survives the
+    noise and takes 36 % of the yaw torque_max: FAIL."""
     pred = predict(D, plant_config("sih"))
     assert pred[2].kind == "cycle" and 4.0 <= pred[2].freq <= 5.0
     r = check_limit_cycle(D, plant_config("sih"))
