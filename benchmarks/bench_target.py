@@ -137,8 +137,9 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"{label:8s} {pr.instructions:7.1f} {pr.divides:5.1f} "
                       f"{pr.square_roots:5.1f} {pr.static_divides:3d}/{pr.static_square_roots:<3d} "
                       f"{pr.simple_cycles:7.0f} {pr.cycles:7.0f} {pr.cycles / 168:9.2f}")
-        print("(vdiv, vsqrt: executed per step; static: in the disassembly of ctsm_f32_step, every "
-              "path; simple: 1 cycle per instruction, 14 per divide and square root; model: "
+        print("(vdiv, vsqrt: executed per step; static: in the disassembly of ctsm_f32_step "
+              "and its graph, every path; simple: 1 cycle per instruction, 14 per divide and "
+              "square root; model: "
               "target_cost.M4_CYCLES, e.g. vfma 3, vldr 2; +in: with the module's inputs, the "
               f"applied torque and a yaw FF; PX4's att+rate: {PX4_CYCLES_M4F} cycles, 8 vdiv, "
               "5 vsqrt)")

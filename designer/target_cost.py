@@ -186,7 +186,8 @@ class StepProfile:
     divides: float  # vdiv.f32 executed
     square_roots: float  # vsqrt.f32 executed
     cycles: float  # M4_CYCLES estimate
-    static_divides: int  # vdiv in the disassembly of P_step (every path, inlined helpers)
+    static_divides: int  # vdiv in the disassembly of P_step and P_graph_step (every path,
+    #                      inlined helpers)
     static_square_roots: int
     # per step, by the innermost (inlined) function of the source line (addr2line -i of the
     # same build with -g, which does not change the code): the graph, each helper, the checks
@@ -297,7 +298,9 @@ def profile_step(design: Design, sources: Mapping[str, str], opts: BuildOptions,
     if steps != n_steps:
         raise TargetError(f"trace: {steps} timed steps, expected {n_steps}")
     per = {k: v / steps for k, v in sorted(mnem.items(), key=lambda kv: -kv[1])}
-    static = [insn[a][0] for a in insn if step_lo <= a <= step_hi]
+    # the step and its graph (out of line since issue 24), every path
+    spans = [funcs[f] for f in ("ctsm_f32_step", "ctsm_f32_graph_step") if f in funcs]
+    static = [insn[a][0] for a in insn if any(lo <= a <= hi for lo, hi in spans)]
     fn_of = _inlined_functions(elf, sorted(per_pc))
     by_fn: dict[str, float] = {}
     for pc, c in per_pc.items():

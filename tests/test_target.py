@@ -284,12 +284,12 @@ def test_step_cost_with_the_optional_inputs(design, fast_sources, tmp_path):
 # (docs/results/target_costs.md) so that they can only improve: the goals, fast <= 991
 # instructions, fast flash <= 12 KB and exact flash <= 6 KB, are not met.
 EXACT_STEP_GOAL = 2500
-FAST_STEP_BOUND = 1445  # measured 1 439.2 (91d8f6d, 8 divides); goal 991
-EXACT_FLASH_BOUND = 9_200  # measured 9 167 B (the derived reciprocals: +68 B); goal 6 KB
-FAST_FLASH_BOUND = 22_400  # measured 22 359 B; goal 12 KB
-# the cycle model of the plain fast step over the trace test's 20 samples: measured 2 472
-# (2 584 with the module's inputs over 50, bench_target); goal 2 006 (PX4's att+rate)
-FAST_CYCLES_BOUND = 2_500
+FAST_STEP_BOUND = 1410  # measured 1 404.8 (8 divides, the graph out of line); goal 991
+EXACT_FLASH_BOUND = 8_950  # measured 8 887 B; goal 6 KB
+FAST_FLASH_BOUND = 22_000  # measured 21 935 B; goal 12 KB
+# the cycle model of the plain fast step over the trace test's 20 samples: measured 2 381
+# (2 493 with the module's inputs over 50, bench_target); goal 2 006 (PX4's att+rate)
+FAST_CYCLES_BOUND = 2_400
 
 
 @NEEDS_QEMU

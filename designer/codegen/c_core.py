@@ -560,7 +560,9 @@ def render_context(
     # fast mode stores each output as soon as it is computed: P_step passes c->x as both x and
     # x_next of the step, a disjoint x to init, and local or disjoint arrays for the rest
     graph_init = pr.step.function(graphs.init, f"{P}_graph_init", inplace={})
-    graph_step = pr.step.function(graphs.step, f"{P}_graph_step", inplace={"x_next": "x"})
+    graph_step = pr.step.function(graphs.step, f"{P}_graph_step",
+                                  storage=f"{config.macro_prefix}_GRAPH_STEP_STORAGE ",
+                                  inplace={"x_next": "x"})
     # the reals step_finite tests (the others flow into one of them, see nonfinite_cover)
     arrays = {"x_next": "x", "outputs": "y"}
     step_checks = [f"{arrays[graphs.step.name_out(oi)]}[{row}]"

@@ -687,8 +687,16 @@ static void ctsm_f32_graph_init(const ctsm_f32_real q[4], const ctsm_f32_real om
 }
 
 /* step: (x, q, omega, q_sp, dt, ff_mask, rate_ff, acc_ff, torque_applied, use_applied, derived)
- * -> (x_next, OUTPUTS); one sample of the law. */
-static void ctsm_f32_graph_step(const ctsm_f32_real x[34], const ctsm_f32_real q[4], const ctsm_f32_real omega[3], const ctsm_f32_real q_sp[4], const ctsm_f32_real dt[1], const ctsm_f32_real ff_mask[3], const ctsm_f32_real rate_ff[3], const ctsm_f32_real acc_ff[3], const ctsm_f32_real torque_applied[3], const ctsm_f32_real use_applied[1], const ctsm_f32_real derived[51], ctsm_f32_real x_next[34], ctsm_f32_real outputs[24])
+ * -> (x_next, OUTPUTS); one sample of the law.  Out of line (GCC): one call per step, and the
+ * graph's registers allocated on their own rather than together with the step's checks and
+ * branches (M4F, PX4's flags, -O2: 34 instructions and 424 bytes fewer in fast mode, 17 and 280
+ * in exact mode, docs/results/target_costs.md). */
+#if defined(__GNUC__)
+#define CTSM_F32_GRAPH_STEP_STORAGE __attribute__((noinline)) static
+#else
+#define CTSM_F32_GRAPH_STEP_STORAGE static
+#endif
+CTSM_F32_GRAPH_STEP_STORAGE void ctsm_f32_graph_step(const ctsm_f32_real x[34], const ctsm_f32_real q[4], const ctsm_f32_real omega[3], const ctsm_f32_real q_sp[4], const ctsm_f32_real dt[1], const ctsm_f32_real ff_mask[3], const ctsm_f32_real rate_ff[3], const ctsm_f32_real acc_ff[3], const ctsm_f32_real torque_applied[3], const ctsm_f32_real use_applied[1], const ctsm_f32_real derived[51], ctsm_f32_real x_next[34], ctsm_f32_real outputs[24])
 {
     const ctsm_f32_real w6 = x[3];
     outputs[12] = w6;
@@ -1439,8 +1447,7 @@ int ctsm_f32_step(ctsm_f32_ctx *c, const ctsm_f32_input *in, ctsm_f32_output *ou
     }
     /* the graph stores x_next[k] after it reads x[k], y and x_next as soon as they are
      * computed: x_next may be c->x itself, no other input overlaps c->x or y */
-    /* one pass, or two when the first ends in EINCONSISTENT (one call site of the graph: it is
-     * inlined) */
+    /* one pass, or two when the first ends in EINCONSISTENT (one call site of the graph) */
     for (;;) {
         ctsm_f32_graph_step(c->x, in->q, in->omega, in->q_sp, &in->dt, ff_mask, rate_ff, acc_ff,
                            torque_applied, &use_applied, c->derived, c->x, y);
