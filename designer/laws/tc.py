@@ -173,8 +173,10 @@ def implicit_step(B: Any, x1: Any, x2: Any, v: Any, h: Any, k1: Any, k2: Any, k3
 
     Returns (a, w, y1, y2, s1, s2).  Every branch is computed and selected (``select``), all
     of them finite for finite inputs with h, k1, k2, k3, k4 > 0.  Libm calls per axis:
-    2 + iterations cube roots (powers 1/3: x1, t0, each iterate) and 3 + iterations square
-    roots (|b1|, h, each iterate, the root); no data-dependent loop.
+    2 + iterations cube roots (powers 1/3: x1, t0, each iterate) and 2 + iterations square
+    roots (|b1|, each iterate, the root; sqrt(h) once for all axes); one division per Newton
+    step (F / F' as F den / (F' den), den > 0 the smooth term's denominator); no
+    data-dependent loop.
     """
     return implicit_steps(B, [(x1, x2, v, h, k1, k2, k3, k4)], iterations)[0]
 
@@ -186,7 +188,9 @@ def implicit_steps(B: Any, axes: Sequence[Sequence[Any]],
     previous axis's iterate n - 1), which is t0 / 2 (every iterate is >= 0), so the values are
     implicit_step's, but the graph, printed depth first, then computes the axes' chains side
     by side and the processor overlaps them instead of running one after the other."""
-    parts = [_implicit_parts(B, *ax) for ax in axes]
+    hs = {id(ax[3]): ax[3] for ax in axes}
+    inv = {k: (1.0 / h, 1.0 / B.sqrt(h)) for k, h in hs.items()}  # 1/h, 1/sqrt(h) once per h
+    parts = [_implicit_parts(B, *ax, *inv[id(ax[3])]) for ax in axes]
     ts = [p[0] for p in parts]
     if iterations < 1:
         raise ValueError("implicit_steps: at least one Newton step")
@@ -197,10 +201,10 @@ def implicit_steps(B: Any, axes: Sequence[Sequence[Any]],
 
 
 def _implicit_parts(B: Any, x1: Any, x2: Any, v: Any, h: Any, k1: Any, k2: Any, k3: Any,
-                    k4: Any) -> tuple[Any, Callable[[Any, Any], Any],
-                                      Callable[[Any], tuple[Any, ...]]]:
+                    k4: Any, ih: Any, irh: Any) -> tuple[Any, Callable[[Any, Any], Any],
+                                                         Callable[[Any], tuple[Any, ...]]]:
     """implicit_step's setup: the start t0, one Newton step (t, lo) -> t' and the finish
-    t -> (a, w, y1, y2, s1, s2)."""
+    t -> (a, w, y1, y2, s1, s2); ih = 1 / h, irh = 1 / sqrt(h) (shared by the axes)."""
     c = x2 + h * v
     hk1, hk2 = h * k1, h * k2
     a3, a4 = h * h * k3, h * h * k4
@@ -247,11 +251,11 @@ def _implicit_parts(B: Any, x1: Any, x2: Any, v: Any, h: Any, k1: Any, k2: Any, 
     width = select(m_c, 0.5 * B.fabs(b1), res0)  # W: d* <= W
     jump = m_a * (-a3 - a4) + m_b * (a3 + a4) + m_c * jump_c
     z1, z2 = eq(B, bp, b1), eq(B, bp, 0.0)  # the cube root / the square root vanishes at bp
-    iz = select(z1, 1.0 / h, 1.0)  # d = t^3 iz
-    ish = select(z1, 1.0 / B.sqrt(h), 1.0)  # sqrt(iz)
+    iz = select(z1, ih, 1.0)  # d = t^3 iz
+    ish = select(z1, irh, 1.0)  # sqrt(iz)
 
     # t0: where each term alone reaches R (d-units, the singular cube root in t), and W
-    rho1, rho2 = res0 / hk1, res0 / hk2
+    rho1, rho2 = res0 * (1.0 / hk1), res0 * (1.0 / hk2)  # the reciprocals off the chain
     ub = B.fabs(u1)  # |x1|^(1/3): the cube root term's argument at bp = 0
     sb = select(z2, 0.0, rb1)  # |y2|^(1/2) at bp
     d2 = select(m_c * (1 - z2),
@@ -259,10 +263,10 @@ def _implicit_parts(B: Any, x1: Any, x2: Any, v: Any, h: Any, k1: Any, k2: Any, 
                 rho2 * (rho2 + 2.0 * sb))
     d1 = select(z1, width,
                 select(m_c, select(B.gt(ub, rho1),
-                                   rho1 * (3.0 * ub * ub - 3.0 * ub * rho1 + rho1 * rho1) / h,
+                                   rho1 * (3.0 * ub * ub - 3.0 * ub * rho1 + rho1 * rho1) * ih,
                                    width),
-                       rho1 * (3.0 * ub * ub + 3.0 * ub * rho1 + rho1 * rho1) / h))
-    t_cube = (B.fmin(B.fmin(B.fmin(res0, width), d1), d2) / iz) ** (1.0 / 3.0)
+                       rho1 * (3.0 * ub * ub + 3.0 * ub * rho1 + rho1 * rho1) * ih))
+    t_cube = (B.fmin(B.fmin(B.fmin(res0, width), d1), d2) * select(z1, h, 1.0)) ** (1.0 / 3.0)
     t0 = B.fmin(select(z1, rho1, t_cube), t_cube)
 
     # loop invariants: y2 = bp + sg iz t^3, y1 = e1 + f1 t^3 (sg t^3 where bp = b1, else
@@ -298,8 +302,10 @@ def _implicit_parts(B: Any, x1: Any, x2: Any, v: Any, h: Any, k1: Any, k2: Any, 
         s = B.sqrt(z2 * t + nz2 * B.fabs(y2))  # sqrt(t) where bp = 0, else |y2|^(1/2)
         f = k0 + iz * t3 + a1 * t + b1c * r1c + s * (a2 * t + b2)
         den = z1 * (z2 + s) + nz1 * (r1c * r1c)
-        fp = iz3 * tt + hk1z + hk2z * s + n_sm * tt / den
-        t_next = B.fmin(B.fmax(t - f / fp, lo), t0)
+        # f / F' with F' den = (3 iz t^2 + h k1 z1 + 1.5 h k2 ish s z2) den + n t^2 > 0: one
+        # division a step
+        fpd = (iz3 * tt + hk1z + hk2z * s) * den + n_sm * tt
+        t_next = B.fmin(B.fmax(t - f * den / fpd, lo), t0)
         last[:] = [t, r1c, dr1 * tt / den]
         return t_next
 
