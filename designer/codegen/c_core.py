@@ -591,6 +591,7 @@ def render_context(
         "derived_size": DERIVED.size,
         "output_size": OUTPUTS.size,
         "step_checks": step_checks,
+        "step_finite_loops": True,
         "estate_reals": ESTATE_REALS,
         "torque_offsets": [OUTPUTS.offset(n) for n in TORQUE_OUTPUTS],
         "helpers": pr.helpers(),

@@ -79,73 +79,12 @@ static int ctsm_f64_input_finite(const ctsm_f64_input *in)
 #endif
 }
 
-/* 1 when every output and next-state real is finite. */
+/* 1 when every output and next-state real is finite: two loops (called on landed samples and
+ * where every real is tested, see below, not on the in-flight path; a third of the size of a
+ * straight-line test). */
 static int ctsm_f64_step_finite(const ctsm_f64_real y[CTSM_F64_OUTPUT_SIZE], const ctsm_f64_real x[CTSM_F64_STATE_SIZE])
 {
-#if defined(__FINITE_MATH_ONLY__) && __FINITE_MATH_ONLY__
     return ctsm_f64_all_finite(y, CTSM_F64_OUTPUT_SIZE) & ctsm_f64_all_finite(x, CTSM_F64_STATE_SIZE);
-#else
-    ctsm_f64_real acc = 0.0;
-    acc = CTSM_F64_MAC0(acc, y[0]);
-    acc = CTSM_F64_MAC0(acc, y[1]);
-    acc = CTSM_F64_MAC0(acc, y[2]);
-    acc = CTSM_F64_MAC0(acc, y[3]);
-    acc = CTSM_F64_MAC0(acc, y[4]);
-    acc = CTSM_F64_MAC0(acc, y[5]);
-    acc = CTSM_F64_MAC0(acc, y[6]);
-    acc = CTSM_F64_MAC0(acc, y[7]);
-    acc = CTSM_F64_MAC0(acc, y[8]);
-    acc = CTSM_F64_MAC0(acc, y[9]);
-    acc = CTSM_F64_MAC0(acc, y[10]);
-    acc = CTSM_F64_MAC0(acc, y[11]);
-    acc = CTSM_F64_MAC0(acc, y[12]);
-    acc = CTSM_F64_MAC0(acc, y[13]);
-    acc = CTSM_F64_MAC0(acc, y[14]);
-    acc = CTSM_F64_MAC0(acc, y[15]);
-    acc = CTSM_F64_MAC0(acc, y[16]);
-    acc = CTSM_F64_MAC0(acc, y[17]);
-    acc = CTSM_F64_MAC0(acc, y[18]);
-    acc = CTSM_F64_MAC0(acc, y[19]);
-    acc = CTSM_F64_MAC0(acc, y[20]);
-    acc = CTSM_F64_MAC0(acc, y[21]);
-    acc = CTSM_F64_MAC0(acc, y[22]);
-    acc = CTSM_F64_MAC0(acc, y[23]);
-    acc = CTSM_F64_MAC0(acc, x[0]);
-    acc = CTSM_F64_MAC0(acc, x[1]);
-    acc = CTSM_F64_MAC0(acc, x[2]);
-    acc = CTSM_F64_MAC0(acc, x[3]);
-    acc = CTSM_F64_MAC0(acc, x[4]);
-    acc = CTSM_F64_MAC0(acc, x[5]);
-    acc = CTSM_F64_MAC0(acc, x[6]);
-    acc = CTSM_F64_MAC0(acc, x[7]);
-    acc = CTSM_F64_MAC0(acc, x[8]);
-    acc = CTSM_F64_MAC0(acc, x[9]);
-    acc = CTSM_F64_MAC0(acc, x[10]);
-    acc = CTSM_F64_MAC0(acc, x[11]);
-    acc = CTSM_F64_MAC0(acc, x[12]);
-    acc = CTSM_F64_MAC0(acc, x[13]);
-    acc = CTSM_F64_MAC0(acc, x[14]);
-    acc = CTSM_F64_MAC0(acc, x[15]);
-    acc = CTSM_F64_MAC0(acc, x[16]);
-    acc = CTSM_F64_MAC0(acc, x[17]);
-    acc = CTSM_F64_MAC0(acc, x[18]);
-    acc = CTSM_F64_MAC0(acc, x[19]);
-    acc = CTSM_F64_MAC0(acc, x[20]);
-    acc = CTSM_F64_MAC0(acc, x[21]);
-    acc = CTSM_F64_MAC0(acc, x[22]);
-    acc = CTSM_F64_MAC0(acc, x[23]);
-    acc = CTSM_F64_MAC0(acc, x[24]);
-    acc = CTSM_F64_MAC0(acc, x[25]);
-    acc = CTSM_F64_MAC0(acc, x[26]);
-    acc = CTSM_F64_MAC0(acc, x[27]);
-    acc = CTSM_F64_MAC0(acc, x[28]);
-    acc = CTSM_F64_MAC0(acc, x[29]);
-    acc = CTSM_F64_MAC0(acc, x[30]);
-    acc = CTSM_F64_MAC0(acc, x[31]);
-    acc = CTSM_F64_MAC0(acc, x[32]);
-    acc = CTSM_F64_MAC0(acc, x[33]);
-    return ctsm_f64_isfinite(acc);
-#endif
 }
 
 /* 1 when the step's own results (x = its x_next) are finite, testing only the 21 reals that
