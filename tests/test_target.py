@@ -284,12 +284,12 @@ def test_step_cost_with_the_optional_inputs(design, fast_sources, tmp_path):
 # (docs/results/target_costs.md) so that they can only improve: the goals, fast <= 991
 # instructions, fast flash <= 12 KB and exact flash <= 6 KB, are not met.
 EXACT_STEP_GOAL = 2500
-FAST_STEP_BOUND = 1415  # measured 1 408.8 (8 divides, the graph out of line); goal 991
-EXACT_FLASH_BOUND = 8_500  # measured 8 455 B; goal 6 KB
+FAST_STEP_BOUND = 1382  # measured 1 376.0 (8 divides, graph out of line, into out); goal 991
+EXACT_FLASH_BOUND = 8_520  # measured 8 463 B; goal 6 KB
 FAST_FLASH_BOUND = 21_550  # measured 21 491 B; goal 12 KB
-# the cycle model of the plain fast step over the trace test's 20 samples: measured 2 394
-# (2 504 with the module's inputs over 50, bench_target); goal 2 006 (PX4's att+rate)
-FAST_CYCLES_BOUND = 2_400
+# the cycle model of the plain fast step over the trace test's 20 samples: measured 2 316
+# (2 424 with the module's inputs over 50, bench_target); goal 2 006 (PX4's att+rate)
+FAST_CYCLES_BOUND = 2_330
 
 
 @NEEDS_QEMU

@@ -1231,9 +1231,36 @@ static int ctsm_f64_reject(ctsm_f64_ctx *c, ctsm_f64_output *out, int status)
     return status;
 }
 
+/* P_output is the OUTPUTS vector itself: reals only, in its order, no padding (a compile-time
+ * check), so the graph can write its outputs straight into *out. */
+typedef char ctsm_f64_output_is_flat[(sizeof(ctsm_f64_output) == CTSM_F64_OUTPUT_SIZE * sizeof(ctsm_f64_real)
+    && offsetof(ctsm_f64_output, torque) == 0 * sizeof(ctsm_f64_real)
+    && offsetof(ctsm_f64_output, torque_norm) == 3 * sizeof(ctsm_f64_real)
+    && offsetof(ctsm_f64_output, torque_cmd) == 6 * sizeof(ctsm_f64_real)
+    && offsetof(ctsm_f64_output, s_hat) == 9 * sizeof(ctsm_f64_real)
+    && offsetof(ctsm_f64_output, d_hat) == 12 * sizeof(ctsm_f64_real)
+    && offsetof(ctsm_f64_output, e) == 15 * sizeof(ctsm_f64_real)
+    && offsetof(ctsm_f64_output, eta) == 18 * sizeof(ctsm_f64_real)
+    && offsetof(ctsm_f64_output, eta_d) == 21 * sizeof(ctsm_f64_real)
+    ) ? 1 : -1];
+
+/* 1 when the bytes [a, a + na) and [b, b + nb) do not overlap (the addresses compared as
+ * integers, which is defined for any two objects). */
+static int ctsm_f64_disjoint(const void *a, size_t na, const void *b, size_t nb)
+{
+    const uintptr_t ua = (uintptr_t)a;
+    const uintptr_t ub = (uintptr_t)b;
+    return (ua + na <= ub) | (ub + nb <= ua);
+}
+
 int ctsm_f64_step(ctsm_f64_ctx *c, const ctsm_f64_input *in, ctsm_f64_output *out)
 {
-    ctsm_f64_real y[CTSM_F64_OUTPUT_SIZE];
+    ctsm_f64_real ybuf[CTSM_F64_OUTPUT_SIZE];
+    /* the outputs: straight into *out, unless out overlaps the context or the input (which the
+     * API allows): then into ybuf, copied to *out at the end, after every read of c and in */
+    ctsm_f64_real *const y = (ctsm_f64_disjoint(out, sizeof *out, c, sizeof *c)
+                              & ctsm_f64_disjoint(out, sizeof *out, in, sizeof *in))
+                             ? (ctsm_f64_real *)(void *)out : ybuf;
     ctsm_f64_real ff_buf[2][3]; /* rate_ff, acc_ff of a partial ff_mask */
     const ctsm_f64_real *ff_mask = ctsm_f64_zeros;
     const ctsm_f64_real *rate_ff = ctsm_f64_zeros;
@@ -1350,14 +1377,16 @@ int ctsm_f64_step(ctsm_f64_ctx *c, const ctsm_f64_input *in, ctsm_f64_output *ou
         return ctsm_f64_reject(c, out, ctsm_f64_all_finite(c->x + CTSM_F64_X_GAMMA0, 9)
                               ? CTSM_F64_ESTATE : CTSM_F64_ENONFINITE);
     }
-    ctsm_f64_copy(out->torque, y + 0, 3);
-    ctsm_f64_copy(out->torque_norm, y + 3, 3);
-    ctsm_f64_copy(out->torque_cmd, y + 6, 3);
-    ctsm_f64_copy(out->s_hat, y + 9, 3);
-    ctsm_f64_copy(out->d_hat, y + 12, 3);
-    ctsm_f64_copy(out->e, y + 15, 3);
-    ctsm_f64_copy(out->eta, y + 18, 3);
-    ctsm_f64_copy(out->eta_d, y + 21, 3);
+    if (y == ybuf) {
+        ctsm_f64_copy(out->torque, ybuf + 0, 3);
+        ctsm_f64_copy(out->torque_norm, ybuf + 3, 3);
+        ctsm_f64_copy(out->torque_cmd, ybuf + 6, 3);
+        ctsm_f64_copy(out->s_hat, ybuf + 9, 3);
+        ctsm_f64_copy(out->d_hat, ybuf + 12, 3);
+        ctsm_f64_copy(out->e, ybuf + 15, 3);
+        ctsm_f64_copy(out->eta, ybuf + 18, 3);
+        ctsm_f64_copy(out->eta_d, ybuf + 21, 3);
+    }
     return status;
 }
 
