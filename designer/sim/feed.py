@@ -13,7 +13,10 @@ calls) one gyro sample's uORB fields, as the module passes them:
   or the flight tasks give them; no roll or pitch rate is fed forward (PX4 has none);
 * the allocator's report of the previous sample: ``unallocated_torque`` = the published
   torque minus what the clipped motor commands make, in PX4's normalised units;
-* ``landed`` 0 (the scenarios are airborne).
+* ``landed`` from the scenario's landed samples (the mission's ground phases), else 0;
+* lost gyro samples at ``dt_gap_rate`` (:func:`gaps`): no step on such a sample (the torque of
+  the previous one held, as when PX4's WorkItem does not run), so the next step measures two
+  periods or more, and the allocator's report is that of the last published torque.
 
 :class:`LayerStep` is :class:`designer.sim.cstep.CStep`'s counterpart: the library of the core
 and its layer in one translation unit, the address of ``<core>_module_step``, one initialised
@@ -161,6 +164,25 @@ def timeline(design: Design, k: int, jitter_us: float, setpoint_rate_hz: float,
     every = max(1, int(round(design.loop.rate_hz / setpoint_rate_hz)))
     idx = np.arange(k)
     return t.astype(np.uint64), (idx - idx % every).astype(np.int64)
+
+
+def gaps(k: int, rate: float, seed: int) -> np.ndarray:
+    """(K,) bool: the gyro samples lost, each with probability ``rate`` (never the first)."""
+    if not 0.0 <= rate < 0.5:
+        raise ValueError(f"dt_gap_rate = {rate!r}: must be in [0, 0.5)")
+    out = np.zeros(k, dtype=bool)
+    if rate > 0.0 and k > 1:
+        out[1:] = np.random.default_rng([seed, 0x6A95]).random(k - 1) < rate
+    return out
+
+
+def report_times(ts: np.ndarray, lost: np.ndarray) -> np.ndarray:
+    """(K,) uint64: at each sample, the timestamp of the last earlier sample that published a
+    torque (the allocator's report of it), 0 before the first."""
+    idx = np.arange(ts.size)
+    last = np.where(~lost, idx, -1)
+    prev = np.maximum.accumulate(np.concatenate([[-1], last[:-1]]))
+    return np.where(prev >= 0, ts[np.maximum(prev, 0)], 0).astype(np.uint64)
 
 
 def px4_feed(feed: str) -> bool:

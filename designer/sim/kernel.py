@@ -75,7 +75,7 @@ from designer.design import Design
 from designer.geometry import torque_authority
 from designer.sim.cstep import CONTROLLERS, PAPER_FF, CStep, call_step, flies, flown_names
 from designer.sim.feed import LAYOUT_KEYS as FEED_KEYS
-from designer.sim.feed import LayerStep, px4_feed, timeline
+from designer.sim.feed import LayerStep, gaps, px4_feed, report_times, timeline
 from designer.sim.plants import (
     Allocation,
     G,
@@ -222,8 +222,8 @@ def _motor_cmd(hover, u0, u1, u2, b0, b1, b2, b3, tmax):
 
 @njit(cache=True, fastmath=False, error_model="numpy", nogil=True)
 def _run_block(k0, k1, off, B, Binv, pconst, iconst, tmax, ref, qref, ext, tk, flags, cfn,
-               lay, lu, tsu, spk, lnd, auth, band, P, GS, ATT, UP, AP, ACC, MR, BAD, SC, CTX, INR,
-               INI, INU, UN, OUTR, STAT, noise, rec, record):
+               lay, lu, tsu, spk, lnd, ats, auth, band, P, GS, ATT, UP, AP, ACC, MR, BAD, SC,
+               CTX, INR, INI, INU, UN, OUTR, STAT, noise, rec, record):
     """Advance the group's flights over samples k0 .. k1-1 (see the module docstring).
 
     Per sample: (A) sensors, controller, truth metrics and motor commands, flight by flight;
@@ -233,7 +233,8 @@ def _run_block(k0, k1, off, B, Binv, pconst, iconst, tmax, ref, qref, ext, tk, f
     written per loop); (C) the series-range check and the applied-torque metrics.  ``off`` is
     the group's first flight in ``noise`` and ``rec``.  With the PX4 feed (``iconst[9]``) the
     step is the core's module layer, given the sample's uORB fields (:mod:`designer.sim.feed`:
-    offsets ``lu``, timestamps ``tsu``, the set-point's sample ``spk``, ``landed`` ``lnd``,
+    offsets ``lu``, timestamps ``tsu``, the set-point's sample ``spk``, ``lnd`` (1 landed, -1
+    a lost gyro sample: no step), the allocator report's time ``ats``,
     the allocator's unallocated torque ``UN`` of the previous sample in units of ``auth``);
     on a landed sample the vehicle rests on the ground: level, its heading kept, its body
     rates zero after the plant's sub-steps.
@@ -290,14 +291,14 @@ def _run_block(k0, k1, off, B, Binv, pconst, iconst, tmax, ref, qref, ext, tk, f
                 ks = spk[k]
                 INU[i, lu[0]] = tsu[k]
                 INU[i, lu[1]] = tsu[ks]
-                INU[i, lu[2]] = tsu[k - 1] if k > 0 else tsu[k] * 0
+                INU[i, lu[2]] = ats[k]
                 INU[i, lu[3]] = tsu[k]
                 for c4 in range(4):
                     INR[i, lu[6] + c4] = qref[ks, c4]
                 INR[i, lu[7]] = ref[ks, 5]
                 for a in range(3):
                     INR[i, lu[8] + a] = UN[i, a]
-                INI[i, lu[9]] = lnd[k]
+                INI[i, lu[9]] = 1 if lnd[k] > 0 else 0
             else:
                 for c4 in range(4):
                     INR[i, lay[2] + c4] = qref[k, c4]
@@ -307,11 +308,12 @@ def _run_block(k0, k1, off, B, Binv, pconst, iconst, tmax, ref, qref, ext, tk, f
                         INR[i, lay[4] + a] = ref[k, 3 + a]
                         INR[i, lay[5] + a] = ref[k, 6 + a]
                 INI[i, lay[8]] = ffmask
-            status = call_step(cfn, CTX.ctypes.data + i * CTX.strides[0],
-                               INR.ctypes.data + i * INR.strides[0],
-                               OUTR.ctypes.data + i * OUTR.strides[0])
-            if status != 0:
-                STAT[i] += 1
+            if not (px4 and lnd[k] < 0):  # a lost gyro sample: no step, the torque held
+                status = call_step(cfn, CTX.ctypes.data + i * CTX.strides[0],
+                                   INR.ctypes.data + i * INR.strides[0],
+                                   OUTR.ctypes.data + i * OUTR.strides[0])
+                if status != 0:
+                    STAT[i] += 1
             if record:  # the C step's own inputs, as rounded into its struct
                 for c4 in range(4):
                     rec[j, off + i, _REC_CIN + c4] = INR[i, oq + c4]
@@ -398,7 +400,7 @@ def _run_block(k0, k1, off, B, Binv, pconst, iconst, tmax, ref, qref, ext, tk, f
             else:
                 _substep(P, _CMD, False, hs, x0, x1, x2)
         _end_sample(P, alloc)
-        if px4 and lnd[k] != 0:  # on the ground: at rest and level, the heading kept
+        if px4 and lnd[k] > 0:  # on the ground: at rest and level, the heading kept
             for i in range(n):
                 qw, qz = P[_Q, i], P[_Q + 3, i]
                 yaw = math.atan2(2.0 * (qw * qz + P[_Q + 1, i] * P[_Q + 2, i]),
@@ -656,15 +658,18 @@ def simulate_compiled(
         CTX, INR, INI, INU = layer.buffers(n, omega if per_flight else None)
         OUTR, cfn, lu = cstep.outputs(n), layer.address, layer.layout_vector()
         tsu, spk = timeline(design, K, cfg.dt_jitter_us, cfg.setpoint_rate_hz, seed)
-        lnd = np.zeros(K, dtype=np.int32)
+        lnd = np.zeros(K, dtype=np.int32)  # 1 landed, -1 a lost sample (no step)
         if landed is not None:
             lnd[:] = landed[:K]
+        lost = gaps(K, cfg.dt_gap_rate, seed) & (lnd == 0)  # airborne samples only
+        lnd[lost] = -1
+        ats = report_times(tsu, lost)
     else:
         CTX, INR, INI, OUTR = cstep.buffers(n, omega if per_flight else None)
         INU, cfn, lu = np.zeros((n, 1), dtype=np.uint64), cstep.address, \
             np.zeros(len(FEED_KEYS), dtype=np.int64)
         tsu, spk = np.zeros(1, dtype=np.uint64), np.zeros(1, dtype=np.int64)
-        lnd = np.zeros(1, dtype=np.int32)
+        lnd, ats = np.zeros(1, dtype=np.int32), np.zeros(1, dtype=np.uint64)
     # ---- flight groups, one per thread: the (rows, flights) arrays are copied per group so
     # that each is contiguous; the per-flight arrays are views (results land in them)
     # the calling thread runs group 0 and then draws the next noise block for all flights:
@@ -696,7 +701,7 @@ def simulate_compiled(
 
     rec_all = np.zeros((K if record else 0, n, _REC_CIN + 7))
     consts = (alloc.B, alloc.B_inv, pconst, iconst, tmax, ref, qref, ext, t, flags, cfn, lay,
-              lu, tsu, spk, lnd, auth)
+              lu, tsu, spk, lnd, ats, auth)
 
     def run(g: tuple, k0: int, k1: int, noise: np.ndarray, rec: np.ndarray) -> None:
         off, p, *state = g

@@ -76,6 +76,7 @@ class PlantConfig:
     feed: str = "paper"
     setpoint_rate_hz: float = 50.0  # "px4" feed: attitude set-points published (and held)
     dt_jitter_us: float = 0.0  # "px4" feed: Gaussian jitter of the gyro timestamps (us)
+    dt_gap_rate: float = 0.0  # "px4" feed: fraction of gyro samples lost (no step, next dt 2h)
 
     def with_(self, **kw: object) -> PlantConfig:
         return replace(self, **kw)
