@@ -115,8 +115,17 @@ def main(argv: list[str] | None = None) -> int:
         print(f"\nthe module's inputs (applied torque + yaw FF, as the PX4 module feeds them) and "
               f"flash (.text + .rodata of the core object), PX4 flags; PX4's att+rate step: "
               f"{PX4_STEP_M4F} M4F instructions, {PX4_CYCLES_M4F} cycles (model)")
+        for name, cpu in cpus.items():  # the fast core with its small power tables
+            for opt in opts_list:
+                o = target.px4_options(cpu, opt)
+                o = o.replace(extra=(*o.extra, "-DCTSM_F32_SMALL_POW_TABLES=1"))
+                f = target_cost.measure_step(design, srcs["fast"], o, work / f"small_{name}{opt}",
+                                             args.steps, args.repeats, ff_mask=4,
+                                             use_applied=True)
+                px4[(name, opt, "fast, CTSM_F32_SMALL_POW_TABLES=1")] = (f.instructions,
+                                                                        f.core.text)
         for (name, opt, m), (insn, flash) in px4.items():
-            goal = FLASH_GOALS[m]
+            goal = FLASH_GOALS[m[:5].rstrip(",")]
             met = "met" if flash <= goal else "NOT met"
             print(f"  {name} {opt} {m:5s} + applied torque + yaw FF: {insn:7.1f} instructions "
                   f"per step; flash {flash} B (goal <= {goal} B: {met})")

@@ -67,11 +67,22 @@ def design() -> Design:
 @pytest.fixture(scope="module")
 def helpers(design: Design, tmp_path_factory: pytest.TempPathFactory) -> ctypes.CDLL:
     """The generated helpers (exactly as rendered) behind array wrappers, strict flags."""
+    return _helpers_lib(design, tmp_path_factory.mktemp("helpers"))
+
+
+@pytest.fixture(scope="module")
+def helpers_small(design: Design, tmp_path_factory: pytest.TempPathFactory) -> ctypes.CDLL:
+    """The same with CTSM_F32_SMALL_POW_TABLES = 1 (the powers' positive exponent tables)."""
+    return _helpers_lib(design, tmp_path_factory.mktemp("helpers_small"),
+                        "#define CTSM_F32_SMALL_POW_TABLES 1\n")
+
+
+def _helpers_lib(design: Design, d: Path, defines: str = "") -> ctypes.CDLL:
     exps = _exponents(design)
     used = {f"{P}_{k}_{t}" for t in exps for k in ("pow", "sig")} | {
         f"{P}_{n}" for n in ("atan2", "asin", "floor", "fmin", "fmax", "sign", "wrap", "clamp",
                                   "clamp_nonneg", "sig_sqrt")}
-    src = ("#include <math.h>\n#include <stdint.h>\n#include <string.h>\n"
+    src = (defines + "#include <math.h>\n#include <stdint.h>\n#include <string.h>\n"
            f"typedef float {P}_real;\n" + render_helpers(CFG, used, exps))
     loops = {f"{k}_{t}": ("x", f"{P}_{k}_{t}(x[i])") for t in exps for k in ("pow", "sig")}
     loops |= {"asin": ("x", f"{P}_asin(x[i])"), "floor": ("x", f"{P}_floor(x[i])"),
@@ -89,7 +100,6 @@ def helpers(design: Design, tmp_path_factory: pytest.TempPathFactory) -> ctypes.
         sig = f"void ev_{name}(const float *{args}, float *r, long n)"
         src += f"{sig};\n{sig}\n{{\n    long i;\n    for (i = 0; i < n; ++i) {{\n" \
                f"        r[i] = {expr};\n    }}\n}}\n"
-    d = tmp_path_factory.mktemp("helpers")
     (d / "helpers.c").write_text(src)
     return ctypes.CDLL(str(compile_shared(d / "helpers.c", d / "libhelpers.so")))
 
@@ -335,6 +345,30 @@ def test_sig_helpers_are_the_signed_powers_bit_for_bit(helpers: ctypes.CDLL, des
             nan = np.isnan(p.view(np.float32))
             assert np.array_equal(got[~nan], p[~nan] | np.uint32(sign)), tag
             assert np.all(np.isnan(got[nan].view(np.float32))), tag
+
+
+def test_small_pow_tables_give_the_same_bits(helpers: ctypes.CDLL, helpers_small: ctypes.CDLL,
+                                             design: Design, tmp_path: Path) -> None:
+    """CTSM_F32_SMALL_POW_TABLES (the exponent tables' positive half, the sign ORed into the
+    result's bits) changes no bit of sig_<a> or pow_<a>, for both signs, on every 257th float
+    and the specials (the negative half it drops is the positive one negated)."""
+    bits = np.concatenate([np.arange(0, 0x7F800000, 257, dtype=np.uint32),
+                           np.array([0, 1, 0x007FFFFF, 0x00800000, 0x7F7FFFFF, 0x7F800000,
+                                     0x7FC00000], dtype=np.uint32)])
+    for x in (bits.view(np.float32), (bits | np.uint32(0x80000000)).view(np.float32)):
+        for tag in _exponents(design):
+            for kind in ("sig", "pow"):
+                if kind == "pow" and np.signbit(x[0]):
+                    continue  # pow_<a> is for v >= 0 (and -0)
+                a = _call_clean(helpers, f"{kind}_{tag}", x, tmp_path).view(np.uint32)
+                b = _call_clean(helpers_small, f"{kind}_{tag}", x, tmp_path).view(np.uint32)
+                nan = np.isnan(a.view(np.float32))
+                assert np.array_equal(a[~nan], b[~nan]), (kind, tag)
+                assert np.all(np.isnan(b[nan].view(np.float32))), (kind, tag)
+    neg0 = np.array([-0.0], dtype=np.float32)
+    for tag in _exponents(design):
+        assert _call_clean(helpers_small, f"pow_{tag}", neg0, tmp_path).view(np.uint32)[0] == \
+            np.float32(-0.0).view(np.uint32)
 
 
 def test_fast_atan2_and_asin_error_bounds(helpers: ctypes.CDLL) -> None:

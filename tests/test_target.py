@@ -292,15 +292,24 @@ FAST_FLASH_BOUND = 21_550  # measured 21 491 B; goal 12 KB
 FAST_CYCLES_BOUND = 2_330
 
 
+# the fast core with CTSM_F32_SMALL_POW_TABLES=1 (the powers' exponent tables halved, the
+# same bits): measured 1 404.0 instructions, 18 579 B
+FAST_SMALL_STEP_BOUND = 1410
+FAST_SMALL_FLASH_BOUND = 18_650
+
+
 @NEEDS_QEMU
-@pytest.mark.parametrize("math", ["exact", "fast"])
+@pytest.mark.parametrize("math", ["exact", "fast", "fast-small"])
 def test_step_cost_and_flash_budgets(design, math, tmp_path):
     opts = target.px4_options(target.CPUS["m4f"])
-    c = target_cost.measure_step(design, target.core_sources(design, math=math), opts,
+    if math == "fast-small":
+        opts = opts.replace(extra=(*opts.extra, "-DCTSM_F32_SMALL_POW_TABLES=1"))
+    c = target_cost.measure_step(design, target.core_sources(design, math=math.split("-")[0]), opts,
                                  tmp_path, 50, 1, ff_mask=4, use_applied=True)
     print(f"{math}: {c.instructions:.1f} instructions per step with the module's inputs, flash "
           f"{c.core.text} B")
-    step, flash = ((EXACT_STEP_GOAL, EXACT_FLASH_BOUND) if math == "exact"
-                   else (FAST_STEP_BOUND, FAST_FLASH_BOUND))
+    step, flash = {"exact": (EXACT_STEP_GOAL, EXACT_FLASH_BOUND),
+                   "fast": (FAST_STEP_BOUND, FAST_FLASH_BOUND),
+                   "fast-small": (FAST_SMALL_STEP_BOUND, FAST_SMALL_FLASH_BOUND)}[math]
     assert c.instructions <= step
     assert c.core.text <= flash

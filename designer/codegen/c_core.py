@@ -395,8 +395,11 @@ def helpers_context(config: CConfig, used: set[str], exponents: dict[str, float]
             "tag": tag, "exponent": format(a, ".9g"), "intervals": POW_TABLE_INTERVALS,
             "degree": POW_TABLE_DEGREE, "shift": 23 - bits,
             "low_mask": hex((1 << (23 - bits)) - 1),
-            "e_rows": [", ".join(lit(v) for v in t.e[i:i + per_line]) + ","
-                       for i in range(0, len(t.e), per_line)],
+            # the two signs' halves apart: CTSM_F32_SMALL_POW_TABLES keeps the first only
+            "e_rows": [", ".join(lit(v) for v in t.e[i:min(i + per_line, 256)]) + ","
+                       for i in range(0, 256, per_line)],
+            "e_rows_neg": [", ".join(lit(v) for v in t.e[i:min(i + per_line, 512)]) + ","
+                           for i in range(256, 512, per_line)],
             "s_rows": ["{" + ", ".join(lit(v) for v in row) + "}," for row in t.s],
             "m_rows": ["{" + ", ".join(lit(v) for v in row) + "}," for row in t.m],
         })
