@@ -284,17 +284,17 @@ def test_step_cost_with_the_optional_inputs(design, fast_sources, tmp_path):
 # (docs/results/target_costs.md) so that they can only improve: the goals, fast <= 991
 # instructions, fast flash <= 12 KB and exact flash <= 6 KB, are not met.
 EXACT_STEP_GOAL = 2500
-FAST_STEP_BOUND = 1382  # measured 1 376.0 (8 divides, graph out of line, into out); goal 991
-EXACT_FLASH_BOUND = 8_520  # measured 8 463 B; goal 6 KB
+FAST_STEP_BOUND = 1368  # measured 1 362.4 (8 divides, graph out of line, into out); goal 991
+EXACT_FLASH_BOUND = 8_500  # measured 8 451 B; goal 6 KB
 FAST_FLASH_BOUND = 21_550  # measured 21 491 B; goal 12 KB
-# the cycle model of the plain fast step over the trace test's 20 samples: measured 2 316
-# (2 424 with the module's inputs over 50, bench_target); goal 2 006 (PX4's att+rate)
-FAST_CYCLES_BOUND = 2_330
+# the cycle model of the plain fast step over the trace test's 20 samples: measured 2 283
+# (with the module's inputs over 50, bench_target: see docs); goal 2 006 (PX4's att+rate)
+FAST_CYCLES_BOUND = 2_300
 
 
 # the fast core with CTSM_F32_SMALL_POW_TABLES=1 (the powers' exponent tables halved, the
-# same bits): measured 1 404.0 instructions, 18 579 B
-FAST_SMALL_STEP_BOUND = 1410
+# same bits): measured 1 388.8 instructions, 18 579 B
+FAST_SMALL_STEP_BOUND = 1395
 FAST_SMALL_FLASH_BOUND = 18_650
 
 

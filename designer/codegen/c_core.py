@@ -563,9 +563,14 @@ def render_context(
     # fast mode stores each output as soon as it is computed: P_step passes c->x as both x and
     # x_next of the step, a disjoint x to init, and local or disjoint arrays for the rest
     graph_init = pr.step.function(graphs.init, f"{P}_graph_init", inplace={})
+    # the state, the parameters and the measurements through the context and the input
+    # pointers: 7 arguments fewer to pass (P_step passes c->x as both x and x_next)
+    through = ([f"{P}_ctx *c", f"const {P}_input *in"],
+               {"x": "c->x", "x_next": "c->x", "derived": "c->derived", "q": "in->q",
+                "omega": "in->omega", "q_sp": "in->q_sp", "dt": "(&in->dt)"})
     graph_step = pr.step.function(graphs.step, f"{P}_graph_step",
                                   storage=f"{config.macro_prefix}_GRAPH_STEP_STORAGE ",
-                                  inplace={"x_next": "x"})
+                                  inplace={"x_next": "x"}, through=through)
     # the reals step_finite tests (the others flow into one of them, see nonfinite_cover)
     arrays = {"x_next": "x", "outputs": "y"}
     step_checks = [f"{arrays[graphs.step.name_out(oi)]}[{row}]"

@@ -36,6 +36,7 @@ Any opcode not listed in :data:`SUPPORTED_OPS` raises :class:`UnsupportedOperati
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Callable, Collection, Mapping, Sequence
 from dataclasses import dataclass
 
@@ -238,11 +239,27 @@ class CPrinter:
         return f"{storage}void {name}({', '.join(params)})"
 
     def function(self, f: ca.Function, name: str, storage: str = "static ",
-                 inplace: Mapping[str, str] | None = None) -> str:
+                 inplace: Mapping[str, str] | None = None,
+                 through: tuple[Sequence[str], Mapping[str, str]] | None = None) -> str:
         """A complete C function definition ``void name(inputs..., outputs...)``
-        (``inplace``: see :meth:`body`)."""
-        lines = [self.signature(f, name, storage), "{"]
-        lines += ["    " + line for line in self.body(f, inplace)]
+        (``inplace``: see :meth:`body`).  ``through`` = (parameters, arrays): the arrays named
+        (an input or output name -> a C pointer expression, e.g. ``"q": "in->q"``) are read
+        and written through those expressions, and the parameters declared first replace their
+        own parameters (fewer arguments to pass)."""
+        sig = self.signature(f, name, storage)
+        body = self.body(f, inplace)
+        if through is not None:
+            params, arrays = through
+            head = sig[:sig.index("(") + 1]
+            kept = [f"{'' if a.is_output else 'const '}{self.real} {a.name}[{a.size}]"
+                    for a in self.arguments(f) if a.name not in arrays]
+            sig = head + ", ".join([*params, *kept]) + ")"
+            pattern = re.compile(r"(?<![\w>.])(" + "|".join(map(re.escape, arrays)) + r")\[")
+            body = [pattern.sub(lambda m: arrays[m.group(1)] + "[", line) for line in body]
+            if any(line.startswith("(void)") for line in body):
+                raise UnsupportedOperation(f"{name}: an unused input cannot be passed through")
+        lines = [sig, "{"]
+        lines += ["    " + line for line in body]
         lines.append("}")
         return "\n".join(lines) + "\n"
 
