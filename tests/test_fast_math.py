@@ -43,7 +43,7 @@ from designer.codegen.c_core import (
     render_helpers,
 )
 from designer.codegen.config import CConfig
-from designer.codegen.printer import CPrinter
+from designer.codegen.printer import CPrinter, UnsupportedOperation
 from designer.design import Design, default_design
 from designer.law import OBS_EXP, build_graphs
 from designer.verify import compare_precision, random_cases
@@ -742,3 +742,23 @@ def test_every_nonfinite_input_fails_safe(design: Design, math: str, tmp_path: P
                 assert c.last_status == ENONFINITE, (landed, name, i, bad)
                 assert all((v == 0).all() for v in out.values()), (landed, name, i, bad)
                 assert not c.initialized and (c.x == 0).all(), (landed, name, i, bad)
+
+
+def test_function_through_pointer_expressions() -> None:
+    """CPrinter.function(through=...) reads and writes the named arrays through the given
+    expressions and declares the given parameters first instead of theirs: the body keeps its
+    statements, other arrays (and names that merely end in a renamed one) keep theirs."""
+    x, q, k = ca.SX.sym("x", 2), ca.SX.sym("q", 2), ca.SX.sym("k")
+    f = ca.Function("f", [x, q, k], [ca.vertcat(x[0] * q[1] + k, x[1]), q[0] * k],
+                    ["x", "q", "k"], ["x_next", "y"])
+    pr = CPrinter(CConfig("f32"))
+    plain = pr.function(f, "g")
+    text = pr.function(f, "g", through=(["ctx *c", "const in_t *in"],
+                                         {"x": "c->x", "x_next": "c->x", "q": "in->q"}))
+    assert "void g(ctx *c, const in_t *in, const float k[1], float y[1])" in text
+    assert "c->x[0]" in text and "in->q[1]" in text and "k[0]" in text and "y[0]" in text
+    assert " x[" not in text and "x_next[" not in text and " q[" not in text
+    assert len(text.splitlines()) == len(plain.splitlines())
+    unused = ca.Function("u", [x, q], [x[0]], ["x", "q"], ["y"])
+    with pytest.raises(UnsupportedOperation):
+        pr.function(unused, "u", through=(["ctx *c"], {"x": "c->x", "q": "c->q"}))

@@ -256,7 +256,7 @@ class CPrinter:
             sig = head + ", ".join([*params, *kept]) + ")"
             pattern = re.compile(r"(?<![\w>.])(" + "|".join(map(re.escape, arrays)) + r")\[")
             body = [pattern.sub(lambda m: arrays[m.group(1)] + "[", line) for line in body]
-            if any(line.startswith("(void)") for line in body):
+            if any(line == f"(void){n};" for n in arrays for line in body):
                 raise UnsupportedOperation(f"{name}: an unused input cannot be passed through")
         lines = [sig, "{"]
         lines += ["    " + line for line in body]
