@@ -88,14 +88,16 @@ MUTATIONS = {
     "sign": lambda t: t.replace(" > 0.0) - (", " < 0.0) - (").replace(
         "(v > 0.0f) ? 1.0f", "(v < 0.0f) ? 1.0f"),
     "clamp": lambda t: _after_step(t, "fmin", "fmax"),
-    "state_store": lambda t: t.replace("x_next[9] = ", "x_next[9] = (ctsm_f32_real)0.5 + ")
-    if "ctsm_f32_real" in t else t.replace("x_next[9] = ", "x_next[9] = 0.5 + "),
+    # the step graph stores x_next through the context (c->x)
+    "state_store": lambda t: t.replace("c->x[9] = ", "c->x[9] = (ctsm_f32_real)0.5 + ")
+    if "ctsm_f32_real" in t else t.replace("c->x[9] = ", "c->x[9] = 0.5 + "),
 }
 
 
 def _after_step(text: str, old: str, new: str) -> str:
-    head, _, tail = text.partition("_graph_step(const")
-    return head + "_graph_step(const" + tail.replace(old, new, 1)
+    head, sep, tail = text.partition("GRAPH_STEP_STORAGE void")  # the step graph's definition
+    assert sep, "the step graph's definition not found"
+    return head + sep + tail.replace(old, new, 1)
 
 
 @pytest.mark.parametrize("mutation", sorted(MUTATIONS))
