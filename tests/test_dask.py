@@ -14,6 +14,9 @@ from designer.sim.run import plant_config
 from designer.tune import TuneSpec, run_tune
 
 pytest.importorskip("distributed")
+# one worker: the module's LocalCluster (two Dask worker processes, each importing the
+# package) is started once, not once on each xdist worker
+pytestmark = pytest.mark.xdist_group("dask")
 
 
 @pytest.fixture(scope="module")

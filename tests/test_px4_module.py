@@ -468,6 +468,11 @@ def _section(log: str, name: str) -> str:
     return text.split("MARK ", 1)[0]
 
 
+# every test of the harness on one xdist worker: each api's scenario run (the module built
+# against the mock runtime, ~8 s) once, not once on each worker
+HARNESS_GROUP = pytest.mark.xdist_group("px4_harness")
+
+
 @pytest.fixture(scope="module", params=APIS)
 def harness(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory
             ) -> dict[str, str]:
@@ -475,6 +480,7 @@ def harness(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFac
     return _run_harness(default_design(), request.param, tmp_path_factory.mktemp(request.param))
 
 
+@HARNESS_GROUP
 def test_module_behaviour(harness: dict[str, str]) -> None:
     """Publication, pass-through, failsafes, disable, disarm, stop."""
     out = harness
@@ -513,6 +519,7 @@ def test_module_behaviour(harness: dict[str, str]) -> None:
     assert _fields(out["STOPPED"])["rc"] == [-1.0] and "INFO not running" in log
 
 
+@HARNESS_GROUP
 def test_landed_allocator_and_dt_gap(harness: dict[str, str]) -> None:
     """landed gives zero torque, maybe_landed alone does not; a fresh control_allocator_status
     feeds the observer the achieved torque; a gyro gap beyond DT_MAX is counted, control goes
@@ -527,6 +534,7 @@ def test_landed_allocator_and_dt_gap(harness: dict[str, str]) -> None:
     assert "outside it 1 times" in log
 
 
+@HARNESS_GROUP
 def test_yaw_acceleration_is_fed_forward(harness: dict[str, str]) -> None:
     """yaw_sp_move_rate ramping at 2 rad/s^2 adds J_zz x 2 rad/s^2 to the yaw torque from its
     second change on (beside what the rate change itself does through k2 sig^a2, computed here
@@ -551,6 +559,7 @@ def test_yaw_acceleration_is_fed_forward(harness: dict[str, str]) -> None:
     assert y["drop"][0] == pytest.approx(-acc, rel=0.1) and 38 <= y["drop_at"][0] <= 41
 
 
+@HARNESS_GROUP
 def test_gyro_timeout_keeps_thrust(harness: dict[str, str]) -> None:
     """No gyro sample for the stale timeout: one zero-torque setpoint with the setpoint's
     thrust (docs/px4.md: cutting thrust in flight would be worse), from the watchdog."""
@@ -562,6 +571,7 @@ def test_gyro_timeout_keeps_thrust(harness: dict[str, str]) -> None:
         in harness["_log"]
 
 
+@HARNESS_GROUP
 def test_start_refused_while_stock_controllers_run(harness: dict[str, str]) -> None:
     """start fails, naming the module and the command, while mc_rate_control (rate_ctrl_status
     advertised), another torque publisher or mc_att_control (vehicle_rates_setpoint) runs;
@@ -589,6 +599,7 @@ def test_start_refused_while_stock_controllers_run(harness: dict[str, str]) -> N
     assert "running too" not in _section(log, "parameters")  # cleared once it stopped
 
 
+@HARNESS_GROUP
 def test_allocator_geometry_check(harness: dict[str, str]) -> None:
     """CA_ROTOR* against the design's X quad: not found, another shape (x500), another rotor
     count, the SIH quad (matches: no warning)."""
@@ -608,6 +619,7 @@ def test_allocator_geometry_check(harness: dict[str, str]) -> None:
     assert "allocator geometry: CA_ROTOR* match the design's X quad" in sih
 
 
+@HARNESS_GROUP
 def test_parameter_bounds_and_rejections(harness: dict[str, str]) -> None:
     """module.yaml ranges are enforced by name and bound, a core rejection is decoded by
     name, and the previous set (stale timeout included) stays in use."""
@@ -630,6 +642,7 @@ def test_parameter_bounds_and_rejections(harness: dict[str, str]) -> None:
             assert len(line) <= 120, line
 
 
+@HARNESS_GROUP
 def test_status_after_disarm_is_clean(harness: dict[str, str]) -> None:
     """After disarm status shows zero torque in N m too, not the last active step."""
     status = _section(harness["_log"], "disarmed_status")

@@ -50,6 +50,9 @@ def test_batch_equals_single_flights():
     np.testing.assert_allclose(both.traj.eta[:, 1], one.traj.eta[:, 0], atol=1e-12)
 
 
+# one xdist worker: every rival is tuned by the equal-effort rule on the judged setup (~15 s,
+# then cached in the process), once rather than on both workers at the same time
+@pytest.mark.xdist_group("rivals_judged")
 @pytest.mark.parametrize("name", [n for n in NAMES if n != "ctsmbaadc"])
 def test_each_rival_stabilises_the_nominal_plant(name):
     # stock PX4 yaw is slow on this vehicle (within 0.1 deg after 13.4 s with its 2 Hz yaw
