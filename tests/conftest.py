@@ -68,6 +68,42 @@ def pytest_unconfigure(config: pytest.Config) -> None:
 _MADE_CACHE = pytest.StashKey[str]()
 
 
+# The longest tests outside an xdist_group (seconds, measured on 2 shared cores), handed to the
+# xdist workers first, longest first: with `--dist loadgroup` the groups go out first (the
+# largest first) and then the other tests in collection order, so a long test collected late
+# (tests/test_progress.py) would start last and keep one worker busy while the other idles.
+# A prefix takes every test whose node id starts with it; each names whole tests or a whole
+# module, never a test that shares a module-scoped fixture with the rest of its module (the
+# fixture would be set up twice).
+LONGEST_FIRST = (
+    "tests/test_benchmarks.py::test_benchmark_runs_in_quick_mode[bench_sim.py-dask]",
+    "tests/test_progress.py::test_simulate_and_report_bars_and_quiet",
+    "tests/test_benchmarks.py::test_benchmark_runs_in_quick_mode[load_variant_search.py]",
+    "tests/test_bad_inputs_round3.py::test_ctrl_c_of_tune_on_two_workers_is_quiet",
+    "tests/test_benchmarks.py::test_benchmark_runs_in_quick_mode[bench_target.py]",
+    "tests/test_benchmarks.py::test_benchmark_runs_in_quick_mode[bench_codegen.py]",
+    "tests/test_progress.py::test_generate_and_verify_bars",
+    "tests/test_benchmarks.py::test_benchmark_runs_in_quick_mode[sweep_tc_gains.py]",
+    "tests/test_benchmarks.py::test_benchmark_runs_in_quick_mode[bench_sim.py]",
+    "tests/test_progress.py::test_check_bar_on_a_terminal_only",
+)
+
+
+def _rank(nodeid: str) -> int:
+    """The position of ``nodeid`` in :data:`LONGEST_FIRST` (after it: not listed)."""
+    for i, prefix in enumerate(LONGEST_FIRST):
+        if nodeid.startswith(prefix):
+            return i
+    return len(LONGEST_FIRST)
+
+
+@pytest.hookimpl(trylast=True)  # after pytest's own reordering (module-scoped parameters)
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """The tests of :data:`LONGEST_FIRST` first (a stable sort: the same order in every xdist
+    worker, as xdist requires, and the others keep theirs)."""
+    items.sort(key=lambda item: _rank(item.nodeid))
+
+
 def pytest_addoption(parser: pytest.Parser) -> None:
     parser.addoption("--update-generated", action="store_true",
                      help="rewrite generated/ from the generator before comparing")
