@@ -41,6 +41,13 @@ def _flights(n: int = 4):
     return cfg, sc
 
 
+# one xdist worker for the flights of the float64 cores: the first compiles the kernel's
+# float64 specialisation (numba, ~10 s; then on disk), which both workers otherwise
+# compiled at the same time
+F64_FLIGHTS = pytest.mark.xdist_group("sim_cstep_f64")
+
+
+@F64_FLIGHTS
 @pytest.mark.parametrize("precision", ["f32", "f64"])
 @pytest.mark.parametrize("controller", ["ctsmbaadc", "ctsmbaadc_ff"])
 def test_kernel_torques_are_the_c_library_s(precision, controller):
@@ -95,6 +102,7 @@ def _replay(res, sc, c: CController, f: int, ff: int) -> None:
         np.testing.assert_array_equal(out["torque"], torque[k, f], err_msg=f"{f} {k}")
 
 
+@F64_FLIGHTS
 @pytest.mark.parametrize("precision", ["f32", "f64"])
 @pytest.mark.parametrize("controller", sorted(LAW_OF))
 def test_kernel_torques_are_the_generated_law_core_s(tmp_path, precision, controller):
