@@ -318,10 +318,15 @@ def reaching_update(B: Any, un: Any, c: Any, h: Any, nu: Any, mu: Any, implicit:
     return (un - clamp(B, un + (1 + h * mu) * c, -gain, gain)) / (1 + h * mu)
 
 
-def quat_to_euler_trig(B: Any, q: list[Any]) -> tuple[list[Any], tuple[Any, Any, Any, Any]]:
+def quat_to_euler_trig(B: Any, q: list[Any], shared_reciprocal: bool = True
+                       ) -> tuple[list[Any], tuple[Any, Any, Any, Any]]:
     """ZYX Euler angles (roll, pitch, yaw) of a unit quaternion w, x, y, z (FRD -> NED), and
     (sin roll, cos roll, sin pitch, cos pitch) from the same products, without trigonometry:
-    2(wx + yz) = cos(pitch) sin(roll), 1 - 2(x^2 + y^2) = cos(pitch) cos(roll)."""
+    2(wx + yz) = cos(pitch) sin(roll), 1 - 2(x^2 + y^2) = cos(pitch) cos(roll).  Without
+    ``shared_reciprocal`` sin and cos of roll are divisions by cos(pitch) (the rivals' front
+    end: their float cores' bound against the double oracles, tests/test_sim_cstep.py, was
+    measured so; tc_explicit's switching integrator doubles it with the product by a rounded
+    reciprocal)."""
     w, x, y, z = q
     a = 2 * (w * x + y * z)
     b = 1 - 2 * (x * x + y * y)
@@ -331,6 +336,9 @@ def quat_to_euler_trig(B: Any, q: list[Any]) -> tuple[list[Any], tuple[Any, Any,
     # min(., 1 / TINY) changes no value (1 / max(cp, TINY) <= 1 / TINY); it keeps the one
     # reciprocal a node of its own, which casadi would fold into two divides (a * (1 / x) is
     # a / x), and euler_rates_trig reuses it: one divide for the three
+    if not shared_reciprocal:
+        den = B.fmax(cp, TINY)
+        return eta, (a / den, b / den, sp, cp)
     inv = B.fmin(1 / B.fmax(cp, TINY), 1 / TINY)
     return eta, (a * inv, b * inv, sp, cp)
 
@@ -344,12 +352,16 @@ COS_PITCH_MIN = 0.05  # |pitch| < ~87 deg: W(eta) is singular at +-90 deg
 TINY = 1e-12
 
 
-def euler_rates_trig(B: Any, trig: tuple[Any, Any, Any, Any], omega: list[Any]) -> list[Any]:
+def euler_rates_trig(B: Any, trig: tuple[Any, Any, Any, Any], omega: list[Any],
+                     shared_reciprocal: bool = True) -> list[Any]:
     """eta' = W(eta) omega for ZYX angles given (sin, cos) of roll and pitch;
-    cos(pitch) kept >= COS_PITCH_MIN."""
+    cos(pitch) kept >= COS_PITCH_MIN (without ``shared_reciprocal``: by a division)."""
     sr, cr, sp, cp = trig
     p, q, r = omega
-    t = (sr * q + cr * r) * _inv_cos_pitch(B, cp)
+    if shared_reciprocal:
+        t = (sr * q + cr * r) * _inv_cos_pitch(B, cp)
+    else:
+        t = (sr * q + cr * r) / B.fmax(cp, COS_PITCH_MIN)
     return [p + t * sp, cr * q - sr * r, t]
 
 

@@ -123,10 +123,10 @@ def _vec(sym: Any, n: int) -> list[Any]:
 def signals(B: Any, q: list[Any], omega: list[Any], q_sp: list[Any], ff_mask: list[Any],
             rate_ff: list[Any], acc_ff: list[Any]) -> Blocks:
     """The law's SIGNALS from the core's inputs (see the module docstring)."""
-    eta, trig = quat_to_euler_trig(B, q)
+    eta, trig = quat_to_euler_trig(B, q, shared_reciprocal=False)
     return {
         "eta": eta,
-        "eta_dot": euler_rates_trig(B, trig, omega),
+        "eta_dot": euler_rates_trig(B, trig, omega, shared_reciprocal=False),
         "q": list(q),
         "omega": list(omega),
         "eta_d": quat_to_euler(B, q_sp),
