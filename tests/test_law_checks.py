@@ -30,10 +30,8 @@ def test_built_in_laws_have_no_failure(name: str) -> None:
     disc = rows[2]
     if name == "tc_explicit":  # forward Euler at 12 rad/s: the sign integrator chatters at the
         assert disc.verdict is Verdict.WARN and "chattering" in disc.value  # torque limit
-    elif name == "px4_cascade":  # PX4's yaw at its default gains: > 0.1 deg after 5 s
-        assert disc.verdict is Verdict.WARN and "still settling" in disc.value
-    else:
-        assert disc.verdict is Verdict.PASS, disc
+    else:  # PX4's cascade too since its torque scale is PX4's (at 0.5x that on yaw it was
+        assert disc.verdict is Verdict.PASS, disc  # still settling after 5 s: a WARN)
     lin = rows[1]
     if name == "bssmc":  # smooth at rest inside its boundary layer: a linear part decides
         assert lin.verdict is Verdict.PASS and "spectral radius 0.98" in lin.value

@@ -23,19 +23,19 @@ from designer.attitude import (
 )
 from designer.backend import CasadiOps, SympyOps
 from designer.design import default_design
+from designer.geometry import torque_authority
 from designer.laws import LAWS, get
 from designer.laws.base import SIGNALS, disturbance_bound
 from designer.laws.px4_cascade import (
     DEFAULTS,
     attitude_rates,
     dcm_z,
-    full_differential_torque,
     quat_between,
 )
 from designer.laws.tc import ITERATIONS, implicit_step
 from designer.sim import controllers as ctl
 from designer.sim.controllers import tc_implicit
-from designer.sim.plants import Allocation, Measurement
+from designer.sim.plants import Measurement
 
 D = default_design()
 TOL = 1e-12
@@ -107,8 +107,8 @@ def test_rule_values_are_the_numpy_families() -> None:
     assert DEFAULTS["yaw_weight"] == (pp.yaw_weight,)
     assert DEFAULTS["dgyro_cutoff"] == (pp.dgyro_cutoff_hz,)
     assert DEFAULTS["yaw_tq_cutoff"] == (pp.yaw_tq_cutoff_hz,)
-    assert np.array_equal(full_differential_torque(D),
-                          Allocation.of(D).full_differential_torque())
+    # a normalised unit makes what it makes through PX4's allocator, as in the module
+    assert get("px4_cascade").values(D, {})["torque_scale"] == tuple(torque_authority(D.vehicle))
     with pytest.raises(KeyError, match="equal-effort rule"):
         get("tc").param_vector(D)
 
@@ -272,7 +272,9 @@ _COVER = {
     "tc": ("held", "moved"),
     "tc_explicit": ("held", "moved"),
     "anftsmc": ("K_max", "K_inside"),
-    "px4_cascade": ("int_lim", "sat_flag", "yaw_large", "flip"),
+    # the integrator limit: test_px4_integrator_reaches_its_limit (the random sequences
+    # saturate the output first since a normalised unit makes PX4's torque, 3.6 N m roll)
+    "px4_cascade": ("sat_flag", "yaw_large", "flip"),
 }
 
 
@@ -314,6 +316,34 @@ def _px4_cover(meas: Measurement, ref: ctl.RefSample, cover: dict[str, int]) -> 
     yaw = np.abs(meas.eta[:, 2] - ref.eta_d[:, 2])
     cover["yaw_large"] = cover.get("yaw_large", 0) + int(np.sum(yaw > 2.5))
     cover["flip"] = cover.get("flip", 0) + int(np.sum(flip))
+
+
+def test_px4_integrator_reaches_its_limit() -> None:
+    """A small held attitude error (the output below saturation) for 25 s: the rate
+    integrators run into MC_*RATE_I's limit in the law as in the numpy class, step by step."""
+    law, n = get("px4_cascade"), 4
+    c = ctl.PX4Cascade(D, n)
+    g = law.graphs(D)
+    derived = np.array(g.derive.map(n)(np.stack([law.param_vector(D)] * n, axis=1)))
+    step = g.step.map(n)
+    sign = np.array([[1.0], [-1.0], [1.0], [-1.0]])
+    eta_d = np.zeros((n, 3))
+    eta = sign * np.array([0.02, -0.02, 0.06]) * np.array([[1.0], [1.0], [0.9], [0.8]])
+    meas = Measurement(eta, np.zeros((n, 3)), quaternion_from_euler(eta), np.zeros((n, 3)))
+    ref = ctl.RefSample(eta_d, np.zeros((n, 3)), np.zeros((n, 3)))
+    h = 0.01
+    x = np.array(g.init.map(n)(_signals(meas, ref)))
+    c.reset(meas)
+    reached = np.zeros((n, 3), dtype=bool)
+    for _ in range(2500):
+        u_np = c.step(meas, ref, h)
+        x, out = (np.array(v) for v in step(x, _signals(meas, ref), np.full((1, n), h),
+                                             derived))
+        assert _rel(out[0:3].T, u_np).max() <= TOL
+        assert _rel(x, _numpy_state("px4_cascade", c)).max() <= TOL
+        assert not (c.sat_pos | c.sat_neg).any()  # below saturation throughout
+        reached |= np.abs(c.integ) >= c.int_lim
+    assert reached.all(), np.abs(c.integ)
 
 
 def test_px4_antiparallel_thrust_axes() -> None:

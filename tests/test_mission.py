@@ -133,29 +133,30 @@ def test_simulate_scenario_mission_writes_its_phases(tmp_path: Path, capsys) -> 
 
 
 # what docs/simulation.md claims of the mission against each SIH log (its design, the
-# controller it flew): the phases where roll and pitch error RMS are within 1.5x of the
-# flight's; roll and pitch torque variation within 1.5x in every phase (the rest: stated
-# there, with why)
+# controller it flew): the torque variation within 1.5x of the flight's in every phase on the
+# first `tv` axes (roll, pitch, yaw), the error RMS on the phases and first axes named (the
+# rest: stated there, with why)
 CLAIMS = {
-    "sih_ctsm_sihdesign": ("sih_design.toml", "ctsmbaadc",
+    "sih_ctsm_sihdesign": ("sih_design.toml", "ctsmbaadc", 2,
                            {"takeoff": 2, "hover": 2, "landing": 1}),
-    "sih_ctsm_px4match": ("sih_px4match_design.toml", "ctsmbaadc",
+    "sih_ctsm_px4match": ("sih_px4match_design.toml", "ctsmbaadc", 3,
                           {"takeoff": 1, "hover": 2}),
-    "sih_stock": ("sih_design.toml", "px4", {p: 2 for p in PHASES}),
+    "sih_stock": ("sih_design.toml", "px4", 3,
+                  {"takeoff": 2, "hover": 3, "move": 3, "landing": 2}),
 }
 
 
 @needs_logs
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_the_mission_against_the_sih_logs(seed: int) -> None:
-    for name, (design, controller, err_axes) in CLAIMS.items():
+    for name, (design, controller, tv, err_axes) in CLAIMS.items():
         rows = compare_mission(_log(name), load_design(ULOG / design), SIH_PLANT,
                                controller=controller, seed=seed)
         assert [r["phase"] for r in rows] == list(PHASES)
         ratio = {r["phase"]: {k: r["simulated"][k] / r["flown"][k]
                               for k in ("err_rms", "torque_tv")} for r in rows}
         for phase, r in ratio.items():
-            assert np.all(np.abs(np.log(r["torque_tv"][:2])) <= math.log(1.5)), (name, phase, r)
+            assert np.all(np.abs(np.log(r["torque_tv"][:tv])) <= math.log(1.5)), (name, phase, r)
         for phase, axes in err_axes.items():
             r = ratio[phase]["err_rms"][:axes]
             assert np.all(np.abs(np.log(r)) <= math.log(1.5)), (name, phase, r)

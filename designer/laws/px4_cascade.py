@@ -13,8 +13,10 @@ acceleration (omega - omega_prev) / h through a first-order low-pass of factor
 1 - exp(-2 pi IMU_DGYRO_CUTOFF h); the yaw output through MC_YAW_TQ_CUTOFF's AlphaFilter; the
 integral updated after the output, its error zeroed where the previous sample saturated in
 that direction, scaled by i_factor = max(0, 1 - (e / 400 deg/s)^2), clamped to the integrator
-limit.  The torque is clamp(out, -1, 1) times the X allocation's full-differential torque per
-axis, saturated at torque_max; ``torque_cmd`` is out times that torque.  The yaw D gain is not
+limit.  The torque is clamp(out, -1, 1) times what a normalised unit makes through PX4's
+allocator (``designer.geometry.torque_authority``, what the generated modules divide by, so
+the module publishes PX4's own normalised torque), saturated at torque_max; ``torque_cmd`` is
+out times that torque.  The yaw D gain is not
 a parameter: PX4's MC_YAWRATE_D default, 0 (every range is > 0).
 """
 
@@ -24,9 +26,8 @@ import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-import numpy as np
-
 from designer.design import Design
+from designer.geometry import torque_authority
 from designer.law import Layout
 from designer.laws.base import (
     DEG,
@@ -98,11 +99,11 @@ _PARAMS = (
        "YAW_TQ_CUT", "Yaw torque low-pass cutoff", "Cutoff of the low-pass on the yaw "
        "torque (MC_YAW_TQ_CUTOFF).", "Hz", 2, ("",)),
     TORQUE_MAX,
-    Param("torque_scale", 3, "N m per unit of normalised torque (full differential)",
-          "the full-differential torque (from vehicle.arm_length, max_motor_thrust and "
-          "yaw_moment_coefficient)", None, 1e-4, 1e3, "TQ_SCALE", AXIS_SUFFIXES,
-          "Torque per normalised unit, {i}", "Torque with the motors of one sign at full "
-          "thrust and the others at zero (X frame): what a normalised 1 gives.", "Nm", 4),
+    Param("torque_scale", 3, "N m per unit of normalised torque (PX4's allocator)",
+          "the torque authority (from the vehicle's rotors through PX4's mixer)", None, 1e-4,
+          1e3, "TQ_SCALE", AXIS_SUFFIXES, "Torque per normalised unit, {i}", "What a "
+          "normalised torque of 1 makes through PX4's allocator with the vehicle's rotors "
+          "(the torque authority the module divides by).", "Nm", 4),
 )
 
 _STATE = Layout((
@@ -122,20 +123,9 @@ _DERIVED = Layout((
 ))
 
 
-def full_differential_torque(design: Design) -> np.ndarray:
-    """Per-axis torque (N m) of the design's X quadrotor with the motors of one sign at full
-    thrust and the others at zero (designer.sim.plants.Allocation, the same arithmetic)."""
-    v = design.vehicle
-    ang = np.deg2rad([45.0, 225.0, 315.0, 135.0])
-    x, y = v.arm_length * np.cos(ang), v.arm_length * np.sin(ang)
-    spin = np.array([1.0, 1.0, -1.0, -1.0])
-    rows = np.stack([-y, x, spin * v.yaw_moment_coefficient])
-    return v.max_motor_thrust * np.clip(rows, 0.0, None).sum(axis=1)
-
-
 def _values(design: Design, given: Mapping[str, Sequence[float]]) -> dict[str, Sequence[float]]:
     out: dict[str, Sequence[float]] = {k: tuple(given.get(k, v)) for k, v in DEFAULTS.items()}
-    out["torque_scale"] = tuple(full_differential_torque(design))
+    out["torque_scale"] = tuple(float(x) for x in torque_authority(design.vehicle))
     return out
 
 

@@ -27,7 +27,8 @@ u = J (a - f + eta_d'').
 * ``px4`` -- PX4's stock cascade (AttitudeControl + RateControl, current defaults): quaternion
   P attitude loop with the reduced/full-attitude yaw weighting, rate limits, rate PID with the
   integrator factor and limit, D on the low-passed angular acceleration; normalized output times
-  the X allocation's full-differential torque; plus the reference's body-rate feed-forward.
+  what a normalised unit makes through PX4's allocator (the torque authority); plus the
+  reference's body-rate feed-forward.
 
 Gains of the rivals (not PX4, which keeps its stock defaults) follow one rule, see
 :func:`designer.sim.rival_tuning.tune_rivals`, tuned on the plant and scenario they are judged on.
@@ -44,11 +45,11 @@ from numba import njit
 from designer.attitude import body_from_euler_rates, quat_mul, quaternion_from_euler, wrap_angle
 from designer.backend import NumpyOps
 from designer.design import Design
+from designer.geometry import torque_authority
 from designer.laws.base import SWITCH_BANDWIDTH, Law, disturbance_bound
 from designer.laws.frontend import core_param_layout
 from designer.reference import Reference, sig
 from designer.sim.plants import (
-    Allocation,
     Measurement,
     gyro_coefficients,
     rate_products,
@@ -398,7 +399,7 @@ class PX4Cascade(Controller):
         self.I = k * np.array(p.rate_i)
         self.D = k * np.array(p.rate_d)
         self.int_lim = np.array(p.int_lim)
-        self.scale = Allocation.of(design).full_differential_torque()  # N m per unit
+        self.scale = torque_authority(design.vehicle)  # N m per unit, PX4's allocator
         self.integ = np.zeros((n, 3))
         self.prev_omega: np.ndarray | None = None
         self.acc_f = np.zeros((n, 3))
