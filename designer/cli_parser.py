@@ -225,7 +225,8 @@ def build_parser(handlers: Mapping[str, Callable[[argparse.Namespace], int]]
                    default="rigid",
                    help="rigid: realistic (motors, noise, delay; default); euler: the paper's "
                    "eq. 2; ideal-rigid: rigid body without noise or lag; sih: PX4's SIH quad "
-                   "(50 ms motors, its gyro noise)")
+                   "(50 ms motors, its gyro noise through PX4's second-order low-pass, "
+                   "SIH_KDW's damping)")
     s.add_argument("--feed", choices=("paper", "px4"), default="paper",
                    help="the controllers' inputs: paper (the core's input with the scenario's "
                    "exact reference, default) or px4 (the uORB fields through each core's "
@@ -287,7 +288,8 @@ def build_parser(handlers: Mapping[str, Callable[[argparse.Namespace], int]]
     s.add_argument("design", nargs="?", help="start design TOML (default: the built-in paper "
                    "design)")
     s.add_argument("--plant", choices=("rigid", "ideal-rigid", "sih"), default="sih",
-                   help="plant preset flown (default sih: PX4's SIH quad, 50 ms motors)")
+                   help="plant preset flown (default sih: PX4's SIH quad, 50 ms motors, "
+                   "PX4's gyro filter, SIH_KDW)")
     s.add_argument("--scenario", action="append", metavar="NAME|FILE",
                    help="scenario (repeatable): hover, load, stabilisation, tracking, a TOML "
                    "file, or the sets hover+load (default) and paper (the three of Section IV)")
