@@ -52,44 +52,12 @@ def test_timeline() -> None:
         timeline(D, 4, 0.0, 0.0, 0)
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
-def test_each_step_is_the_layers_step_with_the_fields_as_the_module_passes_them(seed: int) -> None:
-    """Replay one compiled flight through the layer by ctypes, field by field as the PX4 module
-    fills its input (timestamps, the set-point held at 50 Hz with its yaw rate, the previous
-    sample's allocator report): the torques agree bit for bit.  Without motors the allocator
-    reports nothing unallocated."""
-    cfg = PlantConfig(feed="px4", allocation=False, dt_jitter_us=150.0, setpoint_rate_hz=50.0)
+def _replay_through_the_layer(cfg: PlantConfig, seed: int, k: int) -> tuple[int, int, int]:
+    """Replay one compiled tracking flight through the layer by ctypes, field by field as the
+    PX4 module fills its input (timestamps, the set-point held with its yaw rate, the report
+    of the last published torque; nothing stepped on a lost sample): the torques agree bit for
+    bit.  (samples whose yaw rate was fed, lost samples, steps after a loss)."""
     sc = tracking()
-    k = 600
-    r = simulate_compiled(D, sc, cfg, n=1, seed=seed, record=True)
-    torque = r.extra["record"]["torque"][:k, 0]
-    q, w = r.extra["c_inputs"]["q"][:k, 0], r.extra["c_inputs"]["omega"][:k, 0]
-    layer = LayerStep.of(D, "f32", "ctsmbaadc")
-    m = CModule(layer.lib, "f32", "ctsm_f32", D.dt, D.loop.stale_timeout, params_vector(D))
-    ts, spk = timeline(D, sc.times(D).size, cfg.dt_jitter_us, cfg.setpoint_rate_hz, seed)
-    eta_d, eta_d_dot, _ = sc.reference(D)
-    qref = quaternion_from_euler(eta_d)
-    fed = 0
-    for i in range(k):
-        s = m.sample(timestamp_sample=int(ts[i]), setpoint_timestamp=int(ts[spk[i]]),
-                     allocator_timestamp=int(ts[i - 1]) if i else 0, now=int(ts[i]),
-                     q=q[i], omega=w[i], q_sp=qref[spk[i]], yaw_sp_move_rate=eta_d_dot[spk[i], 2])
-        out = m.step(s)
-        fed += m.m.yaw_fed
-        np.testing.assert_array_equal(np.float32(out["torque"]), np.float32(torque[i]), str(i))
-    assert fed > k // 2  # the tracking's yaw set-point moves: its rate was fed forward
-
-
-@pytest.mark.parametrize("seed", [0, 1, 2])
-def test_lost_gyro_samples_skip_the_step(seed: int) -> None:
-    """With dt_gap_rate a lost sample steps nothing (the torque held); the next step is given
-    its own timestamp (the layer measures the longer dt) and the allocator report of the last
-    published torque: bit for bit the layer stepped by ctypes on the samples that were not
-    lost."""
-    cfg = PlantConfig(feed="px4", allocation=False, dt_jitter_us=80.0, setpoint_rate_hz=50.0,
-                      dt_gap_rate=0.1)
-    sc = tracking()
-    k = 400
     r = simulate_compiled(D, sc, cfg, n=1, seed=seed, record=True)
     torque = r.extra["record"]["torque"][:k, 0]
     q, w = r.extra["c_inputs"]["q"][:k, 0], r.extra["c_inputs"]["omega"][:k, 0]
@@ -98,10 +66,9 @@ def test_lost_gyro_samples_skip_the_step(seed: int) -> None:
     n = sc.times(D).size
     ts, spk = timeline(D, n, cfg.dt_jitter_us, cfg.setpoint_rate_hz, seed)
     lost = feed.gaps(n, cfg.dt_gap_rate, seed)
-    assert 20 < lost[:k].sum() < 70 and not lost[0]
     eta_d, eta_d_dot, _ = sc.reference(D)
     qref = quaternion_from_euler(eta_d)
-    held, last, long_dt = None, 0, 0
+    fed, last, after_loss = 0, 0, 0
     for i in range(k):
         if lost[i]:
             np.testing.assert_array_equal(torque[i], torque[i - 1], str(i))
@@ -109,11 +76,33 @@ def test_lost_gyro_samples_skip_the_step(seed: int) -> None:
         s = m.sample(timestamp_sample=int(ts[i]), setpoint_timestamp=int(ts[spk[i]]),
                      allocator_timestamp=last, now=int(ts[i]), q=q[i], omega=w[i],
                      q_sp=qref[spk[i]], yaw_sp_move_rate=eta_d_dot[spk[i], 2])
-        held = m.step(s)
-        long_dt += bool(i and lost[i - 1])
+        out = m.step(s)
+        fed += m.m.yaw_fed
+        after_loss += bool(i and lost[i - 1])
         last = int(ts[i])
-        np.testing.assert_array_equal(np.float32(held["torque"]), np.float32(torque[i]), str(i))
-    assert long_dt > 10
+        np.testing.assert_array_equal(np.float32(out["torque"]), np.float32(torque[i]), str(i))
+    return fed, int(lost[:k].sum()), after_loss
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_each_step_is_the_layers_step_with_the_fields_as_the_module_passes_them(seed: int) -> None:
+    """Set-points at 50 Hz, 150 us of jitter; without motors the allocator reports nothing
+    unallocated."""
+    cfg = PlantConfig(feed="px4", allocation=False, dt_jitter_us=150.0, setpoint_rate_hz=50.0)
+    fed, lost, _ = _replay_through_the_layer(cfg, seed, 600)
+    assert lost == 0
+    assert fed > 300  # the tracking's yaw set-point moves: its rate was fed forward
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_lost_gyro_samples_skip_the_step(seed: int) -> None:
+    """With dt_gap_rate a lost sample steps nothing (the torque held); the next step is given
+    its own timestamp (the layer measures the longer dt) and the allocator report of the last
+    published torque."""
+    cfg = PlantConfig(feed="px4", allocation=False, dt_jitter_us=80.0, setpoint_rate_hz=50.0,
+                      dt_gap_rate=0.1)
+    _, lost, after_loss = _replay_through_the_layer(cfg, seed, 400)
+    assert 20 < lost < 70 and after_loss > 10
     with pytest.raises(ValueError, match="dt_gap_rate"):
         feed.gaps(10, 0.5, 0)
 
