@@ -127,6 +127,18 @@ def spectrum(t: np.ndarray, x: np.ndarray, segments: list[Interval]) -> Spectrum
 # ----------------------------------------------------------------------------- variation
 
 
+def hold(t_src: np.ndarray, values: np.ndarray, t: np.ndarray, first_held: bool = False
+         ) -> np.ndarray:
+    """Zero-order hold of ``values`` (sampled at ``t_src``, along the first axis) at times
+    ``t``; before the first sample NaN, or with ``first_held`` the first sample (a replayed
+    log's set-point from its first publication)."""
+    idx = np.searchsorted(t_src, t, side="right") - 1
+    out = np.asarray(values, dtype=float)[np.clip(idx, 0, None)]
+    if not first_held:
+        out[idx < 0] = np.nan
+    return out
+
+
 def total_variation(t: np.ndarray, x: np.ndarray, intervals: list[Interval]) -> np.ndarray:
     """Sum of |delta| of the columns of x over consecutive samples inside the same interval
     (a flight's airborne intervals: the IADU of a torque, the TV of motor commands)."""

@@ -63,6 +63,7 @@ from designer.signals import (
     WELCH_WINDOW,
     Interval,
     Spectrum,
+    hold,
     in_intervals,
     spectrum,
     total_variation,
@@ -144,15 +145,6 @@ def complement(a: list[Interval], t0: float, t1: float) -> list[Interval]:
 
 def total(intervals: list[Interval]) -> float:
     return float(sum(hi - lo for lo, hi in intervals))
-
-
-def hold(t_src: np.ndarray, values: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """Zero-order hold of ``values`` (sampled at ``t_src``) at times ``t``; NaN before the
-    first sample."""
-    idx = np.searchsorted(t_src, t, side="right") - 1
-    out = np.asarray(values, dtype=float)[np.clip(idx, 0, None)]
-    out[idx < 0] = np.nan
-    return out
 
 
 # ---------------------------------------------------------------- phases

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from designer.attitude import attitude_error, euler_from_quaternion, quaternion_from_euler
+from designer.attitude import euler_from_quaternion
 from designer.design import Design
 from designer.flightlog.metrics import (
     GRID_HZ,
@@ -33,10 +33,16 @@ from designer.flightlog.metrics import (
     smooth,
 )
 from designer.flightlog.reading import FlightLog
-from designer.geometry import torque_authority
-from designer.signals import Interval
+from designer.signals import Interval, hold
 from designer.sim.kernel import simulate_compiled
-from designer.sim.mission import PHASES, MissionScenario, kinematics, mission, phase_metrics
+from designer.sim.mission import (
+    PHASES,
+    MissionScenario,
+    flight_record,
+    kinematics,
+    mission,
+    phase_metrics,
+)
 from designer.sim.plants import PlantConfig
 from designer.sim.run import plant_config
 from designer.sim.scenarios import Scenario
@@ -68,11 +74,6 @@ class Replay:
     setpoint_rate_hz: float  # the log's median publication rate of the set-point
 
 
-def _held(t_src: np.ndarray, values: np.ndarray, t: np.ndarray) -> np.ndarray:
-    idx = np.clip(np.searchsorted(t_src, t, side="right") - 1, 0, len(t_src) - 1)
-    return values[idx]
-
-
 def _phases(ph: Phases, air: Interval) -> dict[str, list[Interval]]:
     """The log's phases inside the airborne interval ``air``; "move": the rest of it."""
     out: dict[str, list[Interval]] = {}
@@ -100,13 +101,13 @@ def replay_scenario(log: FlightLog, design: Design) -> Replay:
     q_d = np.stack([np.asarray(sp[f"q_d[{i}]"], float) for i in range(4)], axis=1)
     ok = np.isfinite(q_d).all(1) & (np.linalg.norm(q_d, axis=1) > 0.5)
     ts, q_d = sp["t"][ok], q_d[ok]
-    eta_d = euler_from_quaternion(_held(ts, q_d, t))
+    eta_d = euler_from_quaternion(hold(ts, q_d, t, first_held=True))
     rate = np.zeros_like(eta_d)
     if "yaw_sp_move_rate" in sp:
         yr = np.nan_to_num(np.asarray(sp["yaw_sp_move_rate"], float)[ok])
-        rate[:, 2] = _held(ts, yr, t)
+        rate[:, 2] = hold(ts, yr, t, first_held=True)
     q0 = np.stack([np.asarray(att[f"q[{i}]"], float) for i in range(4)], axis=1)
-    eta0 = euler_from_quaternion(_held(att["t"], q0, np.array([air[0]])))[0]
+    eta0 = euler_from_quaternion(hold(att["t"], q0, np.array([air[0]]), first_held=True))[0]
     sc = SampledScenario(name=f"replay_{log.name}", duration=duration,
                          initial_attitude=tuple(float(x) for x in eta0), filter=False,
                          description=f"the set-points of {log.name}, airborne "
@@ -127,7 +128,7 @@ def replay(log: FlightLog, design: Design, plant: PlantConfig, controller: str =
                                                         design.loop.rate_hz))
     res = simulate_compiled(design, rp.scenario, cfg, n=1, seed=seed, record=True,
                             controller=controller, rival_omega=rival_omega)
-    return rp, _record(res, design, rp.scenario.reference(design)[0], rp.t0)
+    return rp, flight_record(res, design, rp.scenario.reference(design)[0], rp.t0)
 
 
 def _flown(log: FlightLog) -> tuple[object, np.ndarray, np.ndarray]:
@@ -148,14 +149,7 @@ def simulated_mission(design: Design, plant: PlantConfig, controller: str = "cts
     sc = mission(seed)
     res = simulate_compiled(design, sc, plant, n=1, seed=seed, record=True,
                             controller=controller, rival_omega=rival_omega)
-    return sc, _record(res, design, sc.reference(design)[0], 0.0)
-
-
-def _record(res: object, design: Design, eta_d: np.ndarray, t0: float) -> dict:
-    rec = res.extra["record"]
-    err = attitude_error(quaternion_from_euler(rec["eta"][:, 0]), quaternion_from_euler(eta_d))
-    torque = rec["torque"][:, 0] / np.asarray(torque_authority(design.vehicle))
-    return {"t": t0 + res.extra["t"], "err": err, "torque": torque}
+    return sc, flight_record(res, design, sc.reference(design)[0])
 
 
 def mission_phases(sc: MissionScenario) -> dict[str, list[Interval]]:
@@ -185,6 +179,20 @@ def compare_mission(log: FlightLog, design: Design, plant: PlantConfig,
         raise ValueError(f"{log.path}: not airborne")
     air = max(ph.airborne, key=lambda iv: iv[1] - iv[0])
     flown_iv = _phases(ph, air)
+    return _rows(log, flown_iv, sim, sim_iv)
+
+
+def compare(log: FlightLog, design: Design, plant: PlantConfig, controller: str = "ctsmbaadc",
+            seed: int = 0, rival_omega: np.ndarray | None = None) -> list[dict]:
+    """Per phase: the flown and the simulated metrics (rows of dicts, phases with samples)."""
+    rp, sim = replay(log, design, plant, controller, seed, rival_omega)
+    return _rows(log, rp.phases, sim, rp.phases)
+
+
+def _rows(log: FlightLog, flown_iv: dict[str, list[Interval]], sim: dict,
+          sim_iv: dict[str, list[Interval]]) -> list[dict]:
+    """Per phase with samples on both sides: the log's metrics over ``flown_iv`` beside the
+    simulated record's over ``sim_iv``."""
     a, t_tq, torque = _flown(log)
     rows = []
     for name in PHASES:
@@ -193,22 +201,6 @@ def compare_mission(log: FlightLog, design: Design, plant: PlantConfig,
                                   sim_iv.get(name, []))
         if flown is not None and simulated is not None:
             rows.append({"phase": name, "flown": flown, "simulated": simulated})
-    return rows
-
-
-def compare(log: FlightLog, design: Design, plant: PlantConfig, controller: str = "ctsmbaadc",
-            seed: int = 0, rival_omega: np.ndarray | None = None) -> list[dict]:
-    """Per phase: the flown and the simulated metrics (rows of dicts, phases with samples)."""
-    rp, sim = replay(log, design, plant, controller, seed, rival_omega)
-    a, t_tq, torque = _flown(log)
-    rows = []
-    for name in PHASES:
-        iv = rp.phases.get(name, [])
-        flown = phase_metrics(a.t, a.err, t_tq, torque, iv)
-        simulated = phase_metrics(sim["t"], sim["err"], sim["t"], sim["torque"], iv)
-        if flown is None or simulated is None:
-            continue
-        rows.append({"phase": name, "flown": flown, "simulated": simulated})
     return rows
 
 

@@ -44,8 +44,9 @@ import numpy as np
 
 from designer.attitude import euler_from_quaternion, wrap_angle
 from designer.cache import write_text_atomic
-from designer.flightlog.metrics import ARMED, _columns, hold, loop_rate, state_intervals
+from designer.flightlog.metrics import ARMED, _columns, loop_rate, state_intervals
 from designer.flightlog.reading import FlightLog
+from designer.signals import hold
 from designer.sim import metrics as sim_metrics
 from designer.sim.scenarios import BUILTIN, Scenario
 

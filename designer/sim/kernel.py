@@ -402,9 +402,7 @@ def _run_block(k0, k1, off, B, Binv, pconst, iconst, tmax, ref, qref, ext, tk, f
         _end_sample(P, alloc)
         if px4 and lnd[k] > 0:  # on the ground: at rest and level, the heading kept
             for i in range(n):
-                qw, qz = P[_Q, i], P[_Q + 3, i]
-                yaw = math.atan2(2.0 * (qw * qz + P[_Q + 1, i] * P[_Q + 2, i]),
-                                 1.0 - 2.0 * (P[_Q + 2, i] ** 2 + qz * qz))
+                yaw = _euler(P[_Q, i], P[_Q + 1, i], P[_Q + 2, i], P[_Q + 3, i])[2]
                 P[_Q, i], P[_Q + 1, i] = math.cos(0.5 * yaw), 0.0
                 P[_Q + 2, i], P[_Q + 3, i] = 0.0, math.sin(0.5 * yaw)
                 P[_W, i], P[_W + 1, i], P[_W + 2, i] = 0.0, 0.0, 0.0

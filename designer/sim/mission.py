@@ -35,11 +35,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
+from designer.attitude import attitude_error, quaternion_from_euler
 from designer.design import Design
-from designer.signals import Interval, in_intervals, total_variation
+from designer.geometry import torque_authority
+from designer.signals import Interval, hold, in_intervals, total_variation
 from designer.sim.scenarios import Scenario
 
 DEG = math.pi / 180.0
@@ -87,12 +90,8 @@ def wander_spectrum(t: np.ndarray, eta_d: np.ndarray, hovers: list[Interval],
                     fs: float = SETPOINT_RATE_HZ) -> np.ndarray:
     """(hovers, bands, 2): the roll and pitch set-point's RMS per band of :data:`WANDER_EDGES`
     in degrees over each hover interval, the set-point held on a grid of ``fs``."""
-    out = []
-    for lo, hi in hovers:
-        g = np.arange(lo, hi, 1.0 / fs)
-        idx = np.clip(np.searchsorted(t, g, side="right") - 1, 0, len(t) - 1)
-        out.append(band_rms(np.degrees(eta_d[idx, :2]), fs))
-    return np.array(out)
+    return np.array([band_rms(np.degrees(hold(t, eta_d[:, :2], np.arange(lo, hi, 1.0 / fs),
+                                              first_held=True)), fs) for lo, hi in hovers])
 
 
 def wander(k: int, fs: float, seed: int, rms_deg: tuple = WANDER_RMS,
@@ -219,22 +218,26 @@ class MissionScenario(Scenario):
         return self._cache[key]
 
 
+def _placed(k: int, start: float, h: float, x: np.ndarray, sign: float = 1.0) -> np.ndarray:
+    """(k,): ``sign`` x the samples ``x`` from the sample of time ``start`` on, zero elsewhere
+    (cut at k)."""
+    out = np.zeros(k)
+    i = int(round(start / h))
+    n = max(0, min(x.size, k - i))
+    out[i:i + n] = sign * x[:n]
+    return out
+
+
 def _profile(sc: MissionScenario, design: Design) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     h = design.dt
-    t = sc.times(design)
-    k = t.size
+    k = sc.times(design).size
     eta, rate, acc = np.zeros((k, 3)), np.zeros((k, 3)), np.zeros((k, 3))
-    (move0, _), = [(a, b) for n, a, b in sc.phases if n == "move"]
-    i0 = int(round(move0 / h))
-    a_n = approach(MOVE, ACC_HOR, JERK_AUTO, XY_CRUISE, XY_TRAJ_P, h)[0]
+    (move0, _), = sc.intervals("move")
+    an = _placed(k, move0, h, approach(MOVE, ACC_HOR, JERK_AUTO, XY_CRUISE, XY_TRAJ_P, h)[0])
     yaw, yrate, yacc = yaw_turn(YAW_TURN, YAW_ACC, YAW_MAX, h)
-    yaw_all = np.zeros(k)
-    yaw_all[i0:i0 + yaw.size] = yaw[:k - i0]
-    yaw_all[i0 + yaw.size:] = yaw[-1]
-    rate[i0:i0 + yrate.size, 2] = yrate[:k - i0]
-    acc[i0:i0 + yacc.size, 2] = yacc[:k - i0]
-    an = np.zeros(k)
-    an[i0:i0 + a_n.size] = a_n[:k - i0]
+    rate[:, 2], acc[:, 2] = _placed(k, move0, h, yrate), _placed(k, move0, h, yacc)
+    yaw_all = _placed(k, move0, h, yaw)
+    yaw_all[int(round(move0 / h)) + yaw.size:] = yaw[-1]
     ax = an * np.cos(yaw_all)  # the world's north acceleration in the yawed frame
     ay = -an * np.sin(yaw_all)
     pitch = -np.arctan2(ax, G)
@@ -276,21 +279,28 @@ def kinematics(sc: MissionScenario, h: float) -> dict[str, np.ndarray]:
     speed ``vxy``, ``yaw_rate``): the climb, the move and the descent as jerk-limited moves
     (the vertical ones with the horizontal acceleration and jerk limits and PX4's climb and
     descent speeds), for finding its phases by the rule a flight's are found."""
-    t = np.arange(int(round(sc.duration / h))) * h
-    az, axy, yr = np.zeros_like(t), np.zeros_like(t), np.zeros_like(t)
+    k = int(round(sc.duration / h))
     starts = {n: a for n, a, _ in reversed(sc.phases)}  # each name's first start
-
-    def put(col: np.ndarray, start: float, x: np.ndarray, sign: float = 1.0) -> None:
-        i = int(round(start / h))
-        n = min(x.size, t.size - i)
-        col[i:i + n] += sign * x[:n]
-
-    put(az, starts["takeoff"], s_curve(ALTITUDE, ACC_HOR, JERK_AUTO, TKO_SPEED, h), -1.0)
-    put(az, starts["landing"], s_curve(ALTITUDE, ACC_HOR, JERK_AUTO, LAND_SPEED, h))
-    put(axy, starts["move"], approach(MOVE, ACC_HOR, JERK_AUTO, XY_CRUISE, XY_TRAJ_P, h)[0])
-    put(yr, starts["move"], yaw_turn(YAW_TURN, YAW_ACC, YAW_MAX, h)[1])
+    az = (_placed(k, starts["takeoff"], h, s_curve(ALTITUDE, ACC_HOR, JERK_AUTO, TKO_SPEED, h),
+                  -1.0)
+          + _placed(k, starts["landing"], h, s_curve(ALTITUDE, ACC_HOR, JERK_AUTO, LAND_SPEED,
+                                                     h)))
+    axy = _placed(k, starts["move"], h,
+                  approach(MOVE, ACC_HOR, JERK_AUTO, XY_CRUISE, XY_TRAJ_P, h)[0])
+    yr = _placed(k, starts["move"], h, yaw_turn(YAW_TURN, YAW_ACC, YAW_MAX, h)[1])
+    t = np.arange(k) * h
     vz, vxy = np.cumsum(az) * h, np.cumsum(axy) * h
     return {"t": t, "z": np.cumsum(vz) * h, "vz": vz, "vxy": np.abs(vxy), "yaw_rate": yr}
+
+
+def flight_record(res: Any, design: Design, eta_d: np.ndarray, t0: float = 0.0
+                  ) -> dict[str, np.ndarray]:
+    """Flight 0 of a recorded SimResult as the phase metrics read it: ``t`` (shifted by t0), the
+    attitude ``err`` against ``eta_d`` and the ``torque`` in PX4's normalised units."""
+    rec = res.extra["record"]
+    err = attitude_error(quaternion_from_euler(rec["eta"][:, 0]), quaternion_from_euler(eta_d))
+    torque = rec["torque"][:, 0] / np.asarray(torque_authority(design.vehicle))
+    return {"t": t0 + res.extra["t"], "err": err, "torque": torque}
 
 
 def phase_metrics(t: np.ndarray, err: np.ndarray, t_tq: np.ndarray, tq: np.ndarray,

@@ -19,7 +19,6 @@ from pathlib import Path
 
 import numpy as np
 
-from designer.attitude import attitude_error, quaternion_from_euler
 from designer.design import AXES, Design
 from designer.geometry import px4_mix, quad_x, torque_authority
 from designer.progress import Steps, steps, wanted
@@ -30,7 +29,7 @@ from designer.sim.controllers import NAMES, RIVALS
 from designer.sim.cstep import CCoreController, design_law, flies, law_of, needs_omega
 from designer.sim.feed import px4_feed
 from designer.sim.mission import PHASES as MISSION_PHASES
-from designer.sim.mission import MissionScenario, mission, phase_metrics
+from designer.sim.mission import MissionScenario, flight_record, mission, phase_metrics
 from designer.sim.plants import PlantConfig, ideal_config
 from designer.sim.plots import write_figures
 from designer.sim.rival_tuning import (
@@ -494,7 +493,6 @@ def _write_phases(path: Path, sc: MissionScenario, runs: dict[str, SimResult],
                   design: Design, title: str) -> Path:
     """The mission's per-phase table: attitude-error RMS and peak, torque variation."""
     eta_d = sc.reference(design)[0]
-    auth = np.asarray(torque_authority(design.vehicle))
     out = [f"# Mission per phase: {title}", "",
            "Attitude error against the set-point, RMS and peak per axis (roll / pitch / yaw, "
            "deg); the torque's variation per second in PX4's normalised units (`designer log "
@@ -502,12 +500,9 @@ def _write_phases(path: Path, sc: MissionScenario, runs: dict[str, SimResult],
            "| controller | phase | s | err RMS [deg] | err max [deg] | torque TV [/s] |",
            "|---|---|---|---|---|---|"]
     for c, res in runs.items():
-        rec = res.extra["record"]
-        err = attitude_error(quaternion_from_euler(rec["eta"][:, 0]),
-                             quaternion_from_euler(eta_d))
-        t, tq = res.extra["t"], rec["torque"][:, 0] / auth
+        r = flight_record(res, design, eta_d)
         for name in MISSION_PHASES:
-            m = phase_metrics(t, err, t, tq, sc.intervals(name))
+            m = phase_metrics(r["t"], r["err"], r["t"], r["torque"], sc.intervals(name))
             if m is None:
                 continue
             out.append(f"| {c} | {name} | {float(m['seconds']):.1f} | "
