@@ -332,19 +332,19 @@ def resolve_arguments(
     if backend not in ("compiled", "numpy"):
         raise ValueError(f"backend = {backend!r}: must be 'compiled' or 'numpy'")
     cfg = plant_config(plant, **(plant_overrides or {}))
-    if px4_feed(cfg.feed) and (backend != "compiled" or cfg.kind != "rigid"):
-        raise ValueError("feed 'px4' (the inputs through the generated module layer) flies on "
-                         "the compiled rigid plant only: --backend compiled with a rigid plant "
-                         f"(not {plant if cfg.kind != 'rigid' else 'the numpy backend'})")
+
+    def px4_feed_flown(c: PlantConfig, what: str) -> None:
+        if px4_feed(c.feed) and (backend != "compiled" or c.kind != "rigid"):
+            raise ValueError(f"{what} (the inputs through the generated module layer) flies on "
+                             "the compiled rigid plant only: --backend compiled with a rigid "
+                             f"plant (not {plant if c.kind != 'rigid' else 'the numpy backend'})")
+
+    px4_feed_flown(cfg, "feed 'px4'")
     scs: dict[str, Scenario] = {}
     for s in scenarios:
         sc = scenario_named(s)
         validate_scenario(sc, design, len(controllers), s)
-        if sc.plant_overrides() and (backend != "compiled" or cfg.kind != "rigid"):
-            raise ValueError(f"scenario {s}: it flies through the PX4 feed (landed phases, the "
-                             "module layer), on the compiled rigid plant only: --backend "
-                             f"compiled with a rigid plant (not "
-                             f"{plant if cfg.kind != 'rigid' else 'the numpy backend'})")
+        px4_feed_flown(effective_config(sc, cfg), f"scenario {s}, through the PX4 feed")
         if sc.name in scs:
             raise ScenarioError(f"{s}: scenario.name = {sc.name!r} is given twice; each scenario "
                                 "names its output files, so the names must differ")
