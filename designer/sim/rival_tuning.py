@@ -19,6 +19,8 @@ what `check`, `generate` and `tune --law` ask of it, :func:`tuned_omega` what `s
 
 from __future__ import annotations
 
+import hashlib
+import json
 from dataclasses import asdict, dataclass, replace
 
 import numpy as np
@@ -175,24 +177,44 @@ def tuning_scores(design: Design, name: str, setup: TuningSetup,
 _TUNED: dict[tuple, RivalGains] = {}
 
 
+def tuning_content(design: Design) -> dict:
+    """What the equal-effort rule's result depends on of ``design``: its content
+    (:meth:`Design.to_dict`) but the ``law`` it names.  The rule flies CTSMBAADC and the
+    rivals' cores only, whatever law the design names (``law`` reaches those flights only as
+    the design's digest in the generated C's provenance comment); the law sections'
+    ``law_values`` stay (a rival's core reads its own section's rows), and a user law's own
+    tuning (:func:`tune_law`) is keyed on the law too.  So ``generate --law X`` for the five
+    laws of one design tunes once, not five times."""
+    content = design.to_dict()
+    content.pop("law", None)
+    return content
+
+
 def rival_key(design: Design, setup_key: str) -> str:
-    """The cache key of the equal-effort rule's result for ``design`` on a tuning setup
-    (``setup_key``: its label, seed, plant and scenario); the package's sources and the library
-    versions are in every key (:func:`designer.cache.entry_key`)."""
-    return cache.entry_key({"kind": "rivals", "design": design.to_dict(), "setup": setup_key})
+    """The cache key of the equal-effort rule's result for ``design`` (its
+    :func:`tuning_content`) on a tuning setup (``setup_key``: its label, seed, plant and
+    scenario); the package's sources and the library versions are in every key
+    (:func:`designer.cache.entry_key`)."""
+    return cache.entry_key({"kind": "rivals", "design": tuning_content(design),
+                            "setup": setup_key})
 
 
 def _setup_key(design: Design, setup: TuningSetup) -> tuple:
-    return (design.digest(), setup.label, setup.seed, repr(setup.plant), repr(setup.scenario))
+    """The in-process key of the rule's result: the digest of the design's
+    :func:`tuning_content` and the setup (label, seed, plant, scenario)."""
+    blob = json.dumps(tuning_content(design), sort_keys=True).encode()
+    return (hashlib.sha256(blob).hexdigest()[:16], setup.label, setup.seed, repr(setup.plant),
+            repr(setup.scenario))
 
 
 def tune_rivals(design: Design, setup: TuningSetup | None = None) -> RivalGains:
     """The equal-effort rule: match CTSMBAADC's ISE, axis by axis, on the setup's plant and
     scenario (default :func:`judged_setup`: the plant and the full window a rival is judged
-    on; :func:`ideal_setup`: the former 4 s ideal-plant rule).  Cached per design and setup,
-    in this process and on disk (:func:`rival_key`: the design, the setup, the
-    package's sources and the library versions), so a second ``designer simulate`` of the
-    same design skips the grid.
+    on; :func:`ideal_setup`: the former 4 s ideal-plant rule).  Cached per design (its
+    :func:`tuning_content`: not the law it names) and setup, in this process and on disk
+    (:func:`rival_key`: that content, the setup, the package's sources and the library
+    versions), so a second ``designer simulate`` of the same design, or a design naming
+    another law, skips the grid.
 
     Each rival is a one-parameter family in a bandwidth omega (rad/s) per axis -- BSSMC
     c1 = c2 = omega; TC L = omega^3; ANFTSMC a2 = omega^-1.5, ks = omega^2 -- with its robust
