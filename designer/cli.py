@@ -215,9 +215,6 @@ def cmd_check(args: argparse.Namespace) -> int:
     from designer.progress import wanted
 
     design, law = _load(args)
-    if cli_law.plant_refusal(args, law):
-        _err(cli_law.plant_refusal(args, law))
-        return EXIT_USAGE
     if law is not None:
         return _check_law(args, design, law)
     # always run (a bar on stderr while they run, on a terminal), and kept for `generate`
@@ -267,7 +264,8 @@ def _check_law(args: argparse.Namespace, design, law) -> int:  # noqa: ANN001
     (designer.analysis.law_checks) on its graphs and the values it would be generated with."""
     from designer.analysis.law_checks import check_law
 
-    return _print_checks(args, design, check_law(design, law, cli_law.law_given(design, law)), law)
+    rows = check_law(design, law, cli_law.law_given(design, law), plant=_plant(args))
+    return _print_checks(args, design, rows, law, plant=getattr(args, "plant", None))
 
 
 def _refuse_on_failure(results: list, force: bool, what: str) -> bool:
@@ -317,9 +315,6 @@ def cmd_generate(args: argparse.Namespace) -> int:
     if api is None:
         return EXIT_USAGE
     design, law = _load(args)
-    if cli_law.plant_refusal(args, law):
-        _err(cli_law.plant_refusal(args, law))
-        return EXIT_USAGE
     try:  # refuse an output that can never be replaced before running anything
         resolve_target(args.output)
     except OutputError as exc:
@@ -332,7 +327,8 @@ def cmd_generate(args: argparse.Namespace) -> int:
     try:
         if law is not None:
             given = cli_law.law_given(design, law)
-            if _refuse_on_failure(check_law(design, law, given), args.ignore_checks, "a law"):
+            if _refuse_on_failure(check_law(design, law, given, plant=_plant(args)),
+                                  args.ignore_checks, "a law"):
                 return EXIT_FAIL
             files = generate_law_files(law, design, given, math=args.math, px4_api=api,
                                        px4_layout=args.px4_layout)

@@ -28,21 +28,6 @@ def law_given(design, law) -> dict:  # noqa: ANN001 - a Design, a Law
         raise LawError(f"{design.source}: {exc}") from None
 
 
-def plant_refusal(args: argparse.Namespace, law) -> str | None:  # noqa: ANN001 - a Law
-    """Why `check` / `generate` refuse ``--plant`` with a law other than the paper's (None
-    when no --plant is given): the preset judges the paper's plant-dependent rows, and a law's
-    rows are judged on the design's model."""
-    plant = getattr(args, "plant", None)
-    if plant is None or law is None:
-        return None
-    return (f"--plant {plant}: law {law.name}'s check rows (Parameter ranges, Linear closed "
-            "loop, Discrete closed loop, Actuators, Loop timing) are judged on the design's "
-            "model (eq. 2 at the loop rate), not on a simulator preset; --plant judges the "
-            "paper's law's plant-dependent rows (Deployed closed loop, Limit cycle), which "
-            f"law {law.name} does not have.  Drop --plant, or fly the law on the preset: "
-            f"designer simulate --law {getattr(args, 'law', None) or law.name} --plant {plant}")
-
-
 def tune_problem(design, law, spec):  # noqa: ANN001, ANN201 - Design, Law, TuneSpec -> Problem
     """The search `designer tune` runs: None for the paper's law (designer.tune's own), else
     the law's (:func:`designer.tune_law.law_problem`; TuneError when it cannot be searched).
@@ -67,12 +52,12 @@ def cmd_laws(args: argparse.Namespace) -> int:
 
     rows = [("ctsmbaadc", "CTSMBAADC, the paper's law (designer/law.py)",
              "C core, PX4 module, checks, verify", CTSMBAADC_PARAMS)]
-    rows += [(law.name, law.title, "C core (f32, f64), verify against its graph and its "
-              "numpy oracle; simulated", law.params) for law in LAWS.values()]
+    rows += [(law.name, law.title, "C core (f32, f64), PX4 module, checks, verify against its "
+              "graph and its numpy oracle; simulated", law.params) for law in LAWS.values()]
     extra = loading.resolve(args.law) if getattr(args, "law", None) else None
     if extra is not None and extra.name not in LAWS:
-        rows.append((extra.name, extra.title, "user law: C core, verify against its graph",
-                     extra.params))
+        rows.append((extra.name, extra.title, "user law: C core, PX4 module, checks, verify "
+                     "against its graph (and its oracle, where it has one)", extra.params))
     if args.json:
         print(json.dumps([{"name": n, "title": title, "status": status,
                            "parameters": [{"name": p.name, "size": p.size,

@@ -18,25 +18,42 @@ from designer.laws import LAWS, get
 
 D = default_design()
 OMEGA = {"omega": (12.0, 12.0, 6.0)}
-ROWS = ("Parameter ranges", "Linear closed loop", "Discrete closed loop", "Actuators",
-        "Loop timing")
+# the twisting laws' gains grow as omega^3: about the equal-effort rule's bandwidths for them
+# (1.13 / 0.87 / 0.85 and 1.03 / 0.87 / 0.89 rad/s on the built-in design)
+OMEGA_OF = {"tc": {"omega": (1.1, 0.9, 0.9)}, "tc_explicit": {"omega": (1.0, 0.9, 0.9)}}
+ROWS = ("Parameter ranges", "Linear closed loop", "Discrete closed loop", "Small-signal gain",
+        "Deployed closed loop", "Actuators", "Loop timing", "PX4 names")
 
 
 @pytest.mark.parametrize("name", tuple(LAWS))
 def test_built_in_laws_have_no_failure(name: str) -> None:
-    rows = check_law(D, get(name), OMEGA)
+    rows = check_law(D, get(name), OMEGA_OF.get(name, OMEGA))
     assert tuple(r.check for r in rows) == ROWS
     assert all(r.verdict is not Verdict.FAIL for r in rows), [r for r in rows]
-    disc = rows[2]
-    if name == "tc_explicit":  # forward Euler at 12 rad/s: the sign integrator chatters at the
-        assert disc.verdict is Verdict.WARN and "chattering" in disc.value  # torque limit
-    else:  # PX4's cascade too since its torque scale is PX4's (at 0.5x that on yaw it was
-        assert disc.verdict is Verdict.PASS, disc  # still settling after 5 s: a WARN)
+    disc = rows[2]  # PX4's cascade too since its torque scale is PX4's (at 0.5x that on yaw
+    assert disc.verdict is Verdict.PASS, disc  # it was still settling after 5 s: a WARN)
+    small, deployed = rows[3], rows[4]
+    if name in ("bssmc_sign", "tc", "tc_explicit", "anftsmc"):  # a sign or sig^a at rest:
+        assert small.verdict is Verdict.WARN and "unstable at noise level" in small.fix
+        assert deployed.verdict is Verdict.WARN and "limit cycle" in deployed.fix  # it cycles
+    if name in ("bssmc", "px4_cascade"):  # smooth at rest: no cycle
+        assert deployed.verdict is Verdict.PASS, deployed
     lin = rows[1]
     if name == "bssmc":  # smooth at rest inside its boundary layer: a linear part decides
         assert lin.verdict is Verdict.PASS and "spectral radius 0.98" in lin.value
     if name in ("bssmc_sign", "tc", "tc_explicit", "anftsmc"):  # sign, sig^(1/3), sig^(1/2)
         assert lin.verdict is Verdict.WARN and "not differentiable" in lin.value
+    assert rows[-1].verdict is Verdict.PASS and f"module {name}_att_control" in rows[-1].value
+
+
+def test_twisting_at_a_rival_s_bandwidth_chatters_on_eq_2_and_diverges_deployed() -> None:
+    """12 rad/s is 1500x the twisting gains of the rule's ~1 rad/s (omega^3): forward Euler's
+    sign integrator chatters at the torque limit on eq. 2 (WARN), and with the design's motor
+    lag and a sample of delay the loop diverges (the Deployed closed loop row's FAIL)."""
+    rows = check_law(D, get("tc_explicit"), OMEGA)
+    disc, deployed = rows[2], rows[4]
+    assert disc.verdict is Verdict.WARN and "chattering" in disc.value
+    assert deployed.verdict is Verdict.FAIL and "diverged" in deployed.value
 
 
 def test_px4_cascade_linear_part_by_differences_is_stable() -> None:
@@ -55,8 +72,8 @@ def test_gain_too_high_for_the_loop_rate_fails() -> None:
 def test_value_outside_its_range_fails_and_skips_the_flights() -> None:
     rows = check_law(D, get("bssmc"), {"omega": (0.001, 12.0, 6.0)})
     assert rows[0].verdict is Verdict.FAIL and "bssmc.omega[0] = 0.001" in rows[0].value
-    assert [r.verdict for r in rows[1:3]] == [Verdict.FAIL, Verdict.FAIL]
-    assert all("not run" in r.value for r in rows[1:3])
+    assert [r.verdict for r in rows[1:5]] == [Verdict.FAIL] * 4
+    assert all("not run" in r.value for r in rows[1:5])
 
 
 def _design_with(tmp_path: Path, omega: float) -> Path:

@@ -68,19 +68,21 @@ def test_the_design_s_omega_is_generated_as_set(tmp_path: Path,
     assert _omega_of(f / "out" / "c" / "bw_f64.c") == [8.0, 9.0, 4.0]
 
 
-@pytest.mark.parametrize("command", ["check", "generate"])
 @pytest.mark.parametrize("law", ["bssmc", "pd_law.py"])
-def test_plant_with_a_law_is_refused(command: str, law: str, tmp_path: Path,
-                                     monkeypatch: pytest.MonkeyPatch,
-                                     capsys: pytest.CaptureFixture[str]) -> None:
+def test_plant_judges_a_law_s_deployed_row(law: str, tmp_path: Path,
+                                           monkeypatch: pytest.MonkeyPatch,
+                                           capsys: pytest.CaptureFixture[str]) -> None:
+    """--plant with a law: its Deployed closed loop row flies the law's core on the preset
+    (the SIH preset's 50 ms motors, not the design's); the other rows are the design's."""
     shutil.copy(EXAMPLE, tmp_path / "pd_law.py")
     monkeypatch.chdir(tmp_path)
-    args = [command, "--law", law, "--plant", "sih"] + (["-o", "out"] if command == "generate"
-                                                        else [])
-    assert main(args) == 2
-    err = capsys.readouterr().err
-    name = "bssmc" if law == "bssmc" else "pd"
-    assert f"--plant sih: law {name}'s check rows" in err
-    assert "Deployed closed loop, Limit cycle" in err  # the rows --plant judges
-    assert f"designer simulate --law {law} --plant sih" in err
-    assert "Traceback" not in err and not (tmp_path / "out").exists()
+    assert main(["check", "--law", law, "--plant", "sih", "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["plant"] == "sih" and doc["law"] == ("bssmc" if law == "bssmc" else "pd")
+    rows = {r["check"]: r for r in doc["checks"]}
+    assert "the given plant noise-free" in rows["Deployed closed loop"]["rule"]
+    assert "motors 50/50 ms" in rows["Deployed closed loop"]["rule"]
+    assert main(["check", "--law", law, "--json"]) == 0
+    own = {r["check"]: r for r in json.loads(capsys.readouterr().out)["checks"]}
+    assert "rigid plant" in own["Deployed closed loop"]["rule"]
+    assert own["Linear closed loop"] == rows["Linear closed loop"]

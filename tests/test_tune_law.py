@@ -69,8 +69,8 @@ def test_a_built_in_law_s_bandwidth_is_searched_from_the_rule_s(tmp_path: Path) 
             float(f"{c.params[k]:.4g}") for k in problem.space)
         assert c.design.controller == d.controller and c.design.vehicle == d.vehicle
         assert [r["check"] for r in c.evaluation["checks"]] == [
-            "Parameter ranges", "Linear closed loop", "Discrete closed loop", "Actuators",
-            "Loop timing"]
+            "Parameter ranges", "Linear closed loop", "Discrete closed loop",
+            "Small-signal gain", "Deployed closed loop", "Actuators", "Loop timing", "PX4 names"]
     files = write_outputs(res, d, tmp_path / "t")
     tuned, again = load(files["tuned"])
     assert again is law and tuned.law_value("bssmc.omega") == res.best.design.law_value(

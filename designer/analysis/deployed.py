@@ -20,6 +20,12 @@ sensor noise:
 Not run (FAIL naming the key) when a design-time constant the f32 core compiles in (the linear
 zone and its inverse, the output low-pass and D-term time constants, the motor model's) is
 beyond float32's range, or when the core's parameter check refuses the design.
+
+Any other law's row (:mod:`designer.analysis.law_checks`) flies that law's generated f32 core
+the same way, as the simulator flies it (the scenario's reference fed forward, no set-point
+filter), with the same verdicts but one: a law still beyond 1 deg in the last second whose
+error there shrinks on every such axis (a rival at a slow bandwidth) is a WARN ("still
+settling"), as the law's Discrete closed loop row says it, not a FAIL.
 """
 
 from __future__ import annotations
@@ -48,7 +54,8 @@ CYCLE_TORQUE_FRACTION = 0.05
 CYCLE_ATTITUDE_DEG = 0.1
 
 
-def _rule(design: Design, plant: PlantConfig | None = None) -> str:
+def _rule(design: Design, plant: PlantConfig | None = None, what: str = "with its filter"
+          ) -> str:
     if plant is None:
         where = (f"rigid plant, {design.loop.rate_hz:g} Hz, motors "
                  f"{design.vehicle.motor_time_constant * 1e3:g} ms, 1-sample delay")
@@ -57,7 +64,7 @@ def _rule(design: Design, plant: PlantConfig | None = None) -> str:
                  f"{float(np.mean(plant.motor_tau_up)) * 1e3:g}/"
                  f"{float(np.mean(plant.motor_tau_down)) * 1e3:g} ms, "
                  f"{plant.att_delay}-sample delay")
-    return (f"generated f32 C with its filter, {where}: [20, -20, 15] deg "
+    return (f"generated f32 C {what}, {where}: [20, -20, 15] deg "
             f"settles within {SETTLE_DEG:g} deg; hover limit cycle <= "
             f"{CYCLE_TORQUE_FRACTION:.0%} torque_max and {CYCLE_ATTITUDE_DEG:g} deg (WARN)")
 
@@ -93,29 +100,49 @@ def float32_overflows(design: Design) -> list[tuple[str, str]]:
     return out
 
 
-def check_deployed(design: Design, plant: PlantConfig | None = None) -> CheckResult:
+def _shrinking(err: np.ndarray) -> bool:
+    """The last second's error (samples x axes, deg) below the start's on every axis and its
+    second half's peak below its first half's on every axis still beyond SETTLE_DEG: a slow
+    law still converging, not a cycle or a drift."""
+    half = err.shape[0] // 2
+    first, second = err[:half].max(axis=0), err[half:].max(axis=0)
+    out = second > SETTLE_DEG
+    return bool(np.all(err.max(axis=0) < max(abs(x) for x in (20.0, -20.0, 15.0)))
+                and np.all(second[out] < first[out]))
+
+
+def check_deployed(design: Design, plant: PlantConfig | None = None,
+                   controller: str = "ctsmbaadc",
+                   omega: tuple[float, ...] | None = None) -> CheckResult:
     """Deployed closed loop: the generated f32 C with its set-point filter on the rigid plant with
     the design's `motor_time_constant`, one-sample delay, loop rate: must settle; WARN on a
     hover limit cycle above 5 % of `torque_max` or 0.1 deg (the paper design WARNs: yaw 9.2 Hz
-    at 20 ms motors; the SIH design with 50 ms motors: yaw 4.36 Hz, as its SIH flight)."""
-    rule = _rule(design, plant)
+    at 20 ms motors; the SIH design with 50 ms motors: yaw 4.36 Hz, as its SIH flight).
+    Another law's core flies the same way (`designer check --law`: ``controller`` its name in
+    the simulator, ``omega`` the bandwidths a rule outside the law gives it)."""
+    paper = controller == "ctsmbaadc"
+    rule = _rule(design, plant, "with its filter" if paper else f"of {controller}'s core")
+    gains = "k1/k2" if paper else "the law's gains"
     tau = design.vehicle.motor_time_constant
     cfg = PlantConfig(motor_tau_up=tau, motor_tau_down=tau, gyro_noise=0.0, att_noise=0.0,
                       att_delay=1)
     if plant is not None:  # that plant's motors, filters and delay; noise-free, so that a
         cfg = replace(plant, gyro_noise=0.0, att_noise=0.0)  # cycle is the loop's own
-    overflows = float32_overflows(design)
+    overflows = float32_overflows(design) if paper else []
     if overflows:
         return CheckResult(NAME, Verdict.FAIL,
                            "not run: " + "; ".join(k for k, _ in overflows)
                            + ": overflows float32 in the f32 core", rule,
                            "; ".join(f for _, f in overflows))
+    fly = {"controller": controller, "rival_omega": None if omega is None
+           else np.asarray(omega, dtype=float)}
     try:
         stab = simulate_compiled(design, replace(stabilisation(), duration=STAB_DURATION), cfg,
-                                 record=True)
+                                 record=True, **fly)
         offset = tuple(math.radians(x) for x in HOVER_OFFSET_DEG)
         hov = simulate_compiled(design, replace(hover(), duration=HOVER_DURATION,
-                                                initial_attitude=offset), cfg, record=True)
+                                                initial_attitude=offset), cfg, record=True,
+                                **fly)
     except ValueError as exc:  # the core refuses the parameters (e.g. torque_max > authority)
         return CheckResult(NAME, Verdict.FAIL, f"not run: {exc}", rule,
                            "bring the design key of the field the core names within that "
@@ -123,7 +150,7 @@ def check_deployed(design: Design, plant: PlantConfig | None = None) -> CheckRes
                            "Actuators row's authority)")
     except Unstable as exc:
         return CheckResult(NAME, Verdict.FAIL, f"diverged: {exc}", rule,
-                           "lower k1/k2, raise the loop rate or use faster motors")
+                           f"lower {gains}, raise the loop rate or use faster motors")
     t = stab.traj.t
     err = np.degrees(np.abs(stab.traj.error[:, 0, :]))
     late = t > t[-1] - 1.0
@@ -147,13 +174,18 @@ def check_deployed(design: Design, plant: PlantConfig | None = None) -> CheckRes
             loud.append(f"{AXES[a]} {p.freq:.3g} Hz, {p.amp / tmax[a]:.0%} of torque_max")
     value = (f"settles to {SETTLE_DEG:g} deg in {settle:.3g} s; hover limit cycle: "
              + ", ".join(cycles))
+    if np.any(worst_late > SETTLE_DEG) and not paper and _shrinking(err[late]):
+        return CheckResult(NAME, Verdict.WARN, value + ": still settling", rule,
+                           f"the deployed loop settles slowly: raise {gains} on "
+                           f"{', '.join(AXES[a] for a in np.flatnonzero(worst_late > SETTLE_DEG))}")
     if np.any(worst_late > SETTLE_DEG):
         return CheckResult(NAME, Verdict.FAIL, value, rule,
-                           "the deployed loop does not settle: lower k1/k2 or the filter's "
-                           "sp_omega, or check the motor time constant")
+                           f"the deployed loop does not settle: lower {gains}"
+                           + (" or the filter's sp_omega" if paper else "")
+                           + ", or check the motor time constant")
     if loud:
+        why = "the sig^alpha feedback" if paper else "the law's feedback"
         return CheckResult(NAME, Verdict.WARN, value, rule,
-                           "limit cycle " + "; ".join(loud) + ": the sig^alpha feedback "
-                           "against the motor lag; lower k1/k2 on that axis (hot motors, "
-                           "audible chatter)")
+                           "limit cycle " + "; ".join(loud) + f": {why} against the motor "
+                           f"lag; lower {gains} on that axis (hot motors, audible chatter)")
     return CheckResult(NAME, Verdict.PASS, value, rule)

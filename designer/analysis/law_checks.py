@@ -20,8 +20,15 @@ law, each on the law's own graphs behind the front end (:func:`designer.laws.fro
   the limit); within 1 deg, or larger but shrinking over the last second
   (WARN: still settling); else FAIL (diverged, or an error that does not shrink: an
   oscillation or a drift);
+* **Small-signal gain**: the law's loop at noise level against the motors, PX4's gyro filter
+  and the attitude delay, its least phase margin (:mod:`designer.analysis.law_small_signal`);
+* **Deployed closed loop**: the law's generated f32 C core flown in the compiled kernel on the
+  rigid plant with the design's motors and a sample of attitude delay, as the paper's row
+  (:mod:`designer.analysis.deployed`): it must settle; WARN on a hover limit cycle;
 * **Actuators** and **Loop timing**: the rows of :mod:`designer.analysis.actuators` and
-  :mod:`designer.analysis.loop_timing`, which read only the frame and the loop.
+  :mod:`designer.analysis.loop_timing`, which read only the frame and the loop;
+* **PX4 names**: the law's module, class and parameter names against PX4's own
+  (:func:`designer.analysis.px4_names.check_law_px4_names`).
 """
 
 from __future__ import annotations
@@ -33,13 +40,20 @@ import casadi as ca
 import numpy as np
 
 from designer.analysis.actuators import check_actuators
+from designer.analysis.deployed import NAME as NAME_DEPLOYED
+from designer.analysis.deployed import check_deployed
+from designer.analysis.law_small_signal import NAME as NAME_SMALL_SIGNAL
+from designer.analysis.law_small_signal import check_law_small_signal
 from designer.analysis.loop_timing import check_loop_timing
+from designer.analysis.px4_names import check_law_px4_names
 from designer.analysis.result import CheckResult, Verdict
 from designer.attitude import body_from_euler_rates, quaternion_from_euler
 from designer.design import AXES, Design
 from designer.laws.base import Law
 from designer.laws.frontend import CoreGraphs, core_graphs, core_param_vector, core_params
 from designer.model import rk4_euler_model
+from designer.sim.plants import PlantConfig
+from designer.sim.rival_tuning import controller_of
 
 ETA0_DEG = (20.0, -20.0, 15.0)
 DURATION = 5.0  # s
@@ -206,19 +220,31 @@ def check_law_discrete(core: CoreGraphs, design: Design, derived: np.ndarray) ->
                        "law's gains on that axis (or raise loop.rate_hz)")
 
 
-def check_law(design: Design, law: Law, given: Mapping[str, Sequence[float]] | None = None
-              ) -> list[CheckResult]:
-    """Every row of a law (see the module docstring), in order."""
+def check_law(design: Design, law: Law, given: Mapping[str, Sequence[float]] | None = None,
+              plant: PlantConfig | None = None) -> list[CheckResult]:
+    """Every row of a law (see the module docstring), in order; ``plant``: the preset the
+    Deployed closed loop row flies (None: the design's own motors, as the paper's row)."""
     core = core_graphs(law, law.options(design))
     values = core_param_vector(law, design, given)
     rows = [check_law_ranges(law, core, values)]
+    actuators = check_actuators(design)
     if rows[0].verdict is Verdict.FAIL:
         skip = "not run: Parameter ranges fails"
         rows += [CheckResult(n, Verdict.FAIL, skip, "runs on parameters within their ranges",
                              "fix the failures above first")
-                 for n in ("Linear closed loop", "Discrete closed loop")]
+                 for n in ("Linear closed loop", "Discrete closed loop", NAME_SMALL_SIGNAL,
+                           NAME_DEPLOYED)]
     else:
         derived = np.array(core.derive(ca.DM(values))).ravel()
         rows += [check_law_linear(core, design, derived),
-                 check_law_discrete(core, design, derived)]
-    return rows + [check_actuators(design), check_loop_timing(design)]
+                 check_law_discrete(core, design, derived),
+                 check_law_small_signal(core, design, derived)]
+        if actuators.verdict is Verdict.FAIL:
+            rows.append(CheckResult(NAME_DEPLOYED, Verdict.FAIL, "not run: Actuators fails",
+                                    "runs only on designs that pass Actuators",
+                                    "fix the failures above first"))
+        else:
+            omega = (given or {}).get("omega")
+            rows.append(check_deployed(design, plant, controller=controller_of(law),
+                                       omega=None if omega is None else tuple(omega)))
+    return rows + [actuators, check_loop_timing(design), check_law_px4_names(design, law, given)]

@@ -15,13 +15,15 @@ from __future__ import annotations
 import re
 import subprocess
 import sys
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 from designer.analysis import px4_names_data as d
 from designer.analysis.result import CheckResult, Verdict
-from designer.codegen.px4 import class_name, px4_params
+from designer.codegen.px4 import class_name, law_module_names, law_px4_params, px4_params
 from designer.design import Design
+from designer.laws.base import Law
 
 NAME = "PX4 names"
 
@@ -118,32 +120,60 @@ def _param_clashes(ours: list[str], theirs: frozenset[str]) -> list[str]:
 def check_px4_names(design: Design, names: Px4Names | None = None) -> CheckResult:
     """PX4 names: `module.name`, its class and every parameter name differ from PX4's own (a
     snapshot read from a PX4-Autopilot tree: `python -m designer.analysis.px4_names GIT_DIR`)."""
-    px4 = names or snapshot()
     m = design.module
-    cls = class_name(m.name)
-    rule = ("module.name, its class and every parameter name differ from PX4's own "
-            f"({len(px4.modules)} modules/commands, {len(px4.classes)} classes, "
-            f"{len(px4.params)} parameters of PX4 {px4.source.split()[-1][:10]})")
-    clashes = []
-    if m.name in px4.modules:
-        clashes.append(f"module.name = \"{m.name}\" is a PX4 module or command")
-    if cls in px4.classes:
-        clashes.append(f"its class {cls} is a PX4 class")
     try:
         ours: list[str] | None = [p.name for p in px4_params(design)]
     except ValueError:  # a value outside its PX4 range: `designer generate` names it
         ours = None
+    return names_row(m.name, m.param_prefix, ours, names,
+                     'e.g. the default "ctsm_att_control" / "CTSM"')
+
+
+def check_law_px4_names(design: Design, law: Law,
+                        given: Mapping[str, Sequence[float]] | None = None,
+                        names: Px4Names | None = None) -> CheckResult:
+    """PX4 names of another law's module (:func:`designer.codegen.px4.law_module_names`: its
+    module, class and parameter prefix, and its parameters) against PX4's own; FAIL with the
+    generator's reason where the law's names are refused (not safe, or another built-in law's
+    module's)."""
+    try:
+        mod = law_module_names(law, design)
+    except ValueError as exc:
+        return CheckResult(NAME, Verdict.FAIL, str(exc), "the law's module names are safe "
+                           "identifiers of its own", "rename as the message says")
+    try:
+        ours: list[str] | None = [p.name for p in law_px4_params(law, design, given)]
+    except ValueError:
+        ours = None
+    return names_row(mod.module, mod.param_prefix, ours, names,
+                     f'e.g. the built-in "{law.name}_att_control" with the law\'s own prefix')
+
+
+def names_row(module: str, prefix: str, ours: list[str] | None, names: Px4Names | None,
+              example: str) -> CheckResult:
+    """The PX4 names row of a module ``module`` whose parameters are ``ours`` (None: not
+    listed, a value outside its PX4 range) under ``prefix``."""
+    px4 = names or snapshot()
+    cls = class_name(module)
+    rule = ("module.name, its class and every parameter name differ from PX4's own "
+            f"({len(px4.modules)} modules/commands, {len(px4.classes)} classes, "
+            f"{len(px4.params)} parameters of PX4 {px4.source.split()[-1][:10]})")
+    clashes = []
+    if module in px4.modules:
+        clashes.append(f"module.name = \"{module}\" is a PX4 module or command")
+    if cls in px4.classes:
+        clashes.append(f"its class {cls} is a PX4 class")
     taken = _param_clashes(ours or [], px4.params)
     if taken:
         clashes.append(f"parameters {', '.join(taken)} exist in PX4 (module.param_prefix = "
-                       f"\"{m.param_prefix}\")")
+                       f"\"{prefix}\")")
     if clashes:
         return CheckResult(NAME, Verdict.FAIL, "; ".join(clashes), rule,
                            "rename: choose a module.name (and module.param_prefix) of your own, "
-                           'e.g. the default "ctsm_att_control" / "CTSM"')
-    params = (f"{len(ours)} parameters {m.param_prefix}_*" if ours is not None else
-              f"parameters {m.param_prefix}_* not listed (a value is outside its PX4 range)")
-    return CheckResult(NAME, Verdict.PASS, f"module {m.name}, class {cls}, {params}: "
+                           + example)
+    params = (f"{len(ours)} parameters {prefix}_*" if ours is not None else
+              f"parameters {prefix}_* not listed (a value is outside its PX4 range)")
+    return CheckResult(NAME, Verdict.PASS, f"module {module}, class {cls}, {params}: "
                        "none is PX4's", rule)
 
 
