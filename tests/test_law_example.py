@@ -59,7 +59,7 @@ def test_the_worked_example_runs_as_documented(tmp_path: Path, monkeypatch: pyte
     assert rho and round(float(rho.group(1)), 2) == 0.98, check  # the doc's figure
     assert re.search(r"Discrete closed loop\s+PASS.*settled at 0\.73 s", check), check
     pm = re.findall(r"PM (\d+) deg at ([0-9.]+) Hz", " ".join(check.split()))  # wrapped
-    assert [(int(a), round(float(f), 1)) for a, f in pm] == [(46, 2.6)] * 3, check  # the doc's
+    assert [(int(a), round(float(f), 1)) for a, f in pm] == [(45, 2.6)] * 3, check  # the doc's
     assert re.search(r"Deployed closed loop\s+PASS\s+settles to 1 deg in 0\.53 s", check), check
     assert re.search(r"PX4 names\s+PASS\s+module pd_att_control", check), check
     assert "0 FAIL" in check and "0 WARN" in check

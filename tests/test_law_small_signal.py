@@ -58,14 +58,16 @@ def _sampled_loop_grows(core, der, axis: int, seconds: float = 3.0) -> float:  #
     """max |eta| of the last half second over the first's, of the loop the row models, run in
     time: the law's step at the loop rate, its torque held through first-order motors onto the
     rigid axis, the attitude read one sample late and the rate through PX4's 40 Hz
-    low-pass (20 sub-steps a sample, exact exponentials for the lags)."""
+    second-order Butterworth low-pass (20 sub-steps a sample; the motors' lag by its exact
+    exponential, the filter's g'' = wg^2 (rate - g) - sqrt(2) wg g' by semi-implicit Euler)."""
     S, x0 = ss._step_function(core, der)
     h, n = D.dt, 20
     hs = h / n
     J = D.vehicle.inertia[axis]
-    tau, tau_g = D.vehicle.motor_time_constant, 1.0 / (2 * math.pi * ss.GYRO_CUTOFF_HZ)
-    km, kg = -math.expm1(-hs / tau), -math.expm1(-hs / tau_g)
-    x, eta, rate, torque, gyro, eta_prev = x0.copy(), 1e-4, 0.0, 0.0, 0.0, 1e-4
+    tau, wg = D.vehicle.motor_time_constant, 2 * math.pi * ss.GYRO_CUTOFF_HZ
+    km = -math.expm1(-hs / tau)
+    x, eta, rate, torque, eta_prev = x0.copy(), 1e-4, 0.0, 0.0, 1e-4
+    gyro, gyro_dot = 0.0, 0.0  # g'' = wg^2 (rate - g) - sqrt(2) wg g
     trace = []
     for _ in range(int(seconds / h)):
         e3, w3 = np.zeros(3), np.zeros(3)
@@ -77,7 +79,8 @@ def _sampled_loop_grows(core, der, axis: int, seconds: float = 3.0) -> float:  #
             torque += km * (cmd - torque)
             rate += hs * torque / J
             eta += hs * rate
-            gyro += kg * (rate - gyro)
+            gyro_dot += hs * (wg * wg * (rate - gyro) - math.sqrt(2.0) * wg * gyro_dot)
+            gyro += hs * gyro_dot
         trace.append(abs(eta))
     k = int(0.5 / h)
     return max(trace[-k:]) / max(trace[:k])

@@ -16,9 +16,10 @@ A law of its own has no such formulas, so this row measures its core's graph
 2. **The loop**, broken at the torque: L(jw) = -(C_eta(z) e^(-jw h d) + C_omega(z) G(jw) jw)
    M(jw) P(z), z = e^(jw h), with C_w(z) = D_w + C (z I - A)^-1 B_w the law's transfer from
    each measurement, P(z) = h^2 (z + 1) / (2 J (z - 1)^2) the rigid axis behind a zero-order
-   hold, M = 1 / (1 + jw tau) the design's motors, G = 1 / (1 + jw tau_g) PX4's gyro low-pass
-   (IMU_GYRO_CUTOFF 40 Hz, as the paper's row) and d = 1 sample of attitude delay (the Deployed
-   closed loop row's plant).
+   hold, M = 1 / (1 + jw tau) the design's motors, G = w_g^2 / (w_g^2 - w^2 + sqrt(2) j w w_g)
+   PX4's second-order Butterworth gyro low-pass (LowPassFilter2p at IMU_GYRO_CUTOFF, 40 Hz by
+   default; the paper's row takes it first order) and d = 1 sample of attitude delay (the
+   Deployed closed loop row's plant).
 3. **Phase margin** at every crossover |L| = 1 below the Nyquist frequency (a log grid of
    GRID points from 0.1 rad/s, each crossover refined by bisection), the least; WARN below
    PM_WARN_DEG (as the paper's row; negative: the loop is unstable at noise level, which the
@@ -108,7 +109,7 @@ def loop_gain(design: Design, model: tuple[np.ndarray, ...], axis: int, w: np.nd
     h = design.dt
     J = design.vehicle.inertia[axis]
     tau = design.vehicle.motor_time_constant
-    tau_g = 1.0 / (2.0 * math.pi * GYRO_CUTOFF_HZ)
+    wg = 2.0 * math.pi * GYRO_CUTOFF_HZ
     out = np.empty(w.size, dtype=complex)
     eye = np.eye(A.shape[0])
     for k, wk in enumerate(w):
@@ -117,7 +118,8 @@ def loop_gain(design: Design, model: tuple[np.ndarray, ...], axis: int, w: np.nd
             tf = D + C @ np.linalg.solve(z * eye - A, B)
         else:
             tf = D.astype(complex)
-        law = tf[0] * np.exp(-1j * wk * h * ATT_DELAY) + tf[1] * (1j * wk) / (1 + 1j * wk * tau_g)
+        gyro = wg * wg / (wg * wg - wk * wk + math.sqrt(2.0) * 1j * wk * wg)
+        law = tf[0] * np.exp(-1j * wk * h * ATT_DELAY) + tf[1] * (1j * wk) * gyro
         plant = h * h * (z + 1) / (2 * J * (z - 1) ** 2)
         out[k] = -law * plant / (1 + 1j * wk * tau)
     return out
