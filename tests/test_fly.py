@@ -9,6 +9,7 @@ import argparse
 import math
 import os
 import socket
+import struct
 import subprocess
 import sys
 import threading
@@ -20,7 +21,7 @@ import pytest
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 
-from designer import fly  # noqa: E402
+from designer import fly, fly_link  # noqa: E402
 from designer.attitude import quaternion_from_euler  # noqa: E402
 from designer.codegen.px4 import builtin_module_names  # noqa: E402
 from designer.codegen.sih import render_sih  # noqa: E402
@@ -150,7 +151,7 @@ class FakePX4(threading.Thread):
 
     def _param_value(self, name: str) -> None:
         value, kind = self.params[name]
-        wire = fly.struct.unpack("<f", fly.struct.pack("<i", value))[0] if kind == 6 else value
+        wire = struct.unpack("<f", struct.pack("<i", value))[0] if kind == 6 else value
         self.conn.mav.param_value_send(name.encode(), wire, kind, len(self.params), 65535)
 
     def _shell(self, data: bytes) -> None:
@@ -211,7 +212,7 @@ class FakePX4(threading.Thread):
         elif kind == "PARAM_SET":
             value = msg.param_value
             if msg.param_type == 6:
-                value = fly.struct.unpack("<i", fly.struct.pack("<f", value))[0]
+                value = struct.unpack("<i", struct.pack("<f", value))[0]
             self.param_sets.append((msg.param_id, value))
             self.params[msg.param_id] = (value, msg.param_type)
             self._param_value(msg.param_id)
@@ -402,9 +403,9 @@ def test_mission(px4, capsys):
 def test_px4s_refusal_of_a_frame_is_named():
     """pymavlink 2.4 calls MAV_RESULT 9 MAV_RESULT_ENUM_END: PX4 main's answer to a
     COMMAND_INT in another frame than GLOBAL_INT must be named as what it is."""
-    assert fly.result_name(9) == "MAV_RESULT_UNSUPPORTED_MAV_FRAME"
-    assert fly.result_name(M.MAV_RESULT_DENIED) == "MAV_RESULT_DENIED"
-    assert fly.result_name(77) == "MAV_RESULT 77"
+    assert fly_link.result_name(9) == "MAV_RESULT_UNSUPPORTED_MAV_FRAME"
+    assert fly_link.result_name(M.MAV_RESULT_DENIED) == "MAV_RESULT_DENIED"
+    assert fly_link.result_name(77) == "MAV_RESULT 77"
 
 
 def test_refused_reposition_lands_and_names_the_result(px4, capsys):
@@ -581,7 +582,7 @@ def test_a_closed_port(capsys, scheme):
     ("tcp://127.0.0.1:5760", "tcp:127.0.0.1:5760"), ("udpout:127.0.0.1:14580", None),
 ])
 def test_connection_strings(url, want):
-    assert fly.connection_string(url) == (want or url)
+    assert fly_link.connection_string(url) == (want or url)
 
 
 def test_bad_options(capsys):
