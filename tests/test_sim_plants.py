@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
 
@@ -44,7 +42,7 @@ def test_free_body_precession_is_not_trivial():
     assert np.max(np.abs(p.omega - w0)) > 0.05
 
 
-def test_allocation_round_trip_and_full_differential_torque():
+def test_allocation_round_trip():
     a = Allocation.of(D)
     tau = np.array([[0.3, -0.2, 0.05], [0.0, 0.0, 0.0]])
     hover = D.vehicle.mass * 9.81
@@ -53,11 +51,6 @@ def test_allocation_round_trip_and_full_differential_torque():
     w = a.wrench(th)
     np.testing.assert_allclose(w[:, 0], hover, rtol=1e-12)
     np.testing.assert_allclose(w[:, 1:], tau, atol=1e-12)
-    full = a.full_differential_torque()
-    v = D.vehicle
-    arm, k, tmax = v.arm_length, v.yaw_moment_coefficient, v.max_motor_thrust
-    rp = math.sqrt(2) * arm * tmax
-    np.testing.assert_allclose(full, [rp, rp, 2 * k * tmax])
 
 
 def test_allocation_clips_each_motor():

@@ -210,10 +210,6 @@ class Allocation:
         """[T, tau_x, tau_y, tau_z] (N, 4) of motor thrusts (N, 4)."""
         return thrusts @ self.B.T
 
-    def full_differential_torque(self) -> np.ndarray:
-        """Per-axis torque with the motors of one sign at full thrust, the others at zero."""
-        return self.max_thrust * np.clip(self.B[1:], 0.0, None).sum(axis=1)
-
 
 # ----------------------------------------------------------------------------- plants
 
