@@ -43,7 +43,7 @@ from designer.analysis.actuators import check_actuators
 from designer.analysis.deployed import NAME as NAME_DEPLOYED
 from designer.analysis.deployed import check_deployed
 from designer.analysis.law_small_signal import NAME as NAME_SMALL_SIGNAL
-from designer.analysis.law_small_signal import check_law_small_signal
+from designer.analysis.law_small_signal import check_law_small_signal, quaternion_sx
 from designer.analysis.loop_timing import check_loop_timing
 from designer.analysis.px4_names import check_law_px4_names
 from designer.analysis.result import CheckResult, Verdict
@@ -89,12 +89,8 @@ def _closed_loop(core: CoreGraphs, design: Design, derived: np.ndarray) -> tuple
     J = np.array(design.vehicle.inertia)
     eta, om = ca.SX.sym("eta", 3), ca.SX.sym("omega", 3)
     x = ca.SX.sym("x", core.state.size)
-    c = [ca.cos(eta[i] / 2) for i in range(3)]
-    s = [ca.sin(eta[i] / 2) for i in range(3)]
-    q = ca.vertcat(c[0] * c[1] * c[2] + s[0] * s[1] * s[2], s[0] * c[1] * c[2] - c[0] * s[1] * s[2],
-                   c[0] * s[1] * c[2] + s[0] * c[1] * s[2], c[0] * c[1] * s[2] - s[0] * s[1] * c[2])
     qsp, z3 = ca.DM([1.0, 0.0, 0.0, 0.0]), ca.DM.zeros(3)
-    x_next, y = core.step(x, q, om, qsp, h, z3, z3, z3, ca.DM(derived))
+    x_next, y = core.step(x, quaternion_sx(eta), om, qsp, h, z3, z3, z3, ca.DM(derived))
     u = y[core.outputs.offset("torque"):core.outputs.offset("torque") + 3]
     acc = u / ca.DM(J)
     z = ca.vertcat(eta, om, x)

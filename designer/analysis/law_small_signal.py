@@ -46,17 +46,24 @@ STATE_STEP_MIN = 1e-9
 ATT_DELAY = 1  # samples: the Deployed closed loop row's plant
 
 
+def quaternion_sx(eta: ca.SX) -> ca.SX:
+    """The attitude quaternion of ZYX Euler angles ``eta`` (casadi), as
+    :func:`designer.attitude.quaternion_from_euler`."""
+    c = [ca.cos(eta[i] / 2) for i in range(3)]
+    s = [ca.sin(eta[i] / 2) for i in range(3)]
+    return ca.vertcat(c[0] * c[1] * c[2] + s[0] * s[1] * s[2],
+                      s[0] * c[1] * c[2] - c[0] * s[1] * s[2],
+                      c[0] * s[1] * c[2] + s[0] * c[1] * s[2],
+                      c[0] * c[1] * s[2] - s[0] * s[1] * c[2])
+
+
 def _step_function(core: CoreGraphs, derived: np.ndarray) -> tuple[ca.Function, np.ndarray]:
     """S(x, eta, omega, h) = (x+, torque) at rest's set-point (no feed-forward), and x at
     rest."""
     x = ca.SX.sym("x", core.state.size)
     eta, om, h = ca.SX.sym("eta", 3), ca.SX.sym("omega", 3), ca.SX.sym("h")
-    c = [ca.cos(eta[i] / 2) for i in range(3)]
-    s = [ca.sin(eta[i] / 2) for i in range(3)]
-    q = ca.vertcat(c[0] * c[1] * c[2] + s[0] * s[1] * s[2], s[0] * c[1] * c[2] - c[0] * s[1] * s[2],
-                   c[0] * s[1] * c[2] + s[0] * c[1] * s[2], c[0] * c[1] * s[2] - s[0] * s[1] * c[2])
     qsp, z3 = ca.DM([1.0, 0.0, 0.0, 0.0]), ca.DM.zeros(3)
-    x_next, y = core.step(x, q, om, qsp, h, z3, z3, z3, ca.DM(derived))
+    x_next, y = core.step(x, quaternion_sx(eta), om, qsp, h, z3, z3, z3, ca.DM(derived))
     t = core.outputs.offset("torque")
     S = ca.Function("S", [x, eta, om, h], [x_next, y[t:t + 3]])
     return S, np.array(core.init(qsp, z3, qsp, z3, z3, z3)).ravel()
