@@ -346,6 +346,30 @@ def test_px4_integrator_reaches_its_limit() -> None:
     assert reached.all(), np.abs(c.integ)
 
 
+@pytest.mark.parametrize("rate_hz, alpha", [(400.0, 0.2391), (250.0, 0.3346)])
+def test_px4_d_term_low_pass_is_px4s_alpha_filter(rate_hz: float, alpha: float) -> None:
+    """A body-rate step from rest: the low-passed angular acceleration after one sample is
+    h / (h + 1 / (2 pi IMU_DGYRO_CUTOFF)) of the raw derivative (AlphaFilter::setCutoffFreq,
+    as vehicle_angular_velocity makes xyz_derivative), in the law and in the numpy class."""
+    law, n, h = get("px4_cascade"), 1, 1.0 / rate_hz
+    assert h / (h + 1.0 / (2.0 * math.pi * 20.0)) == pytest.approx(alpha, abs=1e-4)
+    g = law.graphs(D)
+    derived = np.array(g.derive(law.param_vector(D)))
+    zero, w = np.zeros((n, 3)), np.array([[0.1, -0.2, 0.3]])
+    ref = ctl.RefSample(zero, zero, zero)
+    rest = Measurement(zero, zero, quaternion_from_euler(zero), zero)
+    moved = Measurement(zero, w, quaternion_from_euler(zero), w)
+    x = np.array(g.init(_signals(rest, ref)))
+    x = np.array(g.step(x, _signals(moved, ref), h, derived)[0])
+    acc = law.state.offset("acc_f")
+    want = alpha * w[0] / h
+    assert x[acc:acc + 3, 0] == pytest.approx(want, rel=5e-4)
+    c = ctl.PX4Cascade(D, n)
+    c.reset(rest)
+    c.step(moved, ref, h)
+    assert c.acc_f[0] == pytest.approx(x[acc:acc + 3, 0], rel=TOL)
+
+
 def test_px4_antiparallel_thrust_axes() -> None:
     """Thrust axes within 1e-6 of antiparallel: the reduced attitude is pi about an axis
     orthogonal to e_z (x, or y), as the numpy class takes it.  There the error rotation

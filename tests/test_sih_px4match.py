@@ -10,8 +10,10 @@ simulated PX4 cascade of the same run (same noise draws), at each of the noise s
   (measured on the preset with PX4's gyro filter and SIH_KDW, issue 26: 1.25-1.43x at seeds
   0-2, 1.25-1.68x over seeds 0-4, above the cascade's at every seed, whose yaw the damping
   helps, 0.081 -> 0.050 deg mean; 0.95-1.82x before), yaw torque total variation within 2x
-  (1.73x), motor-command variation within 1.3x (1.08x), no oscillation above 1 Hz (issue 11's
-  SIH targets, yaw RMS excepted);
+  (0.86x of the cascade at PX4's torque scale; 1.73x of the former one), motor-command
+  variation within 1.3x (0.85x since the cascade's D low-pass is PX4's AlphaFilter, 0.76x with
+  1 - exp(-2 pi fc h); 1.08x of the former cascade), no oscillation above 1 Hz (issue 11's SIH
+  targets, yaw RMS excepted);
 * the paper's 117 g load scenario: pitch ISE below the cascade's (0.71-0.73x); as ceilings,
   not targets: roll ISE within 1.5x (1.36-1.37x), yaw within 6.5x (5.67-5.83x);
 * yaw torque steps of 15 % and 50 % of the yaw authority, as ceilings: yaw ISE within 1.8x

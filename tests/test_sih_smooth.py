@@ -6,8 +6,11 @@ the simulated PX4 cascade (with its 2 Hz yaw torque filter) on the same draws: e
 passes; no hover limit cycle; the normalised torque varies less on roll and pitch, the yaw
 torque at most twice as much, and the motor commands at most 1.3x as much.  Measured on the
 preset as PX4 SIH has it (PX4's second-order gyro low-pass, SIH_KDW; issue 26), 20 s hover,
-seeds 0-2: torque TV 1.04-1.07 / 0.51-0.52 / 0.029-0.032 /s against 3.54-3.63 / 1.74-1.78 /
-0.016-0.017, motor TV 0.82-0.84 against 2.79-2.84 (with the former first-order filter, 12 s:
+seeds 0-2: torque TV 1.04-1.07 / 0.51-0.52 / 0.029-0.032 /s against 4.50-4.62 / 2.22-2.26 /
+0.032-0.033, motor TV 0.82-0.84 against 3.55-3.61 (the cascade at PX4's torque scale and with
+its D-term low-pass factor PX4's AlphaFilter's, 2026-12-24; against the former 0.71x / 0.5x
+cascade 3.54-3.63 / 1.74-1.78 / 0.016-0.017, motor 2.79-2.84; with the former first-order
+filter, 12 s:
 2.07-2.14 / 1.01-1.04 / 0.032-0.033 against 7.60-7.88 / 3.70-3.82 / 0.019-0.020, motor
 1.63-1.67 against 6.01-6.12).  The 20 s hover: at 12 s the detector finds a yaw peak at 1.28 Hz
 of 0.0016 N m (0.8 % of torque_max) at seed 1, gone at 20 and 30 s (the Limit cycle row: none,

@@ -9,15 +9,16 @@ body-rate feed-forward W(eta_d)^-1 eta_d' on every axis (stock PX4 feeds yaw spe
 clamped to the rate limits.
 
 Rate (RateControl::update): out = P e + I_int - D a_f, e = rate_sp - omega, a_f the angular
-acceleration (omega - omega_prev) / h through a first-order low-pass of factor
-1 - exp(-2 pi IMU_DGYRO_CUTOFF h); the yaw output through MC_YAW_TQ_CUTOFF's AlphaFilter; the
-integral updated after the output, its error zeroed where the previous sample saturated in
-that direction, scaled by i_factor = max(0, 1 - (e / 400 deg/s)^2), clamped to the integrator
-limit.  The torque is clamp(out, -1, 1) times what a normalised unit makes through PX4's
-allocator (``designer.geometry.torque_authority``, what the generated modules divide by, so
-the module publishes PX4's own normalised torque), saturated at torque_max; ``torque_cmd`` is
-out times that torque.  The yaw D gain is not
-a parameter: PX4's MC_YAWRATE_D default, 0 (every range is > 0).
+acceleration (omega - omega_prev) / h of the (gyro-low-passed) body rates through a
+first-order low-pass of factor h / (h + 1 / (2 pi IMU_DGYRO_CUTOFF)), as PX4's
+vehicle_angular_velocity makes xyz_derivative (AlphaFilter::setCutoffFreq); the yaw output
+through MC_YAW_TQ_CUTOFF's AlphaFilter; the integral updated after the output, its error
+zeroed where the previous sample saturated in that direction, scaled by i_factor = max(0, 1 -
+(e / 400 deg/s)^2), clamped to the integrator limit.  The torque is clamp(out, -1, 1) times
+what a normalised unit makes through PX4's allocator (``designer.geometry.torque_authority``,
+what the generated modules divide by, so the module publishes PX4's own normalised torque),
+saturated at torque_max; ``torque_cmd`` is out times that torque.  The yaw D gain is not a
+parameter: PX4's MC_YAWRATE_D default, 0 (every range is > 0).
 """
 
 from __future__ import annotations
@@ -37,7 +38,6 @@ from designer.laws.base import (
     Law,
     acos,
     either,
-    exp,
     select,
 )
 from designer.parameters import AXIS_SUFFIXES, Param
@@ -118,7 +118,7 @@ _OUTPUTS = Layout(TORQUE_OUTPUTS + (("rate_sp", 3, "body-rate set-point (rad/s)"
 _DERIVED = Layout((
     ("kp", 3, "attitude gains, yaw divided by the yaw weight"), ("yaw_w", 1, ""),
     ("rate_max", 3, "rad/s"), ("P", 3, "K P"), ("I", 3, "K I"), ("D", 2, "K D (roll, pitch)"),
-    ("int_lim", 3, ""), ("wd", 1, "-2 pi IMU_DGYRO_CUTOFF"),
+    ("int_lim", 3, ""), ("tau_d", 1, "1 / (2 pi IMU_DGYRO_CUTOFF)"),
     ("tau_y", 1, "1 / (2 pi MC_YAW_TQ_CUTOFF)"), ("torque_max", 3, ""), ("scale", 3, ""),
 ))
 
@@ -140,7 +140,7 @@ def _derive(B: Any, p: Blocks) -> Blocks:
         "I": [k[i] * p["rate_i"][i] for i in range(3)],
         "D": [k[i] * p["rate_d"][i] for i in range(2)],
         "int_lim": p["int_lim"],
-        "wd": [-2.0 * math.pi * p["dgyro_cutoff"][0]],
+        "tau_d": [1.0 / (2.0 * math.pi * p["dgyro_cutoff"][0])],
         "tau_y": [1.0 / (2.0 * math.pi * p["yaw_tq_cutoff"][0])],
         "torque_max": p["torque_max"],
         "scale": p["torque_scale"],
@@ -232,7 +232,7 @@ def _step(B: Any, opts: dict[str, Any], x: Blocks, sig: Blocks, h: Any,
           p: Blocks) -> tuple[Blocks, Blocks]:
     att = attitude_rates(B, sig["q"], sig["q_d"], p["kp"], p["yaw_w"][0])
     ff = body_rates_of(B, sig["eta_d"], sig["eta_d_dot"])
-    alpha = 1.0 - exp(B, p["wd"][0] * h)
+    alpha = h / (h + p["tau_d"][0])  # AlphaFilter::setCutoffFreq
     nxt: Blocks = {k: [] for k, _, _ in _STATE.blocks}
     out: Blocks = {k: [] for k, _, _ in _OUTPUTS.blocks}
     for i in range(3):

@@ -443,7 +443,8 @@ class PX4Cascade(Controller):
         omega = meas.omega
         # D term on the low-passed angular acceleration (PX4 vehicle_angular_velocity)
         raw_acc = (omega - self.prev_omega) / h
-        a = 1.0 - math.exp(-2.0 * math.pi * self.p.dgyro_cutoff_hz * h)
+        # AlphaFilter::setCutoffFreq: h / (h + 1 / (2 pi IMU_DGYRO_CUTOFF))
+        a = h / (h + 1.0 / (2.0 * math.pi * self.p.dgyro_cutoff_hz))
         self.acc_f = self.acc_f + a * (raw_acc - self.acc_f)
         self.prev_omega = omega.copy()
         err = rate_sp - omega
