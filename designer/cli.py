@@ -22,7 +22,7 @@ from pathlib import Path
 
 from designer import cli_law, cli_parser
 from designer.cache import write_text_atomic
-from designer.design import DesignError, load_design
+from designer.design import DesignError
 
 # Each command imports the modules it runs on inside its ``cmd_*`` function (and the helpers
 # it calls): loading the checks, the code generators or the simulator takes seconds (sympy,
@@ -739,7 +739,7 @@ def cmd_log(args: argparse.Namespace) -> int:
     if out is not None and out.exists() and not out.is_dir():
         _err(f"--out {out}: exists and is not a directory")
         return EXIT_USAGE
-    design = load_design(args.design) if args.design else None
+    design = _load(args)[0] if args.design else None  # a law's section read as check reads it
     authority = None if design is None else torque_authority(design.vehicle)
     logs, bad = [], False
     for path in args.ulog:
