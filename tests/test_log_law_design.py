@@ -1,4 +1,5 @@
-"""``designer log`` with a design file made for a law (``designer init --law px4_cascade``).
+"""``designer log`` with a design file made for a law (``designer init --law px4_cascade``) and
+``--controller`` naming a law (``px4_cascade``) or the simulator's controller (``px4``).
 
 The flight logs are ../shared/data/ulog's (skipped, with the reason, when absent)."""
 
@@ -9,6 +10,7 @@ from pathlib import Path
 import pytest
 
 from designer.cli import main
+from designer.flightlog.replay import simulated_controller
 
 ULOG = Path(__file__).resolve().parents[2] / "shared" / "data" / "ulog"
 STOCK = ULOG / "sih_stock.ulg.xz"
@@ -32,3 +34,39 @@ def test_log_reads_a_law_design_as_check_does(tmp_path: Path, capsys) -> None:
     assert "unknown section" not in with_law.err and "torque TV [N m/s]" in with_law.out
     assert main(["log", str(STOCK), "--design", str(plain)]) == 0
     assert capsys.readouterr().out == with_law.out
+
+
+def test_controller_takes_the_laws_name_or_the_simulators() -> None:
+    assert simulated_controller("px4_cascade", "sih") == "px4"
+    assert simulated_controller("px4", "sih") == "px4"
+    assert simulated_controller("bssmc", "rigid") == "bssmc"
+    assert simulated_controller("ctsmbaadc", "sih") == "ctsmbaadc"
+    with pytest.raises(ValueError, match="'sih' plant preset") as exc:
+        simulated_controller("nope", "sih")
+    assert "px4_cascade" in str(exc.value) and "rigid" not in str(exc.value)
+
+
+@needs_logs
+def test_log_mission_refuses_an_unknown_controller_naming_the_plant(tmp_path: Path,
+                                                                   capsys) -> None:
+    design = _init(tmp_path / "px4.toml", "px4_cascade")
+    capsys.readouterr()
+    assert main(["log", str(STOCK), "--mission", "--design", str(design),
+                 "--controller", "nope"]) == 2
+    err = capsys.readouterr().err
+    assert "--controller nope" in err and "'sih' plant preset" in err
+    assert "'rigid' plant" not in err
+
+
+@needs_logs
+def test_log_mission_flies_px4_cascade_by_the_laws_name(tmp_path: Path, capsys) -> None:
+    """``--controller px4_cascade`` flies the simulator's ``px4``: the same table."""
+    design = _init(tmp_path / "px4.toml", "px4_cascade")
+    capsys.readouterr()
+    assert main(["log", str(STOCK), "--mission", "--design", str(design),
+                 "--controller", "px4_cascade"]) == 0
+    by_law = capsys.readouterr().out
+    assert "(px4, sih plant preset" in by_law and "| hover |" in by_law
+    assert main(["log", str(STOCK), "--mission", "--design", str(design),
+                 "--controller", "px4"]) == 0
+    assert capsys.readouterr().out == by_law

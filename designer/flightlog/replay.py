@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from designer import laws
 from designer.attitude import euler_from_quaternion
 from designer.design import Design
 from designer.flightlog.metrics import (
@@ -34,6 +35,7 @@ from designer.flightlog.metrics import (
 )
 from designer.flightlog.reading import FlightLog
 from designer.signals import Interval, hold
+from designer.sim.cstep import flies, flown_names
 from designer.sim.kernel import simulate_compiled
 from designer.sim.mission import (
     PHASES,
@@ -44,6 +46,7 @@ from designer.sim.mission import (
     phase_metrics,
 )
 from designer.sim.plants import PlantConfig
+from designer.sim.rival_tuning import controller_of
 from designer.sim.run import plant_config
 from designer.sim.scenarios import Scenario
 
@@ -231,6 +234,20 @@ def markdown(rows: list[dict], title: str) -> str:
     return "\n".join(out) + "\n"
 
 
+def simulated_controller(name: str, plant: str) -> str:
+    """The simulator's name of ``--controller NAME``: a controller the simulator flies
+    (:func:`designer.sim.cstep.flown_names`) or a built-in law's (``px4_cascade``: ``px4``,
+    :func:`designer.sim.rival_tuning.controller_of`); ValueError naming the plant preset
+    ``plant`` for any other."""
+    if flies(name):
+        return name
+    if name in laws.LAWS:
+        return controller_of(laws.LAWS[name])
+    raise ValueError(f"--controller {name}: the simulator has no compiled path for it on the "
+                     f"{plant!r} plant preset (choose from {', '.join(flown_names())}, or a "
+                     f"law's name: {', '.join(laws.LAWS)})")
+
+
 def command(logs: list[FlightLog], design: Design | None, plant: str, controller: str,
             out: Path | None, err: Callable[[str], None], with_mission: bool = False) -> int:
     """``designer log --replay`` (each log's set-points flown again) or ``--mission`` (the
@@ -239,6 +256,11 @@ def command(logs: list[FlightLog], design: Design | None, plant: str, controller
     flag = "--mission" if with_mission else "--replay"
     if design is None:
         err(f"{flag} needs --design (the design the logs flew)")
+        return 2
+    try:
+        controller = simulated_controller(controller, plant)
+    except ValueError as exc:
+        err(str(exc))
         return 2
     text = []
     for log in logs:
