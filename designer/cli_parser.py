@@ -435,9 +435,9 @@ def build_parser(handlers: Mapping[str, Callable[[argparse.Namespace], int]]
                    "mission: takeoff, hover, 5 m with +90 deg yaw, land) on the --design and "
                    "the --plant preset and print it per phase beside each log's phases")
     s.add_argument("--controller", default="ctsmbaadc", metavar="NAME",
-                   help="with --replay or --mission: the simulated controller (default "
-                   "ctsmbaadc; px4 for "
-                   "a log of PX4's stock controllers)")
+                   help="with --replay or --mission: the simulated controller, a name of "
+                   "the simulator or of a law (default ctsmbaadc; px4 or px4_cascade for a log "
+                   "of PX4's stock controllers or of the px4_cascade module)")
     s.add_argument("--plant", choices=("rigid", "ideal-rigid", "sih"), default="sih",
                    help="with --replay or --mission: the plant preset flown (default sih)")
     s.set_defaults(func=handlers["log"])
