@@ -65,12 +65,15 @@ the batch size only, never on the number of workers.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import re
+import signal
 import sys
+import threading
 import time
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass, field, fields, replace
 
 import numpy as np
@@ -616,23 +619,66 @@ def _evaluate_all(designs: list[Design], spec: TuneSpec, client,  # noqa: ANN001
         client.cancel(futures)
 
 
+@contextlib.contextmanager
+def ctrl_c(raise_first: bool) -> Iterator[threading.Event]:
+    """A Ctrl-C during the search as an event set (the search ends after the batch in
+    flight) rather than only a KeyboardInterrupt raised wherever the main thread is: one raised
+    inside a finalizer or a garbage-collector callback (distributed's GCDiagnosis, a Future's
+    ``__del__``) is printed and dropped by Python, and the search ran on to its budget.  With
+    ``raise_first`` (the search in this process) the first Ctrl-C raises too, as before, the
+    event stopping the search should that exception be dropped; without it (a Dask client: this
+    process only waits for the batch) the first only sets the event, a second raises.  Only
+    Python's own SIGINT handler, in the main thread, is replaced (and restored): an ignored
+    SIGINT (a background job, nohup) or a program's own handler is left alone."""
+    stop = threading.Event()
+    if (threading.current_thread() is not threading.main_thread()
+            or signal.getsignal(signal.SIGINT) is not signal.default_int_handler):
+        yield stop
+        return
+
+    def handler(signum: int, frame: object) -> None:  # noqa: ARG001 - signal's signature
+        again = stop.is_set()
+        stop.set()
+        if raise_first or again:
+            raise KeyboardInterrupt
+
+    signal.signal(signal.SIGINT, handler)
+    try:
+        yield stop
+    finally:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+
+
 def run_tune(start: Design, spec: TuneSpec, client=None,  # noqa: ANN001 - a dask Client
              progress: bool = False,
              on_batch: Callable[[TuneResult], None] | None = None,
              problem: Problem | None = None) -> TuneResult:
     """The search (see the module docstring) of ``problem`` (default :func:`paper_problem`).
-    A KeyboardInterrupt stops it after the candidates already evaluated: the result then has
-    ``interrupted`` set.  Raises TuneError when the start design cannot be flown (its metrics
-    are the objective's reference)."""
-    import optuna
-
+    A Ctrl-C (:func:`ctrl_c`) or a KeyboardInterrupt stops it after the candidates already
+    evaluated (on a Dask client, after the batch in flight): the result then has
+    ``interrupted`` set; one before the start design is evaluated is a KeyboardInterrupt.
+    Raises TuneError when the start design cannot be flown (its metrics are the objective's
+    reference)."""
     if min(spec.budget, spec.batch, spec.flights, spec.hover_seeds) < 1:
         raise TuneError("budget, batch, flights and hover seeds must be >= 1")
+    with ctrl_c(raise_first=client is None) as stop:
+        return _run_tune(start, spec, client, progress, on_batch, problem, stop)
+
+
+def _run_tune(start: Design, spec: TuneSpec, client, progress: bool,  # noqa: ANN001
+              on_batch: Callable[[TuneResult], None] | None, problem: Problem | None,
+              stop: threading.Event) -> TuneResult:
+    """:func:`run_tune`'s search, ended early by ``stop`` (set by a Ctrl-C) or a
+    KeyboardInterrupt."""
+    import optuna
+
     t_start = time.perf_counter()
     problem = paper_problem(start, spec) if problem is None else problem
     space, base, exempt = problem.space, problem.base, problem.exempt
     flown = problem.start if problem.start is not None else start
     ev0 = _evaluate_all([flown], spec, client, problem.evaluate)[0]
+    if stop.is_set():  # nothing to keep yet
+        raise KeyboardInterrupt
     if not ev0["mc"] or ev0["cycles"] is None:
         what = "design" if problem.law is None else f"design (law {problem.law})"
         raise TuneError(f"{start.source}: the start {what} cannot be flown on the {spec.plant} "
@@ -656,7 +702,7 @@ def run_tune(start: Design, spec: TuneSpec, client=None,  # noqa: ANN001 - a das
     bar = tqdm(total=spec.budget, desc="tune", unit="cand", file=sys.stderr,
                disable=not progress, dynamic_ncols=True)
     try:
-        while len(result.candidates) < spec.budget:
+        while len(result.candidates) < spec.budget and not stop.is_set():
             k = min(spec.batch, spec.budget - len(result.candidates))
             trials = [study.ask(dists) for _ in range(k)]
             params = [dict(t.params) for t in trials]
@@ -680,5 +726,7 @@ def run_tune(start: Design, spec: TuneSpec, client=None,  # noqa: ANN001 - a das
         result.interrupted = True
     finally:
         bar.close()
+    result.interrupted = result.interrupted or (stop.is_set()
+                                                and len(result.candidates) < spec.budget)
     result.seconds = time.perf_counter() - t_start
     return result

@@ -9,7 +9,9 @@ the key or file named, no traceback, nothing written or changed.  Loopback addre
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import gc
 import lzma
 import os
 import signal
@@ -321,19 +323,36 @@ def test_scheduler_address_forms() -> None:
             montecarlo.scheduler_address(bad)
 
 
+@contextlib.contextmanager
+def _sigint_as_in_a_terminal() -> Iterator[None]:
+    """Python's own SIGINT handler in this process meanwhile, as a terminal's foreground job
+    has it, and so in a child started meanwhile (exec resets a caught signal to its default
+    but keeps an ignored one).  A test run started as a background job of a non-interactive
+    shell (``pytest ... &``) ignores SIGINT, and a child started from it inherits that: the
+    Ctrl-C under test was then dropped by the kernel, and the tune ran its 20 candidates to
+    the end (or, under load, past the 120 s wait)."""
+    old = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
+
+
 def test_ctrl_c_of_tune_on_two_workers_is_quiet(tmp_path: Path) -> None:
     """Ctrl-C (SIGINT to the process group, as a terminal sends it) after the first candidates
     of `tune --workers 2`: exit 130, the best so far written, no traceback of the LocalCluster's
-    workers, no leaked-semaphore warning."""
+    workers, no leaked-semaphore warning.  The tune starts with SIGINT at its default whatever
+    this run's own disposition (:func:`_sigint_as_in_a_terminal`)."""
     pytest.importorskip("distributed")
     sc = tmp_path / "short.toml"
     sc.write_text('[scenario]\nname = "short"\nduration = 1.0\n')
     out = tmp_path / "t"
-    p = subprocess.Popen(
-        [sys.executable, "-m", "designer.cli", "tune", "--workers", "2", "--budget", "20",
-         "--batch", "2", "--flights", "2", "--hover-seeds", "1", "--plant", "rigid",
-         "--scenario", str(sc), "--out", str(out)],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    with _sigint_as_in_a_terminal():
+        p = subprocess.Popen(
+            [sys.executable, "-m", "designer.cli", "tune", "--workers", "2", "--budget", "20",
+             "--batch", "2", "--flights", "2", "--hover-seeds", "1", "--plant", "rigid",
+             "--scenario", str(sc), "--out", str(out)],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     watchdog = threading.Timer(300, lambda: os.killpg(p.pid, signal.SIGKILL))
     watchdog.start()
     try:
@@ -355,6 +374,57 @@ def test_ctrl_c_of_tune_on_two_workers_is_quiet(tmp_path: Path) -> None:
     assert "(interrupted: the best so far)" in err
     assert (out / "tuned.toml").read_text().startswith(MARKER)
     assert "interrupted" in (out / "tune.md").read_text()
+
+
+def _sigint_until(pred) -> None:  # noqa: ANN001 - a callable returning bool
+    """SIGINT to this process, then Python code run until ``pred()`` (the handler runs)."""
+    os.kill(os.getpid(), signal.SIGINT)
+    t0 = time.perf_counter()
+    while not pred() and time.perf_counter() - t0 < 5:
+        pass
+
+
+def test_ctrl_c_during_a_gc_callback_still_stops_the_search() -> None:
+    """The race the Ctrl-C test met under load: a KeyboardInterrupt raised while the main
+    thread runs a garbage-collector callback (distributed's GCDiagnosis) is printed and dropped
+    by Python.  tune.ctrl_c keeps the request as an event: with a Dask client the first Ctrl-C
+    only sets it, a second raises; in this process the first raises too and, dropped, still
+    leaves the event set.  Python's own handler is back afterwards; an ignored SIGINT is left
+    ignored."""
+    with _sigint_as_in_a_terminal():
+        _ctrl_c_cases()
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        with tune.ctrl_c(raise_first=False):
+            assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+    finally:
+        signal.signal(signal.SIGINT, old)
+
+
+def _ctrl_c_cases() -> None:
+    """tune.ctrl_c under Python's own SIGINT handler: with and without ``raise_first``."""
+    with tune.ctrl_c(raise_first=False) as stop:
+        _sigint_until(stop.is_set)  # no KeyboardInterrupt
+        with pytest.raises(KeyboardInterrupt):
+            _sigint_until(lambda: False)
+    assert stop.is_set() and signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    dropped: list[bool] = []
+
+    def callback(phase: str, info: dict) -> None:  # noqa: ARG001 - gc's signature
+        if phase == "start" and not dropped:
+            dropped.append(True)
+            _sigint_until(lambda: False)  # the handler's KeyboardInterrupt ends this callback
+
+    unraisable: list[type] = []
+    hook, sys.unraisablehook = sys.unraisablehook, lambda u: unraisable.append(u.exc_type)
+    with tune.ctrl_c(raise_first=True) as stop:
+        gc.callbacks.append(callback)
+        try:
+            gc.collect()  # Python drops the KeyboardInterrupt ("Exception ignored in ...")
+        finally:
+            gc.callbacks.remove(callback)
+            sys.unraisablehook = hook
+        assert dropped and unraisable == [KeyboardInterrupt] and stop.is_set()
 
 
 # ----------------------------------------------------------------------------- designer log
