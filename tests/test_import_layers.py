@@ -63,7 +63,9 @@ IMPORT_EACH = textwrap.dedent('''
                 if not str(mod.__file__).startswith(str(root)):
                     raise ImportError(f"{name} loaded from {mod.__file__}, not {root}")
             except BaseException as exc:
-                print(f"FAILED {name}: {type(exc).__name__}: {exc}", flush=True)
+                # one write(2) of the whole line: two children's lines to one pipe do not
+                # interleave (print may write the text and its newline apart)
+                os.write(1, f"FAILED {name}: {type(exc).__name__}: {exc}\n".encode())
                 traceback.print_exc()
                 os._exit(1)
             os._exit(0)
