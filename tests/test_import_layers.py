@@ -65,7 +65,7 @@ IMPORT_EACH = textwrap.dedent('''
             except BaseException as exc:
                 # one write(2) of the whole line: two children's lines to one pipe do not
                 # interleave (print may write the text and its newline apart)
-                os.write(1, f"FAILED {name}: {type(exc).__name__}: {exc}\n".encode())
+                os.write(1, f"FAILED {name}: {type(exc).__name__}: {exc}\\n".encode())
                 traceback.print_exc()
                 os._exit(1)
             os._exit(0)
