@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from functools import cache
 from importlib import resources
 
 import jinja2
@@ -9,8 +10,12 @@ import jinja2
 GENERATOR_VERSION = "0.1.0"
 
 
+@cache
 def environment() -> jinja2.Environment:
-    """Templates from the shipped ``templates/`` folder; undefined names are errors."""
+    """Templates from the shipped ``templates/`` folder; undefined names are errors.  One
+    environment per process (nothing adds to it), so each template is compiled once: jinja2
+    checks a template file's modification time before reusing its compiled form, so an edited
+    template is still read afresh."""
     root = resources.files("designer.templates")
     return jinja2.Environment(
         loader=jinja2.FileSystemLoader(str(root)),
