@@ -46,15 +46,21 @@ def test_controller_takes_the_laws_name_or_the_simulators() -> None:
     assert "px4_cascade" in str(exc.value) and "rigid" not in str(exc.value)
 
 
+def _mission(design: Path, capsys, controller: str) -> tuple[int, str, str]:  # noqa: ANN001
+    """`designer log STOCK --mission --design design --controller controller`: (rc, out,
+    err)."""
+    capsys.readouterr()
+    rc = main(["log", str(STOCK), "--mission", "--design", str(design),
+               "--controller", controller])
+    got = capsys.readouterr()
+    return rc, got.out, got.err
+
+
 @needs_logs
 def test_log_mission_refuses_an_unknown_controller_naming_the_plant(tmp_path: Path,
                                                                    capsys) -> None:
-    design = _init(tmp_path / "px4.toml", "px4_cascade")
-    capsys.readouterr()
-    assert main(["log", str(STOCK), "--mission", "--design", str(design),
-                 "--controller", "nope"]) == 2
-    err = capsys.readouterr().err
-    assert "--controller nope" in err and "'sih' plant preset" in err
+    rc, _, err = _mission(_init(tmp_path / "px4.toml", "px4_cascade"), capsys, "nope")
+    assert rc == 2 and "--controller nope" in err and "'sih' plant preset" in err
     assert "'rigid' plant" not in err
 
 
@@ -62,11 +68,7 @@ def test_log_mission_refuses_an_unknown_controller_naming_the_plant(tmp_path: Pa
 def test_log_mission_flies_px4_cascade_by_the_laws_name(tmp_path: Path, capsys) -> None:
     """``--controller px4_cascade`` flies the simulator's ``px4``: the same table."""
     design = _init(tmp_path / "px4.toml", "px4_cascade")
-    capsys.readouterr()
-    assert main(["log", str(STOCK), "--mission", "--design", str(design),
-                 "--controller", "px4_cascade"]) == 0
-    by_law = capsys.readouterr().out
-    assert "(px4, sih plant preset" in by_law and "| hover |" in by_law
-    assert main(["log", str(STOCK), "--mission", "--design", str(design),
-                 "--controller", "px4"]) == 0
-    assert capsys.readouterr().out == by_law
+    rc, by_law, _ = _mission(design, capsys, "px4_cascade")
+    assert rc == 0 and "(px4, sih plant preset" in by_law and "| hover |" in by_law
+    rc, by_sim, _ = _mission(design, capsys, "px4")
+    assert rc == 0 and by_sim == by_law
