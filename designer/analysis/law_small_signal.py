@@ -21,7 +21,8 @@ A law of its own has no such formulas, so this row measures its core's graph
    default; the paper's row takes it first order) and d = 1 sample of attitude delay (the
    Deployed closed loop row's plant).
 3. **Phase margin** at every crossover |L| = 1 below the Nyquist frequency (a log grid of
-   GRID points from 0.1 rad/s, each crossover refined by bisection), the least; WARN below
+   GRID points from 0.1 rad/s, the paper's row's ``loop_margin``: each crossover interpolated
+   in log |L| against log w, the phase unwrapped from the low end), the least; WARN below
    PM_WARN_DEG (as the paper's row; negative: the loop is unstable at noise level, which the
    Deployed closed loop row then shows as a limit cycle), PASS otherwise, and PASS with "no
    crossover" when |L| < 1 at every frequency above the lowest.
@@ -34,7 +35,13 @@ import math
 import casadi as ca
 import numpy as np
 
-from designer.analysis.linear_zone import ATT_NOISE_REF, GYRO_CUTOFF_HZ, GYRO_NOISE_REF, PM_WARN_DEG
+from designer.analysis.linear_zone import (
+    ATT_NOISE_REF,
+    GYRO_CUTOFF_HZ,
+    GYRO_NOISE_REF,
+    PM_WARN_DEG,
+    loop_margin,
+)
 from designer.analysis.result import CheckResult, Verdict
 from designer.design import AXES, Design
 from designer.laws.frontend import CoreGraphs
@@ -132,30 +139,13 @@ def loop_gain(design: Design, model: tuple[np.ndarray, ...], axis: int, w: np.nd
     return out
 
 
-def margins(design: Design, model: tuple[np.ndarray, ...], axis: int
-            ) -> tuple[float | None, float | None]:
+def margins(design: Design, model: tuple[np.ndarray, ...], axis: int) -> tuple[float, float]:
     """(crossover rad/s, phase margin deg) of the least margin over every crossover below the
-    Nyquist frequency; (None, None) when |L| stays below 1."""
-    nyq = math.pi / design.dt
-    w = np.geomspace(W_MIN, nyq * 0.999, GRID)
-    mag = np.abs(loop_gain(design, model, axis, w)) - 1.0
-    best: tuple[float | None, float | None] = (None, None)
-    for k in np.flatnonzero(np.sign(mag[:-1]) != np.sign(mag[1:])):
-        lo, hi = float(w[k]), float(w[k + 1])
-        for _ in range(40):  # |L| - 1 changes sign on [lo, hi]: bisection in log w
-            mid = math.sqrt(lo * hi)
-            m = abs(loop_gain(design, model, axis, np.array([mid]))[0]) - 1.0
-            if np.sign(m) == np.sign(mag[k]):
-                lo = mid
-            else:
-                hi = mid
-        wc = math.sqrt(lo * hi)
-        pm = 180.0 + math.degrees(float(np.angle(loop_gain(design, model, axis,
-                                                          np.array([wc]))[0])))
-        pm = (pm + 180.0) % 360.0 - 180.0
-        if best[1] is None or pm < best[1]:
-            best = (wc, pm)
-    return best
+    Nyquist frequency, by the paper's row's :func:`designer.analysis.linear_zone.loop_margin`
+    (the phase unwrapped from the low end, so a loop lagging past -360 deg is not read as a
+    margin); (nan, 90) when |L| stays below 1."""
+    w = np.geomspace(W_MIN, math.pi / design.dt * 0.999, GRID)
+    return loop_margin(loop_gain(design, model, axis, w), w)
 
 
 def check_law_small_signal(core: CoreGraphs, design: Design, derived: np.ndarray
@@ -169,7 +159,7 @@ def check_law_small_signal(core: CoreGraphs, design: Design, derived: np.ndarray
     parts, low = [], []
     for a in range(3):
         wc, pm = margins(design, secant_model(core, design, derived, a), a)
-        if pm is None:
+        if math.isnan(wc):
             parts.append(f"{AXES[a]} no crossover")
             continue
         parts.append(f"{AXES[a]} PM {pm:.0f} deg at {wc / (2 * math.pi):.3g} Hz")
