@@ -100,15 +100,14 @@ def float32_overflows(design: Design) -> list[tuple[str, str]]:
     return out
 
 
-def _shrinking(err: np.ndarray) -> bool:
-    """The last second's error (samples x axes, deg) below the start's on every axis and its
-    second half's peak below its first half's on every axis still beyond SETTLE_DEG: a slow
-    law still converging, not a cycle or a drift."""
+def _shrinking(err: np.ndarray, start: float) -> bool:
+    """The last second's error (samples x axes, deg) below ``start`` (the flight's largest
+    initial error) on every axis and its second half's peak below its first half's on every
+    axis still beyond SETTLE_DEG: a slow law still converging, not a cycle or a drift."""
     half = err.shape[0] // 2
     first, second = err[:half].max(axis=0), err[half:].max(axis=0)
     out = second > SETTLE_DEG
-    return bool(np.all(err.max(axis=0) < max(abs(x) for x in (20.0, -20.0, 15.0)))
-                and np.all(second[out] < first[out]))
+    return bool(np.all(err.max(axis=0) < start) and np.all(second[out] < first[out]))
 
 
 def check_deployed(design: Design, plant: PlantConfig | None = None,
@@ -174,7 +173,7 @@ def check_deployed(design: Design, plant: PlantConfig | None = None,
             loud.append(f"{AXES[a]} {p.freq:.3g} Hz, {p.amp / tmax[a]:.0%} of torque_max")
     value = (f"settles to {SETTLE_DEG:g} deg in {settle:.3g} s; hover limit cycle: "
              + ", ".join(cycles))
-    if np.any(worst_late > SETTLE_DEG) and not paper and _shrinking(err[late]):
+    if np.any(worst_late > SETTLE_DEG) and not paper and _shrinking(err[late], float(err[0].max())):
         return CheckResult(NAME, Verdict.WARN, value + ": still settling", rule,
                            f"the deployed loop settles slowly: raise {gains} on "
                            f"{', '.join(AXES[a] for a in np.flatnonzero(worst_late > SETTLE_DEG))}")
