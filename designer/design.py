@@ -186,8 +186,13 @@ class Design:
 
     def digest(self) -> str:
         """Short hash of the design's content (not of its file's formatting)."""
-        blob = json.dumps(self.to_dict(), sort_keys=True).encode()
-        return hashlib.sha256(blob).hexdigest()[:16]
+        return content_digest(self.to_dict())
+
+
+def content_digest(content: dict) -> str:
+    """Short hash of a design's content dict (:meth:`Design.to_dict`, or a part of it)."""
+    blob = json.dumps(content, sort_keys=True).encode()
+    return hashlib.sha256(blob).hexdigest()[:16]
 
 
 SECTIONS: dict[str, type] = {

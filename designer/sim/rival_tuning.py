@@ -19,14 +19,12 @@ what `check`, `generate` and `tune --law` ask of it, :func:`tuned_omega` what `s
 
 from __future__ import annotations
 
-import hashlib
-import json
 from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
 from designer import cache, laws
-from designer.design import Design
+from designer.design import Design, content_digest
 from designer.laws.base import Law
 from designer.sim.controllers import (
     CTSMBAADC,
@@ -202,8 +200,7 @@ def rival_key(design: Design, setup_key: str) -> str:
 def _setup_key(design: Design, setup: TuningSetup) -> tuple:
     """The in-process key of the rule's result: the digest of the design's
     :func:`tuning_content` and the setup (label, seed, plant, scenario)."""
-    blob = json.dumps(tuning_content(design), sort_keys=True).encode()
-    return (hashlib.sha256(blob).hexdigest()[:16], setup.label, setup.seed, repr(setup.plant),
+    return (content_digest(tuning_content(design)), setup.label, setup.seed, repr(setup.plant),
             repr(setup.scenario))
 
 
