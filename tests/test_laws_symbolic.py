@@ -16,6 +16,7 @@ import pytest
 import sympy as sp
 
 from designer.attitude import (
+    body_from_euler_rates,
     euler_from_quaternion,
     euler_rates_from_body,
     quat_mul,
@@ -368,6 +369,39 @@ def test_px4_d_term_low_pass_is_px4s_alpha_filter(rate_hz: float, alpha: float) 
     c.reset(rest)
     c.step(moved, ref, h)
     assert c.acc_f[0] == pytest.approx(x[acc:acc + 3, 0], rel=TOL)
+
+
+def test_px4_yaw_speed_feed_forward_is_px4s() -> None:
+    """A yaw rate fed forward alone (the module's ff_mask 4, yaw_sp_move_rate): the rate
+    set-point is AttitudeControl::update's, attitude_rates(q, qd) + q^-1's dcm_z times the yaw
+    speed (the world z axis in the body frame at the *measured* attitude), then the limits;
+    tilted attitudes with the set-point 10-30 deg away, where the set-point's angles would give
+    another feed-forward (the law's before 2026-12-25: 15 % of the roll rate set-point RMS off
+    PX4's own on its stock SIH log)."""
+    rng = np.random.default_rng(25)
+    n = 200
+    eta = rng.uniform(-1.0, 1.0, (n, 3)) * np.array([0.6, 0.6, math.pi])
+    eta_d = eta + rng.choice([-1.0, 1.0], (n, 3)) * rng.uniform(0.17, 0.52, (n, 3))
+    yaw_rate = rng.uniform(-1.5, 1.5, n)
+    law = get("px4_cascade")
+    g = law.graphs(D)
+    derived = np.array(g.derive.map(n)(np.stack([law.param_vector(D)] * n, axis=1)))
+    zero = np.zeros((n, 3))
+    ed_dot = np.stack([0 * yaw_rate, 0 * yaw_rate, yaw_rate], -1)
+    q = quaternion_from_euler(eta)
+    meas = Measurement(eta, zero, q, zero)
+    ref = ctl.RefSample(eta_d, ed_dot, zero)
+    x = np.array(g.init.map(n)(_signals(meas, ref)))
+    out = np.array(g.step.map(n)(x, _signals(meas, ref), np.full((1, n), 0.004), derived)[1])
+    c = ctl.PX4Cascade(D, n)
+    w, qx, qy, qz = q.T
+    z_body = np.stack([2 * (qx * qz - w * qy), 2 * (qy * qz + w * qx),
+                       w * w - qx * qx - qy * qy + qz * qz], -1)  # PX4: q.inversed().dcm_z()
+    want = np.clip(c.attitude(q, quaternion_from_euler(eta_d)) + z_body * yaw_rate[:, None],
+                   -c.rate_max, c.rate_max)
+    assert np.max(np.abs(out[6:9].T - want)) <= 1e-12
+    at_sp = body_from_euler_rates(eta_d, ed_dot)  # the feed-forward at the set-point's angles
+    assert np.median(np.abs(at_sp - z_body * yaw_rate[:, None])[:, 0]) > 0.05
 
 
 def test_px4_antiparallel_thrust_axes() -> None:

@@ -5,8 +5,9 @@ qd_red that turns the body z axis onto the set-point's (the set-point itself whe
 error is near 180 deg), the yaw part of the remaining rotation scaled by the yaw weight
 (q_mix canonical, cos(w acos(q_mix_w)), sin(w asin(q_mix_z))), the rate set-point
 2 imag(canonical(q^-1 qd)) kp with kp_yaw = MC_YAW_P / MC_YAW_WEIGHT; plus the reference's
-body-rate feed-forward W(eta_d)^-1 eta_d' on every axis (stock PX4 feeds yaw speed only), then
-clamped to the rate limits.
+Euler rates eta_d' as body rates at the measured attitude, W(eta)^-1 eta_d' (stock PX4 feeds
+the yaw speed alone, as q^-1's dcm_z times yawspeed: the yaw column here, PX4's arithmetic),
+then clamped to the rate limits.
 
 Rate (RateControl::update): out = P e + I_int - D a_f, e = rate_sp - omega, a_f the angular
 acceleration (omega - omega_prev) / h of the (gyro-low-passed) body rates through a
@@ -29,7 +30,7 @@ from typing import Any
 
 from designer.design import Design
 from designer.geometry import torque_authority
-from designer.law import Layout
+from designer.law import TINY, Layout
 from designer.laws.base import (
     DEG,
     TORQUE_MAX,
@@ -217,12 +218,19 @@ def attitude_rates(B: Any, q: Sequence[Any], qd: Sequence[Any], kp: Sequence[Any
     return [2.0 * qe[1 + i] * kp[i] for i in range(3)]
 
 
-def body_rates_of(B: Any, eta: Sequence[Any], eta_dot: Sequence[Any]) -> list[Any]:
-    """omega = W(eta)^-1 eta' for ZYX angles (designer.attitude.body_from_euler_rates)."""
-    sr, cr = B.sin(eta[0]), B.cos(eta[0])
-    sp, cp = B.sin(eta[1]), B.cos(eta[1])
+def body_rates_at(B: Any, q: Sequence[Any], eta_dot: Sequence[Any]) -> list[Any]:
+    """omega = W(eta)^-1 eta' for the ZYX angles eta of q, from q's products: the yaw column
+    (-sin pitch, sin roll cos pitch, cos roll cos pitch) is q^-1's dcm_z, the world z axis in
+    the body frame (AttitudeControl's yaw-speed feed-forward, PX4's arithmetic), the pitch
+    column (0, cos roll, -sin roll) from 2(wx + yz) and 1 - 2(x^2 + y^2), cos pitch (sin roll,
+    cos roll)."""
+    w, x, y, z = q
+    a = 2 * (w * x + y * z)
+    b = 1 - 2 * (x * x + y * y)
+    n = B.fmax(B.sqrt(a * a + b * b), TINY)
+    z_b = dcm_z(conj(q))
     dr, dp, dy = eta_dot
-    return [dr - sp * dy, cr * dp + sr * cp * dy, -sr * dp + cr * cp * dy]
+    return [dr + z_b[0] * dy, b / n * dp + z_b[1] * dy, -(a / n) * dp + z_b[2] * dy]
 
 
 # ----------------------------------------------------------------------------- step
@@ -231,7 +239,7 @@ def body_rates_of(B: Any, eta: Sequence[Any], eta_dot: Sequence[Any]) -> list[An
 def _step(B: Any, opts: dict[str, Any], x: Blocks, sig: Blocks, h: Any,
           p: Blocks) -> tuple[Blocks, Blocks]:
     att = attitude_rates(B, sig["q"], sig["q_d"], p["kp"], p["yaw_w"][0])
-    ff = body_rates_of(B, sig["eta_d"], sig["eta_d_dot"])
+    ff = body_rates_at(B, sig["q"], sig["eta_d_dot"])
     alpha = h / (h + p["tau_d"][0])  # AlphaFilter::setCutoffFreq
     nxt: Blocks = {k: [] for k, _, _ in _STATE.blocks}
     out: Blocks = {k: [] for k, _, _ in _OUTPUTS.blocks}

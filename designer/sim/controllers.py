@@ -42,7 +42,13 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from designer.attitude import body_from_euler_rates, quat_mul, quaternion_from_euler, wrap_angle
+from designer.attitude import (
+    body_from_euler_rates,
+    euler_from_quaternion,
+    quat_mul,
+    quaternion_from_euler,
+    wrap_angle,
+)
 from designer.backend import NumpyOps
 from designer.design import Design
 from designer.geometry import torque_authority
@@ -377,9 +383,11 @@ def _quat_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 class PX4Cascade(Controller):
     """PX4's stock attitude P + rate PID; torque in N m via the allocation geometry.
 
-    Addition over stock: the reference's body-rate feed-forward W(eta_d)^-1 eta_d' is added to
-    the rate set-point on all axes (stock PX4 feeds forward yaw speed only), so that tracking is
-    not handicapped relative to the model-based laws, which all use eta_d' and eta_d''.
+    Addition over stock: the reference's Euler rates eta_d' are added to the rate set-point as
+    body rates at the measured attitude, W(eta)^-1 eta_d' (eta: q's ZYX angles), on all axes
+    (stock PX4 feeds forward the yaw speed alone, as the world z axis in the body frame times
+    it: the yaw column of W(eta)^-1), so that tracking is not handicapped relative to the
+    model-based laws, which all use eta_d' and eta_d''.
     """
 
     name = "px4"
@@ -437,7 +445,8 @@ class PX4Cascade(Controller):
         if self.prev_omega is None:
             self.reset(meas)
         qd = quaternion_from_euler(np.broadcast_to(ref.eta_d, meas.eta.shape))
-        ff = body_from_euler_rates(np.broadcast_to(ref.eta_d, meas.eta.shape),
+        # at q's own ZYX angles (|pitch| <= 90 deg), as the core sees the attitude
+        ff = body_from_euler_rates(euler_from_quaternion(meas.q),
                                    np.broadcast_to(ref.eta_d_dot, meas.eta.shape))
         rate_sp = np.clip(self.attitude(meas.q, qd) + ff, -self.rate_max, self.rate_max)
         omega = meas.omega
