@@ -750,12 +750,18 @@ def cmd_log(args: argparse.Namespace) -> int:
             bad = True
     if bad:
         return EXIT_USAGE
+    chosen = [f for f, on in (("--replay", args.replay), ("--mission", args.mission),
+                              ("--table2", args.table2), ("--px4-match", args.px4_match)) if on]
+    if len(chosen) > 1:
+        _err(f"{' and '.join(chosen)}: choose one")
+        return EXIT_USAGE
+    if args.px4_match:
+        from designer.flightlog.px4_match import command as match_command
+
+        return match_command(logs, out, _err)
     if args.replay or args.mission:
         from designer.flightlog.replay import command as replay_command
 
-        if args.replay and args.mission:
-            _err("--replay and --mission: choose one (the log's set-points or the mission's)")
-            return EXIT_USAGE
         return replay_command(logs, design, args.plant, args.controller,
                               None if out is None else out, _err, with_mission=args.mission)
     if args.table2:

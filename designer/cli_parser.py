@@ -434,6 +434,12 @@ def build_parser(handlers: Mapping[str, Callable[[argparse.Namespace], int]]
                    help="fly the built-in mission scenario (designer simulate --scenario "
                    "mission: takeoff, hover, 5 m with +90 deg yaw, land) on the --design and "
                    "the --plant preset and print it per phase beside each log's phases")
+    s.add_argument("--px4-match", action="store_true",
+                   help="for a log of PX4's stock controllers: feed its attitude, attitude "
+                   "set-points and body rates, open loop, through the generated px4_cascade "
+                   "core with the log's own MC_* gains and print per axis how far its rate "
+                   "set-point, torque set-point and rate integrator are from what PX4 logged "
+                   "(with --out: DIR/px4_match.md)")
     s.add_argument("--controller", default="ctsmbaadc", metavar="NAME",
                    help="with --replay or --mission: the simulated controller, a name of "
                    "the simulator or of a law (default ctsmbaadc; px4 or px4_cascade for a log "

@@ -50,6 +50,8 @@ class Param:
     increment: float | None = None
     extra: str = ""  # a C condition on ``p`` across fields (P_init checks it)
     why: str = ""  # ``extra`` in words
+    stock: tuple[str, ...] = ()  # PX4's own parameter of each element, where a law takes a
+    # stock controller's (px4_cascade: MC_ROLL_P, ...; read from a stock log's parameters)
 
     @property
     def rule(self) -> str:

@@ -1,7 +1,8 @@
 """Reading PX4 ULog files (``.ulg`` or ``.ulg.xz``) with pyulog into plain numpy arrays.
 
-Only the topics the metrics use are parsed (first instance, ``multi_id`` 0), and the parameters
-that say how fast the control topics were logged (:data:`PARAMS`).  Times are seconds from the
+Only the topics the metrics use are parsed (first instance, ``multi_id`` 0), and the log's
+parameters (their initial values: how fast the control topics were logged, ``SDLOG_PROFILE``,
+``IMU_GYRO_RATEMAX``, ``IMU_INTEG_RATE``; the stock controllers' gains).  Times are seconds from the
 log's start timestamp.  A file that is missing, empty, not a ULog, a damaged ``.xz`` (bad data
 or check), or so truncated that no data message survives raises :class:`LogError` naming the
 file; a log cut anywhere after its first data message (a ``.ulg`` or the ``.xz`` stream of a
@@ -32,9 +33,9 @@ TOPICS = (
     "vehicle_imu_status",  # the gyro's rate: the rate loop's (designer.flightlog.metrics)
     "vehicle_attitude_groundtruth",  # SIH's true attitude (designer.flightlog.table2)
     "rate_ctrl_status",  # published by PX4's mc_rate_control: the stock controllers fly
+    "vehicle_angular_velocity",  # the rate loop's input (designer.flightlog.px4_match)
+    "vehicle_rates_setpoint",  # the attitude loop's output (designer.flightlog.px4_match)
 )
-# logging profile, the rate loop's gyro rate cap, the attitude estimator's rate
-PARAMS = ("SDLOG_PROFILE", "IMU_GYRO_RATEMAX", "IMU_INTEG_RATE")
 XZ_CHUNK = 1 << 20  # bytes of compressed input per decompression step
 
 # ULog logging levels: ASCII '0' (emergency) .. '7' (debug); warning is '4'
@@ -70,7 +71,7 @@ class FlightLog:
     info: dict[str, str] = field(default_factory=dict)
     corrupt: bool = False  # cut or damaged (pyulog, or the .xz stream cut); read up to it
     damage: str = ""  # what was cut or damaged, for the message
-    params: dict[str, float] = field(default_factory=dict)  # of PARAMS, those in the log
+    params: dict[str, float] = field(default_factory=dict)  # initial values, by name
 
     def topic(self, name: str) -> dict[str, np.ndarray] | None:
         """The fields of a topic, or None when the log has no sample of it."""
@@ -171,7 +172,7 @@ def read_ulog(path: str | Path) -> FlightLog:
     )
     info = {k: str(v) for k, v in ulog.msg_info_dict.items()
             if k in ("ver_hw", "sys_name", "ver_sw", "sys_os_name")}
-    params = {k: float(v) for k, v in ulog.initial_parameters.items() if k in PARAMS}
+    params = {k: float(v) for k, v in ulog.initial_parameters.items()}
     damage = "; ".join(x for x in (cut, "pyulog found the ULog cut or corrupt"
                                    if ulog.file_corruption else "") if x)
     return FlightLog(path=path, name=log_name(path), topics=topics, messages=messages,

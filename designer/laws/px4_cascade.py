@@ -68,7 +68,24 @@ ANTIPARALLEL = -1.0 + 1e-6  # e_z . e_z_d below: the shortest rotation is pi abo
 def _p(name: str, size: int, doc: str, lo: float, hi: float, px4: str, title: str, long: str,
        unit: str | None, decimal: int, suffixes: tuple[str, ...] = AXIS_SUFFIXES) -> Param:
     return Param(name, size, doc, f"{_NAME}.{name}", None, lo, hi, px4, suffixes, title, long,
-                 unit, decimal)
+                 unit, decimal, stock=STOCK[name])
+
+
+# PX4's own parameter of each element of a row (what a stock log's parameters give), and the
+# stock terms the law has not: they must be PX4's default 0 for the law to be PX4's cascade
+STOCK: dict[str, tuple[str, ...]] = {
+    "att_p": ("MC_ROLL_P", "MC_PITCH_P", "MC_YAW_P"),
+    "yaw_weight": ("MC_YAW_WEIGHT",),
+    "rate_max": ("MC_ROLLRATE_MAX", "MC_PITCHRATE_MAX", "MC_YAWRATE_MAX"),
+    "rate_p": ("MC_ROLLRATE_P", "MC_PITCHRATE_P", "MC_YAWRATE_P"),
+    "rate_i": ("MC_ROLLRATE_I", "MC_PITCHRATE_I", "MC_YAWRATE_I"),
+    "rate_d": ("MC_ROLLRATE_D", "MC_PITCHRATE_D"),
+    "rate_k": ("MC_ROLLRATE_K", "MC_PITCHRATE_K", "MC_YAWRATE_K"),
+    "int_lim": ("MC_RR_INT_LIM", "MC_PR_INT_LIM", "MC_YR_INT_LIM"),
+    "dgyro_cutoff": ("IMU_DGYRO_CUTOFF",),
+    "yaw_tq_cutoff": ("MC_YAW_TQ_CUTOFF",),
+}
+STOCK_ZERO = ("MC_YAWRATE_D", "MC_ROLLRATE_FF", "MC_PITCHRATE_FF", "MC_YAWRATE_FF")
 
 
 _PARAMS = (

@@ -1,0 +1,95 @@
+"""``designer log --px4-match``: a stock PX4 log's inputs through the generated px4_cascade core,
+open loop, against what PX4's mc_att_control and mc_rate_control logged.
+
+The flight logs are ../shared/data/ulog's (skipped, with the reason, when absent).  Measured
+on sih_stock.ulg.xz (PX4's SIH quad, 250 Hz, PX4's default gains) with the law of 47cc798:
+rate set-point error RMS 9e-7 / 1.5e-6 / 2.4e-5 deg/s (float rounding), torque 0.83 / 0.99 /
+0.22 % of PX4's torque RMS (PX4's D term differentiated and filtered at the gyro's rate),
+integrator 11.8 / 8.6 / 0.3 % of its RMS (21 steps after a body-rate sample the logger
+dropped, where PX4 integrated twice).  With the law before it (the yaw rate fed forward at the
+set-point's angles), the same tool: rate set-point 0.54 / 0.32 / 0.066 deg/s, torque 20.5 / 7.3
+/ 1.9 %, integrator 604 / 57 / 1.8 %: every bound below fails."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from designer.cli import main
+from designer.flightlog.px4_match import match, stock_gains
+from designer.flightlog.reading import FlightLog, read_ulog
+from designer.laws import get
+from designer.laws.px4_cascade import DEFAULTS, STOCK, STOCK_ZERO
+
+ULOG = Path(__file__).resolve().parents[2] / "shared" / "data" / "ulog"
+STOCK_LOG, MODULE_LOG = ULOG / "sih_stock.ulg.xz", ULOG / "sih_ctsm_sihdesign.ulg.xz"
+needs_logs = pytest.mark.skipif(not STOCK_LOG.exists(),
+                                reason=f"{STOCK_LOG} absent (../shared not here)")
+DEG = 180.0 / math.pi
+
+
+@needs_logs
+def test_the_core_computes_what_px4_logged(tmp_path: Path, capsys) -> None:
+    """Rate set-point to float rounding (PX4's is 3.7-8.7 deg/s RMS); torque within 1.5 % of
+    PX4's RMS per axis; integrator within 15 %; the CLI prints and writes the same table."""
+    m = match(read_ulog(STOCK_LOG))
+    assert not isinstance(m, str), m
+    assert m.seconds > 40 and m.samples > 10_000
+    assert all(np.allclose(m.gains[row], DEFAULTS[row], rtol=1e-6) for row in STOCK)
+    assert np.all(m.rate_sp_scale * DEG > 3.0)
+    assert np.all(m.rate_sp_rms * DEG < 1e-3), m.rate_sp_rms * DEG
+    assert np.all(m.torque_rms < 0.015 * m.torque_scale), m.torque_rms / m.torque_scale
+    assert np.all(m.integ_rms < 0.15 * m.integ_scale), m.integ_rms / m.integ_scale
+    assert main(["log", str(STOCK_LOG), "--px4-match", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr()
+    assert "## sih_stock:" in out.out and "torque error RMS (normalised)" in out.out
+    assert (tmp_path / "px4_match.md").read_text(encoding="utf-8") == out.out
+
+
+@needs_logs
+def test_a_log_the_stock_controllers_did_not_fly_is_refused(tmp_path: Path, capsys) -> None:
+    """The generated module's log: exit 2, the reason on stderr, nothing written."""
+    assert main(["log", str(MODULE_LOG), "--px4-match", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "cannot --px4-match" in err and "rate_ctrl_status" in err
+    assert not (tmp_path / "o").exists()
+
+
+@needs_logs
+def test_px4_match_is_one_mode_of_log(capsys) -> None:
+    assert main(["log", str(STOCK_LOG), "--px4-match", "--replay"]) == 2
+    assert "--replay and --px4-match: choose one" in capsys.readouterr().err
+
+
+def _log(params: dict[str, float]) -> FlightLog:
+    return FlightLog(path=Path("x.ulg"), name="x", topics={}, messages=[], duration=1.0,
+                     params=params)
+
+
+def test_gains_come_from_the_stock_parameters() -> None:
+    """Each row of the law that names PX4's own parameters takes their values; a missing one
+    or a stock term the law has not (MC_YAWRATE_D, the rate feed-forwards) refuses, naming
+    it."""
+    law = get("px4_cascade")
+    assert {p.name for p in law.params if p.stock} == set(STOCK)
+    values = {n: 0.5 + i for i, n in enumerate(n for names in STOCK.values() for n in names)}
+    gains = stock_gains(_log(values))
+    assert not isinstance(gains, str)
+    assert gains["att_p"] == (values["MC_ROLL_P"], values["MC_PITCH_P"], values["MC_YAW_P"])
+    assert gains["rate_d"] == (values["MC_ROLLRATE_D"], values["MC_PITCHRATE_D"])
+    missing = stock_gains(_log({k: v for k, v in values.items() if k != "MC_YAW_WEIGHT"}))
+    assert isinstance(missing, str) and "MC_YAW_WEIGHT" in missing
+    for name in STOCK_ZERO:
+        why = stock_gains(_log({**values, name: 0.01}))
+        assert isinstance(why, str) and f"{name} = 0.01" in why
+
+
+def test_stock_names_are_px4s() -> None:
+    """Every stock name of the law is a parameter of PX4's tree (the PX4 names snapshot)."""
+    from designer.analysis.px4_names_data import PARAMS
+
+    for name in (*[n for names in STOCK.values() for n in names], *STOCK_ZERO):
+        assert name in PARAMS, name
