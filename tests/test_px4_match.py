@@ -2,13 +2,14 @@
 open loop, against what PX4's mc_att_control and mc_rate_control logged.
 
 The flight logs are ../shared/data/ulog's (skipped, with the reason, when absent).  Measured
-on sih_stock.ulg.xz (PX4's SIH quad, 250 Hz, PX4's default gains) with the law of 47cc798:
-rate set-point error RMS 9e-7 / 1.5e-6 / 2.4e-5 deg/s (float rounding), torque 0.83 / 0.99 /
-0.22 % of PX4's torque RMS (PX4's D term differentiated and filtered at the gyro's rate),
-integrator 11.8 / 8.6 / 0.3 % of its RMS (21 steps after a body-rate sample the logger
-dropped, where PX4 integrated twice).  With the law before it (the yaw rate fed forward at the
-set-point's angles), the same tool: rate set-point 0.54 / 0.32 / 0.066 deg/s, torque 20.5 / 7.3
-/ 1.9 %, integrator 604 / 57 / 1.8 %: every bound below fails."""
+on sih_stock.ulg.xz (PX4's SIH quad, 250 Hz, PX4's default gains) with the law of 47cc798,
+over 11 022 ticks (44 s; stretches end at the 21 ticks after a sample the logger dropped, 50
+ticks where PX4 ran the attitude loop first): rate set-point error RMS 9e-7 / 1.5e-6 / 2.4e-5
+deg/s (float rounding), torque 0.0061 / 0.0074 / 0.0012 % of PX4's torque RMS (largest 3.4e-5
+normalised), integrator 0.077 / 0.024 / 0.0004 %.  With the law before it (the yaw rate fed
+forward at the set-point's angles), the same tool: rate set-point 0.53 / 0.32 / 0.068 deg/s,
+torque 5.7 / 8.7 / 1.9 %, integrator 72 / 68 / 0.7 %, 452 ticks taken in the other order:
+every bound below fails."""
 
 from __future__ import annotations
 
@@ -33,16 +34,18 @@ DEG = 180.0 / math.pi
 
 @needs_logs
 def test_the_core_computes_what_px4_logged(tmp_path: Path, capsys) -> None:
-    """Rate set-point to float rounding (PX4's is 3.7-8.7 deg/s RMS); torque within 1.5 % of
-    PX4's RMS per axis; integrator within 15 %; the CLI prints and writes the same table."""
+    """Rate set-point to float rounding (PX4's is 3.7-8.7 deg/s RMS); torque within 0.1 % of
+    PX4's RMS per axis, integrator within 1 %, the other order of the loops on under 1 % of the
+    ticks; the CLI prints and writes the same table."""
     m = match(read_ulog(STOCK_LOG))
     assert not isinstance(m, str), m
     assert m.seconds > 40 and m.samples > 10_000
     assert all(np.allclose(m.gains[row], DEFAULTS[row], rtol=1e-6) for row in STOCK)
     assert np.all(m.rate_sp_scale * DEG > 3.0)
     assert np.all(m.rate_sp_rms * DEG < 1e-3), m.rate_sp_rms * DEG
-    assert np.all(m.torque_rms < 0.015 * m.torque_scale), m.torque_rms / m.torque_scale
-    assert np.all(m.integ_rms < 0.15 * m.integ_scale), m.integ_rms / m.integ_scale
+    assert np.all(m.torque_rms < 1e-3 * m.torque_scale), m.torque_rms / m.torque_scale
+    assert np.all(m.integ_rms < 0.01 * m.integ_scale), m.integ_rms / m.integ_scale
+    assert m.other_order < 0.01 * m.samples and m.gaps < 0.01 * m.samples
     assert main(["log", str(STOCK_LOG), "--px4-match", "--out", str(tmp_path)]) == 0
     out = capsys.readouterr()
     assert "## sih_stock:" in out.out and "torque error RMS (normalised)" in out.out

@@ -12,16 +12,17 @@ integrator are from the logged ones over the airborne time (``vehicle_land_detec
 landed, not maybe landed, where PX4 holds its integrator).
 
 Timing, as PX4 schedules the two modules in one tick (read from the logs: the rates
-set-point carries its attitude's timestamp): the rate loop of a tick runs before the attitude
-loop of that tick, so the rate set-point in effect is the one of the latest attitude published
-strictly before the torque.  The core computes both loops in one step, so it is stepped at each
-torque sample with that attitude; each airborne stretch starts from the log's state (its
-integrator from ``rate_ctrl_status``, the previous body rates, their logged derivative as the
-D low-pass's state, the previous yaw torque as the yaw low-pass's).  The core's torque scale
-and limit are set to 1: its torque is PX4's normalised one and it saturates where PX4's
-allocator would at the latest (PX4 flags saturation from the allocator's status, logged too
-slowly to replay).  What remains between the two is PX4's D term, differentiated and filtered at
-the gyro's rate where the log has the loop's samples only.
+set-point carries its attitude's timestamp): the rate loop of a tick normally runs before the
+attitude loop of that tick, so the rate set-point in effect is the previous tick's attitude's.
+The core computes both loops in one step, so it is stepped at each body-rate sample with that
+attitude; where its torque is off the logged one (:data:`OTHER_ORDER_TRY`), the tick is stepped
+again with the same tick's attitude (PX4 ran the attitude loop first: the log does not record
+the order), the better kept and counted.  A stretch starts from PX4's logged state after a tick
+(its integrator from ``rate_ctrl_status``, the body rates, their logged derivative as the D
+low-pass's state, the yaw torque as the yaw low-pass's) and ends at a sample the logger
+dropped (PX4 stepped on it; the core cannot).  The core's torque scale and limit are set to 1:
+its torque is PX4's normalised one and it saturates where PX4's allocator would at the latest
+(PX4 flags saturation from the allocator's status, logged too slowly to replay).
 """
 
 from __future__ import annotations
@@ -45,8 +46,12 @@ LAW = "px4_cascade"
 NEEDED = ("vehicle_attitude", "vehicle_attitude_setpoint", "vehicle_angular_velocity",
           "vehicle_rates_setpoint", "vehicle_torque_setpoint", "rate_ctrl_status",
           "vehicle_land_detected")
-MIN_AIRBORNE_S = 1.0  # shorter stretches are skipped
+MIN_STRETCH_S = 0.1  # s: shorter stretches between dropped samples are skipped
 DT_CLAMP = (0.000125, 0.02)  # s: MulticopterRateControl's dt guard
+# a tick whose torque is off by more than this (normalised) is stepped again with the same
+# tick's attitude: where PX4 ran the attitude loop first (the log does not say), that one
+# gives PX4's torque; the better of the two is kept and counted
+OTHER_ORDER_TRY = 1e-5
 
 
 @dataclass(frozen=True)
@@ -56,7 +61,8 @@ class Px4Match:
     name: str
     seconds: float  # airborne time compared
     samples: int  # torque samples compared
-    gaps: int  # steps after a body-rate sample missing from the log (dt > 1.5 periods)
+    gaps: int  # airborne ticks after a sample the logger dropped (a stretch ends at each)
+    other_order: int  # ticks where the attitude loop ran first (see OTHER_ORDER_TRY)
     gains: dict[str, tuple[float, ...]]  # the law's rows, from the log's parameters
     rate_sp_rms: np.ndarray  # rad/s
     rate_sp_max: np.ndarray
@@ -119,6 +125,16 @@ def _same_tick(t: np.ndarray, t_status: np.ndarray) -> np.ndarray:
     return out
 
 
+def _off(out: dict[str, np.ndarray], logged: np.ndarray) -> float:
+    """The largest difference of the core's torque from the logged one (normalised)."""
+    return float(np.max(np.abs(out["torque_cmd"] - logged)))
+
+
+def _period(t: np.ndarray) -> float:
+    """The median interval of a topic's times (its own units; inf for one sample)."""
+    return float(np.median(np.diff(t))) if t.size > 1 else math.inf
+
+
 def _design() -> Design:
     """A design whose dt range is PX4's rate loop's guard (the law is not model-based: nothing
     else of the design enters, the torque scale and limit are set to 1)."""
@@ -170,13 +186,22 @@ def match(log: FlightLog) -> Px4Match | str:
     k_att = np.searchsorted(att["t"], av["t"], side="left") - 1
     k_sp = np.searchsorted(sp["t"], att["t"], side="right") - 1
     sp_of = np.where(k_att >= 0, k_sp[np.clip(k_att, 0, None)], -1)
-    air = _airborne(log, av["t"]) & (k_att >= 0) & (sp_of >= 0)
-    air[0] = False  # every step needs the previous sample's time
-    period = float(np.median(np.diff(av_ts))) if av_ts.size > 1 else 0.0
+    # a sample the logger dropped: of the body rates (PX4 stepped on it, the core cannot), or
+    # of the attitude or set-point in effect (older than 1.5 of its topic's periods: a newer
+    # one was published); the stretch ends there and the next starts from PX4's state again
+    dropped = np.concatenate([[True], np.diff(av_ts) > 1.5 * _period(av_ts)])
+    ok = (k_att >= 0) & (sp_of >= 0)
+    ia, isp = np.clip(k_att, 0, None), np.clip(sp_of, 0, None)
+    dropped |= ok & (av["t"] - att["t"][ia] > 1.5 * _period(att["t"]))
+    dropped |= ok & (att["t"][ia] - sp["t"][isp] > 1.5 * _period(sp["t"]))
+    air = _airborne(log, av["t"]) & ok
+    gaps = int(np.sum(dropped & air))
+    air &= ~dropped
 
     steps: list[int] = []  # body-rate samples stepped
+    attitudes: list[int] = []  # the attitude sample each step's rate set-point came from
     ours: list[np.ndarray] = []  # rate_sp, torque, integrator after the step
-    seconds, gaps = 0.0, 0
+    seconds, other_order = 0.0, 0
     st = law.state
     integ_log = np.stack([rcs["rollspeed_integ"], rcs["pitchspeed_integ"],
                           rcs["yawspeed_integ"]], -1).astype(float)
@@ -189,7 +214,7 @@ def match(log: FlightLog) -> Px4Match | str:
             continue
         s0 = a + int(seeded[0])
         a = s0 + 1
-        if a >= b or av["t"][b - 1] - av["t"][a] < MIN_AIRBORNE_S:
+        if a >= b or av["t"][b - 1] - av["t"][a] < MIN_STRETCH_S:
             continue
         seconds += float(av["t"][b - 1] - av["t"][a])
         x = np.zeros(st.size)
@@ -200,29 +225,44 @@ def match(log: FlightLog) -> Px4Match | str:
         ctl.x = x
         ctl.initialized = True
         for j in range(a, b):
-            gap = av_ts[j] - av_ts[j - 1]
-            gaps += int(gap > 1.5 * period)
-            dt = min(max(gap * 1e-6, DT_CLAMP[0]), DT_CLAMP[1])
-            ia, isp = int(k_att[j]), int(sp_of[j])
-            ff = float(yaw_ff[isp])
-            finite = math.isfinite(ff)  # AttitudeControl feeds a finite yaw speed only
-            out = ctl.step(q[ia], omega[j], q_d[isp], dt, rate_ff=(0.0, 0.0, ff if finite else 0.0),
-                           ff_mask=4 if finite else 0)
+            dt = min(max((av_ts[j] - av_ts[j - 1]) * 1e-6, DT_CLAMP[0]), DT_CLAMP[1])
+
+            def step(ia: int, j: int = j, dt: float = dt) -> dict[str, np.ndarray]:
+                isp = int(k_sp[ia])
+                ff = float(yaw_ff[isp])
+                finite = math.isfinite(ff)  # AttitudeControl feeds a finite yaw speed only
+                return ctl.step(q[ia], omega[j], q_d[isp], dt, ff_mask=4 if finite else 0,
+                                rate_ff=(0.0, 0.0, ff if finite else 0.0))
+
+            x_before, used = ctl.x, int(k_att[j])
+            out = step(used)
+            same = used + 1  # this tick's attitude, where its loop ran first
+            if (ctl.last_status == 0 and torque_of[j] >= 0 and same < att["t"].size
+                    and att["t"][same] <= av["t"][j]
+                    and _off(out, torque[torque_of[j]]) > OTHER_ORDER_TRY):
+                x_after, first = ctl.x, out
+                ctl.x, ctl.initialized = x_before, True
+                out = step(same)
+                if _off(out, torque[torque_of[j]]) < _off(first, torque[torque_of[j]]):
+                    other_order, used = other_order + 1, same
+                else:
+                    ctl.x, out = x_after, first
             if ctl.last_status != 0:
                 return (f"the generated core returned {ctl.status_name(ctl.last_status)} at "
                         f"t = {av['t'][j]:.3f} s")
             steps.append(j)
+            attitudes.append(used)
             ours.append(np.concatenate([out["rate_sp"], out["torque_cmd"],
                                         ctl.x[st.offset("integ"):st.offset("integ") + 3]]))
     if not steps:
         if not np.any(air & (status_of >= 0)):
             return ("no rate_ctrl_status while airborne: PX4's stock rate controller did not fly "
                     "it (another controller did, e.g. a generated module)")
-        return f"no airborne stretch of {MIN_AIRBORNE_S:g} s with every input logged"
+        return f"no airborne stretch of {MIN_STRETCH_S:g} s with every input logged"
     j_steps, y = np.array(steps), np.array(ours)
     # PX4's rate set-point of each step's attitude (it carries the attitude's timestamp)
     rate_log = np.stack([rsp["roll"], rsp["pitch"], rsp["yaw"]], -1).astype(float)
-    t_att = att["t"][k_att[j_steps]]
+    t_att = att["t"][np.array(attitudes)]
     k_r = np.clip(np.searchsorted(rsp["t"], t_att), 0, rsp["t"].size - 1)
     has_r = rsp["t"][k_r] == t_att
     e_rate = y[has_r, 0:3] - rate_log[k_r[has_r]]
@@ -238,7 +278,8 @@ def match(log: FlightLog) -> Px4Match | str:
         return np.max(np.abs(v), axis=0) if len(v) else np.full(3, np.nan)
 
     return Px4Match(
-        name=log.name, seconds=seconds, samples=int(np.sum(tq >= 0)), gaps=gaps, gains=gains,
+        name=log.name, seconds=seconds, samples=int(np.sum(tq >= 0)), gaps=gaps,
+        other_order=other_order, gains=gains,
         rate_sp_rms=rms(e_rate), rate_sp_max=peak(e_rate),
         rate_sp_scale=rms(rate_log[k_r[has_r]]), torque_rms=rms(e_tq), torque_max=peak(e_tq),
         torque_scale=rms(torque[tq[tq >= 0]]), integ_rms=rms(e_int),
@@ -268,9 +309,12 @@ def markdown(matches: Sequence[Px4Match]) -> str:
            "set-point and rate integrator PX4's mc_att_control and mc_rate_control logged "
            "(designer.flightlog.px4_match).", ""]
     for m in matches:
+        notes = [f"split at {m.gaps} ticks after a sample the logger dropped" if m.gaps else "",
+                 f"{m.other_order} ticks where the attitude loop ran first" if m.other_order
+                 else ""]
+        note = "; ".join(n for n in notes if n)
         out.append(f"## {m.name}: {m.seconds:.1f} s airborne, {m.samples} rate-loop samples"
-                   + (f" ({m.gaps} steps after a body-rate sample missing from the log)"
-                      if m.gaps else ""))
+                   + (f" ({note})" if note else ""))
         out += ["", "| | roll | pitch | yaw | PX4's RMS (roll / pitch / yaw) | error / PX4's RMS |",
                 "| --- | ---: | ---: | ---: | --- | --- |"]
         for label, err, scale in _rows(m):
