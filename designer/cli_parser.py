@@ -439,7 +439,7 @@ def build_parser(handlers: Mapping[str, Callable[[argparse.Namespace], int]]
                    "set-points and body rates, open loop, through the generated px4_cascade "
                    "core with the log's own MC_* gains and print per axis how far its rate "
                    "set-point, torque set-point and rate integrator are from what PX4 logged "
-                   "(with --out: DIR/px4_match.md)")
+                   "(with --out: DIR/px4_match.md and a plot per log)")
     s.add_argument("--controller", default="ctsmbaadc", metavar="NAME",
                    help="with --replay or --mission: the simulated controller, a name of "
                    "the simulator or of a law (default ctsmbaadc; px4 or px4_cascade for a log "

@@ -50,6 +50,9 @@ def test_the_core_computes_what_px4_logged(tmp_path: Path, capsys) -> None:
     out = capsys.readouterr()
     assert "## sih_stock:" in out.out and "torque error RMS (normalised)" in out.out
     assert (tmp_path / "px4_match.md").read_text(encoding="utf-8") == out.out
+    png = tmp_path / "px4_match_sih_stock.png"
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000
+    assert m.t.size == m.samples and m.torque_core.shape == m.torque_px4.shape == (m.samples, 3)
 
 
 @needs_logs

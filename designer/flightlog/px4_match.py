@@ -72,6 +72,9 @@ class Px4Match:
     torque_scale: np.ndarray
     integ_rms: np.ndarray  # rate integrator (normalised torque)
     integ_scale: np.ndarray
+    t: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))  # s, compared ticks
+    torque_core: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 3)))
+    torque_px4: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 3)))
 
     def worst_torque_ratio(self) -> float:
         """The largest torque error RMS over PX4's torque RMS, over the axes."""
@@ -283,7 +286,8 @@ def match(log: FlightLog) -> Px4Match | str:
         rate_sp_rms=rms(e_rate), rate_sp_max=peak(e_rate),
         rate_sp_scale=rms(rate_log[k_r[has_r]]), torque_rms=rms(e_tq), torque_max=peak(e_tq),
         torque_scale=rms(torque[tq[tq >= 0]]), integ_rms=rms(e_int),
-        integ_scale=rms(integ_log[at[at >= 0]]))
+        integ_scale=rms(integ_log[at[at >= 0]]), t=av["t"][j_steps][tq >= 0],
+        torque_core=y[tq >= 0, 3:6], torque_px4=torque[tq[tq >= 0]])
 
 
 def _g(v: float) -> str:
@@ -329,9 +333,35 @@ def markdown(matches: Sequence[Px4Match]) -> str:
     return "\n".join(out)
 
 
+def plot(m: Px4Match, path: Path) -> None:
+    """PX4's logged torque and the core's over the compared ticks (left) and their difference
+    (right, |core - PX4| on a log scale), one row per axis."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axs = plt.subplots(3, 2, sharex=True, figsize=(11, 7))
+    diff = np.abs(m.torque_core - m.torque_px4)
+    for i, name in enumerate(("roll", "pitch", "yaw")):
+        axs[i, 0].plot(m.t, m.torque_px4[:, i], ".", ms=1.5, label="PX4 (logged)")
+        axs[i, 0].plot(m.t, m.torque_core[:, i], ".", ms=0.8, label=f"{LAW} core")
+        axs[i, 0].set_ylabel(f"{name} [norm]")
+        axs[i, 1].semilogy(m.t, np.maximum(diff[:, i], 1e-12), ".", ms=1.5, color="C3")
+        axs[i, 1].set_ylabel(f"|difference| {name}")
+    axs[0, 0].legend(loc="upper right", fontsize=8, markerscale=6)
+    for ax in axs[-1]:
+        ax.set_xlabel("t [s]")
+    fig.suptitle(f"{m.name}: torque set-point, PX4's stock controllers and the generated "
+                 f"{LAW} core on the same inputs (open loop)")
+    fig.savefig(path, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+
+
 def command(logs: Sequence[FlightLog], out: Path | None, err: Callable[[str], None]) -> int:
-    """``designer log --px4-match``: each log compared (stdout, and DIR/px4_match.md with
-    ``--out``); 2 with nothing written when a log cannot be compared (each reason on stderr)."""
+    """``designer log --px4-match``: each log compared (stdout; with ``--out`` DIR/px4_match.md
+    and DIR/px4_match_<log>.png); 2 with nothing written when a log cannot be compared (each
+    reason on stderr)."""
     results = [(log, match(log)) for log in logs]
     refused = [(log, m) for log, m in results if isinstance(m, str)]
     for log, why in refused:
@@ -344,8 +374,11 @@ def command(logs: Sequence[FlightLog], out: Path | None, err: Callable[[str], No
         try:
             out.mkdir(parents=True, exist_ok=True)
             (out / "px4_match.md").write_text(text, encoding="utf-8")
+            for _, m in results:
+                assert not isinstance(m, str)
+                plot(m, out / f"px4_match_{m.name}.png")
         except OSError as exc:
             err(f"--out {out}: cannot write ({exc.strerror or exc})")
             return 2
-        err(f"wrote {out / 'px4_match.md'}")
+        err(f"wrote {out / 'px4_match.md'} and a px4_match_<log>.png per log")
     return 0
