@@ -20,10 +20,10 @@ import numpy as np
 import pytest
 
 from designer.cli import main
-from designer.flightlog.px4_match import match, stock_gains
-from designer.flightlog.reading import FlightLog, read_ulog
+from designer.flightlog.px4_match import match
+from designer.flightlog.reading import read_ulog
 from designer.laws import get
-from designer.laws.px4_cascade import DEFAULTS, STOCK, STOCK_ZERO
+from designer.laws.px4_cascade import DEFAULTS, STOCK, STOCK_ZERO, stock_values
 
 ULOG = Path(__file__).resolve().parents[2] / "shared" / "data" / "ulog"
 STOCK_LOG, MODULE_LOG = ULOG / "sih_stock.ulg.xz", ULOG / "sih_ctsm_sihdesign.ulg.xz"
@@ -70,11 +70,6 @@ def test_px4_match_is_one_mode_of_log(capsys) -> None:
     assert "--replay and --px4-match: choose one" in capsys.readouterr().err
 
 
-def _log(params: dict[str, float]) -> FlightLog:
-    return FlightLog(path=Path("x.ulg"), name="x", topics={}, messages=[], duration=1.0,
-                     params=params)
-
-
 def test_gains_come_from_the_stock_parameters() -> None:
     """Each row of the law that names PX4's own parameters takes their values; a missing one
     or a stock term the law has not (MC_YAWRATE_D, the rate feed-forwards) refuses, naming
@@ -82,14 +77,14 @@ def test_gains_come_from_the_stock_parameters() -> None:
     law = get("px4_cascade")
     assert {p.name for p in law.params if p.stock} == set(STOCK)
     values = {n: 0.5 + i for i, n in enumerate(n for names in STOCK.values() for n in names)}
-    gains = stock_gains(_log(values))
+    gains = stock_values(values)
     assert not isinstance(gains, str)
     assert gains["att_p"] == (values["MC_ROLL_P"], values["MC_PITCH_P"], values["MC_YAW_P"])
     assert gains["rate_d"] == (values["MC_ROLLRATE_D"], values["MC_PITCHRATE_D"])
-    missing = stock_gains(_log({k: v for k, v in values.items() if k != "MC_YAW_WEIGHT"}))
+    missing = stock_values({k: v for k, v in values.items() if k != "MC_YAW_WEIGHT"})
     assert isinstance(missing, str) and "MC_YAW_WEIGHT" in missing
     for name in STOCK_ZERO:
-        why = stock_gains(_log({**values, name: 0.01}))
+        why = stock_values({**values, name: 0.01})
         assert isinstance(why, str) and f"{name} = 0.01" in why
 
 
@@ -99,3 +94,33 @@ def test_stock_names_are_px4s() -> None:
 
     for name in (*[n for names in STOCK.values() for n in names], *STOCK_ZERO):
         assert name in PARAMS, name
+
+
+def test_replay_flies_the_logs_own_stock_gains() -> None:
+    """``log --replay/--mission --controller px4``: the simulated cascade takes the gains the
+    log's stock controllers flew, on every row the design's [px4_cascade] does not set, and
+    says which differ; PX4's defaults (every shared log) change nothing."""
+    from dataclasses import replace
+
+    from designer.design import default_design
+    from designer.flightlog.reading import FlightLog
+    from designer.flightlog.replay import with_stock_gains
+
+    design = default_design()
+    names = [n for row in STOCK.values() for n in row]
+    defaults = dict(zip(names, [v for row in STOCK for v in DEFAULTS[row]], strict=True))
+
+    def log(**params: float) -> FlightLog:
+        return FlightLog(path=Path("x.ulg"), name="x", topics={}, messages=[], duration=1.0,
+                         params={**defaults, **params})
+
+    assert with_stock_gains(design, log()) == (design, "")
+    assert with_stock_gains(design, FlightLog(Path("y.ulg"), "y", {}, [], 1.0)) == (design, "")
+    flown, note = with_stock_gains(design, log(MC_ROLLRATE_P=0.21, MC_YAW_P=3.5))
+    assert flown.law_value("px4_cascade.rate_p") == (0.21, 0.15, 0.2)
+    assert flown.law_value("px4_cascade.att_p") == (4.0, 4.0, 3.5)
+    assert "rate_p 0.21 / 0.15 / 0.2" in note and "att_p 4 / 4 / 3.5" in note
+    assert "int_lim" not in note
+    own = replace(design, law_values=(("px4_cascade.rate_p", (0.3, 0.3, 0.3)),))
+    flown, note = with_stock_gains(own, log(MC_ROLLRATE_P=0.21))
+    assert flown == own and note == ""  # the design's own row wins

@@ -39,7 +39,7 @@ from designer.design import Design, default_design
 from designer.flightlog.reading import FlightLog
 from designer.laws import get
 from designer.laws.frontend import core_param_vector
-from designer.laws.px4_cascade import STOCK, STOCK_ZERO
+from designer.laws.px4_cascade import stock_values
 from designer.sim.cstep import core
 
 LAW = "px4_cascade"
@@ -83,19 +83,6 @@ class Px4Match:
 
 def _cols(topic: dict[str, np.ndarray], name: str, n: int) -> np.ndarray:
     return np.stack([np.asarray(topic[f"{name}[{i}]"], dtype=float) for i in range(n)], -1)
-
-
-def stock_gains(log: FlightLog) -> dict[str, tuple[float, ...]] | str:
-    """The law's rows from the log's PX4 parameters, or why not (a parameter missing, or a
-    stock term the law has not set to other than PX4's default 0)."""
-    missing = [n for names in STOCK.values() for n in names if n not in log.params]
-    if missing:
-        return f"the log has no value of {', '.join(missing)} (PX4's stock controllers' gains)"
-    nonzero = [f"{n} = {log.params[n]:g}" for n in STOCK_ZERO if log.params.get(n, 0.0) != 0.0]
-    if nonzero:
-        return (f"{', '.join(nonzero)}: {LAW} has no such term (it must be PX4's default 0 for "
-                "the law to be the log's controller)")
-    return {row: tuple(float(log.params[n]) for n in names) for row, names in STOCK.items()}
 
 
 def _airborne(log: FlightLog, t: np.ndarray) -> np.ndarray:
@@ -154,7 +141,7 @@ def match(log: FlightLog) -> Px4Match | str:
         what = ("PX4's stock controllers did not fly it (no rate_ctrl_status)"
                 if "rate_ctrl_status" in absent else "not logged")
         return f"{', '.join(absent)}: {what}"
-    gains = stock_gains(log)
+    gains = stock_values(log.params, "the log")
     if isinstance(gains, str):
         return gains
     att, sp = log.topics["vehicle_attitude"], log.topics["vehicle_attitude_setpoint"]

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -34,6 +34,7 @@ from designer.flightlog.metrics import (
     smooth,
 )
 from designer.flightlog.reading import FlightLog
+from designer.laws.px4_cascade import stock_values
 from designer.signals import Interval, hold
 from designer.sim.cstep import flies, flown_names
 from designer.sim.kernel import simulate_compiled
@@ -248,6 +249,38 @@ def simulated_controller(name: str, plant: str) -> str:
                      f"law's name: {', '.join(laws.LAWS)})")
 
 
+def with_stock_gains(design: Design, log: FlightLog) -> tuple[Design, str]:
+    """The design with PX4's cascade flying the gains the log's own stock controllers flew
+    (its MC_* parameters, :func:`designer.laws.px4_cascade.stock_values`) on every row the
+    design's ``[px4_cascade]`` section does not set, and a note saying which ("" when the log
+    has no stock gains, or they are what the design flies already)."""
+    gains = stock_values(log.params, "the log's parameters")
+    if isinstance(gains, str):
+        return design, ""
+    law = laws.get("px4_cascade")
+    own = law.design_values(design)
+    taken = {row: v for row, v in gains.items() if row not in own}
+    before = dict(zip((p.name for p in law.params), _rows_of(law, design), strict=True))
+    changed = {row: v for row, v in taken.items()
+               if not np.allclose(v, before[row], rtol=1e-6, atol=0.0)}
+    if not changed:
+        return design, ""
+    values = dict(design.law_values)
+    values.update({f"px4_cascade.{row}": tuple(v) for row, v in taken.items()})
+    flown = replace(design, law_values=tuple(sorted(values.items())))
+    rows = ", ".join(f"{row} {' / '.join(f'{x:g}' for x in v)}" for row, v in changed.items())
+    return flown, f"px4 flies the log's own gains (its MC_* parameters): {rows}"
+
+
+def _rows_of(law: laws.Law, design: Design) -> list[tuple[float, ...]]:
+    """Each parameter row's values for ``design``, in the law's order."""
+    vec, out = law.param_vector(design), []
+    for p in law.params:
+        out.append(tuple(vec[:p.size]))
+        vec = vec[p.size:]
+    return out
+
+
 def command(logs: list[FlightLog], design: Design | None, plant: str, controller: str,
             out: Path | None, err: Callable[[str], None], with_mission: bool = False) -> int:
     """``designer log --replay`` (each log's set-points flown again) or ``--mission`` (the
@@ -264,11 +297,16 @@ def command(logs: list[FlightLog], design: Design | None, plant: str, controller
         return 2
     text = []
     for log in logs:
+        flown = design
+        if controller == "px4":
+            flown, note = with_stock_gains(design, log)
+            if note:
+                err(f"{log.path}: {note}")
         try:
             if with_mission:
-                rows = compare_mission(log, design, plant_config(plant), controller)
+                rows = compare_mission(log, flown, plant_config(plant), controller)
             else:
-                rows = compare(log, design, plant_config(plant), controller)
+                rows = compare(log, flown, plant_config(plant), controller)
         except (KeyError, ValueError) as exc:
             err(f"{log.path}: cannot {'compare' if with_mission else 'replay'}: "
                 f"{str(exc).strip(chr(39))}")

@@ -88,6 +88,21 @@ STOCK: dict[str, tuple[str, ...]] = {
 STOCK_ZERO = ("MC_YAWRATE_D", "MC_ROLLRATE_FF", "MC_PITCHRATE_FF", "MC_YAWRATE_FF")
 
 
+def stock_values(params: Mapping[str, float], what: str = "the parameters"
+                 ) -> dict[str, tuple[float, ...]] | str:
+    """The law's rows from PX4's own parameters (a stock log's), or why not: one of them
+    missing, or a stock term the law has not (:data:`STOCK_ZERO`) set to other than PX4's
+    default 0."""
+    missing = [n for names in STOCK.values() for n in names if n not in params]
+    if missing:
+        return f"{what} have no value of {', '.join(missing)} (PX4's stock controllers' gains)"
+    nonzero = [f"{n} = {params[n]:g}" for n in STOCK_ZERO if params.get(n, 0.0) != 0.0]
+    if nonzero:
+        return (f"{', '.join(nonzero)}: {_NAME} has no such term (it must be PX4's default 0 "
+                "for the law to be that controller)")
+    return {row: tuple(float(params[n]) for n in names) for row, names in STOCK.items()}
+
+
 _PARAMS = (
     _p("att_p", 3, "attitude P gains MC_ROLL_P, MC_PITCH_P, MC_YAW_P (1/s)", 1e-3, 100.0,
        "ATT_P", "Attitude P gain, {i}", "Proportional gain of the attitude loop "
