@@ -443,7 +443,10 @@ def verify_law(design: Design, law: Law, gen_dir: str | Path, n: int = 10000, se
             report.problems.append(f"{gen / rel}: missing; run `designer generate --law "
                                    f"{law.name}` first")
     step("references")
-    g = core_graphs(law, law.options(design))
+    g = core_graphs(law, law.options_for(design, "f64"))
+    opts32 = law.options_for(design, "f32")
+    graphs = {"f64": g, "f32": g if opts32 == law.options_for(design, "f64")
+              else core_graphs(law, opts32)}
     seq = sequences(design, steps, seed)
     if oracle_of(law) is None:
         report.notes.append(f"{law.name}: no independent numpy oracle; compared with its "
@@ -459,8 +462,9 @@ def verify_law(design: Design, law: Law, gen_dir: str | Path, n: int = 10000, se
                 if not copy_key(design, rel, src, checked, report, "flown"):
                     continue
                 lib = cached_shared(src, core_cache(), fallback=Path(tmp))
-                flown = fly(lib.path, precision, CConfig(precision, prefix).prefix, g, seq)
-                comparisons = compare(design, g, flown, seq, precision)
+                own = graphs[precision]  # the graph this copy was built from
+                flown = fly(lib.path, precision, CConfig(precision, prefix).prefix, own, seq)
+                comparisons = compare(design, own, flown, seq, precision)
             except (BuildError, RuntimeError, OSError) as exc:
                 report.problems.append(f"{rel}: {exc}")
                 continue

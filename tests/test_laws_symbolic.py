@@ -33,7 +33,7 @@ from designer.laws.px4_cascade import (
     dcm_z,
     quat_between,
 )
-from designer.laws.tc import ITERATIONS, implicit_step
+from designer.laws.tc import ITERATIONS, ITERATIONS_F32, implicit_step
 from designer.sim import controllers as ctl
 from designer.sim.controllers import tc_implicit
 from designer.sim.plants import Measurement
@@ -578,6 +578,27 @@ def test_tc_implicit_root_needs_its_iterations() -> None:
     assert _regime(res) != "D"
     a3 = float(np.array(f(0.3, 2.0, 5.0, 0.0025, *k))[0, 0])
     assert abs(a3 - res[0]) > 1e-3
+
+
+def test_tc_float_core_takes_the_steps_floats_rounding_needs() -> None:
+    """The f32 core's ITERATIONS_F32 steps bring every case below 1e-11 of t* (float's unit
+    roundoff is 6e-8; the finish's tangent adds 2 eps_5^2 < 1e-11) where one fewer leaves case
+    C above 1e-6; the f32 core is built with them, the f64 core and the analysis without."""
+    cases = (((1.0, 1.5, 3.0), 2.0), ((1.0, 3.0, 3.0), 3.5), ((1.5, 3.0, 3.0), 4.0))
+    assert max(_newton_bound(p, C, ITERATIONS_F32) for p, C in cases) < 1e-11
+    eps_before = max(_newton_bound(p, C, ITERATIONS_F32 - 1) for p, C in cases)
+    assert eps_before > 1e-6 and 2 * eps_before**2 < 1e-11
+    law = get("tc")
+    assert law.options_for(D, "f32")["iterations"] == ITERATIONS_F32 < ITERATIONS
+    assert law.options_for(D, "f64")["iterations"] == law.options(D)["iterations"] == ITERATIONS
+    assert get("tc_explicit").options_for(D, "f32") == get("tc_explicit").options(D)
+    from designer.codegen.law_core import render_law_c
+
+    files = render_law_c(law, D, {"omega": (1.0, 1.0, 1.0)})
+    f32, f64 = files["c/tc_f32.c"], files["c/tc_f64.c"]
+    assert f32.count("powf(") == f64.count("pow(") - 3  # one cube root per axis and step
+    assert f"iterations = {ITERATIONS_F32}" in files["c/tc_f32.h"]
+    assert f"iterations = {ITERATIONS}" in files["c/tc_f64.h"]
 
 
 # ----------------------------------------------------------------------------- sympy

@@ -72,8 +72,10 @@ class LawCore:
 
     @classmethod
     def of(cls, law: Law, design: Design,
-           given: Mapping[str, Sequence[float]] | None = None) -> LawCore:
-        opts = law.options(design)
+           given: Mapping[str, Sequence[float]] | None = None,
+           precision: str = "f64") -> LawCore:
+        """The core of ``precision`` (its options: :meth:`Law.options_for`)."""
+        opts = law.options_for(design, precision)
         return cls(law, opts, core_graphs(law, opts), core_param_vector(law, design, given),
                    law_prefix(law, design))
 
@@ -121,11 +123,15 @@ def render_law_c(law: Law, design: Design, given: Mapping[str, Sequence[float]] 
     if not _NAME_RE.fullmatch(law.name):
         raise ValueError(f"law name {law.name!r}: must match [a-z][a-z0-9_]{{0,15}} "
                          "(it prefixes the C symbols)")
-    core = LawCore.of(law, design, given)
     env = environment()
     header, source = env.get_template("c/law.h.j2"), env.get_template("c/law.c.j2")
     files: dict[str, str] = {}
+    cores: dict[str, LawCore] = {}
     for precision in PRECISIONS:
+        key = repr(sorted(law.options_for(design, precision).items()))
+        if key not in cores:  # one graph build per distinct options
+            cores[key] = LawCore.of(law, design, given, precision)
+        core = cores[key]
         config = CConfig(precision, core.prefix, math)
         ctx = render_context(design, config, core)
         files[f"c/{config.basename}.h"] = header.render(ctx)

@@ -601,7 +601,7 @@ def law_features(law: Law, design: Design) -> CoreFeatures:
             "DESCR_STR" in title:
         raise ValueError(f"law {law.name!r}: title {title!r} must be one line of printable "
                          "ASCII, at most 100 characters (it goes into the module's texts)")
-    g = core_graphs(law, law.options(design))
+    g = core_graphs(law, law.options_for(design, "f32"))  # the core the module flies
     rows = {p.name: p.size for p in core_params(law)}
     yaw_rate = 2 in _reads(g.step, "rate_ff")
     yaw_acc = 2 in _reads(g.step, "acc_ff") and rows.get("J") == 3 and \

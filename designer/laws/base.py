@@ -92,6 +92,18 @@ class Law:
     # a dict of (n, size) arrays by block name (p: the parameter blocks, not derived; sig:
     # SIGNALS), h a float; outputs hold at least torque and torque_cmd
     oracle: Callable[[Blocks, Blocks, Blocks, float], tuple[Blocks, Blocks]] | None = None
+    # options of the single-precision core over ``options``' ((key, value) pairs: e.g. fewer
+    # iterations where float's rounding is reached sooner, with its own bound): the f32 C
+    # core, what the simulator and the PX4 module fly, is built with them; the f64 core and
+    # the analysis with ``options`` alone
+    float_options: tuple[tuple[str, Any], ...] = ()
+
+    def options_for(self, design: Design, precision: str) -> dict[str, Any]:
+        """The options a core of ``precision`` ("f32", "f64") is built with."""
+        opts = dict(self.options(design))
+        if precision == "f32":
+            opts.update(dict(self.float_options))
+        return opts
 
     @property
     def param_layout(self) -> Layout:

@@ -41,8 +41,10 @@ from designer.parameters import Param
 COEF = (25.0, 15.0, 2.3, 1.1)  # c1..c4 (designer.sim.controllers.TC_COEF)
 
 # implicit_step's root search: ITERATIONS Newton steps in t, d = t^3 / hz, from an upper bound
-# within a factor 1.97 of the root (see implicit_step's docstring for the proof and the bound)
+# within a factor 1.97 of the root (see implicit_step's docstring for the proof and the bound);
+# the single-precision core takes ITERATIONS_F32, where the recursion passes float's 2^-24
 ITERATIONS = 7
+ITERATIONS_F32 = 6
 
 _STATE = Layout((("v", 3, "integrator v of the twisting term (rad/s^2)"),))
 _OUTPUTS = Layout(TORQUE_OUTPUTS)
@@ -164,7 +166,12 @@ def implicit_step(B: Any, x1: Any, x2: Any, v: Any, h: Any, k1: Any, k2: Any, k3
     by its tangent at the last iterate, within 2 (4.3e-12)^2 = 4e-23 more (the last step is at
     most the sixth iterate's error; t^2 |r''| / r <= 4 for r = (e + q t^3)^(1/3), e + q t^3 >= e
     / 2): the returned root is limited by the rounding of F alone (as a bisection to the last
-    bit is), and each term of a is within a few rounding errors of its size. Cases and
+    bit is), and each term of a is within a few rounding errors of its size.  **In float**
+    (ITERATIONS_F32 = 6, the f32 core's): after 6 steps t is within 4.3e-12 of t* relative in
+    case C (the slowest; 3.2e-23 is the seventh), 5.5e-17 in A and B, and the finish's tangent
+    adds at most 2 (1.6e-6)^2 = 5e-12 (the fifth iterate's error bounds the last step): both far
+    below float's unit roundoff 6e-8, so the float root too is limited by the rounding of F
+    alone (5 steps would not do: 1.6e-6 in case C).  Cases and
     breakpoint values (R) are tc_implicit's, operation for operation, hence s1, s2 and w
     exactly. tc_implicit forms y1 = x1 + h y2 after its root, which cancels near y1 = 0: its a
     is off the exact solution by up to a few k1 (eps |x1|)^(1/3) there (measured: 1e-6 of |a|),
@@ -361,7 +368,8 @@ def _make(name: str, title: str, implicit: bool) -> Law:
     opts = {"implicit": implicit, "iterations": ITERATIONS}
     return Law(name=name, title=title, params=_params(name), state=_STATE, outputs=_OUTPUTS,
                options=lambda design: dict(opts), init=_init, step=_step,
-               values=_values(name), derive=_derive, derived=_DERIVED)
+               values=_values(name), derive=_derive, derived=_DERIVED,
+               float_options=(("iterations", ITERATIONS_F32),) if implicit else ())
 
 
 TC = _make("tc", "Continuous twisting, backward Euler", True)

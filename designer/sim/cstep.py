@@ -247,7 +247,7 @@ def _core(controller: str, law: Law | None, design: Design, precision: Precision
     if law is None:
         return Core(controller, design, precision, library(design, precision),
                     design.module.c_prefix, PAPER_LAYOUTS, PAPER_FF[controller])
-    g = core_graphs(law, law.options(design))
+    g = core_graphs(law, law.options_for(design, precision))
     return Core(controller, design, precision, _law_library(law, design, precision),
                 law_prefix(law, design), CoreLayouts.of(g),
                 LAW_FF, law)
