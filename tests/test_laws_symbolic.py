@@ -69,7 +69,10 @@ def test_parameter_table_obeys_the_rules(name: str) -> None:
     assert len(set(names)) == len(names) and len(set(keys)) == len(keys)
     assert len(set(stems)) == len(stems)
     for p in law.params:
-        assert 0.0 < p.lo <= p.hi and math.isfinite(p.hi), p.name
+        # > 0, or 0 where the row is PX4's own parameter and PX4's min is 0 (px4_cascade's
+        # I, D and integrator limit: the term off)
+        assert (0.0 < p.lo or (p.lo == 0.0 and p.stock)) and p.lo <= p.hi, p.name
+        assert math.isfinite(p.hi), p.name
         assert len(p.suffixes) == p.size, p.name
         for s in p.suffixes:  # <PREFIX>_<stem><suffix>, a prefix of up to 5: 16 at most
             assert len("ABCDE_" + p.px4 + s) <= 16, p.px4 + s

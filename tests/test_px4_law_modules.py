@@ -287,7 +287,7 @@ def test_the_core_accepts_each_range_and_refuses_beyond_it(law_core) -> None:
         for value in (lo, hi):
             code = ctrl.init(_vector_with(law, p, float(value)))
             assert ctrl.status_name(code).endswith("_OK"), (p.name, float(value))
-        for value in (np.nextafter(lo, real(0.0)), np.nextafter(hi, real(np.inf))):
+        for value in (np.nextafter(lo, real(-np.inf)), np.nextafter(hi, real(np.inf))):
             code = ctrl.init(_vector_with(law, p, float(value)))
             assert ctrl.status_name(code).endswith(f"_EPARAM_{p.name.upper()}"), (
                 p.name, float(value))

@@ -124,3 +124,43 @@ def test_replay_flies_the_logs_own_stock_gains() -> None:
     own = replace(design, law_values=(("px4_cascade.rate_p", (0.3, 0.3, 0.3)),))
     flown, note = with_stock_gains(own, log(MC_ROLLRATE_P=0.21))
     assert flown == own and note == ""  # the design's own row wins
+
+
+def test_a_cascade_with_its_d_term_off_is_accepted() -> None:
+    """PX4 lets MC_*RATE_D, MC_*RATE_I and the integrator limits be 0 (the term off): the
+    law's rows accept 0, the generated core initialises with them, and the step is then
+    P only."""
+    from designer.design import default_design
+    from designer.laws.frontend import core_param_vector
+    from designer.sim.cstep import core
+
+    law, design = get("px4_cascade"), default_design()
+    zero = {"rate_d": (0.0, 0.0), "rate_i": (0.0, 0.0, 0.0), "int_lim": (0.0, 0.0, 0.0)}
+    assert all(p.lo == 0.0 for p in law.params if p.name in zero)
+    names = [n for row in STOCK.values() for n in row]
+    params = dict(zip(names, [v for row in STOCK for v in DEFAULTS[row]], strict=True))
+    params.update({"MC_ROLLRATE_D": 0.0, "MC_PITCHRATE_D": 0.0})
+    gains = stock_values(params)
+    assert not isinstance(gains, str) and gains["rate_d"] == (0.0, 0.0)
+    compiled = core("px4", design, "f32")
+    ctl = compiled.controller_context()
+    vector = core_param_vector(law, design, {**gains, **zero})
+    assert ctl.init(vector) == 0
+    q = (1.0, 0.0, 0.0, 0.0)
+    first = ctl.step(q, (0.0, 0.0, 0.0), q, 0.004)
+    moved = ctl.step(q, (0.5, 0.0, 0.0), q, 0.004)  # a rate step: no D kick, no integral
+    p_roll = DEFAULTS["rate_p"][0] * DEFAULTS["rate_k"][0]
+    assert first["torque_cmd"][0] == 0.0
+    assert moved["torque_cmd"][0] == pytest.approx(-0.5 * p_roll * compiled_scale(law, design),
+                                                   rel=1e-6)
+
+
+def compiled_scale(law, design) -> float:  # noqa: ANN001
+    """The roll torque per normalised unit the core multiplies by (its torque_scale row)."""
+    vec = law.param_vector(design)
+    off = 0
+    for p in law.params:
+        if p.name == "torque_scale":
+            return vec[off]
+        off += p.size
+    raise AssertionError("no torque_scale row")

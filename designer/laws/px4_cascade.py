@@ -19,7 +19,9 @@ zeroed where the previous sample saturated in that direction, scaled by i_factor
 what a normalised unit makes through PX4's allocator (``designer.geometry.torque_authority``,
 what the generated modules divide by, so the module publishes PX4's own normalised torque),
 saturated at torque_max; ``torque_cmd`` is out times that torque.  The yaw D gain is not a
-parameter: PX4's MC_YAWRATE_D default, 0 (every range is > 0).
+parameter: PX4's MC_YAWRATE_D default, 0 (a log with another value is refused by
+:func:`stock_values`).  The I and D gains and the integrator limits may be 0, as PX4's
+MC_*RATE_I, MC_*RATE_D and MC_*_INT_LIM (their min 0): a cascade with the D term off flies.
 """
 
 from __future__ import annotations
@@ -115,15 +117,15 @@ _PARAMS = (
        1),
     _p("rate_p", 3, "rate P gains MC_*RATE_P", 1e-4, 10.0, "RATE_P", "Rate P gain, {i}",
        "Proportional gain of the rate loop (MC_ROLLRATE_P ...).", None, 3),
-    _p("rate_i", 3, "rate I gains MC_*RATE_I", 1e-4, 10.0, "RATE_I", "Rate I gain, {i}",
+    _p("rate_i", 3, "rate I gains MC_*RATE_I", 0.0, 10.0, "RATE_I", "Rate I gain, {i}",
        "Integral gain of the rate loop (MC_ROLLRATE_I ...).", None, 3),
-    _p("rate_d", 2, "rate D gains MC_ROLLRATE_D, MC_PITCHRATE_D", 1e-6, 1.0, "RATE_D",
+    _p("rate_d", 2, "rate D gains MC_ROLLRATE_D, MC_PITCHRATE_D", 0.0, 1.0, "RATE_D",
        "Rate D gain, {i}", "Derivative gain of the rate loop on the low-passed angular "
        "acceleration (MC_ROLLRATE_D, MC_PITCHRATE_D).", None, 4, AXIS_SUFFIXES[:2]),
     _p("rate_k", 3, "rate controller gains MC_*RATE_K", 0.01, 10.0, "RATE_K",
        "Rate controller gain, {i}", "Overall gain K of the rate PID (MC_ROLLRATE_K ...).", None,
        3),
-    _p("int_lim", 3, "integrator limits MC_RR/PR/YR_INT_LIM", 1e-3, 10.0, "INT_LIM",
+    _p("int_lim", 3, "integrator limits MC_RR/PR/YR_INT_LIM", 0.0, 10.0, "INT_LIM",
        "Integrator limit, {i}", "Limit of the rate integrator (MC_RR_INT_LIM ...).", None, 2),
     _p("dgyro_cutoff", 1, "D-term low-pass cutoff IMU_DGYRO_CUTOFF (Hz)", 0.1, 1000.0,
        "DGYRO_CUT", "D-term low-pass cutoff", "Cutoff of the angular acceleration low-pass "
