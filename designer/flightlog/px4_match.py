@@ -76,10 +76,6 @@ class Px4Match:
     torque_core: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 3)))
     torque_px4: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 3)))
 
-    def worst_torque_ratio(self) -> float:
-        """The largest torque error RMS over PX4's torque RMS, over the axes."""
-        return float(np.max(self.torque_rms / np.maximum(self.torque_scale, 1e-12)))
-
 
 def _cols(topic: dict[str, np.ndarray], name: str, n: int) -> np.ndarray:
     return np.stack([np.asarray(topic[f"{name}[{i}]"], dtype=float) for i in range(n)], -1)
