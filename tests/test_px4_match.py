@@ -151,16 +151,5 @@ def test_a_cascade_with_its_d_term_off_is_accepted() -> None:
     moved = ctl.step(q, (0.5, 0.0, 0.0), q, 0.004)  # a rate step: no D kick, no integral
     p_roll = DEFAULTS["rate_p"][0] * DEFAULTS["rate_k"][0]
     assert first["torque_cmd"][0] == 0.0
-    assert moved["torque_cmd"][0] == pytest.approx(-0.5 * p_roll * compiled_scale(law, design),
-                                                   rel=1e-6)
-
-
-def compiled_scale(law, design) -> float:  # noqa: ANN001
-    """The roll torque per normalised unit the core multiplies by (its torque_scale row)."""
-    vec = law.param_vector(design)
-    off = 0
-    for p in law.params:
-        if p.name == "torque_scale":
-            return vec[off]
-        off += p.size
-    raise AssertionError("no torque_scale row")
+    scale = law.param_layout.split(law.param_vector(design))["torque_scale"][0]
+    assert moved["torque_cmd"][0] == pytest.approx(-0.5 * p_roll * scale, rel=1e-6)

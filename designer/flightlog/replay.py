@@ -260,7 +260,7 @@ def with_stock_gains(design: Design, log: FlightLog) -> tuple[Design, str]:
     law = laws.get("px4_cascade")
     own = law.design_values(design)
     taken = {row: v for row, v in gains.items() if row not in own}
-    before = dict(zip((p.name for p in law.params), _rows_of(law, design), strict=True))
+    before = law.param_layout.split(law.param_vector(design))  # what the design flies
     changed = {row: v for row, v in taken.items()
                if not np.allclose(v, before[row], rtol=1e-6, atol=0.0)}
     if not changed:
@@ -270,15 +270,6 @@ def with_stock_gains(design: Design, log: FlightLog) -> tuple[Design, str]:
     flown = replace(design, law_values=tuple(sorted(values.items())))
     rows = ", ".join(f"{row} {' / '.join(f'{x:g}' for x in v)}" for row, v in changed.items())
     return flown, f"px4 flies the log's own gains (its MC_* parameters): {rows}"
-
-
-def _rows_of(law: laws.Law, design: Design) -> list[tuple[float, ...]]:
-    """Each parameter row's values for ``design``, in the law's order."""
-    vec, out = law.param_vector(design), []
-    for p in law.params:
-        out.append(tuple(vec[:p.size]))
-        vec = vec[p.size:]
-    return out
 
 
 def command(logs: list[FlightLog], design: Design | None, plant: str, controller: str,
