@@ -21,8 +21,9 @@ rows no candidate can change are Actuators and Loop timing (the vehicle and the 
 
 A law whose rows the search cannot take is refused before any flight (:class:`TuneError`,
 naming the law and why): no row of its own section, a ``--rows`` naming none of them, a row
-whose range reaches 0 (a log-uniform search needs values > 0), and the options of the paper's
-law's search (:data:`PAPER_ONLY`).
+whose start is 0 (its range may reach 0, as PX4's I and D gains do, but a log-uniform search
+around the start needs a start > 0: :func:`law_problem`), and the options of the paper's law's
+search (:data:`PAPER_ONLY`).
 """
 
 from __future__ import annotations
@@ -87,12 +88,6 @@ def law_rows(law: Law, rows: tuple[str, ...] = ()) -> tuple[Param, ...]:
                         f"{', '.join(names)} (each once)")
     chosen = ([p for p in own if p.name in rows] if rows else
               [p for p in own if p.name in RULE_ROWS] or list(own))
-    for p in chosen:
-        if not p.lo > 0:
-            raise TuneError(f"tune --law {law.name}: row {p.name} ({p.design_key}) ranges over "
-                            f"[{p.lo:g}, {p.hi:g}]: the search is log-uniform and needs "
-                            "values > 0; leave it out (--rows "
-                            + ",".join(q.name for q in own if q.lo > 0 and q is not p) + ")")
     return tuple(chosen)
 
 

@@ -38,7 +38,8 @@ FIXED_LAW = EXAMPLE.read_text().replace(
 ZERO_LAW = EXAMPLE.read_text().replace('name="pd"', 'name="zpd"').replace(
     'axes_param("pd",', 'axes_param("zpd",').replace(
     '"proportional gain kp per axis (1/s^2)", 1e-3,',
-    '"proportional gain kp per axis (1/s^2)", 0.0,')
+    '"proportional gain kp per axis (1/s^2)", 0.0,').replace(
+    '{"kp": (BANDWIDTH**2,) * 3,', '{"kp": (0.0,) * 3,')
 
 
 @pytest.fixture(autouse=True)
@@ -121,8 +122,8 @@ def test_what_the_search_cannot_take_is_refused_before_any_flight(
     monkeypatch.chdir(tmp_path)
     cases = {
         ("--law", "fixed.py"): "law fixedpd has no row of its own design section [fixedpd]",
-        ("--law", "zero.py", "--rows", "kp"): "row kp (zpd.kp) ranges over [0, 100000]: the "
-                                             "search is log-uniform",
+        ("--law", "zero.py", "--rows", "kp"): "cannot search zpd.kp: the start's value 0 gives "
+                                             "the range [0, 0] within [0, 100000]",
         ("--law", "bssmc", "--gains", "kpkd"): "tune --law bssmc: --gains is an option of the "
                                               "paper's law's search",
         ("--law", "tc", "--no-nu", "--L-range", "1", "2"): "--no-nu, --L-range are options",
