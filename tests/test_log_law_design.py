@@ -72,3 +72,27 @@ def test_log_mission_flies_px4_cascade_by_the_laws_name(tmp_path: Path, capsys) 
     assert rc == 0 and "(px4, sih plant preset" in by_law and "| hover |" in by_law
     rc, by_sim, _ = _mission(design, capsys, "px4")
     assert rc == 0 and by_sim == by_law
+
+
+@needs_logs
+def test_log_mission_flies_a_rival_at_the_rules_bandwidth(tmp_path: Path, capsys,
+                                                          monkeypatch: pytest.MonkeyPatch) -> None:
+    """``--controller tc`` with a design that leaves tc's omega to the equal-effort rule flies
+    the rule's (was: refused, "its bandwidth omega is given from outside the law"); stderr says
+    which.  The rule's tuning is stood in for here (its own tests run it); what is tested is
+    that its omega reaches the flight."""
+    import numpy as np
+
+    from designer.flightlog import replay
+
+    asked = []
+
+    def rule(design, name, setup):  # noqa: ANN001, ANN202
+        asked.append((name, setup.label))
+        return np.array([1.5, 1.2, 1.1]) if name == "tc" else None
+
+    monkeypatch.setattr(replay, "tuned_omega", rule)
+    rc, out, err = _mission(_init(tmp_path / "d.toml", None), capsys, "tc")
+    assert rc == 0 and "(tc, sih plant preset" in out and "| hover |" in out
+    assert asked == [("tc", "judged")]
+    assert "tc flies the equal-effort rule's omega = 1.5 / 1.2 / 1.1 rad/s" in err

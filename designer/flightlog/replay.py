@@ -47,7 +47,7 @@ from designer.sim.mission import (
     phase_metrics,
 )
 from designer.sim.plants import PlantConfig
-from designer.sim.rival_tuning import controller_of
+from designer.sim.rival_tuning import controller_of, judged_setup, tuned_omega
 from designer.sim.run import plant_config
 from designer.sim.scenarios import Scenario
 
@@ -286,6 +286,13 @@ def command(logs: list[FlightLog], design: Design | None, plant: str, controller
     except ValueError as exc:
         err(str(exc))
         return 2
+    # a rival whose bandwidth the design leaves to the equal-effort rule flies the rule's, as
+    # `designer simulate` and `generate --law` give it (the load scenario on this preset)
+    omega = tuned_omega(design, controller, judged_setup(plant_config(plant)))
+    if omega is not None:
+        err(f"{controller} flies the equal-effort rule's omega = "
+            f"{' / '.join(f'{w:.4g}' for w in omega)} rad/s (the load scenario on the {plant} "
+            "preset; set it in the design's section of the law to fly another)")
     text = []
     for log in logs:
         flown = design
@@ -295,9 +302,10 @@ def command(logs: list[FlightLog], design: Design | None, plant: str, controller
                 err(f"{log.path}: {note}")
         try:
             if with_mission:
-                rows = compare_mission(log, flown, plant_config(plant), controller)
+                rows = compare_mission(log, flown, plant_config(plant), controller,
+                                       rival_omega=omega)
             else:
-                rows = compare(log, flown, plant_config(plant), controller)
+                rows = compare(log, flown, plant_config(plant), controller, rival_omega=omega)
         except (KeyError, ValueError) as exc:
             err(f"{log.path}: cannot {'compare' if with_mission else 'replay'}: "
                 f"{str(exc).strip(chr(39))}")
