@@ -137,7 +137,7 @@ def match(log: FlightLog) -> Px4Match | str:
         what = ("PX4's stock controllers did not fly it (no rate_ctrl_status)"
                 if "rate_ctrl_status" in absent else "not logged")
         return f"{', '.join(absent)}: {what}"
-    gains = stock_values(log.params, "the log")
+    gains = stock_values(log.params, "the log's parameters")
     if isinstance(gains, str):
         return gains
     att, sp = log.topics["vehicle_attitude"], log.topics["vehicle_attitude_setpoint"]
