@@ -65,6 +65,16 @@ def test_a_log_the_stock_controllers_did_not_fly_is_refused(tmp_path: Path, caps
 
 
 @needs_logs
+def test_logs_without_the_topics_or_the_gains_are_refused(capsys) -> None:
+    """A log with no torque set-point, and one whose PX4 has no MC_YAW_TQ_CUTOFF: exit 2,
+    each named with what it lacks."""
+    assert main(["log", str(ULOG / "sample_log_small.ulg"), "--px4-match"]) == 2
+    assert "vehicle_torque_setpoint: not logged" in capsys.readouterr().err
+    assert main(["log", str(ULOG / "sample_px4_events.ulg"), "--px4-match"]) == 2
+    assert "the log's parameters have no value of MC_YAW_TQ_CUTOFF" in capsys.readouterr().err
+
+
+@needs_logs
 def test_px4_match_is_one_mode_of_log(capsys) -> None:
     assert main(["log", str(STOCK_LOG), "--px4-match", "--replay"]) == 2
     assert "--replay and --px4-match: choose one" in capsys.readouterr().err
