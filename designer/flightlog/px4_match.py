@@ -36,6 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from designer.design import Design, default_design
+from designer.flightlog.metrics import _columns
 from designer.flightlog.reading import FlightLog
 from designer.laws import get
 from designer.laws.frontend import core_param_vector
@@ -77,10 +78,6 @@ class Px4Match:
     torque_px4: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 3)))
 
 
-def _cols(topic: dict[str, np.ndarray], name: str, n: int) -> np.ndarray:
-    return np.stack([np.asarray(topic[f"{name}[{i}]"], dtype=float) for i in range(n)], -1)
-
-
 def _airborne(log: FlightLog, t: np.ndarray) -> np.ndarray:
     """Whether PX4's rate loop integrates at each time: neither landed nor maybe landed."""
     land = log.topic("vehicle_land_detected")
@@ -102,11 +99,10 @@ def _same_tick(t: np.ndarray, t_status: np.ndarray) -> np.ndarray:
     out = np.full(t.size, -1)
     if t.size < 2 or t_status.size == 0:
         return out
-    n = np.clip(np.searchsorted(t_status, t), 1, max(t_status.size - 1, 1))
-    n = np.where(np.abs(t_status[n - 1] - t) <= np.abs(t_status[np.minimum(n, t_status.size - 1)]
-                                                       - t), n - 1, n)
-    n = np.minimum(n, t_status.size - 1)
-    near = np.abs(t_status[n] - t) <= 0.5 * float(np.median(np.diff(t)))
+    right = np.minimum(np.searchsorted(t_status, t), t_status.size - 1)
+    left = np.maximum(right - 1, 0)
+    n = np.where(np.abs(t_status[left] - t) <= np.abs(t_status[right] - t), left, right)
+    near = np.abs(t_status[n] - t) <= 0.5 * _period(t)
     out[near] = n[near]
     return out
 
@@ -158,11 +154,11 @@ def match(log: FlightLog) -> Px4Match | str:
     if code != 0:
         return f"the generated core refuses the log's gains: {ctl.status_name(code)}"
 
-    q, q_d = _cols(att, "q", 4), _cols(sp, "q_d", 4)
+    q, q_d = _columns(att, "q", 4), _columns(sp, "q_d", 4)
     yaw_ff = np.asarray(sp["yaw_sp_move_rate"], dtype=float)
-    omega, omega_dot = _cols(av, "xyz", 3), _cols(av, "xyz_derivative", 3)
+    omega, omega_dot = _columns(av, "xyz", 3), _columns(av, "xyz_derivative", 3)
     av_ts = np.asarray(av["timestamp_sample"], dtype=np.int64)
-    torque = _cols(tsp, "xyz", 3)
+    torque = _columns(tsp, "xyz", 3)
     tq_ts = np.asarray(tsp["timestamp_sample"], dtype=np.int64)
     # per body-rate sample (a tick of PX4's rate loop): its logged torque, or -1
     k = np.clip(np.searchsorted(tq_ts, av_ts), 0, tq_ts.size - 1)
@@ -177,9 +173,9 @@ def match(log: FlightLog) -> Px4Match | str:
     # one was published); the stretch ends there and the next starts from PX4's state again
     dropped = np.concatenate([[True], np.diff(av_ts) > 1.5 * _period(av_ts)])
     ok = (k_att >= 0) & (sp_of >= 0)
-    ia, isp = np.clip(k_att, 0, None), np.clip(sp_of, 0, None)
-    dropped |= ok & (av["t"] - att["t"][ia] > 1.5 * _period(att["t"]))
-    dropped |= ok & (att["t"][ia] - sp["t"][isp] > 1.5 * _period(sp["t"]))
+    t_att, t_sp = att["t"][np.maximum(k_att, 0)], sp["t"][np.maximum(sp_of, 0)]
+    dropped |= ok & (av["t"] - t_att > 1.5 * _period(att["t"]))
+    dropped |= ok & (t_att - t_sp > 1.5 * _period(sp["t"]))
     air = _airborne(log, av["t"]) & ok
     gaps = int(np.sum(dropped & air))
     air &= ~dropped
@@ -192,6 +188,15 @@ def match(log: FlightLog) -> Px4Match | str:
     integ_log = np.stack([rcs["rollspeed_integ"], rcs["pitchspeed_integ"],
                           rcs["yawspeed_integ"]], -1).astype(float)
     status_of = _same_tick(av["t"], rcs["t"])  # rate_ctrl_status of each tick, or -1
+
+    def step(i_att: int, j: int, dt: float) -> dict[str, np.ndarray]:
+        """The core's step at body-rate sample j with attitude sample i_att in effect."""
+        i_sp = int(k_sp[i_att])
+        ff = float(yaw_ff[i_sp])
+        finite = math.isfinite(ff)  # AttitudeControl feeds a finite yaw speed only
+        return ctl.step(q[i_att], omega[j], q_d[i_sp], dt, ff_mask=4 if finite else 0,
+                        rate_ff=(0.0, 0.0, ff if finite else 0.0))
+
     for a, b in _stretches(air):
         # start after the first tick whose integrator and torque are logged: the state after
         # it is PX4's
@@ -212,23 +217,15 @@ def match(log: FlightLog) -> Px4Match | str:
         ctl.initialized = True
         for j in range(a, b):
             dt = min(max((av_ts[j] - av_ts[j - 1]) * 1e-6, DT_CLAMP[0]), DT_CLAMP[1])
-
-            def step(ia: int, j: int = j, dt: float = dt) -> dict[str, np.ndarray]:
-                isp = int(k_sp[ia])
-                ff = float(yaw_ff[isp])
-                finite = math.isfinite(ff)  # AttitudeControl feeds a finite yaw speed only
-                return ctl.step(q[ia], omega[j], q_d[isp], dt, ff_mask=4 if finite else 0,
-                                rate_ff=(0.0, 0.0, ff if finite else 0.0))
-
             x_before, used = ctl.x, int(k_att[j])
-            out = step(used)
+            out = step(used, j, dt)
             same = used + 1  # this tick's attitude, where its loop ran first
             if (ctl.last_status == 0 and torque_of[j] >= 0 and same < att["t"].size
                     and att["t"][same] <= av["t"][j]
                     and _off(out, torque[torque_of[j]]) > OTHER_ORDER_TRY):
                 x_after, first = ctl.x, out
                 ctl.x, ctl.initialized = x_before, True
-                out = step(same)
+                out = step(same, j, dt)
                 if _off(out, torque[torque_of[j]]) < _off(first, torque[torque_of[j]]):
                     other_order, used = other_order + 1, same
                 else:
@@ -248,12 +245,14 @@ def match(log: FlightLog) -> Px4Match | str:
     j_steps, y = np.array(steps), np.array(ours)
     # PX4's rate set-point of each step's attitude (it carries the attitude's timestamp)
     rate_log = np.stack([rsp["roll"], rsp["pitch"], rsp["yaw"]], -1).astype(float)
-    t_att = att["t"][np.array(attitudes)]
-    k_r = np.clip(np.searchsorted(rsp["t"], t_att), 0, rsp["t"].size - 1)
-    has_r = rsp["t"][k_r] == t_att
+    t_used = att["t"][np.array(attitudes)]
+    k_r = np.clip(np.searchsorted(rsp["t"], t_used), 0, rsp["t"].size - 1)
+    has_r = rsp["t"][k_r] == t_used
     e_rate = y[has_r, 0:3] - rate_log[k_r[has_r]]
     tq = torque_of[j_steps]
-    e_tq = y[tq >= 0, 3:6] - torque[tq[tq >= 0]]
+    logged = tq >= 0
+    core_tq, px4_tq = y[logged, 3:6], torque[tq[logged]]
+    e_tq = core_tq - px4_tq
     at = status_of[j_steps]
     e_int = y[at >= 0, 6:9] - integ_log[at[at >= 0]]
 
@@ -264,13 +263,13 @@ def match(log: FlightLog) -> Px4Match | str:
         return np.max(np.abs(v), axis=0) if len(v) else np.full(3, np.nan)
 
     return Px4Match(
-        name=log.name, seconds=seconds, samples=int(np.sum(tq >= 0)), gaps=gaps,
+        name=log.name, seconds=seconds, samples=int(np.sum(logged)), gaps=gaps,
         other_order=other_order, gains=gains,
         rate_sp_rms=rms(e_rate), rate_sp_max=peak(e_rate),
         rate_sp_scale=rms(rate_log[k_r[has_r]]), torque_rms=rms(e_tq), torque_max=peak(e_tq),
-        torque_scale=rms(torque[tq[tq >= 0]]), integ_rms=rms(e_int),
-        integ_scale=rms(integ_log[at[at >= 0]]), t=av["t"][j_steps][tq >= 0],
-        torque_core=y[tq >= 0, 3:6], torque_px4=torque[tq[tq >= 0]])
+        torque_scale=rms(px4_tq), integ_rms=rms(e_int),
+        integ_scale=rms(integ_log[at[at >= 0]]), t=av["t"][j_steps][logged],
+        torque_core=core_tq, torque_px4=px4_tq)
 
 
 def _g(v: float) -> str:
