@@ -92,17 +92,18 @@ STOCK_ZERO = ("MC_YAWRATE_D", "MC_ROLLRATE_FF", "MC_PITCHRATE_FF", "MC_YAWRATE_F
 
 def stock_values(params: Mapping[str, float], what: str = "the parameters"
                  ) -> dict[str, tuple[float, ...]] | str:
-    """The law's rows from PX4's own parameters (a stock log's), or why not: one of them
-    missing, or a stock term the law has not (:data:`STOCK_ZERO`) set to other than PX4's
-    default 0."""
-    missing = [n for names in STOCK.values() for n in names if n not in params]
+    """The law's rows from PX4's own parameters (a stock log's), read through each row's
+    ``Param.stock`` names, or why not: one of them missing, or a stock term the law has not
+    (:data:`STOCK_ZERO`) set to other than PX4's default 0."""
+    rows = [p for p in _PARAMS if p.stock]
+    missing = [n for p in rows for n in p.stock if n not in params]
     if missing:
         return f"{what} have no value of {', '.join(missing)} (PX4's stock controllers' gains)"
     nonzero = [f"{n} = {params[n]:g}" for n in STOCK_ZERO if params.get(n, 0.0) != 0.0]
     if nonzero:
         return (f"{', '.join(nonzero)}: {_NAME} has no such term (it must be PX4's default 0 "
                 "for the law to be that controller)")
-    return {row: tuple(float(params[n]) for n in names) for row, names in STOCK.items()}
+    return {p.name: tuple(float(params[n]) for n in p.stock) for p in rows}
 
 
 _PARAMS = (
