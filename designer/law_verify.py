@@ -443,10 +443,9 @@ def verify_law(design: Design, law: Law, gen_dir: str | Path, n: int = 10000, se
             report.problems.append(f"{gen / rel}: missing; run `designer generate --law "
                                    f"{law.name}` first")
     step("references")
-    g = core_graphs(law, law.options_for(design, "f64"))
-    opts32 = law.options_for(design, "f32")
-    graphs = {"f64": g, "f32": g if opts32 == law.options_for(design, "f64")
-              else core_graphs(law, opts32)}
+    opts = {p: law.options_for(design, p) for p in ("f32", "f64")}
+    g = core_graphs(law, opts["f64"])
+    graphs = {"f64": g, "f32": g if opts["f32"] == opts["f64"] else core_graphs(law, opts["f32"])}
     seq = sequences(design, steps, seed)
     if oracle_of(law) is None:
         report.notes.append(f"{law.name}: no independent numpy oracle; compared with its "
