@@ -106,6 +106,11 @@ def test_stock_names_are_px4s() -> None:
         assert name in PARAMS, name
 
 
+def _stock_defaults() -> dict[str, float]:
+    """PX4's default of every stock parameter the law reads, by PX4's name."""
+    return {n: v for row in STOCK for n, v in zip(STOCK[row], DEFAULTS[row], strict=True)}
+
+
 def test_replay_flies_the_logs_own_stock_gains() -> None:
     """``log --replay/--mission --controller px4``: the simulated cascade takes the gains the
     log's stock controllers flew, on every row the design's [px4_cascade] does not set, and
@@ -117,8 +122,7 @@ def test_replay_flies_the_logs_own_stock_gains() -> None:
     from designer.flightlog.replay import with_stock_gains
 
     design = default_design()
-    names = [n for row in STOCK.values() for n in row]
-    defaults = dict(zip(names, [v for row in STOCK for v in DEFAULTS[row]], strict=True))
+    defaults = _stock_defaults()
 
     def log(**params: float) -> FlightLog:
         return FlightLog(path=Path("x.ulg"), name="x", topics={}, messages=[], duration=1.0,
@@ -147,9 +151,7 @@ def test_a_cascade_with_its_d_term_off_is_accepted() -> None:
     law, design = get("px4_cascade"), default_design()
     zero = {"rate_d": (0.0, 0.0), "rate_i": (0.0, 0.0, 0.0), "int_lim": (0.0, 0.0, 0.0)}
     assert all(p.lo == 0.0 for p in law.params if p.name in zero)
-    names = [n for row in STOCK.values() for n in row]
-    params = dict(zip(names, [v for row in STOCK for v in DEFAULTS[row]], strict=True))
-    params.update({"MC_ROLLRATE_D": 0.0, "MC_PITCHRATE_D": 0.0})
+    params = {**_stock_defaults(), "MC_ROLLRATE_D": 0.0, "MC_PITCHRATE_D": 0.0}
     gains = stock_values(params)
     assert not isinstance(gains, str) and gains["rate_d"] == (0.0, 0.0)
     compiled = core("px4", design, "f32")
